@@ -1,0 +1,122 @@
+//! The compute trait: the two things a faster backend replaces (matrix products and parallel
+//! loops over disjoint chunks), and [`Scalar`], the single-threaded reference.
+
+/// A read-only strided matrix inside a slice: element `(i, j)` is
+/// `data[offset + i * rs + j * cs]`.
+#[derive(Clone, Copy, Debug)]
+pub struct MatRef<'a> {
+    pub data: &'a [f32],
+    pub offset: usize,
+    pub rs: usize,
+    pub cs: usize,
+}
+
+/// A writable strided matrix inside a slice, addressed like [`MatRef`].
+/// Distinct `(i, j)` in range must map to distinct elements.
+#[derive(Debug)]
+pub struct MatMut<'a> {
+    pub data: &'a mut [f32],
+    pub offset: usize,
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl<'a> MatRef<'a> {
+    /// A contiguous row-major `[rows, cols]` matrix starting at `data[0]`.
+    pub fn rows(data: &'a [f32], cols: usize) -> Self {
+        MatRef { data, offset: 0, rs: cols, cs: 1 }
+    }
+
+    /// The transpose of a row-major `[rows, cols]` matrix (a `[cols, rows]` view).
+    pub fn transposed(data: &'a [f32], cols: usize) -> Self {
+        MatRef { data, offset: 0, rs: 1, cs: cols }
+    }
+
+    /// Index of the last element of an `m × n` view, for bounds checks.
+    fn last(&self, m: usize, n: usize) -> usize {
+        self.offset + (m - 1) * self.rs + (n - 1) * self.cs
+    }
+}
+
+impl<'a> MatMut<'a> {
+    /// A contiguous row-major `[rows, cols]` matrix starting at `data[0]`.
+    pub fn rows(data: &'a mut [f32], cols: usize) -> Self {
+        MatMut { data, offset: 0, rs: cols, cs: 1 }
+    }
+}
+
+/// Panics unless the `m × k · k × n → m × n` views lie inside their slices. A failure here is
+/// a bug in the caller inside this crate, never a consequence of user input.
+pub fn check_gemm(m: usize, k: usize, n: usize, a: &MatRef, b: &MatRef, c: &MatMut) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
+    if k > 0 {
+        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
+        assert!(b.last(k, n) < b.data.len(), "gemm: B out of bounds");
+    }
+}
+
+/// What the layers need from a backend.
+///
+/// Implementations must give results that do not depend on the number of threads, so that a
+/// seed gives the same motion everywhere.
+pub trait Compute: Sync {
+    /// `C ← A·B` (or `C ← C + A·B` when `accumulate`), with `A` `m × k`, `B` `k × n`,
+    /// `C` `m × n`. `C` must not alias `A` or `B` (the borrow rules see to it).
+    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool);
+
+    /// Call `f(i, chunk)` for each `chunk`-long piece `i` of `data` (the last may be shorter),
+    /// in any order and on any thread.
+    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
+}
+
+/// The reference backend: one thread, a plain triple loop, f32 accumulation in `k` order.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Scalar;
+
+impl Compute for Scalar {
+    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+        check_gemm(m, k, n, &a, &b, &c);
+        for i in 0..m {
+            for j in 0..n {
+                let mut acc = 0.0f32;
+                for p in 0..k {
+                    acc += a.data[a.offset + i * a.rs + p * a.cs] * b.data[b.offset + p * b.rs + j * b.cs];
+                }
+                let dst = &mut c.data[c.offset + i * c.rs + j * c.cs];
+                *dst = if accumulate { *dst + acc } else { acc };
+            }
+        }
+    }
+
+    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
+        for (i, piece) in data.chunks_mut(chunk.max(1)).enumerate() {
+            f(i, piece);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strided_gemm_matches_hand_product() {
+        // A = [[1,2,3],[4,5,6]], B = Aᵀ read through strides: A·Aᵀ = [[14,32],[32,77]]
+        let a = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let mut c = [1.0f32; 4];
+        Scalar.gemm(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2), true);
+        assert_eq!(c, [15.0, 33.0, 33.0, 78.0]);
+        Scalar.gemm(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2), false);
+        assert_eq!(c, [14.0, 32.0, 32.0, 77.0]);
+    }
+
+    #[test]
+    fn chunks_cover_everything_once() {
+        let mut d = [0.0f32; 10];
+        Scalar.for_each_chunk(&mut d, 4, &|i, c| c.iter_mut().for_each(|x| *x += i as f32 + 1.0));
+        assert_eq!(d, [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 3.0, 3.0]);
+    }
+}

@@ -1,0 +1,107 @@
+//! The one error type of the core. Messages say what went wrong, where, and with which values.
+
+use core::fmt;
+
+/// A tensor or field name carried by an error, without allocation.
+pub type Name = heapless::String<96>;
+
+/// Build a [`Name`] from a `&str`, cutting it at the capacity (names here are far shorter).
+pub fn name(s: &str) -> Name {
+    let mut n = Name::new();
+    for c in s.chars() {
+        if n.push(c).is_err() {
+            break;
+        }
+    }
+    n
+}
+
+/// A tensor shape as reported in errors.
+pub type Shape = heapless::Vec<usize, 4>;
+
+/// Build a [`Shape`] from a slice (at most four dimensions are kept).
+pub fn shape(dims: &[usize]) -> Shape {
+    let mut s = Shape::new();
+    for &d in dims.iter().take(4) {
+        let _ = s.push(d);
+    }
+    s
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// A config field is out of range or inconsistent with another.
+    Config { field: &'static str, reason: &'static str, value: f64 },
+    /// The model needs a tensor that the weight source does not have.
+    MissingTensor { name: Name },
+    /// A tensor exists with another shape than the config implies.
+    TensorShape { name: Name, expected: Shape, found: Shape },
+    /// A tensor exists with a data type this build cannot use.
+    TensorDtype { name: Name, found: &'static str },
+    /// The frame count is zero or not a multiple of the U-Net's downsampling factor.
+    Frames { frames: usize, multiple: usize },
+    /// More frames or context tokens than the workspace was planned for.
+    ExceedsPlan { what: &'static str, requested: usize, planned: usize },
+    /// A caller buffer has the wrong length.
+    BufferLength { what: &'static str, expected: usize, found: usize },
+    /// A value is NaN or infinite.
+    NonFinite { what: &'static str, index: usize },
+    /// The timestep is outside `0..steps`.
+    Timestep { t: u32, steps: u32 },
+    /// The context is missing, empty, all masked, or given to a model without conditioning.
+    Context { reason: &'static str },
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Config { field, reason, value } => {
+                write!(f, "config field `{field}` = {value}: {reason}")
+            }
+            Error::MissingTensor { name } => write!(f, "missing tensor `{name}`"),
+            Error::TensorShape { name, expected, found } => write!(
+                f,
+                "tensor `{name}` has shape {found:?}, the config implies {expected:?}"
+            ),
+            Error::TensorDtype { name, found } => {
+                write!(f, "tensor `{name}` has data type {found}, expected F32")
+            }
+            Error::Frames { frames, multiple } => write!(
+                f,
+                "{frames} frames: the denoiser takes a positive multiple of {multiple} \
+                 (the sampler pads and crops)"
+            ),
+            Error::ExceedsPlan { what, requested, planned } => write!(
+                f,
+                "{requested} {what} requested, the workspace was planned for at most {planned}"
+            ),
+            Error::BufferLength { what, expected, found } => {
+                write!(f, "{what} has {found} values, expected {expected}")
+            }
+            Error::NonFinite { what, index } => {
+                write!(f, "{what} holds a NaN or infinite value at index {index}")
+            }
+            Error::Timestep { t, steps } => {
+                write!(f, "timestep {t} is outside 0..{steps}")
+            }
+            Error::Context { reason } => write!(f, "context: {reason}"),
+        }
+    }
+}
+
+/// Fail with [`Error::NonFinite`] at the first NaN or infinity of `xs`.
+pub fn check_finite(what: &'static str, xs: &[f32]) -> Result<(), Error> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+/// Fail with [`Error::BufferLength`] unless `found == expected`.
+pub fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), Error> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(Error::BufferLength { what, expected, found })
+    }
+}

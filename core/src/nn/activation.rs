@@ -1,0 +1,37 @@
+//! Element-wise activations, in place.
+
+/// Mish(x) = x · tanh(softplus(x)), as `torch.nn.Mish`.
+pub fn mish(xs: &mut [f32]) {
+    for x in xs {
+        *x *= libm::tanhf(libm::log1pf(libm::expf(*x)));
+    }
+}
+
+/// The exact GELU, x · ½(1 + erf(x/√2)), as `torch.nn.GELU()` (not the tanh approximation).
+pub fn gelu(xs: &mut [f32]) {
+    for x in xs {
+        *x = 0.5 * *x * (1.0 + libm::erff(*x * core::f32::consts::FRAC_1_SQRT_2));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // x = torch.tensor([-3., -0.5, 0., 1., 25.], dtype=torch.float64)
+    // torch.nn.Mish()(x) -> [-0.14564746, -0.22074377, 0., 0.86509839, 25.]
+    // torch.nn.GELU()(x) -> [-4.04969409e-03, -1.54268769e-01, 0., 8.41344746e-01, 25.]
+    #[test]
+    fn match_torch() {
+        let mut m = [-3.0f32, -0.5, 0.0, 1.0, 25.0];
+        let mut g = m;
+        mish(&mut m);
+        gelu(&mut g);
+        let em = [-0.14564746f32, -0.22074377, 0.0, 0.86509839, 25.0];
+        let eg = [-4.04969409e-3f32, -0.154268769, 0.0, 0.841344746, 25.0];
+        for i in 0..5 {
+            assert!((m[i] - em[i]).abs() < 1e-6, "mish {i}: {} vs {}", m[i], em[i]);
+            assert!((g[i] - eg[i]).abs() < 1e-6, "gelu {i}: {} vs {}", g[i], eg[i]);
+        }
+    }
+}

@@ -1,0 +1,90 @@
+//! Multi-head scaled dot-product attention with an additive key bias (0 or −∞ for padding).
+
+use crate::compute::{Compute, MatMut, MatRef};
+
+/// Scratch floats [`attend`] needs: per head, the `[queries, keys]` scores and the
+/// `[queries, width / heads]` output.
+pub fn attention_scratch(queries: usize, keys: usize, width: usize, heads: usize) -> usize {
+    heads * (queries * keys + queries * (width / heads))
+}
+
+/// `out[i, h·dh..(h+1)·dh] = softmax(Q_h K_hᵀ / √dh + key_bias) V_h` for every head `h`.
+///
+/// `q` `[queries, width]`, `k` and `v` `[keys, width]`, `key_bias` `[keys]` or `None`,
+/// `scratch` at least [`attention_scratch`] floats, `out` `[queries, width]`. At least one key
+/// must have a finite bias (the caller refuses an all-padding context).
+#[allow(clippy::too_many_arguments)]
+pub fn attend(
+    cx: &dyn Compute,
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    queries: usize,
+    keys: usize,
+    width: usize,
+    heads: usize,
+    key_bias: Option<&[f32]>,
+    scratch: &mut [f32],
+    out: &mut [f32],
+) {
+    let dh = width / heads;
+    let chunk = queries * keys + queries * dh;
+    let scale = (1.0 / libm::sqrt(dh as f64)) as f32;
+    let scratch = &mut scratch[..heads * chunk];
+    cx.for_each_chunk(scratch, chunk, &|h, buf| {
+        let (scores, head_out) = buf.split_at_mut(queries * keys);
+        let qh = MatRef { data: q, offset: h * dh, rs: width, cs: 1 };
+        let kt = MatRef { data: k, offset: h * dh, rs: 1, cs: width };
+        cx.gemm(queries, dh, keys, qh, kt, MatMut::rows(scores, keys), false);
+        for row in scores.chunks_exact_mut(keys) {
+            let mut max = f32::NEG_INFINITY;
+            for (j, s) in row.iter_mut().enumerate() {
+                *s *= scale;
+                if let Some(b) = key_bias {
+                    *s += b[j];
+                }
+                max = max.max(*s);
+            }
+            let mut sum = 0.0f32;
+            for s in row.iter_mut() {
+                *s = libm::expf(*s - max);
+                sum += *s;
+            }
+            let inv = 1.0 / sum;
+            row.iter_mut().for_each(|s| *s *= inv);
+        }
+        let vh = MatRef { data: v, offset: h * dh, rs: width, cs: 1 };
+        cx.gemm(queries, keys, dh, MatRef::rows(scores, keys), vh, MatMut::rows(head_out, dh), false);
+    });
+    for h in 0..heads {
+        let head_out = &scratch[h * chunk + queries * keys..(h + 1) * chunk];
+        for (i, row) in head_out.chunks_exact(dh).enumerate() {
+            out[i * width + h * dh..i * width + (h + 1) * dh].copy_from_slice(row);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compute::Scalar;
+
+    #[test]
+    fn masked_key_gets_no_weight_and_heads_are_independent() {
+        // 1 query, 2 keys, width 2, 2 heads of width 1. Head 0: scores q·k = [1, 1] → equal
+        // weights → mean of v. Head 1: key 1 masked → v of key 0 alone.
+        let q = [1.0f32, 3.0];
+        let k = [1.0f32, 0.5, 1.0, 2.0];
+        let v = [10.0f32, 20.0, 30.0, 40.0];
+        let bias = [0.0f32, f32::NEG_INFINITY];
+        let mut scratch = [0.0f32; 16];
+        let mut out = [0.0f32; 2];
+        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, None, &mut scratch, &mut out);
+        assert!((out[0] - 20.0).abs() < 1e-5);
+        // head 1 unmasked: softmax([1.5, 6]) weights on [20, 40]
+        let w1 = 1.0 / (1.0 + libm::expf(1.5 - 6.0));
+        assert!((out[1] - (20.0 * (1.0 - w1) + 40.0 * w1)).abs() < 1e-4);
+        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, Some(&bias), &mut scratch, &mut out);
+        assert_eq!(out, [10.0, 20.0]);
+    }
+}

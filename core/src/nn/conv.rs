@@ -1,0 +1,183 @@
+//! `torch.nn.Conv1d` and `ConvTranspose1d` over `[frames, channels]` rows.
+//!
+//! Each kernel tap is one strided matrix product over the frames it reaches, so zero padding
+//! costs nothing and no im2col buffer is needed.
+
+use super::join;
+use crate::compute::{Compute, MatMut, MatRef};
+use crate::error::Error;
+use crate::tensor::{Weight, WeightSource};
+
+/// Conv1d with `weight` `[output, input, kernel]`, `bias` `[output]`, zero padding `pad`.
+#[derive(Clone, Copy, Debug)]
+pub struct Conv1d<'w> {
+    pub weight: Weight<'w>,
+    pub bias: &'w [f32],
+    pub input: usize,
+    pub output: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub pad: usize,
+}
+
+fn fill_bias(y: &mut [f32], bias: &[f32]) {
+    for row in y.chunks_exact_mut(bias.len()) {
+        row.copy_from_slice(bias);
+    }
+}
+
+impl<'w> Conv1d<'w> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn load(
+        src: &mut impl WeightSource<'w>,
+        prefix: &str,
+        input: usize,
+        output: usize,
+        kernel: usize,
+        stride: usize,
+        pad: usize,
+    ) -> Result<Self, Error> {
+        let weight = src.tensor(&join(prefix, "weight"), &[output, input, kernel])?;
+        let bias = src.tensor(&join(prefix, "bias"), &[output])?.f32();
+        Ok(Conv1d { weight, bias, input, output, kernel, stride, pad })
+    }
+
+    /// Output frames for `frames` input frames.
+    pub fn output_frames(&self, frames: usize) -> usize {
+        (frames + 2 * self.pad - self.kernel) / self.stride + 1
+    }
+
+    /// `x` `[frames, input]` → `y` `[output_frames, output]`; adds to `y` when `accumulate`
+    /// (the bias is then added on top).
+    pub fn forward(&self, cx: &dyn Compute, x: &[f32], frames: usize, y: &mut [f32], accumulate: bool) {
+        let (i, o, k, s, p) = (self.input, self.output, self.kernel, self.stride, self.pad);
+        let out_frames = self.output_frames(frames);
+        let y = &mut y[..out_frames * o];
+        if accumulate {
+            for row in y.chunks_exact_mut(o) {
+                row.iter_mut().zip(self.bias).for_each(|(v, b)| *v += b);
+            }
+        } else {
+            fill_bias(y, self.bias);
+        }
+        let w = self.weight.f32();
+        for tap in 0..k {
+            // output frame t reads input frame t·s + tap − p
+            let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
+            if frames + p < tap + 1 {
+                continue;
+            }
+            let hi_in = frames + p - tap - 1; // largest t·s with a valid input frame
+            let hi = (hi_in / s).min(out_frames - 1);
+            if lo > hi {
+                continue;
+            }
+            let a = MatRef { data: x, offset: (lo * s + tap - p) * i, rs: s * i, cs: 1 };
+            let b = MatRef { data: w, offset: tap, rs: k, cs: i * k };
+            let c = MatMut { data: &mut *y, offset: lo * o, rs: o, cs: 1 };
+            cx.gemm(hi - lo + 1, i, o, a, b, c, true);
+        }
+    }
+}
+
+/// ConvTranspose1d with `weight` `[input, output, kernel]`, `bias` `[output]`.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvTranspose1d<'w> {
+    pub weight: Weight<'w>,
+    pub bias: &'w [f32],
+    pub input: usize,
+    pub output: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub pad: usize,
+}
+
+impl<'w> ConvTranspose1d<'w> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn load(
+        src: &mut impl WeightSource<'w>,
+        prefix: &str,
+        input: usize,
+        output: usize,
+        kernel: usize,
+        stride: usize,
+        pad: usize,
+    ) -> Result<Self, Error> {
+        let weight = src.tensor(&join(prefix, "weight"), &[input, output, kernel])?;
+        let bias = src.tensor(&join(prefix, "bias"), &[output])?.f32();
+        Ok(ConvTranspose1d { weight, bias, input, output, kernel, stride, pad })
+    }
+
+    /// Output frames for `frames` input frames: (frames − 1)·stride − 2·pad + kernel.
+    pub fn output_frames(&self, frames: usize) -> usize {
+        (frames - 1) * self.stride + self.kernel - 2 * self.pad
+    }
+
+    /// `x` `[frames, input]` → `y` `[output_frames, output]`.
+    pub fn forward(&self, cx: &dyn Compute, x: &[f32], frames: usize, y: &mut [f32]) {
+        let (i, o, k, s, p) = (self.input, self.output, self.kernel, self.stride, self.pad);
+        let out_frames = self.output_frames(frames);
+        let y = &mut y[..out_frames * o];
+        fill_bias(y, self.bias);
+        let w = self.weight.f32();
+        for tap in 0..k {
+            // input frame n writes output frame n·s + tap − p
+            let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
+            if out_frames + p < tap + 1 {
+                continue;
+            }
+            let hi = ((out_frames + p - tap - 1) / s).min(frames - 1);
+            if lo > hi {
+                continue;
+            }
+            let a = MatRef { data: x, offset: lo * i, rs: i, cs: 1 };
+            let b = MatRef { data: w, offset: tap, rs: o * k, cs: k };
+            let c = MatMut { data: &mut *y, offset: (lo * s + tap - p) * o, rs: s * o, cs: 1 };
+            cx.gemm(hi - lo + 1, i, o, a, b, c, true);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compute::Scalar;
+
+    // x = torch.arange(10.).reshape(1, 2, 5)          # [batch, in=2, frames=5]
+    // w = torch.arange(12.).reshape(2, 2, 3) / 10      # Conv1d [out=2, in=2, k=3]
+    // F.conv1d(x, w, torch.tensor([1., -1.]), stride=2, padding=1)
+    //   -> [[[ 6.2, 10.4, 7.4], [11.4, 24.6, 19.8]]]
+    // F.conv_transpose1d(x, w, torch.tensor([1., -1.]), stride=2, padding=1)  # w as [in, out, k]
+    //   -> [[[4.5, 8.6, 5.3, 10.2, 6.1, 11.8, 6.9, 13.4, 7.7],
+    //        [4.0, 10.2, 5.4, 13.0, 6.8, 15.8, 8.2, 18.6, 9.6]]]
+    fn x_rows() -> [f32; 10] {
+        // [frames=5, in=2] rows of the torch x above
+        [0.0, 5.0, 1.0, 6.0, 2.0, 7.0, 3.0, 8.0, 4.0, 9.0]
+    }
+
+    #[test]
+    fn strided_padded_conv_matches_torch() {
+        let w: [f32; 12] = core::array::from_fn(|i| i as f32 / 10.0);
+        let conv = Conv1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
+        let mut y = [0.0f32; 6];
+        conv.forward(&Scalar, &x_rows(), 5, &mut y, false);
+        let want = [6.2, 11.4, 10.4, 24.6, 7.4, 19.8];
+        for (a, b) in y.iter().zip(want) {
+            assert!((a - b).abs() < 1e-5, "{y:?}");
+        }
+    }
+
+    #[test]
+    fn transposed_conv_matches_torch() {
+        let w: [f32; 12] = core::array::from_fn(|i| i as f32 / 10.0);
+        let conv = ConvTranspose1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
+        assert_eq!(conv.output_frames(5), 9);
+        let mut y = [0.0f32; 18];
+        conv.forward(&Scalar, &x_rows(), 5, &mut y);
+        let ch0 = [4.5, 8.6, 5.3, 10.2, 6.1, 11.8, 6.9, 13.4, 7.7];
+        let ch1 = [4.0, 10.2, 5.4, 13.0, 6.8, 15.8, 8.2, 18.6, 9.6];
+        for t in 0..9 {
+            assert!((y[2 * t] - ch0[t]).abs() < 1e-5 && (y[2 * t + 1] - ch1[t]).abs() < 1e-5, "{y:?}");
+        }
+    }
+}

@@ -1,0 +1,36 @@
+//! `torch.nn.Linear` over token rows.
+
+use super::join;
+use crate::compute::{Compute, MatMut, MatRef};
+use crate::error::Error;
+use crate::tensor::{Weight, WeightSource};
+
+/// y = x·Wᵀ + b, with `weight` `[output, input]` and `bias` `[output]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Linear<'w> {
+    pub weight: Weight<'w>,
+    pub bias: Option<&'w [f32]>,
+    pub input: usize,
+    pub output: usize,
+}
+
+impl<'w> Linear<'w> {
+    /// Load `{prefix}.weight` (and `{prefix}.bias` when `bias`).
+    pub fn load(src: &mut impl WeightSource<'w>, prefix: &str, input: usize, output: usize, bias: bool) -> Result<Self, Error> {
+        let weight = src.tensor(&join(prefix, "weight"), &[output, input])?;
+        let bias = if bias { Some(src.tensor(&join(prefix, "bias"), &[output])?.f32()) } else { None };
+        Ok(Linear { weight, bias, input, output })
+    }
+
+    /// `x` `[rows, input]` → `y` `[rows, output]`; adds to `y` when `accumulate`.
+    pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32], accumulate: bool) {
+        let (i, o) = (self.input, self.output);
+        let y = &mut y[..rows * o];
+        cx.gemm(rows, i, o, MatRef::rows(&x[..rows * i], i), MatRef::transposed(self.weight.f32(), i), MatMut::rows(y, o), accumulate);
+        if let Some(b) = self.bias {
+            for row in y.chunks_exact_mut(o) {
+                row.iter_mut().zip(b).for_each(|(v, b)| *v += b);
+            }
+        }
+    }
+}

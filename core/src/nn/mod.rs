@@ -1,0 +1,26 @@
+//! The layers of `docs/MODEL.md`, each over `[rows, width]` row-major activations.
+
+pub mod activation;
+pub mod attention;
+pub mod conv;
+pub mod embedding;
+pub mod linear;
+pub mod norm;
+
+pub use activation::{gelu, mish};
+pub use attention::{attend, attention_scratch};
+pub use conv::{Conv1d, ConvTranspose1d};
+pub use embedding::{add_sinusoidal, sinusoidal};
+pub use linear::Linear;
+pub use norm::{GroupNorm, LayerNorm};
+
+use crate::error::Name;
+use core::fmt::Write;
+
+/// `prefix.suffix` as a tensor name.
+pub(crate) fn join(prefix: &str, suffix: &str) -> Name {
+    let mut n = Name::new();
+    // Names are built from the module tree and stay far below the capacity.
+    let _ = write!(n, "{prefix}.{suffix}");
+    n
+}
