@@ -1,1 +1,13 @@
+//! `mofusion-runtime`: MoFusion models on CPU threads. Loads and validates model files,
+//! supplies the threaded [`Threaded`] backend, and prints what a model is (`mofusion info`).
 
+pub mod compute;
+pub mod config;
+pub mod error;
+pub mod info;
+pub mod model;
+
+pub use compute::Threaded;
+pub use config::ModelConfig;
+pub use error::LoadError;
+pub use model::Model;

@@ -1,1 +1,73 @@
-//! End-to-end tests live in `tests/`; this library holds their shared helpers.
+//! Shared helpers of the end-to-end tests: reading reference vectors, named tolerances, and
+//! the comparison metrics (NMSE = Σ(a−b)²/Σb², max-abs).
+
+use safetensors::tensor::Dtype;
+use safetensors::SafeTensors;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The committed reference vectors (`export/python/dump_reference.py --sizes tiny`).
+pub fn reference_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/reference")
+}
+
+/// A named tolerance: the largest NMSE a comparison may show.
+#[derive(Clone, Copy, Debug)]
+pub struct Tolerance {
+    pub name: &'static str,
+    pub nmse: f64,
+}
+
+/// f32 weights against the float64 PyTorch reference, for every layer and ε̂.
+pub const F32_VS_REFERENCE: Tolerance = Tolerance { name: "f32 vs PyTorch float64", nmse: 1e-9 };
+
+/// Σ(a−b)² / Σb² (0 when both are all zero).
+pub fn nmse(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len(), "nmse of different lengths");
+    let num: f64 = a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum();
+    let den: f64 = b.iter().map(|&y| (y as f64).powi(2)).sum();
+    if den == 0.0 {
+        num
+    } else {
+        num / den
+    }
+}
+
+pub fn max_abs(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).fold(0.0, f64::max)
+}
+
+/// A vector file's tensors as f32 (U8 tensors are widened), with their shapes.
+pub struct Vectors {
+    pub tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+}
+
+impl Vectors {
+    pub fn read(path: &Path) -> Vectors {
+        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let st = SafeTensors::deserialize(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut tensors = BTreeMap::new();
+        for (name, view) in st.tensors() {
+            let values: Vec<f32> = match view.dtype() {
+                Dtype::F32 => view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+                Dtype::U8 => view.data().iter().map(|&b| b as f32).collect(),
+                other => panic!("{}: tensor {name} has unexpected dtype {other:?}", path.display()),
+            };
+            tensors.insert(name, (view.shape().to_vec(), values));
+        }
+        Vectors { tensors }
+    }
+
+    pub fn get(&self, name: &str) -> &[f32] {
+        &self.tensors.get(name).unwrap_or_else(|| panic!("no tensor {name} in the vectors")).1
+    }
+
+    pub fn shape(&self, name: &str) -> &[usize] {
+        &self.tensors.get(name).unwrap_or_else(|| panic!("no tensor {name} in the vectors")).0
+    }
+
+    /// The `layer.*` entries, names without the prefix.
+    pub fn layers(&self) -> impl Iterator<Item = (&str, &[f32])> {
+        self.tensors.iter().filter_map(|(k, (_, v))| k.strip_prefix("layer.").map(|n| (n, v.as_slice())))
+    }
+}

@@ -1,0 +1,105 @@
+//! `mofusion info`: what a model file holds, in a few lines a person can read.
+
+use crate::model::Model;
+use mofusion_core::{Conditioning, Plan};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+/// Context tokens a generation of `frames` frames plans for: the audio tokens covering the
+/// same time, or the text encoder's token limit.
+pub fn tokens_for(model: &Model, frames: usize) -> usize {
+    let cfg = &model.config;
+    match model.core_config().conditioning {
+        Conditioning::None => 0,
+        Conditioning::Audio => (frames as f64 / cfg.fps * cfg.conditioning.tokens_per_second).ceil() as usize,
+        Conditioning::Text => cfg.text.max_tokens,
+    }
+}
+
+fn megabytes(bytes: usize) -> String {
+    format!("{:.2} MB", bytes as f64 / 1e6)
+}
+
+/// The report of `mofusion info`, with the workspace planned for `frames` frames.
+pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusion_core::Error> {
+    let c = &model.config;
+    let core = model.core_config();
+    let mut s = String::new();
+    let _ = writeln!(s, "model        {path} ({}, {} bytes)", megabytes(model.file_bytes()), model.file_bytes());
+    let _ = writeln!(s, "name         {} ({} format {})", c.name, c.architecture, c.format_version);
+    let root = c.skeleton.names.first().map(String::as_str).unwrap_or("?");
+    let _ = writeln!(s, "motion       {} joints ({} channels), {} fps, root `{root}`", c.joints, c.channels, c.fps);
+    let _ = writeln!(
+        s,
+        "u-net        dim {}, mults {:?}, kernel {}, groups {}, heads {}, ffn ×{}; frames a multiple of {}",
+        c.dim,
+        c.mults,
+        c.kernel,
+        c.groups,
+        c.heads,
+        c.ffn_mult,
+        core.frame_multiple()
+    );
+    let cond = &c.conditioning;
+    let _ = match core.conditioning {
+        Conditioning::None => writeln!(s, "conditioning none (self-attention)"),
+        Conditioning::Audio => writeln!(
+            s,
+            "conditioning audio: {} mel bands at {} tokens/s → context {}",
+            cond.input_dim, cond.tokens_per_second, cond.context_dim
+        ),
+        Conditioning::Text => writeln!(
+            s,
+            "conditioning text: {} features of {} (≤ {} tokens) → context {}",
+            cond.input_dim, c.text.encoder, c.text.max_tokens, cond.context_dim
+        ),
+    };
+    let d = &c.diffusion;
+    let _ = writeln!(
+        s,
+        "diffusion    T = {}, β {} from {} to {}, {}-prediction",
+        d.steps, d.schedule, d.beta_start, d.beta_end, d.prediction
+    );
+    let _ = writeln!(s, "parameters   {} (denoiser), plus mean/std of {} channels", group(model.parameters()), c.channels);
+    let mut types: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for t in model.tensors().values() {
+        let e = types.entry(t.dtype.as_str()).or_default();
+        e.0 += 1;
+        e.1 += t.shape.iter().product::<usize>();
+    }
+    let list: Vec<String> = types.iter().map(|(k, (n, p))| format!("{k}: {n} tensors, {} values", group(*p))).collect();
+    let _ = writeln!(s, "weight types {}", list.join("; "));
+    let tokens = tokens_for(model, frames);
+    let plan = Plan::new(core, frames, tokens)?;
+    let _ = writeln!(
+        s,
+        "workspace    {} for {} frames and {} context tokens",
+        megabytes(plan.bytes()),
+        plan.max_frames,
+        plan.max_tokens
+    );
+    Ok(s)
+}
+
+/// 1234567 → "1,234,567".
+fn group(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, ch) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(ch);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn groups_thousands() {
+        assert_eq!(super::group(448855), "448,855");
+        assert_eq!(super::group(7), "7");
+        assert_eq!(super::group(1000), "1,000");
+    }
+}

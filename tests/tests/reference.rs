@@ -1,0 +1,130 @@
+//! Every layer's output and the final ε̂ of the Rust denoiser against the PyTorch reference
+//! (`export/python/dump_reference.py`, float64 from the same f32 weights), for every committed
+//! case: `tiny` × {none, audio, text} × {8, 64, 120, 304} frames. With
+//! `MOFUSION_REFERENCE_DIR` set (e.g. to `target/reference`, written by
+//! `python export/python/dump_reference.py --sizes small --out target/reference`), the same test
+//! also runs every case found there; the variable set and no case found is a failure.
+
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Compute, Context, Plan, Probe, Scalar};
+use mofusion_runtime::{Model, Threaded};
+use mofusion_tests::{max_abs, nmse, reference_dir, Vectors, F32_VS_REFERENCE};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Default)]
+struct Collect {
+    layers: BTreeMap<String, Vec<f32>>,
+}
+
+impl Probe for Collect {
+    fn layer(&mut self, name: &str, output: &[f32]) {
+        self.layers.insert(name.to_string(), output.to_vec());
+    }
+}
+
+/// Worst NMSE over the layers and ε̂ of one case, with its layer and max-abs.
+struct Outcome {
+    worst_nmse: f64,
+    worst_layer: String,
+    max_abs: f64,
+    layers: usize,
+}
+
+fn run_case(model: &Model, vectors: &Vectors, cx: &dyn Compute) -> Result<Outcome, String> {
+    let cfg = model.core_config();
+    let x_t = vectors.get("input.x_t");
+    let frames = vectors.shape("input.x_t")[0];
+    let t = vectors.get("input.t")[0] as u32;
+    let features = vectors.get("input.context");
+    let tokens = vectors.shape("input.context")[0];
+    let mask: Vec<bool> = vectors.get("input.mask").iter().map(|&m| m != 0.0).collect();
+
+    let unet = model.unet().map_err(|e| e.to_string())?;
+    let plan = Plan::new(cfg, frames, tokens).map_err(|e| e.to_string())?;
+    let mut buf = vec![0.0f32; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
+    let mut probe = Collect::default();
+    let context = (tokens > 0).then(|| Context { features, tokens, mask: Some(&mask) });
+    unet.set_context(cx, &mut ws, context, &mut probe).map_err(|e| e.to_string())?;
+    let mut eps = vec![0.0f32; frames * cfg.channels];
+    unet.denoise(cx, &mut ws, x_t, frames, t, &mut eps, &mut probe).map_err(|e| e.to_string())?;
+
+    let mut out = Outcome { worst_nmse: 0.0, worst_layer: String::new(), max_abs: 0.0, layers: 0 };
+    let mut check = |name: &str, got: &[f32], want: &[f32]| -> Result<(), String> {
+        if got.len() != want.len() {
+            return Err(format!("{name}: {} values, reference has {}", got.len(), want.len()));
+        }
+        let e = nmse(got, want);
+        let m = max_abs(got, want);
+        if e > F32_VS_REFERENCE.nmse || e.is_nan() {
+            return Err(format!("{name}: NMSE {e:.3e} > {:.0e} ({}), max-abs {m:.3e}", F32_VS_REFERENCE.nmse, F32_VS_REFERENCE.name));
+        }
+        if e >= out.worst_nmse {
+            out.worst_nmse = e;
+            out.worst_layer = name.to_string();
+        }
+        out.max_abs = out.max_abs.max(m);
+        out.layers += 1;
+        Ok(())
+    };
+    for (name, want) in vectors.layers() {
+        let got = probe.layers.get(name).ok_or_else(|| format!("the runtime never reported layer {name}"))?;
+        check(name, got, want)?;
+    }
+    if probe.layers.len() != vectors.layers().count() {
+        return Err(format!("the runtime reported {} layers, the reference {}", probe.layers.len(), vectors.layers().count()));
+    }
+    check("eps", &eps, vectors.get("output.eps"))?;
+    Ok(out)
+}
+
+/// Run every `{size}-{kind}-{frames}.safetensors` case in `dir`; returns how many ran.
+fn run_dir(dir: &Path, cx: &dyn Compute, backend: &str) -> usize {
+    let mut cases: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_stem().and_then(|s| s.to_str()).is_some_and(|s| s.matches('-').count() == 2))
+        .collect();
+    cases.sort();
+    let mut failures = Vec::new();
+    for case in &cases {
+        let stem = case.file_stem().unwrap().to_str().unwrap();
+        let model_stem = stem.rsplit_once('-').unwrap().0;
+        let model_path = dir.join(format!("{model_stem}.safetensors"));
+        let model = Model::load(&model_path).unwrap_or_else(|e| panic!("{}: {e}", model_path.display()));
+        let vectors = Vectors::read(case);
+        match run_case(&model, &vectors, cx) {
+            Ok(o) => println!(
+                "{backend:8} {stem:18} worst NMSE {:.3e} ({}), max-abs {:.3e} over {} layers + eps",
+                o.worst_nmse,
+                o.worst_layer,
+                o.max_abs,
+                o.layers - 1
+            ),
+            Err(e) => failures.push(format!("{stem}: {e}")),
+        }
+    }
+    assert!(failures.is_empty(), "{backend}: {}", failures.join("\n"));
+    cases.len()
+}
+
+#[test]
+fn tiny_matches_pytorch_layer_by_layer_scalar() {
+    assert_eq!(run_dir(&reference_dir(), &Scalar, "scalar"), 12);
+}
+
+#[test]
+fn tiny_matches_pytorch_layer_by_layer_threaded() {
+    assert_eq!(run_dir(&reference_dir(), &Threaded, "threaded"), 12);
+}
+
+#[test]
+fn local_reference_dir_matches_pytorch() {
+    let Ok(dir) = std::env::var("MOFUSION_REFERENCE_DIR") else {
+        println!("MOFUSION_REFERENCE_DIR not set: only the committed tiny vectors were checked");
+        return;
+    };
+    let n = run_dir(Path::new(&dir), &Threaded, "threaded");
+    assert!(n > 0, "MOFUSION_REFERENCE_DIR={dir} holds no reference case");
+}
