@@ -125,6 +125,8 @@ fn local_reference_dir_matches_pytorch() {
         println!("MOFUSION_REFERENCE_DIR not set: only the committed tiny vectors were checked");
         return;
     };
-    let n = run_dir(Path::new(&dir), &Threaded, "threaded");
+    // a relative path is taken from the repository root, where the README's commands run
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&dir);
+    let n = run_dir(&path, &Threaded, "threaded");
     assert!(n > 0, "MOFUSION_REFERENCE_DIR={dir} holds no reference case");
 }
