@@ -94,7 +94,10 @@ impl ModelConfig {
         let de = &mut serde_json::Deserializer::from_str(json);
         serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
-            field(if path == "." { "(top level)" } else { &path }, e.inner().to_string())
+            // the field path says where; the JSON position adds nothing to it
+            let reason = e.inner().to_string();
+            let reason = reason.split(" at line ").next().unwrap_or(&reason).to_string();
+            field(if path == "." { "(top level)" } else { &path }, reason)
         })
     }
 

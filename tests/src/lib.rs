@@ -71,3 +71,41 @@ impl Vectors {
         self.tensors.iter().filter_map(|(k, (_, v))| k.strip_prefix("layer.").map(|n| (n, v.as_slice())))
     }
 }
+
+/// A safetensors file taken apart, to be changed and written again (for bad-input tests).
+pub struct RawFile {
+    pub tensors: BTreeMap<String, (Dtype, Vec<usize>, Vec<u8>)>,
+    pub metadata: std::collections::HashMap<String, String>,
+}
+
+impl RawFile {
+    pub fn read(path: &Path) -> RawFile {
+        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        let tensors = st
+            .tensors()
+            .into_iter()
+            .map(|(n, v)| (n, (v.dtype(), v.shape().to_vec(), v.data().to_vec())))
+            .collect();
+        RawFile { tensors, metadata: meta.metadata().clone().unwrap_or_default() }
+    }
+
+    /// The config JSON, to edit.
+    pub fn config(&self) -> serde_json::Value {
+        serde_json::from_str(&self.metadata["config"]).unwrap()
+    }
+
+    pub fn set_config(&mut self, config: &serde_json::Value) {
+        self.metadata.insert("config".into(), config.to_string());
+    }
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let views: Vec<(String, safetensors::tensor::TensorView)> = self
+            .tensors
+            .iter()
+            .map(|(n, (d, s, b))| (n.clone(), safetensors::tensor::TensorView::new(*d, s.clone(), b).unwrap()))
+            .collect();
+        safetensors::serialize(views, Some(self.metadata.clone())).unwrap()
+    }
+}

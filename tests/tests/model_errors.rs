@@ -1,0 +1,143 @@
+//! A model file that is wrong in any of the ways named by the foundation issue is refused with
+//! an error that names the problem, and never panics.
+
+use mofusion_core::Error;
+use mofusion_runtime::{LoadError, Model};
+use mofusion_tests::{reference_dir, RawFile};
+use safetensors::tensor::Dtype;
+use serde_json::json;
+
+fn tiny_audio() -> RawFile {
+    RawFile::read(&reference_dir().join("tiny-audio.safetensors"))
+}
+
+fn load(raw: &RawFile) -> Result<Model, LoadError> {
+    Model::from_bytes(&raw.to_bytes())
+}
+
+fn message(r: Result<Model, LoadError>) -> (LoadError, String) {
+    let e = r.expect_err("the file must be refused");
+    let m = e.to_string();
+    (e, m)
+}
+
+#[test]
+fn the_untouched_file_loads() {
+    let m = load(&tiny_audio()).unwrap();
+    assert_eq!(m.parameters(), 448_855);
+}
+
+#[test]
+fn missing_tensor_is_named() {
+    let mut raw = tiny_audio();
+    raw.tensors.remove("downs.1.3.attn.to_k.weight").unwrap();
+    let (e, m) = message(load(&raw));
+    assert!(matches!(e, LoadError::Model(Error::MissingTensor { .. })), "{m}");
+    assert_eq!(m, "missing tensor `downs.1.3.attn.to_k.weight`");
+}
+
+#[test]
+fn wrong_shape_is_named_with_both_shapes() {
+    let mut raw = tiny_audio();
+    let t = raw.tensors.get_mut("mid_block1.blocks.0.block.0.weight").unwrap();
+    assert_eq!(t.1, vec![64, 64, 5]);
+    t.1 = vec![64, 64, 3];
+    t.2.truncate(64 * 64 * 3 * 4);
+    let (e, m) = message(load(&raw));
+    assert!(matches!(e, LoadError::Model(Error::TensorShape { .. })), "{m}");
+    assert_eq!(m, "tensor `mid_block1.blocks.0.block.0.weight` has shape [64, 64, 3], the config implies [64, 64, 5]");
+}
+
+#[test]
+fn truncated_files_are_refused() {
+    let bytes = std::fs::read(reference_dir().join("tiny-audio.safetensors")).unwrap();
+    for cut in [0, 5, 60, bytes.len() / 2, bytes.len() - 1] {
+        let (e, m) = message(Model::from_bytes(&bytes[..cut]));
+        assert!(matches!(e, LoadError::Format { .. }), "cut at {cut}: {m}");
+        assert!(m.contains("truncated"), "cut at {cut}: {m}");
+    }
+}
+
+#[test]
+fn config_fields_out_of_range_are_named() {
+    let cases: [(&str, serde_json::Value, &str); 8] = [
+        ("groups", json!(3), "config field `groups` = 3: must divide every level width dim × mults[l]"),
+        ("heads", json!(0), "config field `heads` = 0: must be at least 1"),
+        ("kernel", json!(4), "config field `kernel` = 4: must be odd and at most 31"),
+        ("dim", json!(-8), "config field `dim`: invalid value: integer `-8`, expected usize"),
+        ("mults", json!([1, 2, 4, 8, 8, 8, 8]), "config field `mults`: 7 levels, at most 6 are supported"),
+        ("fps", json!(0.0), "config field `fps` = 0: must be in (0, 1000]"),
+        ("format_version", json!(9), "config field `format_version`: 9 is not supported (this runtime reads 1)"),
+        ("conditioning", json!({"kind": "video", "input_dim": 80, "context_dim": 16, "tokens_per_second": 31.25}),
+            "config field `conditioning.kind`: `video` is not one of none, audio, text"),
+    ];
+    for (key, value, want) in cases {
+        let mut raw = tiny_audio();
+        let mut cfg = raw.config();
+        cfg[key] = value;
+        raw.set_config(&cfg);
+        let (_, m) = message(load(&raw));
+        assert_eq!(m, want, "{key}");
+    }
+}
+
+#[test]
+fn a_missing_config_field_is_named() {
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["diffusion"].as_object_mut().unwrap().remove("steps");
+    raw.set_config(&cfg);
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "config field `diffusion`: missing field `steps`");
+}
+
+#[test]
+fn inconsistent_skeleton_is_refused() {
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["skeleton"]["parents"][4] = json!(7);
+    raw.set_config(&cfg);
+    let (e, m) = message(load(&raw));
+    assert!(matches!(e, LoadError::Skeleton { .. }), "{m}");
+    assert!(m.contains("joint 4 (`Head`) has parent 7"), "{m}");
+}
+
+#[test]
+fn unexpected_tensor_is_named() {
+    let mut raw = tiny_audio();
+    raw.tensors.insert("downs.0.5.weight".into(), (Dtype::F32, vec![2], vec![0; 8]));
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "tensor `downs.0.5.weight` is not part of the model its config describes");
+}
+
+#[test]
+fn no_config_no_model() {
+    let mut raw = tiny_audio();
+    raw.metadata.remove("config");
+    let (e, _) = message(load(&raw));
+    assert!(matches!(e, LoadError::NoConfig));
+}
+
+#[test]
+fn other_dtypes_are_refused_by_name() {
+    let mut raw = tiny_audio();
+    let t = raw.tensors.get_mut("time_mlp.1.bias").unwrap();
+    t.0 = Dtype::F16;
+    t.2.truncate(t.2.len() / 2);
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "tensor `time_mlp.1.bias` has data type F16, expected F32");
+}
+
+#[test]
+fn zero_std_is_refused() {
+    let mut raw = tiny_audio();
+    raw.tensors.get_mut("stats.std").unwrap().2[8..12].copy_from_slice(&0f32.to_le_bytes());
+    let (_, m) = message(load(&raw));
+    assert!(m.contains("stats.std") && m.contains("index 2"), "{m}");
+}
+
+#[test]
+fn unreadable_path_is_named() {
+    let e = Model::load("no/such/model.safetensors").unwrap_err();
+    assert!(e.to_string().starts_with("cannot read no/such/model.safetensors:"), "{e}");
+}
