@@ -59,10 +59,9 @@ impl fmt::Display for Error {
                 write!(f, "config field `{field}` = {value}: {reason}")
             }
             Error::MissingTensor { name } => write!(f, "missing tensor `{name}`"),
-            Error::TensorShape { name, expected, found } => write!(
-                f,
-                "tensor `{name}` has shape {found:?}, the config implies {expected:?}"
-            ),
+            Error::TensorShape { name, expected, found } => {
+                write!(f, "tensor `{name}` has shape {found:?}, the config implies {expected:?}")
+            }
             Error::TensorDtype { name, found } => {
                 write!(f, "tensor `{name}` has data type {found}, expected F32")
             }
@@ -71,10 +70,9 @@ impl fmt::Display for Error {
                 "{frames} frames: the denoiser takes a positive multiple of {multiple} \
                  (the sampler pads and crops)"
             ),
-            Error::ExceedsPlan { what, requested, planned } => write!(
-                f,
-                "{requested} {what} requested, the workspace was planned for at most {planned}"
-            ),
+            Error::ExceedsPlan { what, requested, planned } => {
+                write!(f, "{requested} {what} requested, the workspace was planned for at most {planned}")
+            }
             Error::BufferLength { what, expected, found } => {
                 write!(f, "{what} has {found} values, expected {expected}")
             }

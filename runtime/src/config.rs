@@ -108,7 +108,10 @@ impl ModelConfig {
     /// The core config; checks the fields only this level knows (format, kinds, skeleton).
     pub fn to_core(&self) -> Result<Config, LoadError> {
         if self.format_version != FORMAT_VERSION {
-            return Err(field("format_version", format!("{} is not supported (this runtime reads {FORMAT_VERSION})", self.format_version)));
+            return Err(field(
+                "format_version",
+                format!("{} is not supported (this runtime reads {FORMAT_VERSION})", self.format_version),
+            ));
         }
         if self.architecture != ARCHITECTURE {
             return Err(field("architecture", format!("`{}` is not `{ARCHITECTURE}`", self.architecture)));

@@ -60,7 +60,8 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
         "diffusion    T = {}, β {} from {} to {}, {}-prediction",
         d.steps, d.schedule, d.beta_start, d.beta_end, d.prediction
     );
-    let _ = writeln!(s, "parameters   {} (denoiser), plus mean/std of {} channels", group(model.parameters()), c.channels);
+    let _ =
+        writeln!(s, "parameters   {} (denoiser), plus mean/std of {} channels", group(model.parameters()), c.channels);
     let mut types: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     for t in model.tensors().values() {
         let e = types.entry(t.dtype.as_str()).or_default();

@@ -45,7 +45,11 @@ impl<'m> WeightSource<'m> for Source<'m> {
     fn tensor(&mut self, tensor: &str, expected: &[usize]) -> Result<Weight<'m>, Error> {
         let entry = self.model.tensors.get(tensor).ok_or_else(|| Error::MissingTensor { name: name(tensor) })?;
         if entry.shape != expected {
-            return Err(Error::TensorShape { name: name(tensor), expected: shape(expected), found: shape(&entry.shape) });
+            return Err(Error::TensorShape {
+                name: name(tensor),
+                expected: shape(expected),
+                found: shape(&entry.shape),
+            });
         }
         self.used.insert(tensor.to_string());
         Ok(Weight::F32(&self.model.values[entry.range.clone()]))
@@ -62,7 +66,8 @@ impl Model {
 
     /// Parse and validate a model file's bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, LoadError> {
-        let st = SafeTensors::deserialize(bytes).map_err(|e| LoadError::Format { reason: describe(&e, bytes.len()) })?;
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| LoadError::Format { reason: describe(&e, bytes.len()) })?;
         let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| LoadError::Format { reason: e.to_string() })?;
         let json = meta.metadata().as_ref().and_then(|m| m.get("config")).ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
@@ -70,10 +75,8 @@ impl Model {
 
         let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
         names.sort();
-        let total: usize = names
-            .iter()
-            .map(|n| st.tensor(n).map(|t| t.shape().iter().product::<usize>()).unwrap_or(0))
-            .sum();
+        let total: usize =
+            names.iter().map(|n| st.tensor(n).map(|t| t.shape().iter().product::<usize>()).unwrap_or(0)).sum();
         let mut values = Vec::with_capacity(total);
         let mut tensors = BTreeMap::new();
         for n in names {
@@ -103,7 +106,10 @@ impl Model {
             return Err(LoadError::UnexpectedTensor { name: extra.clone() });
         }
         if let Some(i) = self.stats_std().iter().position(|&s| !(s > 0.0 && s.is_finite())) {
-            return Err(LoadError::Model(Error::NonFinite { what: "stats.std (must be positive and finite)", index: i }));
+            return Err(LoadError::Model(Error::NonFinite {
+                what: "stats.std (must be positive and finite)",
+                index: i,
+            }));
         }
         Ok(())
     }

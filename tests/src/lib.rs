@@ -49,7 +49,9 @@ impl Vectors {
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let values: Vec<f32> = match view.dtype() {
-                Dtype::F32 => view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+                Dtype::F32 => {
+                    view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+                }
                 Dtype::U8 => view.data().iter().map(|&b| b as f32).collect(),
                 other => panic!("{}: tensor {name} has unexpected dtype {other:?}", path.display()),
             };
@@ -83,11 +85,8 @@ impl RawFile {
         let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
         let st = SafeTensors::deserialize(&bytes).unwrap();
-        let tensors = st
-            .tensors()
-            .into_iter()
-            .map(|(n, v)| (n, (v.dtype(), v.shape().to_vec(), v.data().to_vec())))
-            .collect();
+        let tensors =
+            st.tensors().into_iter().map(|(n, v)| (n, (v.dtype(), v.shape().to_vec(), v.data().to_vec()))).collect();
         RawFile { tensors, metadata: meta.metadata().clone().unwrap_or_default() }
     }
 

@@ -102,7 +102,12 @@ fn context_misuse_is_refused() {
     let ok = vec![0.0; 4 * 80];
     let all_padding = [false; 4];
     assert_eq!(
-        unet.set_context(&Scalar, &mut ws, Some(Context { features: &ok, tokens: 4, mask: Some(&all_padding) }), &mut NoProbe),
+        unet.set_context(
+            &Scalar,
+            &mut ws,
+            Some(Context { features: &ok, tokens: 4, mask: Some(&all_padding) }),
+            &mut NoProbe
+        ),
         Err(Error::Context { reason: "every context token is masked as padding" })
     );
     assert_eq!(
@@ -126,7 +131,10 @@ fn workspace_must_fit_the_plan_and_the_model() {
     let audio = model("audio");
     let plan = Plan::new(audio.core_config(), 16, 4).unwrap();
     let mut small = vec![0.0; plan.floats - 1];
-    assert!(matches!(Workspace::new(plan.clone(), &mut small), Err(Error::BufferLength { what: "workspace buffer", .. })));
+    assert!(matches!(
+        Workspace::new(plan.clone(), &mut small),
+        Err(Error::BufferLength { what: "workspace buffer", .. })
+    ));
     // a workspace planned for the audio model, used with the text model
     let text = model("text");
     let mut buf = vec![0.0; plan.floats];

@@ -68,8 +68,11 @@ fn config_fields_out_of_range_are_named() {
         ("mults", json!([1, 2, 4, 8, 8, 8, 8]), "config field `mults`: 7 levels, at most 6 are supported"),
         ("fps", json!(0.0), "config field `fps` = 0: must be in (0, 1000]"),
         ("format_version", json!(9), "config field `format_version`: 9 is not supported (this runtime reads 1)"),
-        ("conditioning", json!({"kind": "video", "input_dim": 80, "context_dim": 16, "tokens_per_second": 31.25}),
-            "config field `conditioning.kind`: `video` is not one of none, audio, text"),
+        (
+            "conditioning",
+            json!({"kind": "video", "input_dim": 80, "context_dim": 16, "tokens_per_second": 31.25}),
+            "config field `conditioning.kind`: `video` is not one of none, audio, text",
+        ),
     ];
     for (key, value, want) in cases {
         let mut raw = tiny_audio();

@@ -58,7 +58,10 @@ fn run_case(model: &Model, vectors: &Vectors, cx: &dyn Compute) -> Result<Outcom
         let e = nmse(got, want);
         let m = max_abs(got, want);
         if e > F32_VS_REFERENCE.nmse || e.is_nan() {
-            return Err(format!("{name}: NMSE {e:.3e} > {:.0e} ({}), max-abs {m:.3e}", F32_VS_REFERENCE.nmse, F32_VS_REFERENCE.name));
+            return Err(format!(
+                "{name}: NMSE {e:.3e} > {:.0e} ({}), max-abs {m:.3e}",
+                F32_VS_REFERENCE.nmse, F32_VS_REFERENCE.name
+            ));
         }
         if e >= out.worst_nmse {
             out.worst_nmse = e;
@@ -73,7 +76,11 @@ fn run_case(model: &Model, vectors: &Vectors, cx: &dyn Compute) -> Result<Outcom
         check(name, got, want)?;
     }
     if probe.layers.len() != vectors.layers().count() {
-        return Err(format!("the runtime reported {} layers, the reference {}", probe.layers.len(), vectors.layers().count()));
+        return Err(format!(
+            "the runtime reported {} layers, the reference {}",
+            probe.layers.len(),
+            vectors.layers().count()
+        ));
     }
     check("eps", &eps, vectors.get("output.eps"))?;
     Ok(out)

@@ -158,7 +158,8 @@ mod tests {
     #[test]
     fn strided_padded_conv_matches_torch() {
         let w: [f32; 12] = core::array::from_fn(|i| i as f32 / 10.0);
-        let conv = Conv1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
+        let conv =
+            Conv1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
         let mut y = [0.0f32; 6];
         conv.forward(&Scalar, &x_rows(), 5, &mut y, false);
         let want = [6.2, 11.4, 10.4, 24.6, 7.4, 19.8];
@@ -170,7 +171,15 @@ mod tests {
     #[test]
     fn transposed_conv_matches_torch() {
         let w: [f32; 12] = core::array::from_fn(|i| i as f32 / 10.0);
-        let conv = ConvTranspose1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
+        let conv = ConvTranspose1d {
+            weight: Weight::F32(&w),
+            bias: &[1.0, -1.0],
+            input: 2,
+            output: 2,
+            kernel: 3,
+            stride: 2,
+            pad: 1,
+        };
         assert_eq!(conv.output_frames(5), 9);
         let mut y = [0.0f32; 18];
         conv.forward(&Scalar, &x_rows(), 5, &mut y);

@@ -16,7 +16,13 @@ pub struct Linear<'w> {
 
 impl<'w> Linear<'w> {
     /// Load `{prefix}.weight` (and `{prefix}.bias` when `bias`).
-    pub fn load(src: &mut impl WeightSource<'w>, prefix: &str, input: usize, output: usize, bias: bool) -> Result<Self, Error> {
+    pub fn load(
+        src: &mut impl WeightSource<'w>,
+        prefix: &str,
+        input: usize,
+        output: usize,
+        bias: bool,
+    ) -> Result<Self, Error> {
         let weight = src.tensor(&join(prefix, "weight"), &[output, input])?;
         let bias = if bias { Some(src.tensor(&join(prefix, "bias"), &[output])?.f32()) } else { None };
         Ok(Linear { weight, bias, input, output })
@@ -26,7 +32,15 @@ impl<'w> Linear<'w> {
     pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32], accumulate: bool) {
         let (i, o) = (self.input, self.output);
         let y = &mut y[..rows * o];
-        cx.gemm(rows, i, o, MatRef::rows(&x[..rows * i], i), MatRef::transposed(self.weight.f32(), i), MatMut::rows(y, o), accumulate);
+        cx.gemm(
+            rows,
+            i,
+            o,
+            MatRef::rows(&x[..rows * i], i),
+            MatRef::transposed(self.weight.f32(), i),
+            MatMut::rows(y, o),
+            accumulate,
+        );
         if let Some(b) = self.bias {
             for row in y.chunks_exact_mut(o) {
                 row.iter_mut().zip(b).for_each(|(v, b)| *v += b);

@@ -15,7 +15,13 @@ pub struct GroupNorm<'w> {
 }
 
 impl<'w> GroupNorm<'w> {
-    pub fn load(src: &mut impl WeightSource<'w>, prefix: &str, groups: usize, channels: usize, eps: f64) -> Result<Self, Error> {
+    pub fn load(
+        src: &mut impl WeightSource<'w>,
+        prefix: &str,
+        groups: usize,
+        channels: usize,
+        eps: f64,
+    ) -> Result<Self, Error> {
         let weight = src.tensor(&join(prefix, "weight"), &[channels])?.f32();
         let bias = src.tensor(&join(prefix, "bias"), &[channels])?.f32();
         Ok(GroupNorm { weight, bias, groups, eps })

@@ -59,7 +59,13 @@ pub struct BlockShape {
 }
 
 impl<'w> ResBlock<'w> {
-    pub fn load(src: &mut impl WeightSource<'w>, prefix: &str, input: usize, output: usize, s: BlockShape) -> Result<Self, Error> {
+    pub fn load(
+        src: &mut impl WeightSource<'w>,
+        prefix: &str,
+        input: usize,
+        output: usize,
+        s: BlockShape,
+    ) -> Result<Self, Error> {
         let block0 = Conv1dBlock::load(src, &join(prefix, "blocks.0"), input, output, s.kernel, s.groups, s.eps)?;
         let block1 = Conv1dBlock::load(src, &join(prefix, "blocks.1"), output, output, s.kernel, s.groups, s.eps)?;
         let time = Linear::load(src, &join(prefix, "time_mlp.1"), s.temb, output, true)?;

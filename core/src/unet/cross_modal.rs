@@ -27,7 +27,12 @@ pub struct CrossModalBlock<'w> {
 pub enum Keys<'a> {
     SelfAttention,
     /// `k`, `v` `[tokens, width]`, `bias` `[tokens]` (0 for a token, −∞ for padding).
-    Context { k: &'a [f32], v: &'a [f32], tokens: usize, bias: &'a [f32] },
+    Context {
+        k: &'a [f32],
+        v: &'a [f32],
+        tokens: usize,
+        bias: &'a [f32],
+    },
 }
 
 /// Frame-time encoding of the queries: frame `i` at a level downsampled by `stride` is the
@@ -40,7 +45,14 @@ pub struct FrameTime {
 
 /// Scratch floats [`CrossModalBlock::forward`] needs for `frames` queries of `width` against
 /// `keys` keys (`frames` for self-attention, whose keys and values then live in the scratch).
-pub fn cross_modal_scratch(frames: usize, keys: usize, width: usize, heads: usize, ffn_mult: usize, self_attention: bool) -> usize {
+pub fn cross_modal_scratch(
+    frames: usize,
+    keys: usize,
+    width: usize,
+    heads: usize,
+    ffn_mult: usize,
+    self_attention: bool,
+) -> usize {
     let nd = frames * width;
     let kv = if self_attention { 2 * nd } else { 0 };
     let attention = 2 * nd + kv + attention_scratch(frames, keys, width, heads) + nd;
@@ -75,7 +87,15 @@ impl<'w> CrossModalBlock<'w> {
     }
 
     /// Update `x` `[frames, width]` in place.
-    pub fn forward(&self, cx: &dyn Compute, x: &mut [f32], frames: usize, time: FrameTime, keys: Keys, scratch: &mut [f32]) {
+    pub fn forward(
+        &self,
+        cx: &dyn Compute,
+        x: &mut [f32],
+        frames: usize,
+        time: FrameTime,
+        keys: Keys,
+        scratch: &mut [f32],
+    ) {
         let d = self.width;
         let nd = frames * d;
         let x = &mut x[..nd];

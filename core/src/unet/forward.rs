@@ -37,14 +37,24 @@ impl<'w> UNet<'w> {
 
     /// Embed the context and compute every block's keys and values once, for all the
     /// denoiser calls of a generation. A model without conditioning takes `None` only.
-    pub fn set_context(&self, cx: &dyn Compute, ws: &mut Workspace, context: Option<Context>, probe: &mut dyn Probe) -> Result<(), Error> {
+    pub fn set_context(
+        &self,
+        cx: &dyn Compute,
+        ws: &mut Workspace,
+        context: Option<Context>,
+        probe: &mut dyn Probe,
+    ) -> Result<(), Error> {
         self.check_plan(ws)?;
         ws.tokens = 0;
         let cfg = &self.config;
         let (embed, ctx) = match (&self.context, context) {
             (None, None) => return Ok(()),
-            (None, Some(_)) => return Err(Error::Context { reason: "this model has no conditioning; pass no context" }),
-            (Some(_), None) => return Err(Error::Context { reason: "this model is conditioned; a context is required" }),
+            (None, Some(_)) => {
+                return Err(Error::Context { reason: "this model has no conditioning; pass no context" })
+            }
+            (Some(_), None) => {
+                return Err(Error::Context { reason: "this model is conditioned; a context is required" })
+            }
             (Some(e), Some(c)) => (e, c),
         };
         let tokens = ctx.tokens;

@@ -56,7 +56,12 @@ pub struct UNet<'w> {
     pub final_conv: Conv1d<'w>,
 }
 
-fn block<'w>(src: &mut impl WeightSource<'w>, cfg: &Config, prefix: &str, d: usize) -> Result<CrossModalBlock<'w>, Error> {
+fn block<'w>(
+    src: &mut impl WeightSource<'w>,
+    cfg: &Config,
+    prefix: &str,
+    d: usize,
+) -> Result<CrossModalBlock<'w>, Error> {
     CrossModalBlock::load(src, prefix, d, cfg.kv_input_dim(d), cfg.heads, cfg.ffn_mult, cfg.norm_eps)
 }
 
@@ -118,7 +123,15 @@ impl<'w> UNet<'w> {
                 attn0: block(src, cfg, &indexed("ups", u, 1), o)?,
                 res1: ResBlock::load(src, &indexed("ups", u, 2), o, o, shape)?,
                 attn1: block(src, cfg, &indexed("ups", u, 3), o)?,
-                resample: Resample::Up(ConvTranspose1d::load(src, &join(&indexed("ups", u, 4), "conv"), o, o, 4, 2, 1)?),
+                resample: Resample::Up(ConvTranspose1d::load(
+                    src,
+                    &join(&indexed("ups", u, 4), "conv"),
+                    o,
+                    o,
+                    4,
+                    2,
+                    1,
+                )?),
             };
             let _ = ups.push(level);
         }
