@@ -94,10 +94,10 @@ impl Config {
     /// Check every field; the error names the first one out of range.
     pub fn validate(&self) -> Result<(), Error> {
         let c = self.channels;
-        if c == 0 || c % 3 != 0 || c > 3 * 1024 {
+        if c == 0 || !c.is_multiple_of(3) || c > 3 * 1024 {
             return Err(bad("channels", "must be 3 × joints, 1 to 1024 joints", c as f64));
         }
-        if self.dim < 4 || self.dim % 2 != 0 || self.dim > 8192 {
+        if self.dim < 4 || !self.dim.is_multiple_of(2) || self.dim > 8192 {
             return Err(bad("dim", "must be even and in 4..=8192", self.dim as f64));
         }
         if self.mults.is_empty() {
@@ -108,7 +108,7 @@ impl Config {
                 return Err(bad("mults", "each multiplier must be in 1..=64", m as f64));
             }
         }
-        if self.kernel % 2 == 0 || self.kernel > 31 {
+        if self.kernel.is_multiple_of(2) || self.kernel > 31 {
             return Err(bad("kernel", "must be odd and at most 31", self.kernel as f64));
         }
         if self.groups == 0 {
@@ -119,10 +119,10 @@ impl Config {
         }
         for l in 0..self.levels() {
             let d = self.width(l);
-            if d % self.groups != 0 {
+            if !d.is_multiple_of(self.groups) {
                 return Err(bad("groups", "must divide every level width dim × mults[l]", self.groups as f64));
             }
-            if d % self.heads != 0 {
+            if !d.is_multiple_of(self.heads) {
                 return Err(bad("heads", "must divide every level width dim × mults[l]", self.heads as f64));
             }
         }

@@ -13,7 +13,6 @@ pub fn attention_scratch(queries: usize, keys: usize, width: usize, heads: usize
 /// `q` `[queries, width]`, `k` and `v` `[keys, width]`, `key_bias` `[keys]` or `None`,
 /// `scratch` at least [`attention_scratch`] floats, `out` `[queries, width]`. At least one key
 /// must have a finite bias (the caller refuses an all-padding context).
-#[allow(clippy::too_many_arguments)]
 pub fn attend(
     cx: &dyn Compute,
     q: &[f32],

@@ -27,7 +27,6 @@ fn fill_bias(y: &mut [f32], bias: &[f32]) {
 }
 
 impl<'w> Conv1d<'w> {
-    #[allow(clippy::too_many_arguments)]
     pub fn load(
         src: &mut impl WeightSource<'w>,
         prefix: &str,
@@ -93,7 +92,6 @@ pub struct ConvTranspose1d<'w> {
 }
 
 impl<'w> ConvTranspose1d<'w> {
-    #[allow(clippy::too_many_arguments)]
     pub fn load(
         src: &mut impl WeightSource<'w>,
         prefix: &str,

@@ -13,7 +13,6 @@ pub struct Conv1dBlock<'w> {
 }
 
 impl<'w> Conv1dBlock<'w> {
-    #[allow(clippy::too_many_arguments)]
     pub fn load(
         src: &mut impl WeightSource<'w>,
         prefix: &str,
@@ -79,7 +78,6 @@ impl<'w> ResBlock<'w> {
 
     /// `x` `[frames, input]`, `mish_temb` = Mish(temb) `[temb]` → `out` `[frames, output]`.
     /// `h` (`[frames, output]`) and `tproj` (`[output]`) are scratch.
-    #[allow(clippy::too_many_arguments)]
     pub fn forward(
         &self,
         cx: &dyn Compute,

@@ -61,7 +61,6 @@ pub fn cross_modal_scratch(
 }
 
 impl<'w> CrossModalBlock<'w> {
-    #[allow(clippy::too_many_arguments)]
     pub fn load(
         src: &mut impl WeightSource<'w>,
         prefix: &str,

@@ -127,7 +127,6 @@ impl<'w> UNet<'w> {
     ///
     /// `frames` must be a positive multiple of `config.frame_multiple()` and at most the plan's
     /// `max_frames`; a conditioned model needs [`UNet::set_context`] first. Allocates nothing.
-    #[allow(clippy::too_many_arguments)]
     pub fn denoise(
         &self,
         cx: &dyn Compute,
@@ -141,7 +140,7 @@ impl<'w> UNet<'w> {
         self.check_plan(ws)?;
         let cfg = &self.config;
         let m = cfg.frame_multiple();
-        if frames == 0 || frames % m != 0 {
+        if frames == 0 || !frames.is_multiple_of(m) {
             return Err(Error::Frames { frames, multiple: m });
         }
         if frames > ws.plan.max_frames {
@@ -249,7 +248,6 @@ impl<'w> UNet<'w> {
 
     /// One up level on `cur` (the concatenated input); leaves its output in `cur` and
     /// returns its width.
-    #[allow(clippy::too_many_arguments)]
     fn up_level<'a, 'k>(
         &self,
         cx: &dyn Compute,
