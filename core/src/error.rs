@@ -50,6 +50,8 @@ pub enum Error {
     Timestep { t: u32, steps: u32 },
     /// The context is missing, empty, all masked, or given to a model without conditioning.
     Context { reason: &'static str },
+    /// A sampling request field is out of range (steps, η, guidance, …).
+    Request { field: &'static str, reason: &'static str },
 }
 
 impl fmt::Display for Error {
@@ -83,6 +85,7 @@ impl fmt::Display for Error {
                 write!(f, "timestep {t} is outside 0..{steps}")
             }
             Error::Context { reason } => write!(f, "context: {reason}"),
+            Error::Request { field, reason } => write!(f, "request `{field}`: {reason}"),
         }
     }
 }

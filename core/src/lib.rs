@@ -14,6 +14,7 @@
 
 pub mod compute;
 pub mod config;
+pub mod diffusion;
 pub mod error;
 pub mod nn;
 pub mod plan;
@@ -23,6 +24,7 @@ pub mod unet;
 
 pub use compute::{Compute, MatMut, MatRef, Scalar};
 pub use config::{Conditioning, Config};
+pub use diffusion::{Method, NoiseSource, Rng, Sampling, Schedule, Spacing};
 pub use error::{Error, Name};
 pub use plan::Plan;
 pub use probe::{NoProbe, Probe};

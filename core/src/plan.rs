@@ -28,10 +28,13 @@ pub fn blocks(cfg: &Config) -> heapless::Vec<(usize, usize), MAX_BLOCKS> {
 /// Region lengths in `f32`, in buffer order.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Regions {
-    /// Context keys and values of every block (`[max_tokens, d_b]` each), conditioned models only.
+    /// Context keys and values of every block (`[max_tokens, d_b]` each), conditioned models
+    /// only, once per context slot.
     pub kv: usize,
+    /// Length of one slot's keys and values, and each block's offset inside a slot.
+    pub kv_slot: usize,
     pub kv_offsets: heapless::Vec<usize, MAX_BLOCKS>,
-    /// Additive key bias `[max_tokens]`: 0 for a token, −∞ for padding.
+    /// Additive key bias `[slots, max_tokens]`: 0 for a token, −∞ for padding.
     pub bias: usize,
     /// sinusoid `[dim]`, hidden `[4·dim]`, temb `[dim]`, Mish(temb) `[dim]`, ResBlock time projection `[max width]`.
     pub temb: usize,
@@ -41,6 +44,8 @@ pub(crate) struct Regions {
     /// Each of the two ping-pong activation buffers.
     pub act: usize,
     pub scratch: usize,
+    /// The sampler's buffers: ε̂, the noise draw, and the unconditional ε̂ when guided (`[max_frames, channels]` each).
+    pub sampler: usize,
 }
 
 /// How much memory one denoiser needs, and how it is laid out.
@@ -51,15 +56,33 @@ pub struct Plan {
     pub max_frames: usize,
     /// The most context tokens (0 without conditioning).
     pub max_tokens: usize,
+    /// Context slots: 1, or 2 for classifier-free guidance (the second holds the null context).
+    pub slots: usize,
     /// Total workspace length in `f32`.
     pub floats: usize,
     pub(crate) regions: Regions,
 }
 
 impl Plan {
-    /// Plan for up to `max_frames` frames (rounded down to the U-Net's frame multiple) and
-    /// `max_tokens` context tokens (ignored without conditioning).
+    /// Plan one denoiser for up to `max_frames` frames (rounded down to the U-Net's frame
+    /// multiple) and `max_tokens` context tokens (ignored without conditioning).
     pub fn new(config: &Config, max_frames: usize, max_tokens: usize) -> Result<Plan, Error> {
+        Plan::build(config, max_frames, max_tokens, false, false)
+    }
+
+    /// Plan a whole sampling run (the denoiser plus the sampler's buffers); `guided` reserves
+    /// the second context slot and ε̂ buffer of classifier-free guidance.
+    pub fn sampling(config: &Config, max_frames: usize, max_tokens: usize, guided: bool) -> Result<Plan, Error> {
+        Plan::build(config, max_frames, max_tokens, true, guided)
+    }
+
+    fn build(
+        config: &Config,
+        max_frames: usize,
+        max_tokens: usize,
+        sampling: bool,
+        guided: bool,
+    ) -> Result<Plan, Error> {
         config.validate()?;
         let m = config.frame_multiple();
         let n = max_frames / m * m;
@@ -76,6 +99,7 @@ impl Plan {
         let max_width = (0..levels).map(|l| config.width(l)).max().unwrap_or(0);
         let (heads, ffn) = (config.heads, config.ffn_mult);
 
+        let slots = if conditioned && guided { 2 } else { 1 };
         let mut kv_offsets = heapless::Vec::new();
         let mut kv = 0;
         let mut scratch = 0;
@@ -87,10 +111,13 @@ impl Plan {
             let keys = if conditioned { tokens } else { frames(l) };
             scratch = scratch.max(cross_modal_scratch(frames(l), keys, d, heads, ffn, !conditioned));
         }
+        // set_context: c and the text hidden layer; the null context: one zero row, its hidden
+        // row and its embedding, then c broadcast
+        let (cd, id) = (config.context_dim, config.context_input_dim);
         scratch = scratch.max(match config.conditioning {
             Conditioning::None => 0,
-            Conditioning::Audio => tokens * config.context_dim,
-            Conditioning::Text => 2 * tokens * config.context_dim,
+            Conditioning::Audio => (tokens * cd).max(id + cd + tokens * cd),
+            Conditioning::Text => (2 * tokens * cd).max(id + 2 * cd + tokens * cd),
         });
 
         let mut skip_offsets = heapless::Vec::new();
@@ -117,10 +144,13 @@ impl Plan {
         }
         act = act.max(n * config.dim);
         let temb = 7 * config.dim + max_width;
-        let bias = tokens;
-        let floats = kv + bias + temb + skips + 2 * act + scratch;
-        let regions = Regions { kv, kv_offsets, bias, temb, skips, skip_offsets, act, scratch };
-        Ok(Plan { config: config.clone(), max_frames: n, max_tokens: tokens, floats, regions })
+        let kv_slot = kv;
+        let kv = slots * kv_slot;
+        let bias = slots * tokens;
+        let sampler = if sampling { (if slots == 2 { 3 } else { 2 }) * n * config.channels } else { 0 };
+        let floats = kv + bias + temb + skips + 2 * act + scratch + sampler;
+        let regions = Regions { kv, kv_slot, kv_offsets, bias, temb, skips, skip_offsets, act, scratch, sampler };
+        Ok(Plan { config: config.clone(), max_frames: n, max_tokens: tokens, slots, floats, regions })
     }
 
     /// Workspace size in bytes.
@@ -134,12 +164,14 @@ impl Plan {
 pub struct Workspace<'a> {
     pub(crate) plan: Plan,
     pub(crate) buf: &'a mut [f32],
-    /// Context tokens prepared by `set_context` (0: none yet).
-    pub(crate) tokens: usize,
+    /// Context tokens prepared in each slot by `set_context` / `set_null_context` (0: none yet).
+    pub(crate) tokens: [usize; 2],
 }
 
 /// The regions of a workspace, borrowed at once.
 pub(crate) struct Parts<'b> {
+    pub plan: &'b Plan,
+    pub tokens: [usize; 2],
     pub kv: &'b mut [f32],
     pub bias: &'b mut [f32],
     pub temb: &'b mut [f32],
@@ -155,14 +187,15 @@ impl<'a> Workspace<'a> {
         if buf.len() < plan.floats {
             return Err(Error::BufferLength { what: "workspace buffer", expected: plan.floats, found: buf.len() });
         }
-        Ok(Workspace { plan, buf, tokens: 0 })
+        Ok(Workspace { plan, buf, tokens: [0; 2] })
     }
 
     pub fn plan(&self) -> &Plan {
         &self.plan
     }
 
-    pub(crate) fn parts(&mut self) -> Parts<'_> {
+    /// The denoiser's regions and the sampler's, borrowed at once.
+    pub(crate) fn split(&mut self) -> (Parts<'_>, &mut [f32]) {
         let r = &self.plan.regions;
         let (kv, rest) = self.buf.split_at_mut(r.kv);
         let (bias, rest) = rest.split_at_mut(r.bias);
@@ -170,7 +203,8 @@ impl<'a> Workspace<'a> {
         let (skips, rest) = rest.split_at_mut(r.skips);
         let (act0, rest) = rest.split_at_mut(r.act);
         let (act1, rest) = rest.split_at_mut(r.act);
-        let scratch = &mut rest[..r.scratch];
-        Parts { kv, bias, temb, skips, act0, act1, scratch }
+        let (scratch, rest) = rest.split_at_mut(r.scratch);
+        let sampler = &mut rest[..r.sampler];
+        (Parts { plan: &self.plan, tokens: self.tokens, kv, bias, temb, skips, act0, act1, scratch }, sampler)
     }
 }

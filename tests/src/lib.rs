@@ -18,6 +18,15 @@ pub struct Tolerance {
     pub nmse: f64,
 }
 
+/// A whole sampler trajectory (every intermediate x_t and the final motion) against the
+/// float64 PyTorch sampler fed the same noise.
+pub const SAMPLER_VS_REFERENCE: Tolerance = Tolerance { name: "sampler vs PyTorch float64", nmse: 1e-8 };
+
+/// The committed sampler vectors (`export/python/dump_sampler.py`).
+pub fn sampler_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sampler")
+}
+
 /// f32 weights against the float64 PyTorch reference, for every layer and ε̂.
 pub const F32_VS_REFERENCE: Tolerance = Tolerance { name: "f32 vs PyTorch float64", nmse: 1e-9 };
 
@@ -40,12 +49,15 @@ pub fn max_abs(a: &[f32], b: &[f32]) -> f64 {
 /// A vector file's tensors as f32 (U8 tensors are widened), with their shapes.
 pub struct Vectors {
     pub tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+    pub metadata: std::collections::HashMap<String, String>,
 }
 
 impl Vectors {
     pub fn read(path: &Path) -> Vectors {
         let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let st = SafeTensors::deserialize(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
+        let metadata = meta.metadata().clone().unwrap_or_default();
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let values: Vec<f32> = match view.dtype() {
@@ -57,7 +69,18 @@ impl Vectors {
             };
             tensors.insert(name, (view.shape().to_vec(), values));
         }
-        Vectors { tensors }
+        Vectors { tensors, metadata }
+    }
+
+    /// A metadata entry, parsed.
+    pub fn meta<T: std::str::FromStr>(&self, key: &str) -> T {
+        let v = self.metadata.get(key).unwrap_or_else(|| panic!("no metadata {key}"));
+        v.parse().unwrap_or_else(|_| panic!("metadata {key} = {v} does not parse"))
+    }
+
+    /// Raw bytes of a U8 tensor.
+    pub fn bytes(&self, name: &str) -> Vec<u8> {
+        self.get(name).iter().map(|&v| v as u8).collect()
     }
 
     pub fn get(&self, name: &str) -> &[f32] {

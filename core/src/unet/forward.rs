@@ -27,6 +27,14 @@ fn probe_name(prefix: &str, a: usize, b: usize) -> Name {
     n
 }
 
+/// Where a context slot's features come from.
+#[derive(Clone, Copy)]
+enum Features<'c> {
+    Given(&'c [f32]),
+    /// The null condition of classifier-free guidance: every token's features are zero.
+    Zeros,
+}
+
 impl<'w> UNet<'w> {
     fn check_plan(&self, ws: &Workspace) -> Result<(), Error> {
         if ws.plan.config != self.config {
@@ -45,9 +53,9 @@ impl<'w> UNet<'w> {
         probe: &mut dyn Probe,
     ) -> Result<(), Error> {
         self.check_plan(ws)?;
-        ws.tokens = 0;
+        ws.tokens[0] = 0;
         let cfg = &self.config;
-        let (embed, ctx) = match (&self.context, context) {
+        let ctx = match (&self.context, context) {
             (None, None) => return Ok(()),
             (None, Some(_)) => {
                 return Err(Error::Context { reason: "this model has no conditioning; pass no context" })
@@ -55,47 +63,113 @@ impl<'w> UNet<'w> {
             (Some(_), None) => {
                 return Err(Error::Context { reason: "this model is conditioned; a context is required" })
             }
-            (Some(e), Some(c)) => (e, c),
+            (Some(_), Some(c)) => c,
         };
-        let tokens = ctx.tokens;
+        check_len("context features", ctx.tokens * cfg.context_input_dim, ctx.features.len())?;
+        check_finite("context features", ctx.features)?;
+        self.prepare_slot(cx, ws, 0, ctx.tokens, Features::Given(ctx.features), ctx.mask, probe)
+    }
+
+    /// Prepare the second slot with the null condition of classifier-free guidance: `tokens`
+    /// tokens of zero features, with the same padding `mask` as the real context. Needs a
+    /// plan made by [`crate::Plan::sampling`] with guidance.
+    pub fn set_null_context(
+        &self,
+        cx: &dyn Compute,
+        ws: &mut Workspace,
+        tokens: usize,
+        mask: Option<&[bool]>,
+    ) -> Result<(), Error> {
+        self.check_plan(ws)?;
+        ws.tokens[1] = 0;
+        if self.context.is_none() {
+            return Err(Error::Context { reason: "guidance needs a conditioned model" });
+        }
+        if ws.plan.slots < 2 {
+            return Err(Error::Context { reason: "the workspace was planned without guidance (no null-context slot)" });
+        }
+        self.prepare_slot(cx, ws, 1, tokens, Features::Zeros, mask, &mut crate::probe::NoProbe)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn prepare_slot(
+        &self,
+        cx: &dyn Compute,
+        ws: &mut Workspace,
+        slot: usize,
+        tokens: usize,
+        features: Features,
+        mask: Option<&[bool]>,
+        probe: &mut dyn Probe,
+    ) -> Result<(), Error> {
+        let cfg = &self.config;
+        let Some(embed) = &self.context else {
+            return Err(Error::Context { reason: "this model has no conditioning" });
+        };
         if tokens == 0 {
             return Err(Error::Context { reason: "the context has no tokens" });
         }
         if tokens > ws.plan.max_tokens {
             return Err(Error::ExceedsPlan { what: "context tokens", requested: tokens, planned: ws.plan.max_tokens });
         }
-        check_len("context features", tokens * cfg.context_input_dim, ctx.features.len())?;
-        check_finite("context features", ctx.features)?;
-        if let Some(mask) = ctx.mask {
+        if let Some(mask) = mask {
             check_len("context mask", tokens, mask.len())?;
             if !mask.iter().any(|&m| m) {
                 return Err(Error::Context { reason: "every context token is masked as padding" });
             }
         }
         let kv_offsets = ws.plan.regions.kv_offsets.clone();
+        let kv_base = slot * ws.plan.regions.kv_slot;
         let max_tokens = ws.plan.max_tokens;
-        let p = ws.parts();
-        for (j, b) in p.bias[..tokens].iter_mut().enumerate() {
-            let real = ctx.mask.is_none_or(|m| m[j]);
+        let (p, _) = ws.split();
+        let bias = &mut p.bias[slot * max_tokens..(slot + 1) * max_tokens];
+        for (j, b) in bias[..tokens].iter_mut().enumerate() {
+            let real = mask.is_none_or(|m| m[j]);
             *b = if real { 0.0 } else { f32::NEG_INFINITY };
         }
         let cd = cfg.context_dim;
-        let (c, hidden) = p.scratch.split_at_mut(tokens * cd);
-        match embed.second {
-            None => embed.first.forward(cx, ctx.features, tokens, c, false),
-            Some(second) => {
-                let hidden = &mut hidden[..tokens * cd];
-                embed.first.forward(cx, ctx.features, tokens, hidden, false);
-                gelu(hidden);
-                second.forward(cx, hidden, tokens, c, false);
+        let c = match features {
+            Features::Given(f) => {
+                let (c, hidden) = p.scratch.split_at_mut(tokens * cd);
+                match embed.second {
+                    None => embed.first.forward(cx, f, tokens, c, false),
+                    Some(second) => {
+                        let hidden = &mut hidden[..tokens * cd];
+                        embed.first.forward(cx, f, tokens, hidden, false);
+                        gelu(hidden);
+                        second.forward(cx, hidden, tokens, c, false);
+                    }
+                }
+                probe.layer("context_embed", c);
+                &*c
             }
-        }
-        probe.layer("context_embed", c);
+            Features::Zeros => {
+                // every token embeds the same zero row: compute it once, then broadcast
+                let (row_in, rest) = p.scratch.split_at_mut(cfg.context_input_dim);
+                let (hidden, rest) = rest.split_at_mut(cd);
+                let (row, c) = rest.split_at_mut(cd);
+                row_in.fill(0.0);
+                match embed.second {
+                    None => embed.first.forward(cx, row_in, 1, row, false),
+                    Some(second) => {
+                        embed.first.forward(cx, row_in, 1, hidden, false);
+                        gelu(hidden);
+                        second.forward(cx, hidden, 1, row, false);
+                    }
+                }
+                let c = &mut c[..tokens * cd];
+                for r in c.chunks_exact_mut(cd) {
+                    r.copy_from_slice(row);
+                }
+                &*c
+            }
+        };
         let audio = cfg.conditioning == Conditioning::Audio;
         let mut b = 0;
         self.for_each_block(|blk| {
             let d = blk.width;
-            let (k, v) = p.kv[kv_offsets[b]..kv_offsets[b] + 2 * max_tokens * d].split_at_mut(max_tokens * d);
+            let at = kv_base + kv_offsets[b];
+            let (k, v) = p.kv[at..at + 2 * max_tokens * d].split_at_mut(max_tokens * d);
             blk.to_k.forward(cx, c, tokens, k, false);
             if audio {
                 // key j is the mel frame at j / tokens_per_second s, i.e. the motion frame j·fps/rate
@@ -107,7 +181,7 @@ impl<'w> UNet<'w> {
             blk.to_v.forward(cx, c, tokens, v, false);
             b += 1;
         });
-        ws.tokens = tokens;
+        ws.tokens[slot] = tokens;
         Ok(())
     }
 
@@ -138,6 +212,19 @@ impl<'w> UNet<'w> {
         probe: &mut dyn Probe,
     ) -> Result<(), Error> {
         self.check_plan(ws)?;
+        self.check_call(ws, x_t, frames, t, eps)?;
+        self.denoise_in(cx, ws, 0, x_t, frames, t, eps, probe)
+    }
+
+    /// The checks of [`UNet::denoise`] that do not depend on the context slot.
+    pub(crate) fn check_call(
+        &self,
+        ws: &Workspace,
+        x_t: &[f32],
+        frames: usize,
+        t: u32,
+        eps: &[f32],
+    ) -> Result<(), Error> {
         let cfg = &self.config;
         let m = cfg.frame_multiple();
         if frames == 0 || !frames.is_multiple_of(m) {
@@ -152,16 +239,58 @@ impl<'w> UNet<'w> {
         if t >= cfg.diffusion_steps {
             return Err(Error::Timestep { t, steps: cfg.diffusion_steps });
         }
+        Ok(())
+    }
+
+    /// The denoiser on context slot `slot`, inputs already checked (the sampler calls this
+    /// with its own buffers, which live outside the denoiser's regions).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn denoise_in(
+        &self,
+        cx: &dyn Compute,
+        ws: &mut Workspace,
+        slot: usize,
+        x_t: &[f32],
+        frames: usize,
+        t: u32,
+        eps: &mut [f32],
+        probe: &mut dyn Probe,
+    ) -> Result<(), Error> {
+        let (parts, _) = ws.split();
+        self.denoise_parts(cx, parts, slot, x_t, frames, t, eps, probe)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn denoise_parts(
+        &self,
+        cx: &dyn Compute,
+        parts: Parts,
+        slot: usize,
+        x_t: &[f32],
+        frames: usize,
+        t: u32,
+        eps: &mut [f32],
+        probe: &mut dyn Probe,
+    ) -> Result<(), Error> {
+        let cfg = &self.config;
         let conditioned = cfg.conditioning != Conditioning::None;
-        if conditioned && ws.tokens == 0 {
-            return Err(Error::Context { reason: "set_context must be called before denoise" });
+        let tokens = parts.tokens[slot];
+        if conditioned && tokens == 0 {
+            return Err(Error::Context {
+                reason: if slot == 0 {
+                    "set_context must be called before denoise"
+                } else {
+                    "set_null_context must be called before guided sampling"
+                },
+            });
         }
-        let tokens = ws.tokens;
-        let max_tokens = ws.plan.max_tokens;
-        let kv_offsets = ws.plan.regions.kv_offsets.clone();
-        let skip_offsets = ws.plan.regions.skip_offsets.clone();
-        let Parts { kv, bias, temb, skips, act0, act1, scratch } = ws.parts();
-        let (kv, bias) = (&*kv, &bias[..tokens]);
+        let plan = parts.plan;
+        let max_tokens = plan.max_tokens;
+        let kv_base = slot * plan.regions.kv_slot;
+        let kv_offsets = &plan.regions.kv_offsets;
+        let skip_offsets = &plan.regions.skip_offsets;
+        let Parts { kv, bias, temb, skips, act0, act1, scratch, .. } = parts;
+        let (kv, bias) = (&*kv, &bias[slot * max_tokens..slot * max_tokens + tokens]);
 
         // time embedding: sinusoidal(t) → Linear → Mish → Linear; ResBlocks take Mish(temb)
         let dim = cfg.dim;
@@ -185,7 +314,8 @@ impl<'w> UNet<'w> {
             if !conditioned {
                 return Keys::SelfAttention;
             }
-            let (k, v) = kv[kv_offsets[b]..kv_offsets[b] + 2 * max_tokens * d].split_at(max_tokens * d);
+            let at = kv_base + kv_offsets[b];
+            let (k, v) = kv[at..at + 2 * max_tokens * d].split_at(max_tokens * d);
             Keys::Context { k: &k[..tokens * d], v: &v[..tokens * d], tokens, bias }
         };
 

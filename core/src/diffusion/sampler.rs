@@ -1,0 +1,200 @@
+//! DDPM ancestral sampling and DDIM, with classifier-free guidance and editing masks, inside
+//! the workspace of a [`Plan::sampling`](crate::Plan::sampling) plan.
+//!
+//! The noise stream is part of the contract, so that a reference fed the same stream gives the
+//! same trajectory: first `x_T` (`[frames, channels]`), then, with known parts, one draw for
+//! their q(x_T | x₀); then per step one draw for the step's noise (drawn even when its scale is
+//! 0) and, with known parts, one for their q(x_{t−1} | x₀).
+
+use super::rng::NoiseSource;
+use super::schedule::Schedule;
+use super::timesteps::{check_steps, timestep, Spacing};
+use crate::compute::Compute;
+use crate::config::Conditioning;
+use crate::error::{check_finite, check_len, Error};
+use crate::plan::Workspace;
+use crate::probe::NoProbe;
+use crate::unet::UNet;
+
+/// How to walk from noise to motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Ancestral sampling over all T steps with the posterior variance β̃_t.
+    Ddpm,
+    /// DDIM over `steps` timesteps; `eta` 0 is deterministic, 1 matches DDPM's variance.
+    Ddim { steps: u32, eta: f32, spacing: Spacing },
+}
+
+/// Parts of the motion that are known (paper §4.3), in the model's normalised channels:
+/// where `mask` is true, each step replaces x by q(x_t | x₀) of `x0`.
+#[derive(Clone, Copy, Debug)]
+pub struct Known<'a> {
+    /// `[frames, channels]`
+    pub x0: &'a [f32],
+    /// `[frames, channels]`, true where the value is known
+    pub mask: &'a [bool],
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Sampling<'a> {
+    pub method: Method,
+    /// Classifier-free guidance weight w: ε = ε_u + w·(ε_c − ε_u); 1 runs the conditional pass only.
+    pub guidance: f32,
+    pub known: Option<Known<'a>>,
+}
+
+/// Sees x after each step: `index` 0 is x_T, `index` i is after i steps, at timestep `t`
+/// (`None` once the run is done, t = −1).
+pub trait Trace {
+    fn step(&mut self, index: usize, t: Option<u32>, x: &[f32]);
+}
+
+pub struct NoTrace;
+
+impl Trace for NoTrace {
+    fn step(&mut self, _index: usize, _t: Option<u32>, _x: &[f32]) {}
+}
+
+fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[f32]) -> Result<usize, Error> {
+    let cfg = &unet.config;
+    if ws.plan.regions.sampler == 0 {
+        return Err(Error::Request { field: "workspace", reason: "plan it with Plan::sampling, not Plan::new" });
+    }
+    let m = cfg.frame_multiple();
+    if frames == 0 || !frames.is_multiple_of(m) {
+        return Err(Error::Frames { frames, multiple: m });
+    }
+    if frames > ws.plan.max_frames {
+        return Err(Error::ExceedsPlan { what: "frames", requested: frames, planned: ws.plan.max_frames });
+    }
+    let n = frames * cfg.channels;
+    check_len("motion output", n, x.len())?;
+    let steps = match s.method {
+        Method::Ddpm => cfg.diffusion_steps,
+        Method::Ddim { steps, eta, .. } => {
+            check_steps(steps, cfg.diffusion_steps)?;
+            if !(eta.is_finite() && eta >= 0.0) {
+                return Err(Error::Request { field: "eta", reason: "must be finite and at least 0" });
+            }
+            steps
+        }
+    };
+    if !s.guidance.is_finite() {
+        return Err(Error::Request { field: "guidance", reason: "must be a finite weight" });
+    }
+    if s.guidance != 1.0 {
+        if cfg.conditioning == Conditioning::None {
+            return Err(Error::Request { field: "guidance", reason: "a model without conditioning takes guidance 1" });
+        }
+        if ws.plan.slots < 2 {
+            return Err(Error::Request { field: "guidance", reason: "the workspace was planned without guidance" });
+        }
+    }
+    if let Some(k) = &s.known {
+        check_len("known motion", n, k.x0.len())?;
+        check_len("known mask", n, k.mask.len())?;
+        check_finite("known motion", k.x0)?;
+    }
+    Ok(steps as usize)
+}
+
+/// Run the sampler: `x` `[frames, channels]` receives the generated x₀ (normalised channels).
+/// A conditioned model needs `set_context` (and `set_null_context` when guided) first.
+#[allow(clippy::too_many_arguments)]
+pub fn sample(
+    unet: &UNet,
+    cx: &dyn Compute,
+    ws: &mut Workspace,
+    frames: usize,
+    s: &Sampling,
+    noise: &mut dyn NoiseSource,
+    x: &mut [f32],
+    trace: &mut dyn Trace,
+) -> Result<(), Error> {
+    let steps = check_request(unet, ws, frames, s, x)?;
+    let cfg = &unet.config;
+    let sched = Schedule::from_config(cfg);
+    let total = cfg.diffusion_steps;
+    let n = frames * cfg.channels;
+    let guided = s.guidance != 1.0;
+    let t_at = |i: usize| -> Option<u32> {
+        if i >= steps {
+            return None;
+        }
+        Some(match s.method {
+            Method::Ddpm => total - 1 - i as u32,
+            Method::Ddim { steps, spacing, .. } => timestep(spacing, i as u32, steps, total),
+        })
+    };
+
+    noise.fill_normal(x);
+    if let Some(k) = &s.known {
+        let (_, smp) = ws.split();
+        let z = &mut smp[n..2 * n];
+        noise.fill_normal(z);
+        replace_known(x, k, z, sched.alpha_bar(t_at(0)));
+    }
+    trace.step(0, t_at(0), x);
+
+    for i in 0..steps {
+        let t = t_at(i).expect("i < steps");
+        let prev = t_at(i + 1);
+        // ε̂, guided: ε_u + w·(ε_c − ε_u)
+        {
+            let (parts, smp) = ws.split();
+            unet.denoise_parts(cx, parts, 0, x, frames, t, &mut smp[..n], &mut NoProbe)?;
+        }
+        if guided {
+            let (parts, smp) = ws.split();
+            unet.denoise_parts(cx, parts, 1, x, frames, t, &mut smp[2 * n..3 * n], &mut NoProbe)?;
+            let (eps, rest) = smp.split_at_mut(n);
+            let eps_u = &rest[n..2 * n];
+            let w = s.guidance;
+            eps.iter_mut().zip(eps_u).for_each(|(e, u)| *e = u + w * (*e - u));
+        }
+        let (_, smp) = ws.split();
+        let (eps, rest) = smp.split_at_mut(n);
+        let z = &mut rest[..n];
+        noise.fill_normal(z);
+        let a_t = sched.alpha_bar(Some(t));
+        let a_p = sched.alpha_bar(prev);
+        let (sa_t, s1a_t) = (libm::sqrt(a_t), libm::sqrt(1.0 - a_t));
+        match s.method {
+            Method::Ddim { eta, .. } => {
+                let sigma = eta as f64 * libm::sqrt((1.0 - a_p) / (1.0 - a_t)) * libm::sqrt(1.0 - a_t / a_p);
+                let dir = libm::sqrt((1.0 - a_p - sigma * sigma).max(0.0));
+                let sa_p = libm::sqrt(a_p);
+                for ((xv, &e), &zv) in x.iter_mut().zip(eps.iter()).zip(z.iter()) {
+                    let x0 = (*xv as f64 - s1a_t * e as f64) / sa_t;
+                    *xv = (sa_p * x0 + dir * e as f64 + sigma * zv as f64) as f32;
+                }
+            }
+            Method::Ddpm => {
+                let beta = sched.beta(t);
+                let c0 = beta * libm::sqrt(a_p) / (1.0 - a_t);
+                let ct = (1.0 - a_p) * libm::sqrt(1.0 - beta) / (1.0 - a_t);
+                let sd = libm::sqrt(beta * (1.0 - a_p) / (1.0 - a_t));
+                for ((xv, &e), &zv) in x.iter_mut().zip(eps.iter()).zip(z.iter()) {
+                    let x0 = (*xv as f64 - s1a_t * e as f64) / sa_t;
+                    *xv = (c0 * x0 + ct * *xv as f64 + sd * zv as f64) as f32;
+                }
+            }
+        }
+        if let Some(k) = &s.known {
+            noise.fill_normal(z);
+            replace_known(x, k, z, a_p);
+        }
+        trace.step(i + 1, prev, x);
+    }
+    Ok(())
+}
+
+/// x ← √ᾱ·x₀ + √(1−ᾱ)·z where the mask is set (exactly x₀ when ᾱ = 1).
+fn replace_known(x: &mut [f32], k: &Known, z: &[f32], alpha_bar: f64) {
+    let (a, b) = (libm::sqrt(alpha_bar), libm::sqrt(1.0 - alpha_bar));
+    for i in 0..x.len() {
+        if k.mask[i] {
+            x[i] = (a * k.x0[i] as f64 + b * z[i] as f64) as f32;
+        }
+    }
+}

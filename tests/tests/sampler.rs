@@ -1,0 +1,149 @@
+//! The Rust samplers against the float64 PyTorch sampler (`export/python/dump_sampler.py`),
+//! both fed the noise of the same portable RNG: every intermediate x_t and the final x₀
+//! within NMSE 1e-8, on the committed `tiny-audio` model.
+
+use mofusion_core::diffusion::{sample, Known, Method, Sampling, Trace};
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Context, NoiseSource, Plan, Rng, Spacing};
+use mofusion_runtime::{Model, Threaded};
+use mofusion_tests::{max_abs, nmse, reference_dir, sampler_dir, Vectors, SAMPLER_VS_REFERENCE};
+
+#[test]
+fn rng_matches_the_python_port_bit_for_bit() {
+    let v = Vectors::read(&sampler_dir().join("rng.safetensors"));
+    for seed in [0u64, 42, 12345678901234567] {
+        let mut r = Rng::new(seed);
+        let bytes = v.bytes(&format!("u64.{seed}"));
+        for (i, w) in bytes.chunks_exact(8).enumerate() {
+            assert_eq!(r.next_u64(), u64::from_le_bytes(w.try_into().unwrap()), "seed {seed} word {i}");
+        }
+        let mut normals = [0.0f32; 64];
+        Rng::new(seed).fill_normal(&mut normals);
+        let want = v.get(&format!("normal.{seed}"));
+        for i in 0..64 {
+            assert_eq!(
+                normals[i].to_bits(),
+                want[i].to_bits(),
+                "seed {seed} normal {i}: {} vs {}",
+                normals[i],
+                want[i]
+            );
+        }
+    }
+}
+
+struct Collect(Vec<Vec<f32>>);
+
+impl Trace for Collect {
+    fn step(&mut self, _index: usize, _t: Option<u32>, x: &[f32]) {
+        self.0.push(x.to_vec());
+    }
+}
+
+/// Counts the noise draws, to check the stream contract against the reference's.
+struct Counting(Rng, usize);
+
+impl NoiseSource for Counting {
+    fn fill_normal(&mut self, out: &mut [f32]) {
+        self.1 += 1;
+        self.0.fill_normal(out);
+    }
+}
+
+fn method_of(v: &Vectors) -> Method {
+    match v.metadata["method"].as_str() {
+        "ddpm" => Method::Ddpm,
+        _ => Method::Ddim {
+            steps: v.meta("steps"),
+            eta: v.meta("eta"),
+            spacing: match v.metadata["spacing"].as_str() {
+                "linspace" => Spacing::Linspace,
+                "leading" => Spacing::Leading,
+                _ => Spacing::Trailing,
+            },
+        },
+    }
+}
+
+fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
+    let model = Model::load(reference_dir().join("tiny-audio.safetensors")).unwrap();
+    let v = Vectors::read(&sampler_dir().join(format!("{case}.safetensors")));
+    let cfg = model.core_config();
+    let unet = model.unet().unwrap();
+    let frames: usize = v.meta("frames");
+    let guidance: f32 = v.meta("guidance");
+    let tokens = v.shape("context")[0];
+    let mask: Vec<bool> = v.get("mask").iter().map(|&m| m != 0.0).collect();
+    let plan = Plan::sampling(cfg, frames, tokens, guidance != 1.0).unwrap();
+    let mut buf = vec![0.0f32; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).unwrap();
+    unet.set_context(
+        cx,
+        &mut ws,
+        Some(Context { features: v.get("context"), tokens, mask: Some(&mask) }),
+        &mut mofusion_core::NoProbe,
+    )
+    .unwrap();
+    if guidance != 1.0 {
+        unet.set_null_context(cx, &mut ws, tokens, Some(&mask)).unwrap();
+    }
+    let known_mask: Vec<bool>;
+    let known = if v.tensors.contains_key("known.x0") {
+        known_mask = v.get("known.mask").iter().map(|&m| m != 0.0).collect();
+        Some(Known { x0: v.get("known.x0"), mask: &known_mask })
+    } else {
+        None
+    };
+    let s = Sampling { method: method_of(&v), guidance, known };
+    let mut x = vec![0.0f32; frames * cfg.channels];
+    let mut trace = Collect(Vec::new());
+    let mut noise = Counting(Rng::new(v.meta("seed")), 0);
+    sample(&unet, cx, &mut ws, frames, &s, &mut noise, &mut x, &mut trace).unwrap();
+
+    let traj = v.get("trajectory");
+    let steps = v.shape("timesteps")[0];
+    assert_eq!(trace.0.len(), steps + 1, "{case}: trajectory length");
+    let per = if known.is_some() { 2 } else { 1 };
+    assert_eq!(noise.1, per * (steps + 1), "{case}: noise draws");
+    let n = frames * cfg.channels;
+    let (mut worst, mut worst_abs) = (0.0f64, 0.0f64);
+    for (i, got) in trace.0.iter().enumerate() {
+        let want = &traj[i * n..(i + 1) * n];
+        let e = nmse(got, want);
+        assert!(
+            e <= SAMPLER_VS_REFERENCE.nmse,
+            "{case}: x after step {i}: NMSE {e:.3e} > {:.0e}",
+            SAMPLER_VS_REFERENCE.nmse
+        );
+        worst = worst.max(e);
+        worst_abs = worst_abs.max(max_abs(got, want));
+    }
+    assert_eq!(&x, trace.0.last().unwrap());
+    println!("{case:24} {steps:4} steps: worst NMSE {worst:.3e}, max-abs {worst_abs:.3e}");
+    (worst, worst_abs)
+}
+
+const CASES: [&str; 8] = [
+    "ddim10-eta0-linspace",
+    "ddim10-eta1-leading",
+    "ddim50-eta0-trailing",
+    "ddpm1000",
+    "ddim10-guidance2.5",
+    "forecast-ddim10",
+    "inbetween-ddim10",
+    "joints-ddim10",
+];
+
+#[test]
+fn trajectories_match_pytorch_scalar() {
+    for case in CASES {
+        run(case, &mofusion_core::Scalar);
+    }
+}
+
+#[test]
+fn trajectories_match_pytorch_threaded() {
+    for case in CASES {
+        run(case, &Threaded);
+    }
+}
