@@ -16,6 +16,7 @@ pub mod compute;
 pub mod config;
 pub mod diffusion;
 pub mod error;
+pub mod motion;
 pub mod nn;
 pub mod plan;
 pub mod probe;

@@ -50,7 +50,8 @@ def write_model(model: MoFusionUNet, cfg: dict, path: str, seed: int):
     c = cfg["channels"]
     tensors["stats.mean"] = 0.3 * torch.randn(c, generator=g)
     tensors["stats.std"] = 0.5 + torch.rand(c, generator=g)
-    save_file(tensors, path, metadata={"format": "mofusion", "config": json.dumps(cfg)})
+    # one metadata key: safetensors writes its metadata map in no fixed order
+    save_file(tensors, path, metadata={"config": json.dumps(cfg)})
 
 
 def context_for(cfg: dict, frames: int, g: torch.Generator):
@@ -100,7 +101,7 @@ def dump_case(model, cfg, frames, path, seed):
     }
     for name, out in outputs.items():
         tensors[f"layer.{name}"] = out
-    save_file(tensors, path, metadata={"frames": str(frames), "t": str(int(t.item()))})
+    save_file(tensors, path, metadata={"case": json.dumps({"frames": frames, "t": int(t.item())})})
     return len(outputs)
 
 

@@ -108,9 +108,11 @@ def main():
         if known is not None:
             tensors["known.x0"] = known[0].float().contiguous()
             tensors["known.mask"] = known[1].to(torch.uint8).contiguous()
-        meta = {"seed": str(seed), "frames": str(frames), "guidance": str(guidance), "method": method["kind"],
-                "steps": str(method.get("steps", cfg["diffusion"]["steps"])), "eta": str(method.get("eta", 0.0)),
-                "spacing": method.get("spacing", "")}
+        # one metadata key (a JSON object): safetensors writes its metadata map in no fixed order
+        meta = {"request": json.dumps({
+            "seed": seed, "frames": frames, "guidance": guidance, "method": method["kind"],
+            "steps": method.get("steps", cfg["diffusion"]["steps"]), "eta": method.get("eta", 0.0),
+            "spacing": method.get("spacing", "")})}
         path = os.path.join(args.out, f"{name}.safetensors")
         save_file(tensors, path, metadata=meta)
         print(f"{path}: {len(ts)} steps, |x0| rms {traj[-1].pow(2).mean().sqrt():.3f}")

@@ -26,6 +26,8 @@ pub struct ModelConfig {
     pub norm_eps: f64,
     pub time_embed_base: f64,
     pub fps: f64,
+    /// Frames one denoiser pass covers; longer requests are generated in overlapping windows.
+    pub window_frames: usize,
     pub conditioning: ConditioningConfig,
     pub audio: AudioConfig,
     pub text: TextConfig,
@@ -129,6 +131,13 @@ impl ModelConfig {
             return Err(field("diffusion", "only the linear β schedule with ε-prediction is supported"));
         }
         self.check_skeleton()?;
+        let multiple = 1usize << self.mults.len().max(1).saturating_sub(1).min(16);
+        if self.window_frames == 0 || !self.window_frames.is_multiple_of(multiple) || self.window_frames > 100_000 {
+            return Err(field(
+                "window_frames",
+                format!("{} is not a positive multiple of {multiple} (at most 100000)", self.window_frames),
+            ));
+        }
         let mut mults = heapless::Vec::new();
         for &m in &self.mults {
             let _ = mults.push(m);

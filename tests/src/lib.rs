@@ -57,7 +57,20 @@ impl Vectors {
         let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let st = SafeTensors::deserialize(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
-        let metadata = meta.metadata().clone().unwrap_or_default();
+        let mut metadata = meta.metadata().clone().unwrap_or_default();
+        // a single entry holding a JSON object (the writers' `case` or `request`) is flattened
+        if metadata.len() == 1 {
+            let value = metadata.values().next().unwrap().clone();
+            if let Ok(serde_json::Value::Object(fields)) = serde_json::from_str::<serde_json::Value>(&value) {
+                for (k, v) in fields {
+                    let text = match v {
+                        serde_json::Value::String(s) => s,
+                        other => other.to_string(),
+                    };
+                    metadata.insert(k, text);
+                }
+            }
+        }
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let values: Vec<f32> = match view.dtype() {

@@ -119,6 +119,12 @@ fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
         worst_abs = worst_abs.max(max_abs(got, want));
     }
     assert_eq!(&x, trace.0.last().unwrap());
+    // the final motion in metres: de-normalised, root added back
+    let mut positions = vec![0.0f32; n];
+    mofusion_core::motion::to_positions(&x, model.stats_mean(), model.stats_std(), &mut positions).unwrap();
+    let e = nmse(&positions, v.get("motion"));
+    assert!(e <= SAMPLER_VS_REFERENCE.nmse, "{case}: final motion NMSE {e:.3e}");
+    worst = worst.max(e);
     println!("{case:24} {steps:4} steps: worst NMSE {worst:.3e}, max-abs {worst_abs:.3e}");
     (worst, worst_abs)
 }

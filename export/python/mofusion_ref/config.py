@@ -52,6 +52,9 @@ def named_config(size: str, conditioning: str, skeleton=None) -> dict:
         "norm_eps": 1e-5,
         "time_embed_base": 10000.0,
         "fps": 30.0,
+        # The frames one denoiser pass covers (the training clip length); longer requests are
+        # generated as overlapping windows of this length.
+        "window_frames": 120,
         "conditioning": {
             "kind": conditioning,
             "input_dim": CONDITIONING_INPUT[conditioning],
