@@ -81,7 +81,7 @@ mod tests {
             }
         }
         assert_eq!(timestep(Spacing::Trailing, 0, 1, 1000), 999);
-        assert_eq!(check_steps(0, 1000).is_err(), true);
-        assert_eq!(check_steps(1001, 1000).is_err(), true);
+        assert!(check_steps(0, 1000).is_err());
+        assert!(check_steps(1001, 1000).is_err() && check_steps(1000, 1000).is_ok());
     }
 }
