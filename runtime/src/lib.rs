@@ -4,10 +4,12 @@
 pub mod compute;
 pub mod config;
 pub mod error;
+pub mod generate;
 pub mod info;
 pub mod model;
 
 pub use compute::Threaded;
 pub use config::ModelConfig;
 pub use error::LoadError;
+pub use generate::{Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Motion, Request};
 pub use model::Model;

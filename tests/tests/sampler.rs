@@ -153,3 +153,59 @@ fn trajectories_match_pytorch_threaded() {
         run(case, &Threaded);
     }
 }
+
+#[test]
+fn sampler_refuses_misplanned_or_unprepared_workspaces() {
+    use mofusion_core::Error;
+    let model = Model::load(reference_dir().join("tiny-audio.safetensors")).unwrap();
+    let cfg = model.core_config();
+    let unet = model.unet().unwrap();
+    let s = Sampling { method: Method::Ddpm, guidance: 1.0, known: None };
+    let mut x = vec![0.0f32; 16 * 63];
+    // a denoiser-only plan has no sampler buffers
+    let plan = Plan::new(cfg, 16, 20).unwrap();
+    let mut buf = vec![0.0; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).unwrap();
+    let e = sample(&unet, &Threaded, &mut ws, 16, &s, &mut Rng::new(1), &mut x, &mut mofusion_core::diffusion::NoTrace);
+    assert!(matches!(e, Err(Error::Request { field: "workspace", .. })));
+    // guidance planned but the null context never set
+    let plan = Plan::sampling(cfg, 16, 20, true).unwrap();
+    let mut buf = vec![0.0; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).unwrap();
+    let feats = vec![0.0f32; 20 * 80];
+    unet.set_context(
+        &Threaded,
+        &mut ws,
+        Some(Context { features: &feats, tokens: 20, mask: None }),
+        &mut mofusion_core::NoProbe,
+    )
+    .unwrap();
+    let guided = Sampling {
+        method: Method::Ddim { steps: 5, eta: 0.0, spacing: Spacing::Linspace },
+        guidance: 3.0,
+        known: None,
+    };
+    let e = sample(
+        &unet,
+        &Threaded,
+        &mut ws,
+        16,
+        &guided,
+        &mut Rng::new(1),
+        &mut x,
+        &mut mofusion_core::diffusion::NoTrace,
+    );
+    assert_eq!(e, Err(Error::Context { reason: "set_null_context must be called before guided sampling" }));
+    // a known mask of another shape
+    let x0 = vec![0.0f32; 16 * 63];
+    let mask = vec![true; 15 * 63];
+    let edit = Sampling { method: Method::Ddpm, guidance: 1.0, known: Some(Known { x0: &x0, mask: &mask }) };
+    let e =
+        sample(&unet, &Threaded, &mut ws, 16, &edit, &mut Rng::new(1), &mut x, &mut mofusion_core::diffusion::NoTrace);
+    assert_eq!(e, Err(Error::BufferLength { what: "known mask", expected: 1008, found: 945 }));
+    // frames not a multiple of 8 reach the sampler only through a bug: refused all the same
+    let mut x12 = vec![0.0f32; 12 * 63];
+    let e =
+        sample(&unet, &Threaded, &mut ws, 12, &s, &mut Rng::new(1), &mut x12, &mut mofusion_core::diffusion::NoTrace);
+    assert_eq!(e, Err(Error::Frames { frames: 12, multiple: 8 }));
+}

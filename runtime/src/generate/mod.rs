@@ -1,0 +1,268 @@
+//! The generation API: a request (seed, length, sampler, guidance, condition, known parts)
+//! in, a motion in metres out. Any length: padded to the U-Net's multiple and cropped, or cut
+//! into overlapping windows whose overlap the mask holds to the previous window's frames.
+
+mod request;
+mod windows;
+
+pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
+pub use windows::{windows, Window};
+
+use crate::info::tokens_for;
+use crate::model::Model;
+use crate::Threaded;
+use mofusion_core::diffusion::{sample, Known, NoTrace, Sampling};
+use mofusion_core::motion::{channel_mask, from_positions, to_positions};
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Conditioning, Context, NoProbe, Plan, Rng, UNet};
+use request::refuse;
+
+#[derive(Clone, Copy, Debug)]
+pub struct GeneratorOptions {
+    /// Frames per window (default: the model's `window_frames`).
+    pub window_frames: Option<usize>,
+    /// Frames the window overlap holds (default: a quarter of the window).
+    pub overlap_frames: Option<usize>,
+    /// The longest request accepted (default: 10 minutes).
+    pub max_frames: Option<usize>,
+    /// Reserve the memory of classifier-free guidance (default: true for conditioned models).
+    pub guidance: bool,
+}
+
+impl Default for GeneratorOptions {
+    fn default() -> Self {
+        GeneratorOptions { window_frames: None, overlap_frames: None, max_frames: None, guidance: true }
+    }
+}
+
+/// Generates motions from one model, reusing its workspace and buffers across calls.
+pub struct Generator<'m> {
+    model: &'m Model,
+    unet: UNet<'m>,
+    plan: Plan,
+    buf: Vec<f32>,
+    window: usize,
+    overlap: usize,
+    max_frames: usize,
+    // reused per call
+    x: Vec<f32>,
+    window_x0: Vec<f32>,
+    window_mask: Vec<bool>,
+    motion_x0: Vec<f32>,
+    motion_mask: Vec<bool>,
+    output: Vec<f32>,
+}
+
+impl<'m> Generator<'m> {
+    pub fn new(model: &'m Model, options: GeneratorOptions) -> Result<Generator<'m>, GenerateError> {
+        let cfg = model.core_config();
+        let m = cfg.frame_multiple();
+        let window = options.window_frames.unwrap_or(model.config.window_frames) / m * m;
+        if window == 0 {
+            return refuse("window_frames", format!("must be at least {m} frames"));
+        }
+        let overlap = options.overlap_frames.unwrap_or(window / 4);
+        if overlap >= window {
+            return refuse("overlap_frames", format!("{overlap} must be shorter than the window ({window})"));
+        }
+        let max_frames = options.max_frames.unwrap_or((600.0 * model.config.fps) as usize);
+        let tokens = tokens_for(model, window) + 2;
+        let guided = options.guidance && cfg.conditioning != Conditioning::None;
+        let plan = Plan::sampling(cfg, window, tokens, guided)?;
+        let unet = model.unet().map_err(|e| GenerateError::Request { field: "model", reason: e.to_string() })?;
+        Ok(Generator {
+            model,
+            unet,
+            buf: vec![0.0; plan.floats],
+            plan,
+            window,
+            overlap,
+            max_frames,
+            x: Vec::new(),
+            window_x0: Vec::new(),
+            window_mask: Vec::new(),
+            motion_x0: Vec::new(),
+            motion_mask: Vec::new(),
+            output: Vec::new(),
+        })
+    }
+
+    /// The workspace this generator planned, in bytes.
+    pub fn workspace_bytes(&self) -> usize {
+        self.plan.bytes()
+    }
+
+    pub fn window_frames(&self) -> usize {
+        self.window
+    }
+
+    pub fn overlap_frames(&self) -> usize {
+        self.overlap
+    }
+
+    pub fn generate(&mut self, req: &Request) -> Result<Motion, GenerateError> {
+        let cfg = self.model.core_config().clone();
+        let (c, joints, fps) = (cfg.channels, self.model.config.joints, cfg.fps);
+        let frames = req.frames;
+        if frames == 0 {
+            return refuse("frames", "a motion needs at least one frame");
+        }
+        if frames > self.max_frames {
+            return refuse(
+                "frames",
+                format!("{frames} frames requested, the generator allows at most {}", self.max_frames),
+            );
+        }
+        if req.guidance != 1.0 && self.plan.slots < 2 {
+            return refuse("guidance", "this generator was made without guidance (or the model has no conditioning)");
+        }
+        self.check_condition(req, frames)?;
+        self.prepare_known(req, frames, joints)?;
+
+        self.output.clear();
+        self.output.resize(frames * c, 0.0);
+        let mut rng = Rng::new(req.seed);
+        let cx = Threaded;
+        let plan = self.plan.clone();
+        let mut ws = Workspace::new(plan, &mut self.buf)?;
+        for w in windows(frames, self.window, self.overlap, cfg.frame_multiple()) {
+            let n = w.padded * c;
+            // known parts of this window: the request's, then the held overlap
+            self.window_x0.clear();
+            self.window_x0.resize(n, 0.0);
+            self.window_mask.clear();
+            self.window_mask.resize(n, false);
+            let range = w.start * c..(w.start + w.len) * c;
+            self.window_x0[..w.len * c].copy_from_slice(&self.motion_x0[range.clone()]);
+            self.window_mask[..w.len * c].copy_from_slice(&self.motion_mask[range]);
+            if w.held > 0 {
+                let held = w.start * c..(w.start + w.held) * c;
+                self.window_x0[..w.held * c].copy_from_slice(&self.output[held]);
+                self.window_mask[..w.held * c].fill(true);
+            }
+            let any_known = self.window_mask.iter().any(|&m| m);
+            set_condition(&self.unet, &cx, &mut ws, req, &w, fps, &self.model.config)?;
+            let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
+            let s = Sampling { method: req.method, guidance: req.guidance, known };
+            self.x.clear();
+            self.x.resize(n, 0.0);
+            sample(&self.unet, &cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut NoTrace)?;
+            self.output[w.start * c..(w.start + w.len) * c].copy_from_slice(&self.x[..w.len * c]);
+        }
+        let mut positions = vec![0.0f32; frames * c];
+        to_positions(&self.output, self.model.stats_mean(), self.model.stats_std(), &mut positions)?;
+        Ok(Motion { fps, frames, joints, positions })
+    }
+
+    fn check_condition(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
+        let cfg = &self.model.config;
+        let kind = self.model.core_config().conditioning;
+        match (kind, req.condition) {
+            (Conditioning::None, Condition::None) => Ok(()),
+            (Conditioning::Audio, Condition::Audio { mel, tokens }) => {
+                let need = (frames as f64 / cfg.fps * cfg.conditioning.tokens_per_second).ceil() as usize;
+                if mel.len() != tokens * cfg.conditioning.input_dim {
+                    return refuse(
+                        "condition",
+                        format!("{} mel values for {tokens} frames of {} bands", mel.len(), cfg.conditioning.input_dim),
+                    );
+                }
+                if tokens < need {
+                    return refuse(
+                        "condition",
+                        format!(
+                            "the music lasts {:.2} s ({tokens} mel frames), the motion {:.2} s needs {need}",
+                            tokens as f64 / cfg.conditioning.tokens_per_second,
+                            frames as f64 / cfg.fps
+                        ),
+                    );
+                }
+                Ok(())
+            }
+            (Conditioning::Text, Condition::Text { .. }) => Ok(()),
+            (kind, _) => refuse("condition", format!("this model takes a condition of kind `{}`", kind.as_str())),
+        }
+    }
+
+    /// The request's known parts in normalised channels, for the whole motion.
+    fn prepare_known(&mut self, req: &Request, frames: usize, joints: usize) -> Result<(), GenerateError> {
+        let c = 3 * joints;
+        self.motion_x0.clear();
+        self.motion_x0.resize(frames * c, 0.0);
+        self.motion_mask.clear();
+        self.motion_mask.resize(frames * c, false);
+        let Some(k) = req.known else { return Ok(()) };
+        if k.mask.len() != frames * joints {
+            return refuse(
+                "known.mask",
+                format!(
+                    "{} values; the motion [{frames} frames, {joints} joints] needs {}",
+                    k.mask.len(),
+                    frames * joints
+                ),
+            );
+        }
+        if k.positions.len() != frames * c {
+            return refuse(
+                "known.positions",
+                format!("{} values; the motion [{frames}, {joints}, 3] needs {}", k.positions.len(), frames * c),
+            );
+        }
+        for (i, &m) in k.mask.iter().enumerate() {
+            if m && k.positions[3 * i..3 * i + 3].iter().any(|v| !v.is_finite()) {
+                return refuse(
+                    "known.positions",
+                    format!(
+                        "NaN or infinity at frame {}, joint {}, which the mask marks known",
+                        i / joints,
+                        i % joints
+                    ),
+                );
+            }
+        }
+        channel_mask(k.mask, joints, &mut self.motion_mask)?;
+        // unknown entries may hold anything: zero them before the conversion
+        let clean: Vec<f32> = k.positions.iter().map(|&v| if v.is_finite() { v } else { 0.0 }).collect();
+        from_positions(&clean, self.model.stats_mean(), self.model.stats_std(), &mut self.motion_x0)?;
+        for (x, &m) in self.motion_x0.iter_mut().zip(&self.motion_mask) {
+            if !m {
+                *x = 0.0;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Prepare the context slots for one window: the audio frames of its time span, or the text.
+fn set_condition(
+    unet: &UNet,
+    cx: &Threaded,
+    ws: &mut Workspace,
+    req: &Request,
+    w: &Window,
+    fps: f64,
+    cfg: &crate::ModelConfig,
+) -> Result<(), GenerateError> {
+    let guided = req.guidance != 1.0;
+    match req.condition {
+        Condition::None => unet.set_context(cx, ws, None, &mut NoProbe)?,
+        Condition::Audio { mel, tokens } => {
+            let rate = cfg.conditioning.tokens_per_second / fps;
+            let bands = cfg.conditioning.input_dim;
+            let t0 = ((w.start as f64 * rate).floor() as usize).min(tokens - 1);
+            let t1 = (((w.start + w.padded) as f64 * rate).ceil() as usize).clamp(t0 + 1, tokens);
+            let ctx = Context { features: &mel[t0 * bands..t1 * bands], tokens: t1 - t0, mask: None };
+            unet.set_context(cx, ws, Some(ctx), &mut NoProbe)?;
+            if guided {
+                unet.set_null_context(cx, ws, t1 - t0, None)?;
+            }
+        }
+        Condition::Text { features, tokens, mask } => {
+            unet.set_context(cx, ws, Some(Context { features, tokens, mask }), &mut NoProbe)?;
+            if guided {
+                unet.set_null_context(cx, ws, tokens, mask)?;
+            }
+        }
+    }
+    Ok(())
+}

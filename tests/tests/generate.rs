@@ -1,0 +1,232 @@
+//! The generation API end to end on the committed `tiny` models: determinism, editing masks,
+//! any length, long sequences in windows without a seam, and refused requests.
+
+use mofusion_core::{Error, Method, Spacing};
+use mofusion_runtime::{Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Model, Motion, Request};
+use mofusion_tests::reference_dir;
+
+fn model(kind: &str) -> Model {
+    Model::load(reference_dir().join(format!("tiny-{kind}.safetensors"))).unwrap()
+}
+
+const DDIM10: Method = Method::Ddim { steps: 10, eta: 0.5, spacing: Spacing::Trailing };
+
+fn mel(tokens: usize) -> Vec<f32> {
+    (0..tokens * 80).map(|i| -4.0 + ((i * 7919) % 101) as f32 / 25.0).collect()
+}
+
+#[test]
+fn same_seed_same_bits_other_seed_other_motion() {
+    let m = model("audio");
+    let mut g = Generator::new(&m, GeneratorOptions::default()).unwrap();
+    let music = mel(70);
+    let mut req = Request::new(64);
+    req.method = DDIM10;
+    req.guidance = 2.5;
+    req.condition = Condition::Audio { mel: &music, tokens: 70 };
+    req.seed = 7;
+    let a = g.generate(&req).unwrap();
+    let b = g.generate(&req).unwrap();
+    assert_eq!(a.positions.len(), 64 * 21 * 3);
+    assert!(a.positions.iter().zip(&b.positions).all(|(x, y)| x.to_bits() == y.to_bits()));
+    req.seed = 8;
+    let c = g.generate(&req).unwrap();
+    let differing = a.positions.iter().zip(&c.positions).filter(|(x, y)| x != y).count();
+    assert!(differing > a.positions.len() * 9 / 10, "only {differing} values differ between seeds 7 and 8");
+    // a fresh generator gives the same bits too: nothing leaks between calls
+    let mut g2 = Generator::new(&m, GeneratorOptions::default()).unwrap();
+    req.seed = 7;
+    assert_eq!(g2.generate(&req).unwrap(), a);
+}
+
+/// Largest distance between output and given positions over the known joints.
+fn known_error(out: &Motion, positions: &[f32], mask: &[bool]) -> f32 {
+    let mut worst = 0.0f32;
+    for (i, &k) in mask.iter().enumerate() {
+        if k {
+            for a in 0..3 {
+                worst = worst.max((out.positions[3 * i + a] - positions[3 * i + a]).abs());
+            }
+        }
+    }
+    worst
+}
+
+fn some_motion(frames: usize, joints: usize) -> Vec<f32> {
+    (0..frames * joints * 3)
+        .map(|i| {
+            let (f, j, a) = (i / (joints * 3), (i / 3) % joints, i % 3);
+            0.1 * j as f32 + 0.3 * a as f32 + 0.02 * f as f32 + 0.05 * ((f + j) as f32 * 0.3).sin()
+        })
+        .collect()
+}
+
+#[test]
+fn known_frames_and_joints_are_kept_within_1e5_metres() {
+    let m = model("none");
+    let mut g = Generator::new(&m, GeneratorOptions::default()).unwrap();
+    let (frames, joints) = (48, 21);
+    let given = some_motion(frames, joints);
+    let lower_body = [0, 13, 14, 15, 16, 17, 18, 19, 20];
+    for (name, mask) in [
+        ("forecast", KnownMotion::forecast_mask(frames, joints, 12)),
+        ("inbetween", KnownMotion::inbetween_mask(frames, joints, &[0, 20, 47])),
+        ("lower body", KnownMotion::joint_mask(frames, joints, &lower_body)),
+    ] {
+        let mut req = Request::new(frames);
+        req.method = DDIM10;
+        req.known = Some(KnownMotion { positions: &given, mask: &mask });
+        let out = g.generate(&req).unwrap();
+        let err = known_error(&out, &given, &mask);
+        println!("{name:10}: max error on known joints {err:.2e} m");
+        assert!(err <= 1e-5, "{name}: known joints moved by {err} m");
+        // and the rest was generated, not copied
+        let free = mask.iter().position(|&k| !k).unwrap();
+        assert_ne!(out.positions[3 * free], given[3 * free]);
+    }
+}
+
+#[test]
+fn any_length_is_padded_and_cropped() {
+    let m = model("text");
+    let mut g = Generator::new(&m, GeneratorOptions::default()).unwrap();
+    let feats: Vec<f32> = (0..9 * 384).map(|i| ((i % 13) as f32 - 6.0) / 6.0).collect();
+    for frames in [1, 7, 50, 121] {
+        let mut req = Request::new(frames);
+        req.method = DDIM10;
+        req.condition = Condition::Text { features: &feats, tokens: 9, mask: None };
+        let out = g.generate(&req).unwrap();
+        assert_eq!((out.frames, out.positions.len()), (frames, frames * 63));
+        assert!(out.positions.iter().all(|v| v.is_finite()));
+    }
+}
+
+/// |v_f − v_{f−1}| of the root-relative pose (all joints) at frame f, v_f = p_f − p_{f−1}.
+fn velocity_change(m: &Motion, f: usize) -> f32 {
+    let mut s = 0.0f32;
+    for j in 0..m.joints {
+        for a in 0..3 {
+            let p = |fr: usize| m.at(fr, j)[a];
+            let acc = (p(f) - p(f - 1)) - (p(f - 1) - p(f - 2));
+            s += acc * acc;
+        }
+    }
+    s.sqrt()
+}
+
+#[test]
+fn windows_of_three_times_the_window_have_no_seam() {
+    let m = model("audio");
+    let mut g = Generator::new(&m, GeneratorOptions::default()).unwrap();
+    let (w, o) = (g.window_frames(), g.overlap_frames());
+    assert_eq!((w, o), (120, 30));
+    let frames = 3 * w;
+    let tokens = (frames as f64 / 30.0 * 31.25).ceil() as usize;
+    let music = mel(tokens);
+    let mut req = Request::new(frames);
+    req.method = DDIM10;
+    req.condition = Condition::Audio { mel: &music, tokens };
+    req.seed = 3;
+    let out = g.generate(&req).unwrap();
+    assert_eq!(out.frames, frames);
+    let mut all: Vec<f32> = (2..frames).map(|f| velocity_change(&out, f)).collect();
+    all.sort_by(f32::total_cmp);
+    let p95 = all[all.len() * 95 / 100];
+    // the seams: the first generated frame after each window's held overlap
+    let seams: Vec<usize> =
+        mofusion_runtime::generate::windows(frames, w, o, 8).iter().skip(1).map(|x| x.start + x.held).collect();
+    assert_eq!(seams, vec![120, 210, 300]);
+    for s in seams {
+        for f in [s, s + 1] {
+            let jump = velocity_change(&out, f);
+            println!("seam frame {f}: velocity change {jump:.4} (motion's own p95 {p95:.4})");
+            assert!(jump <= p95, "frame {f}: velocity change {jump} above the motion's p95 {p95}");
+        }
+    }
+}
+
+fn refused(g: &mut Generator, req: &Request) -> GenerateError {
+    g.generate(req).expect_err("the request must be refused")
+}
+
+#[test]
+fn bad_requests_are_refused() {
+    let m = model("audio");
+    let mut g = Generator::new(&m, GeneratorOptions { max_frames: Some(600), ..Default::default() }).unwrap();
+    let music = mel(700);
+    let base = || {
+        let mut r = Request::new(64);
+        r.method = DDIM10;
+        r
+    };
+    let with_music = |r: &mut Request<'_>, mel: &'static [f32], tokens| r.condition = Condition::Audio { mel, tokens };
+    let music: &'static [f32] = Box::leak(music.into_boxed_slice());
+
+    let mut r = base();
+    with_music(&mut r, music, 700);
+    r.frames = 0;
+    assert_eq!(refused(&mut g, &r).to_string(), "request `frames`: a motion needs at least one frame");
+    r.frames = 601;
+    assert_eq!(
+        refused(&mut g, &r).to_string(),
+        "request `frames`: 601 frames requested, the generator allows at most 600"
+    );
+
+    let mut r = base();
+    with_music(&mut r, music, 700);
+    r.method = Method::Ddim { steps: 0, eta: 0.0, spacing: Spacing::Linspace };
+    assert!(matches!(refused(&mut g, &r), GenerateError::Core(Error::Request { field: "steps", .. })));
+    r.method = Method::Ddim { steps: 1001, eta: 0.0, spacing: Spacing::Linspace };
+    assert!(matches!(refused(&mut g, &r), GenerateError::Core(Error::Request { field: "steps", .. })));
+    r.method = Method::Ddim { steps: 10, eta: -0.1, spacing: Spacing::Linspace };
+    assert!(matches!(refused(&mut g, &r), GenerateError::Core(Error::Request { field: "eta", .. })));
+    r.method = DDIM10;
+    r.guidance = f32::NAN;
+    assert!(matches!(refused(&mut g, &r), GenerateError::Core(Error::Request { field: "guidance", .. })));
+
+    // NaN in the conditioning
+    let mut bad_music = mel(70);
+    bad_music[123] = f32::NAN;
+    let bad_music: &'static [f32] = Box::leak(bad_music.into_boxed_slice());
+    let mut r = base();
+    with_music(&mut r, bad_music, 70);
+    assert_eq!(refused(&mut g, &r), GenerateError::Core(Error::NonFinite { what: "context features", index: 123 }));
+
+    // music shorter than the motion, or no music at all for an audio model
+    let mut r = base();
+    with_music(&mut r, &music[..40 * 80], 40);
+    let e = refused(&mut g, &r).to_string();
+    assert!(e.starts_with("request `condition`: ") && e.contains("the motion 2.13 s needs 67"), "{e}");
+    let r = base();
+    assert_eq!(refused(&mut g, &r).to_string(), "request `condition`: this model takes a condition of kind `audio`");
+
+    // known frames: NaN where known, a mask of another shape
+    let given = some_motion(64, 21);
+    let mut nan_given = given.clone();
+    nan_given[3 * 21 * 2 + 5] = f32::NAN; // frame 2, joint 1
+    let mask = KnownMotion::forecast_mask(64, 21, 4);
+    let mut r = base();
+    with_music(&mut r, music, 700);
+    r.known = Some(KnownMotion { positions: &nan_given, mask: &mask });
+    assert_eq!(
+        refused(&mut g, &r).to_string(),
+        "request `known.positions`: NaN or infinity at frame 2, joint 1, which the mask marks known"
+    );
+    let short_mask = KnownMotion::forecast_mask(63, 21, 4);
+    r.known = Some(KnownMotion { positions: &given, mask: &short_mask });
+    assert_eq!(
+        refused(&mut g, &r).to_string(),
+        "request `known.mask`: 1323 values; the motion [64 frames, 21 joints] needs 1344"
+    );
+    // NaN where nothing is known is fine
+    let late_mask = KnownMotion::inbetween_mask(64, 21, &[60]);
+    r.known = Some(KnownMotion { positions: &nan_given, mask: &late_mask });
+    assert!(g.generate(&r).is_ok());
+
+    // guidance on a model without conditioning
+    let none = model("none");
+    let mut gn = Generator::new(&none, GeneratorOptions::default()).unwrap();
+    let mut r = base();
+    r.guidance = 2.0;
+    assert!(matches!(refused(&mut gn, &r), GenerateError::Request { field: "guidance", .. }));
+}
