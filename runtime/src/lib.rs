@@ -7,6 +7,7 @@ pub mod error;
 pub mod generate;
 pub mod info;
 pub mod model;
+pub mod npy;
 
 pub use compute::Threaded;
 pub use config::ModelConfig;

@@ -1,5 +1,7 @@
 //! `mofusion`: the command line of the runtime.
 
+mod generate_cmd;
+
 use clap::{Parser, Subcommand};
 use mofusion_runtime::{info, Model};
 use std::process::ExitCode;
@@ -21,6 +23,8 @@ enum Command {
         #[arg(long, default_value_t = 304)]
         frames: usize,
     },
+    /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
+    Generate(generate_cmd::GenerateArgs),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -29,6 +33,10 @@ fn run(cli: Cli) -> Result<(), String> {
             let m = Model::load(&model).map_err(|e| format!("{model}: {e}"))?;
             let report = info::report(&m, &model, frames).map_err(|e| e.to_string())?;
             print!("{report}");
+            Ok(())
+        }
+        Command::Generate(args) => {
+            print!("{}", generate_cmd::run(args)?);
             Ok(())
         }
     }

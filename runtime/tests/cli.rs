@@ -47,3 +47,61 @@ fn info_refuses_a_plan_below_one_window() {
     assert!(!ok);
     assert!(err.contains("4 frames: the denoiser takes a positive multiple of 8"), "{err}");
 }
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mofusion-cli-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn generate_writes_a_motion_npy_and_is_reproducible() {
+    let dir = temp_dir("gen");
+    let model = reference("tiny-none.safetensors");
+    let (a, b) = (dir.join("a.npy"), dir.join("b.npy"));
+    for out in [&a, &b] {
+        let (ok, stdout, err) = mofusion(&[
+            "generate",
+            model.to_str().unwrap(),
+            "--frames",
+            "50",
+            "--steps",
+            "5",
+            "--seed",
+            "11",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        assert!(stdout.contains("50 frames (1.67 s at 30 fps), 21 joints"), "{stdout}");
+    }
+    let bytes = std::fs::read(&a).unwrap();
+    let (shape, values) = mofusion_runtime::npy::decode(&bytes).unwrap();
+    assert_eq!(shape, vec![50, 21, 3]);
+    assert!(values.iter().all(|v| v.is_finite()));
+    assert_eq!(bytes, std::fs::read(&b).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn generate_refuses_bad_requests_and_writes_nothing() {
+    let dir = temp_dir("bad");
+    let (none, audio) = (reference("tiny-none.safetensors"), reference("tiny-audio.safetensors"));
+    let out = dir.join("m.npy");
+    let o = out.to_str().unwrap();
+    for (model, args, want) in [
+        (&none, vec!["--frames", "16", "--steps", "0"], "request `steps`: must be in 1..=T"),
+        (&none, vec!["--frames", "16", "--eta", "-1"], "request `eta`: must be finite and at least 0"),
+        (&none, vec!["--seconds", "-2"], "--seconds -2: must be a positive number"),
+        (&audio, vec!["--frames", "16"], "request `condition`: this model takes a condition of kind `audio`"),
+    ] {
+        let mut full = vec!["generate", model.to_str().unwrap(), "-o", o];
+        full.extend(args.iter());
+        let (ok, _, err) = mofusion(&full);
+        assert!(!ok);
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} left a file");
+    }
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "no temporary file is left either");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -84,3 +84,35 @@ fn denoiser_allocates_nothing() {
         assert!(eps.iter().all(|e| e.is_finite()) && eps.iter().any(|&e| e != 0.0));
     }
 }
+
+#[test]
+fn guided_editing_sampler_allocates_nothing() {
+    use mofusion_core::diffusion::{sample, Known, Method, NoTrace, Sampling};
+    use mofusion_core::{Rng, Spacing};
+    let dir = reference_dir();
+    let model = Model::load(dir.join("tiny-audio.safetensors")).unwrap();
+    let cfg = model.core_config();
+    let unet = model.unet().unwrap();
+    let (frames, tokens) = (32, 34);
+    let plan = Plan::sampling(cfg, frames, tokens, true).unwrap();
+    let mut buf = vec![0.0f32; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).unwrap();
+    let feats = vec![-3.0f32; tokens * 80];
+    let x0 = vec![0.25f32; frames * 63];
+    let mask: Vec<bool> = (0..frames * 63).map(|i| i < 8 * 63).collect();
+    let mut x = vec![0.0f32; frames * 63];
+    let s = Sampling {
+        method: Method::Ddim { steps: 10, eta: 1.0, spacing: Spacing::Leading },
+        guidance: 2.5,
+        known: Some(Known { x0: &x0, mask: &mask }),
+    };
+    let mut rng = Rng::new(5);
+    let n = allocations_in(|| {
+        unet.set_context(&Scalar, &mut ws, Some(Context { features: &feats, tokens, mask: None }), &mut NoProbe)
+            .unwrap();
+        unet.set_null_context(&Scalar, &mut ws, tokens, None).unwrap();
+        sample(&unet, &Scalar, &mut ws, frames, &s, &mut rng, &mut x, &mut NoTrace).unwrap();
+    });
+    assert_eq!(n, 0, "{n} allocations inside a guided, masked DDIM-10 run");
+    assert_eq!(&x[..8 * 63], &x0[..8 * 63]);
+}

@@ -1,0 +1,133 @@
+//! `mofusion generate`: one request from the command line to a `.npy` motion.
+
+use clap::{Args, ValueEnum};
+use mofusion_core::{Method, Spacing};
+use mofusion_runtime::{npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SpacingArg {
+    Linspace,
+    Leading,
+    Trailing,
+}
+
+#[derive(Args, Debug)]
+#[command(allow_negative_numbers = true)]
+pub struct GenerateArgs {
+    /// A model file.
+    model: String,
+    /// Where to write the motion: float32 `.npy` of [frames, joints, 3], metres, y up.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Length in seconds (at the model's fps).
+    #[arg(long, conflicts_with = "frames")]
+    seconds: Option<f64>,
+    /// Length in frames.
+    #[arg(long)]
+    frames: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// DDIM steps (ignored with --ddpm).
+    #[arg(long, default_value_t = 50)]
+    steps: u32,
+    /// DDIM η: 0 deterministic, 1 DDPM-like.
+    #[arg(long, default_value_t = 0.0)]
+    eta: f32,
+    #[arg(long, value_enum, default_value_t = SpacingArg::Trailing)]
+    spacing: SpacingArg,
+    /// Ancestral DDPM over all T steps instead of DDIM.
+    #[arg(long)]
+    ddpm: bool,
+    /// Classifier-free guidance weight.
+    #[arg(long, default_value_t = 1.0)]
+    guidance: f32,
+    /// Conditioning features, float32 `.npy` [tokens, features]: log-mel frames for an audio
+    /// model, text-encoder token features for a text model.
+    #[arg(long)]
+    condition: Option<PathBuf>,
+    /// Known motion, float32 `.npy` [frames, joints, 3] in metres, with --forecast,
+    /// --keyframes or --joints saying which parts are held.
+    #[arg(long)]
+    known: Option<PathBuf>,
+    /// Hold the first N frames of --known (forecasting from a seed motion).
+    #[arg(long, requires = "known")]
+    forecast: Option<usize>,
+    /// Hold these frames of --known (in-betweening), e.g. 0,60,119.
+    #[arg(long, requires = "known", value_delimiter = ',')]
+    keyframes: Vec<usize>,
+    /// Hold these joints of --known in every frame (include the root, joint 0).
+    #[arg(long, requires = "known", value_delimiter = ',')]
+    joints: Vec<usize>,
+}
+
+pub fn run(a: GenerateArgs) -> Result<String, String> {
+    let model = Model::load(&a.model).map_err(|e| format!("{}: {e}", a.model))?;
+    let fps = model.config.fps;
+    let frames = match (a.frames, a.seconds) {
+        (Some(f), _) => f,
+        (None, Some(s)) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
+        (None, Some(s)) => return Err(format!("--seconds {s}: must be a positive number")),
+        (None, None) => return Err("give the length with --seconds or --frames".into()),
+    };
+    let mut req = Request::new(frames);
+    req.seed = a.seed;
+    req.guidance = a.guidance;
+    req.method = if a.ddpm {
+        Method::Ddpm
+    } else {
+        let spacing = match a.spacing {
+            SpacingArg::Linspace => Spacing::Linspace,
+            SpacingArg::Leading => Spacing::Leading,
+            SpacingArg::Trailing => Spacing::Trailing,
+        };
+        Method::Ddim { steps: a.steps, eta: a.eta, spacing }
+    };
+    let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose()?;
+    if let Some((shape, values)) = &condition {
+        if shape.len() != 2 {
+            return Err(format!("--condition: shape {shape:?}, expected [tokens, features]"));
+        }
+        req.condition = match model.core_config().conditioning {
+            mofusion_core::Conditioning::Audio => Condition::Audio { mel: values, tokens: shape[0] },
+            mofusion_core::Conditioning::Text => Condition::Text { features: values, tokens: shape[0], mask: None },
+            mofusion_core::Conditioning::None => return Err("--condition: this model has no conditioning".into()),
+        };
+    }
+    let joints = model.config.joints;
+    let known = a.known.as_ref().map(|p| npy::read(p)).transpose()?;
+    let mask = match &known {
+        None => None,
+        Some((shape, _)) => {
+            if shape.as_slice() != [frames, joints, 3] {
+                return Err(format!("--known: shape {shape:?}, the motion is [{frames}, {joints}, 3]"));
+            }
+            Some(match (a.forecast, a.keyframes.is_empty(), a.joints.is_empty()) {
+                (Some(k), true, true) => KnownMotion::forecast_mask(frames, joints, k),
+                (None, false, true) => KnownMotion::inbetween_mask(frames, joints, &a.keyframes),
+                (None, true, false) => KnownMotion::joint_mask(frames, joints, &a.joints),
+                _ => return Err("--known takes exactly one of --forecast, --keyframes, --joints".into()),
+            })
+        }
+    };
+    if let (Some((_, positions)), Some(mask)) = (&known, &mask) {
+        req.known = Some(KnownMotion { positions, mask });
+    }
+    let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
+    let mut generator = Generator::new(&model, options).map_err(|e| e.to_string())?;
+    let start = Instant::now();
+    let motion = generator.generate(&req).map_err(|e| e.to_string())?;
+    let seconds = start.elapsed().as_secs_f64();
+    npy::write(&a.output, &[motion.frames, motion.joints, 3], &motion.positions)
+        .map_err(|e| format!("cannot write {}: {e}", a.output.display()))?;
+    Ok(format!(
+        "{}: {} frames ({:.2} s at {} fps), {} joints, in {:.2} s\n",
+        a.output.display(),
+        motion.frames,
+        motion.frames as f64 / fps,
+        fps,
+        motion.joints,
+        seconds
+    ))
+}
