@@ -1,6 +1,8 @@
 //! The compute trait: the two things a faster backend replaces (matrix products and parallel
 //! loops over disjoint chunks), and [`Scalar`], the single-threaded reference.
 
+use crate::tensor::Weight;
+
 /// A read-only strided matrix inside a slice: element `(i, j)` is
 /// `data[offset + i * rs + j * cs]`.
 #[derive(Clone, Copy, Debug)]
@@ -45,6 +47,51 @@ impl<'a> MatMut<'a> {
     }
 }
 
+/// A weight matrix `B` (`k × n`) inside a weight tensor: element `(p, j)` is the stored value at
+/// `offset + p·rs + j·cs`, times `scale[j]` for int8 (column `j` is an output channel).
+#[derive(Clone, Copy, Debug)]
+pub struct WeightMat<'a> {
+    pub weight: Weight<'a>,
+    pub offset: usize,
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl WeightMat<'_> {
+    #[inline]
+    fn at(&self, p: usize, j: usize) -> f32 {
+        let i = self.offset + p * self.rs + j * self.cs;
+        match self.weight {
+            Weight::F32(d) => d[i],
+            Weight::F16(d) => d[i].to_f32(),
+            Weight::I8 { q, scale } => q[i] as f32 * scale[j],
+        }
+    }
+}
+
+/// The scalar reference product for any weight type: `C ← (C +) A·B`, dequantising `B` one
+/// element at a time.
+pub fn gemm_weight_scalar(m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
+    if k > 0 {
+        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
+        assert!(b.offset + (k - 1) * b.rs + (n - 1) * b.cs < b.weight.len(), "gemm: B out of bounds");
+    }
+    for i in 0..m {
+        for j in 0..n {
+            let mut acc = 0.0f32;
+            for p in 0..k {
+                acc += a.data[a.offset + i * a.rs + p * a.cs] * b.at(p, j);
+            }
+            let dst = &mut c.data[c.offset + i * c.rs + j * c.cs];
+            *dst = if accumulate { *dst + acc } else { acc };
+        }
+    }
+}
+
 /// Panics unless the `m × k · k × n → m × n` views lie inside their slices. A failure here is
 /// a bug in the caller inside this crate, never a consequence of user input.
 pub fn check_gemm(m: usize, k: usize, n: usize, a: &MatRef, b: &MatRef, c: &MatMut) {
@@ -66,6 +113,15 @@ pub trait Compute: Sync {
     /// `C ← A·B` (or `C ← C + A·B` when `accumulate`), with `A` `m × k`, `B` `k × n`,
     /// `C` `m × n`. `C` must not alias `A` or `B` (the borrow rules see to it).
     fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool);
+
+    /// [`Compute::gemm`] with `B` a weight in any stored type. The default sends f32 weights
+    /// to `gemm` and runs the scalar reference for f16 and int8.
+    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+        match b.weight {
+            Weight::F32(data) => self.gemm(m, k, n, a, MatRef { data, offset: b.offset, rs: b.rs, cs: b.cs }, c, accumulate),
+            _ => gemm_weight_scalar(m, k, n, a, b, c, accumulate),
+        }
+    }
 
     /// Call `f(i, chunk)` for each `chunk`-long piece `i` of `data` (the last may be shorter),
     /// in any order and on any thread.

@@ -65,7 +65,7 @@ impl fmt::Display for Error {
                 write!(f, "tensor `{name}` has shape {found:?}, the config implies {expected:?}")
             }
             Error::TensorDtype { name, found } => {
-                write!(f, "tensor `{name}` has data type {found}, expected F32")
+                write!(f, "tensor `{name}` has data type {found}; biases, norms and embeddings must be F32")
             }
             Error::Frames { frames, multiple } => write!(
                 f,

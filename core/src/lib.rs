@@ -23,7 +23,7 @@ pub mod probe;
 pub mod tensor;
 pub mod unet;
 
-pub use compute::{Compute, MatMut, MatRef, Scalar};
+pub use compute::{Compute, MatMut, MatRef, Scalar, WeightMat};
 pub use config::{Conditioning, Config};
 pub use diffusion::{Method, NoiseSource, Rng, Sampling, Schedule, Spacing};
 pub use error::{Error, Name};

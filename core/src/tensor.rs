@@ -1,11 +1,18 @@
 //! Weight views borrowed from a model file's bytes, and the trait the U-Net loads them through.
 
-use crate::error::Error;
+use crate::error::{name, Error};
+use half::f16;
 
 /// One weight tensor as the model file stores it, in PyTorch's layout.
 #[derive(Clone, Copy, Debug)]
 pub enum Weight<'w> {
     F32(&'w [f32]),
+    F16(&'w [f16]),
+    /// Symmetric int8 with one f32 scale per output channel: w = q · scale[out].
+    I8 {
+        q: &'w [i8],
+        scale: &'w [f32],
+    },
 }
 
 impl<'w> Weight<'w> {
@@ -13,6 +20,8 @@ impl<'w> Weight<'w> {
     pub fn len(&self) -> usize {
         match self {
             Weight::F32(d) => d.len(),
+            Weight::F16(d) => d.len(),
+            Weight::I8 { q, .. } => q.len(),
         }
     }
 
@@ -20,19 +29,56 @@ impl<'w> Weight<'w> {
         self.len() == 0
     }
 
-    /// The values as f32.
-    pub fn f32(&self) -> &'w [f32] {
+    /// The stored type's name, as in safetensors (`F32`, `F16`, `I8`).
+    pub fn dtype(&self) -> &'static str {
+        match self {
+            Weight::F32(_) => "F32",
+            Weight::F16(_) => "F16",
+            Weight::I8 { .. } => "I8",
+        }
+    }
+
+    /// The values as f32, for tensors that are always stored in f32 (biases, norms).
+    pub fn as_f32(&self) -> Option<&'w [f32]> {
         match *self {
-            Weight::F32(d) => d,
+            Weight::F32(d) => Some(d),
+            _ => None,
         }
     }
 }
 
 /// Where the U-Net gets its tensors: a model file in `runtime`, a `static` table in firmware.
 pub trait WeightSource<'w> {
-    /// The tensor called `name` with exactly `shape`, holding `shape.iter().product()` values.
-    /// Fails with [`Error::MissingTensor`] or [`Error::TensorShape`] naming it otherwise.
+    /// The tensor called `name` with exactly `shape`, holding `shape.iter().product()` values
+    /// (an int8 tensor with its per-output-channel scales). Fails with
+    /// [`Error::MissingTensor`] or [`Error::TensorShape`] naming it otherwise.
     fn tensor(&mut self, name: &str, shape: &[usize]) -> Result<Weight<'w>, Error>;
+}
+
+/// A tensor that must be f32 (biases, norms, embeddings stay f32 in every weight type).
+pub fn f32_tensor<'w>(src: &mut impl WeightSource<'w>, tensor: &str, shape: &[usize]) -> Result<&'w [f32], Error> {
+    let w = src.tensor(tensor, shape)?;
+    w.as_f32().ok_or(Error::TensorDtype { name: name(tensor), found: w.dtype() })
+}
+
+/// A weight matrix or kernel in any weight type; an int8 one must carry `outputs` scales.
+pub fn weight_tensor<'w>(
+    src: &mut impl WeightSource<'w>,
+    tensor: &str,
+    shape: &[usize],
+    outputs: usize,
+) -> Result<Weight<'w>, Error> {
+    let w = src.tensor(tensor, shape)?;
+    if let Weight::I8 { scale, .. } = w {
+        if scale.len() != outputs && !(scale.is_empty() && shape.iter().product::<usize>() == 0) {
+            return Err(Error::TensorShape {
+                name: crate::nn::join(tensor, "scale"),
+                expected: crate::error::shape(&[outputs]),
+                found: crate::error::shape(&[scale.len()]),
+            });
+        }
+    }
+    Ok(w)
 }
 
 /// Records every `(name, shape)` the model asks for and hands out empty views: the list of

@@ -35,7 +35,9 @@ impl fmt::Display for LoadError {
             LoadError::UnexpectedTensor { name } => {
                 write!(f, "tensor `{name}` is not part of the model its config describes")
             }
-            LoadError::Dtype { name, dtype } => write!(f, "tensor `{name}` has data type {dtype}, expected F32"),
+            LoadError::Dtype { name, dtype } => {
+                write!(f, "tensor `{name}` has data type {dtype}; model files hold F32, F16 and I8 (with scales)")
+            }
             LoadError::Skeleton { reason } => write!(f, "skeleton: {reason}"),
         }
     }

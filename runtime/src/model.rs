@@ -7,6 +7,7 @@ use mofusion_core::error::{name, shape};
 use mofusion_core::{Config, Error, UNet, Weight, WeightSource};
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
+use half::f16;
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
 use std::path::Path;
@@ -15,22 +16,34 @@ use std::path::Path;
 pub const STATS_MEAN: &str = "stats.mean";
 pub const STATS_STD: &str = "stats.std";
 
+/// Where a tensor's values are: a range of the buffer of its type.
+#[derive(Clone, Debug)]
+enum Storage {
+    F32(Range<usize>),
+    F16(Range<usize>),
+    I8(Range<usize>),
+}
+
 /// One tensor of the file: its data type as stored, shape, and where its values are.
 #[derive(Clone, Debug)]
 pub struct TensorEntry {
     pub dtype: String,
     pub shape: Vec<usize>,
-    /// Range in [`Model::values`] (f32 tensors).
-    range: Range<usize>,
+    storage: Storage,
 }
+
+/// Suffix of the per-output-channel scales of an int8 weight: `X.weight` → `X.weight.scale`.
+pub const SCALE_SUFFIX: &str = ".scale";
 
 /// A loaded and validated model.
 #[derive(Debug)]
 pub struct Model {
     pub config: ModelConfig,
     core: Config,
-    /// The values of every tensor, converted to native-endian f32 in one aligned buffer.
-    values: Vec<f32>,
+    /// The values of every tensor, native-endian and aligned, one buffer per stored type.
+    f32s: Vec<f32>,
+    f16s: Vec<f16>,
+    i8s: Vec<i8>,
     tensors: BTreeMap<String, TensorEntry>,
     file_bytes: usize,
 }
@@ -52,7 +65,21 @@ impl<'m> WeightSource<'m> for Source<'m> {
             });
         }
         self.used.insert(tensor.to_string());
-        Ok(Weight::F32(&self.model.values[entry.range.clone()]))
+        let m = self.model;
+        Ok(match &entry.storage {
+            Storage::F32(r) => Weight::F32(&m.f32s[r.clone()]),
+            Storage::F16(r) => Weight::F16(&m.f16s[r.clone()]),
+            Storage::I8(r) => {
+                let scale_name = format!("{tensor}{SCALE_SUFFIX}");
+                let scale = match m.tensors.get(&scale_name).map(|e| &e.storage) {
+                    Some(Storage::F32(sr)) => &m.f32s[sr.clone()],
+                    Some(_) => return Err(Error::TensorDtype { name: name(&scale_name), found: "not F32" }),
+                    None => return Err(Error::MissingTensor { name: name(&scale_name) }),
+                };
+                self.used.insert(scale_name);
+                Weight::I8 { q: &m.i8s[r.clone()], scale }
+            }
+        })
     }
 }
 
@@ -77,19 +104,33 @@ impl Model {
         names.sort();
         let total: usize =
             names.iter().map(|n| st.tensor(n).map(|t| t.shape().iter().product::<usize>()).unwrap_or(0)).sum();
-        let mut values = Vec::with_capacity(total);
+        let (mut f32s, mut f16s, mut i8s) = (Vec::with_capacity(total), Vec::new(), Vec::new());
         let mut tensors = BTreeMap::new();
         for n in names {
             let view = st.tensor(&n).map_err(|e| LoadError::Format { reason: e.to_string() })?;
-            if view.dtype() != Dtype::F32 {
-                return Err(LoadError::Dtype { name: n, dtype: format!("{:?}", view.dtype()) });
-            }
-            let start = values.len();
-            values.extend(view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
-            let entry = TensorEntry { dtype: "F32".into(), shape: view.shape().to_vec(), range: start..values.len() };
+            let data = view.data();
+            let storage = match view.dtype() {
+                Dtype::F32 => {
+                    let start = f32s.len();
+                    f32s.extend(data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+                    Storage::F32(start..f32s.len())
+                }
+                Dtype::F16 => {
+                    let start = f16s.len();
+                    f16s.extend(data.chunks_exact(2).map(|b| f16::from_bits(u16::from_le_bytes([b[0], b[1]]))));
+                    Storage::F16(start..f16s.len())
+                }
+                Dtype::I8 => {
+                    let start = i8s.len();
+                    i8s.extend(data.iter().map(|&b| b as i8));
+                    Storage::I8(start..i8s.len())
+                }
+                other => return Err(LoadError::Dtype { name: n, dtype: format!("{other:?}") }),
+            };
+            let entry = TensorEntry { dtype: format!("{:?}", view.dtype()), shape: view.shape().to_vec(), storage };
             tensors.insert(n, entry);
         }
-        let model = Model { config, core, values, tensors, file_bytes: bytes.len() };
+        let model = Model { config, core, f32s, f16s, i8s, tensors, file_bytes: bytes.len() };
         model.validate()?;
         Ok(model)
     }
@@ -100,7 +141,7 @@ impl Model {
         UNet::load(&self.core, &mut src)?;
         let c = self.core.channels;
         for stat in [STATS_MEAN, STATS_STD] {
-            src.tensor(stat, &[c])?;
+            mofusion_core::tensor::f32_tensor(&mut src, stat, &[c])?;
         }
         if let Some(extra) = self.tensors.keys().find(|n| !src.used.contains(*n)) {
             return Err(LoadError::UnexpectedTensor { name: extra.clone() });
@@ -124,25 +165,32 @@ impl Model {
         &self.core
     }
 
+    fn f32_values(&self, tensor: &str) -> &[f32] {
+        match &self.tensors[tensor].storage {
+            Storage::F32(r) => &self.f32s[r.clone()],
+            _ => &[], // validate() made sure the statistics are F32
+        }
+    }
+
     /// The per-channel mean of the training data `[channels]`.
     pub fn stats_mean(&self) -> &[f32] {
-        &self.values[self.tensors[STATS_MEAN].range.clone()]
+        self.f32_values(STATS_MEAN)
     }
 
     /// The per-channel standard deviation of the training data `[channels]`.
     pub fn stats_std(&self) -> &[f32] {
-        &self.values[self.tensors[STATS_STD].range.clone()]
+        self.f32_values(STATS_STD)
     }
 
     pub fn tensors(&self) -> &BTreeMap<String, TensorEntry> {
         &self.tensors
     }
 
-    /// Parameters of the denoiser (every tensor but the statistics).
+    /// Parameters of the denoiser (every tensor but the statistics and int8 scales).
     pub fn parameters(&self) -> usize {
         self.tensors
             .iter()
-            .filter(|(n, _)| !n.starts_with("stats."))
+            .filter(|(n, _)| !n.starts_with("stats.") && !n.ends_with(SCALE_SUFFIX))
             .map(|(_, t)| t.shape.iter().product::<usize>())
             .sum()
     }

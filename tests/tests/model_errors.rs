@@ -128,7 +128,26 @@ fn other_dtypes_are_refused_by_name() {
     t.0 = Dtype::F16;
     t.2.truncate(t.2.len() / 2);
     let (_, m) = message(load(&raw));
-    assert_eq!(m, "tensor `time_mlp.1.bias` has data type F16, expected F32");
+    assert_eq!(m, "tensor `time_mlp.1.bias` has data type F16; biases, norms and embeddings must be F32");
+    let mut raw = tiny_audio();
+    let t = raw.tensors.get_mut("time_mlp.1.weight").unwrap();
+    t.0 = Dtype::BF16;
+    t.2.truncate(t.2.len() / 2);
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "tensor `time_mlp.1.weight` has data type BF16; model files hold F32, F16 and I8 (with scales)");
+}
+
+#[test]
+fn int8_weights_need_their_scales() {
+    let mut raw = tiny_audio();
+    let t = raw.tensors.get_mut("time_mlp.1.weight").unwrap();
+    t.0 = Dtype::I8;
+    t.2.truncate(t.2.len() / 4);
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "missing tensor `time_mlp.1.weight.scale`");
+    raw.tensors.insert("time_mlp.1.weight.scale".into(), (Dtype::F32, vec![31], vec![0; 31 * 4]));
+    let (_, m) = message(load(&raw));
+    assert_eq!(m, "tensor `time_mlp.1.weight.scale` has shape [31], the config implies [32]");
 }
 
 #[test]

@@ -4,9 +4,9 @@
 //! costs nothing and no im2col buffer is needed.
 
 use super::join;
-use crate::compute::{Compute, MatMut, MatRef};
+use crate::compute::{Compute, MatMut, MatRef, WeightMat};
 use crate::error::Error;
-use crate::tensor::{Weight, WeightSource};
+use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
 
 /// Conv1d with `weight` `[output, input, kernel]`, `bias` `[output]`, zero padding `pad`.
 #[derive(Clone, Copy, Debug)]
@@ -36,8 +36,8 @@ impl<'w> Conv1d<'w> {
         stride: usize,
         pad: usize,
     ) -> Result<Self, Error> {
-        let weight = src.tensor(&join(prefix, "weight"), &[output, input, kernel])?;
-        let bias = src.tensor(&join(prefix, "bias"), &[output])?.f32();
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input, kernel], output)?;
+        let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
         Ok(Conv1d { weight, bias, input, output, kernel, stride, pad })
     }
 
@@ -59,7 +59,6 @@ impl<'w> Conv1d<'w> {
         } else {
             fill_bias(y, self.bias);
         }
-        let w = self.weight.f32();
         for tap in 0..k {
             // output frame t reads input frame t·s + tap − p
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
@@ -72,9 +71,9 @@ impl<'w> Conv1d<'w> {
                 continue;
             }
             let a = MatRef { data: x, offset: (lo * s + tap - p) * i, rs: s * i, cs: 1 };
-            let b = MatRef { data: w, offset: tap, rs: k, cs: i * k };
+            let b = WeightMat { weight: self.weight, offset: tap, rs: k, cs: i * k };
             let c = MatMut { data: &mut *y, offset: lo * o, rs: o, cs: 1 };
-            cx.gemm(hi - lo + 1, i, o, a, b, c, true);
+            cx.gemm_weight(hi - lo + 1, i, o, a, b, c, true);
         }
     }
 }
@@ -101,8 +100,9 @@ impl<'w> ConvTranspose1d<'w> {
         stride: usize,
         pad: usize,
     ) -> Result<Self, Error> {
-        let weight = src.tensor(&join(prefix, "weight"), &[input, output, kernel])?;
-        let bias = src.tensor(&join(prefix, "bias"), &[output])?.f32();
+        // int8 scales follow the output channels, dimension 1 of a transposed kernel
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[input, output, kernel], output)?;
+        let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
         Ok(ConvTranspose1d { weight, bias, input, output, kernel, stride, pad })
     }
 
@@ -117,7 +117,6 @@ impl<'w> ConvTranspose1d<'w> {
         let out_frames = self.output_frames(frames);
         let y = &mut y[..out_frames * o];
         fill_bias(y, self.bias);
-        let w = self.weight.f32();
         for tap in 0..k {
             // input frame n writes output frame n·s + tap − p
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
@@ -129,9 +128,9 @@ impl<'w> ConvTranspose1d<'w> {
                 continue;
             }
             let a = MatRef { data: x, offset: lo * i, rs: i, cs: 1 };
-            let b = MatRef { data: w, offset: tap, rs: o * k, cs: k };
+            let b = WeightMat { weight: self.weight, offset: tap, rs: o * k, cs: k };
             let c = MatMut { data: &mut *y, offset: (lo * s + tap - p) * o, rs: s * o, cs: 1 };
-            cx.gemm(hi - lo + 1, i, o, a, b, c, true);
+            cx.gemm_weight(hi - lo + 1, i, o, a, b, c, true);
         }
     }
 }

@@ -1,9 +1,9 @@
 //! `torch.nn.Linear` over token rows.
 
 use super::join;
-use crate::compute::{Compute, MatMut, MatRef};
+use crate::compute::{Compute, MatMut, MatRef, WeightMat};
 use crate::error::Error;
-use crate::tensor::{Weight, WeightSource};
+use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
 
 /// y = x·Wᵀ + b, with `weight` `[output, input]` and `bias` `[output]`.
 #[derive(Clone, Copy, Debug)]
@@ -23,8 +23,8 @@ impl<'w> Linear<'w> {
         output: usize,
         bias: bool,
     ) -> Result<Self, Error> {
-        let weight = src.tensor(&join(prefix, "weight"), &[output, input])?;
-        let bias = if bias { Some(src.tensor(&join(prefix, "bias"), &[output])?.f32()) } else { None };
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input], output)?;
+        let bias = if bias { Some(f32_tensor(src, &join(prefix, "bias"), &[output])?) } else { None };
         Ok(Linear { weight, bias, input, output })
     }
 
@@ -32,15 +32,8 @@ impl<'w> Linear<'w> {
     pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32], accumulate: bool) {
         let (i, o) = (self.input, self.output);
         let y = &mut y[..rows * o];
-        cx.gemm(
-            rows,
-            i,
-            o,
-            MatRef::rows(&x[..rows * i], i),
-            MatRef::transposed(self.weight.f32(), i),
-            MatMut::rows(y, o),
-            accumulate,
-        );
+        let w = WeightMat { weight: self.weight, offset: 0, rs: 1, cs: i };
+        cx.gemm_weight(rows, i, o, MatRef::rows(&x[..rows * i], i), w, MatMut::rows(y, o), accumulate);
         if let Some(b) = self.bias {
             for row in y.chunks_exact_mut(o) {
                 row.iter_mut().zip(b).for_each(|(v, b)| *v += b);

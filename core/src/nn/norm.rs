@@ -2,7 +2,7 @@
 
 use super::join;
 use crate::error::Error;
-use crate::tensor::WeightSource;
+use crate::tensor::{f32_tensor, WeightSource};
 
 /// `torch.nn.GroupNorm(groups, channels)` over `[frames, channels]`: each group of
 /// `channels / groups` consecutive channels is normalised over all its frames together.
@@ -22,8 +22,8 @@ impl<'w> GroupNorm<'w> {
         channels: usize,
         eps: f64,
     ) -> Result<Self, Error> {
-        let weight = src.tensor(&join(prefix, "weight"), &[channels])?.f32();
-        let bias = src.tensor(&join(prefix, "bias"), &[channels])?.f32();
+        let weight = f32_tensor(src, &join(prefix, "weight"), &[channels])?;
+        let bias = f32_tensor(src, &join(prefix, "bias"), &[channels])?;
         Ok(GroupNorm { weight, bias, groups, eps })
     }
 
@@ -63,8 +63,8 @@ pub struct LayerNorm<'w> {
 
 impl<'w> LayerNorm<'w> {
     pub fn load(src: &mut impl WeightSource<'w>, prefix: &str, width: usize, eps: f64) -> Result<Self, Error> {
-        let weight = src.tensor(&join(prefix, "weight"), &[width])?.f32();
-        let bias = src.tensor(&join(prefix, "bias"), &[width])?.f32();
+        let weight = f32_tensor(src, &join(prefix, "weight"), &[width])?;
+        let bias = f32_tensor(src, &join(prefix, "bias"), &[width])?;
         Ok(LayerNorm { weight, bias, eps })
     }
 
