@@ -47,28 +47,40 @@ impl<'w> Weight<'w> {
     }
 }
 
+/// What a tensor is to the model: what it may be stored as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// A weight matrix or convolution kernel: f32, f16 or int8, whose output channels run
+    /// along dimension `out_axis` (0 for Linear and Conv1d, 1 for ConvTranspose1d).
+    Matrix { out_axis: usize },
+    /// A bias, norm parameter or statistic: always f32.
+    Vector,
+}
+
 /// Where the U-Net gets its tensors: a model file in `runtime`, a `static` table in firmware.
 pub trait WeightSource<'w> {
     /// The tensor called `name` with exactly `shape`, holding `shape.iter().product()` values
     /// (an int8 tensor with its per-output-channel scales). Fails with
     /// [`Error::MissingTensor`] or [`Error::TensorShape`] naming it otherwise.
-    fn tensor(&mut self, name: &str, shape: &[usize]) -> Result<Weight<'w>, Error>;
+    fn tensor(&mut self, name: &str, shape: &[usize], role: Role) -> Result<Weight<'w>, Error>;
 }
 
 /// A tensor that must be f32 (biases, norms, embeddings stay f32 in every weight type).
 pub fn f32_tensor<'w>(src: &mut impl WeightSource<'w>, tensor: &str, shape: &[usize]) -> Result<&'w [f32], Error> {
-    let w = src.tensor(tensor, shape)?;
+    let w = src.tensor(tensor, shape, Role::Vector)?;
     w.as_f32().ok_or(Error::TensorDtype { name: name(tensor), found: w.dtype() })
 }
 
-/// A weight matrix or kernel in any weight type; an int8 one must carry `outputs` scales.
+/// A weight matrix or kernel in any weight type; an int8 one must carry one scale per output
+/// channel (`shape[out_axis]` of them).
 pub fn weight_tensor<'w>(
     src: &mut impl WeightSource<'w>,
     tensor: &str,
     shape: &[usize],
-    outputs: usize,
+    out_axis: usize,
 ) -> Result<Weight<'w>, Error> {
-    let w = src.tensor(tensor, shape)?;
+    let w = src.tensor(tensor, shape, Role::Matrix { out_axis })?;
+    let outputs = shape[out_axis];
     if let Weight::I8 { scale, .. } = w {
         if scale.len() != outputs && !(scale.is_empty() && shape.iter().product::<usize>() == 0) {
             return Err(Error::TensorShape {
@@ -84,13 +96,13 @@ pub fn weight_tensor<'w>(
 /// Records every `(name, shape)` the model asks for and hands out empty views: the list of
 /// tensors a config implies, for validation and conversion. The U-Net built with it is only
 /// a by-product and must not be run.
-pub struct SpecRecorder<F: FnMut(&str, &[usize])> {
+pub struct SpecRecorder<F: FnMut(&str, &[usize], Role)> {
     pub visit: F,
 }
 
-impl<'w, F: FnMut(&str, &[usize])> WeightSource<'w> for SpecRecorder<F> {
-    fn tensor(&mut self, name: &str, shape: &[usize]) -> Result<Weight<'w>, Error> {
-        (self.visit)(name, shape);
+impl<'w, F: FnMut(&str, &[usize], Role)> WeightSource<'w> for SpecRecorder<F> {
+    fn tensor(&mut self, name: &str, shape: &[usize], role: Role) -> Result<Weight<'w>, Error> {
+        (self.visit)(name, shape, role);
         Ok(Weight::F32(&[]))
     }
 }

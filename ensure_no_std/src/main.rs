@@ -4,7 +4,7 @@
 #![no_main]
 
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Conditioning, Config, Error, NoProbe, Plan, Scalar, UNet, Weight, WeightSource};
+use mofusion_core::{Conditioning, Config, Error, NoProbe, Plan, Role, Scalar, UNet, Weight, WeightSource};
 
 /// Zero weights, as long as the largest tensor of `tiny` (64 × 64 × 5).
 static ZEROS: [f32; 20480] = [0.0; 20480];
@@ -12,7 +12,7 @@ static ZEROS: [f32; 20480] = [0.0; 20480];
 struct Zeros;
 
 impl WeightSource<'static> for Zeros {
-    fn tensor(&mut self, name: &str, shape: &[usize]) -> Result<Weight<'static>, Error> {
+    fn tensor(&mut self, name: &str, shape: &[usize], _role: Role) -> Result<Weight<'static>, Error> {
         let n: usize = shape.iter().product();
         match ZEROS.get(..n) {
             Some(s) => Ok(Weight::F32(s)),

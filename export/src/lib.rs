@@ -10,7 +10,7 @@ use std::fmt::Write;
 pub fn tensor_specs(config: &ModelConfig) -> Result<Vec<(String, Vec<usize>)>, LoadError> {
     let core = config.to_core()?;
     let mut specs = Vec::new();
-    UNet::tensor_specs(&core, |name, shape| specs.push((name.to_string(), shape.to_vec())))?;
+    UNet::tensor_specs(&core, |name, shape, _| specs.push((name.to_string(), shape.to_vec())))?;
     for stat in [STATS_MEAN, STATS_STD] {
         specs.push((stat.to_string(), vec![core.channels]));
     }

@@ -4,7 +4,7 @@
 use crate::config::ModelConfig;
 use crate::error::LoadError;
 use mofusion_core::error::{name, shape};
-use mofusion_core::{Config, Error, UNet, Weight, WeightSource};
+use mofusion_core::{Config, Error, Role, UNet, Weight, WeightSource};
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
 use half::f16;
@@ -55,7 +55,7 @@ struct Source<'m> {
 }
 
 impl<'m> WeightSource<'m> for Source<'m> {
-    fn tensor(&mut self, tensor: &str, expected: &[usize]) -> Result<Weight<'m>, Error> {
+    fn tensor(&mut self, tensor: &str, expected: &[usize], _role: Role) -> Result<Weight<'m>, Error> {
         let entry = self.model.tensors.get(tensor).ok_or_else(|| Error::MissingTensor { name: name(tensor) })?;
         if entry.shape != expected {
             return Err(Error::TensorShape {

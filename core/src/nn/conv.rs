@@ -36,7 +36,7 @@ impl<'w> Conv1d<'w> {
         stride: usize,
         pad: usize,
     ) -> Result<Self, Error> {
-        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input, kernel], output)?;
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input, kernel], 0)?;
         let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
         Ok(Conv1d { weight, bias, input, output, kernel, stride, pad })
     }
@@ -101,7 +101,7 @@ impl<'w> ConvTranspose1d<'w> {
         pad: usize,
     ) -> Result<Self, Error> {
         // int8 scales follow the output channels, dimension 1 of a transposed kernel
-        let weight = weight_tensor(src, &join(prefix, "weight"), &[input, output, kernel], output)?;
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[input, output, kernel], 1)?;
         let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
         Ok(ConvTranspose1d { weight, bias, input, output, kernel, stride, pad })
     }

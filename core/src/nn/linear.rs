@@ -23,7 +23,7 @@ impl<'w> Linear<'w> {
         output: usize,
         bias: bool,
     ) -> Result<Self, Error> {
-        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input], output)?;
+        let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input], 0)?;
         let bias = if bias { Some(f32_tensor(src, &join(prefix, "bias"), &[output])?) } else { None };
         Ok(Linear { weight, bias, input, output })
     }

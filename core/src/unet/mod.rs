@@ -8,7 +8,7 @@ mod forward;
 use crate::config::{Conditioning, Config, MAX_LEVELS};
 use crate::error::{Error, Name};
 use crate::nn::{join, Conv1d, ConvTranspose1d, Linear};
-use crate::tensor::{SpecRecorder, WeightSource};
+use crate::tensor::{Role, SpecRecorder, WeightSource};
 use blocks::{BlockShape, Conv1dBlock, ResBlock};
 use core::fmt::Write;
 use cross_modal::CrossModalBlock;
@@ -152,8 +152,8 @@ impl<'w> UNet<'w> {
         })
     }
 
-    /// Call `visit(name, shape)` for every tensor the config implies, in load order.
-    pub fn tensor_specs(config: &Config, visit: impl FnMut(&str, &[usize])) -> Result<(), Error> {
+    /// Call `visit(name, shape, role)` for every tensor the config implies, in load order.
+    pub fn tensor_specs(config: &Config, visit: impl FnMut(&str, &[usize], Role)) -> Result<(), Error> {
         let mut rec = SpecRecorder { visit };
         UNet::load(config, &mut rec).map(|_| ())
     }
