@@ -1,0 +1,514 @@
+//! A "just enough" pickle reader for `torch.save` state_dicts. It executes nothing: the only
+//! callables it knows are the handful a state_dict needs (`collections.OrderedDict`, torch's
+//! tensor and parameter rebuild functions, the storage types), and it refuses any other
+//! global by name before anything could be called.
+
+use std::collections::HashMap;
+use std::fmt;
+
+/// Element types of torch storages.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StorageType {
+    Float,
+    Half,
+    BFloat16,
+    Double,
+    Long,
+    Int,
+    Short,
+    Char,
+    Byte,
+    Bool,
+}
+
+impl StorageType {
+    fn from_name(name: &str) -> Option<StorageType> {
+        Some(match name {
+            "FloatStorage" => StorageType::Float,
+            "HalfStorage" => StorageType::Half,
+            "BFloat16Storage" => StorageType::BFloat16,
+            "DoubleStorage" => StorageType::Double,
+            "LongStorage" => StorageType::Long,
+            "IntStorage" => StorageType::Int,
+            "ShortStorage" => StorageType::Short,
+            "CharStorage" => StorageType::Char,
+            "ByteStorage" => StorageType::Byte,
+            "BoolStorage" => StorageType::Bool,
+            _ => return None,
+        })
+    }
+
+    /// Bytes per element.
+    pub fn size(self) -> usize {
+        match self {
+            StorageType::Double | StorageType::Long => 8,
+            StorageType::Float | StorageType::Int => 4,
+            StorageType::Half | StorageType::BFloat16 | StorageType::Short => 2,
+            StorageType::Char | StorageType::Byte | StorageType::Bool => 1,
+        }
+    }
+
+    /// The dtype name as PyTorch prints it.
+    pub fn dtype(self) -> &'static str {
+        match self {
+            StorageType::Float => "float32",
+            StorageType::Half => "float16",
+            StorageType::BFloat16 => "bfloat16",
+            StorageType::Double => "float64",
+            StorageType::Long => "int64",
+            StorageType::Int => "int32",
+            StorageType::Short => "int16",
+            StorageType::Char => "int8",
+            StorageType::Byte => "uint8",
+            StorageType::Bool => "bool",
+        }
+    }
+}
+
+/// A tensor as the pickle describes it: a view into a storage record of the archive.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TensorRef {
+    pub storage: StorageType,
+    /// The archive record `data/{key}` holding the storage.
+    pub key: String,
+    /// Elements in the storage.
+    pub storage_numel: usize,
+    /// Offset and strides in elements.
+    pub offset: usize,
+    pub shape: Vec<usize>,
+    pub stride: Vec<usize>,
+}
+
+/// The callables the reader accepts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Global {
+    OrderedDict,
+    RebuildTensorV2,
+    RebuildParameter,
+    Storage(StorageType),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    None,
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(String),
+    Bytes(Vec<u8>),
+    Tuple(Vec<Value>),
+    List(Vec<Value>),
+    Dict(Vec<(Value, Value)>),
+    Global(Global),
+    Storage { storage: StorageType, key: String, numel: usize },
+    Tensor(TensorRef),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum PickleError {
+    /// The data ends before STOP or inside an opcode's argument.
+    Truncated { at: usize },
+    UnknownOpcode { opcode: u8, at: usize },
+    /// A global outside the allow-list: never imported, never called.
+    Forbidden { global: String },
+    /// An opcode met a stack it cannot work on (a malformed or hostile pickle).
+    Malformed { at: usize, reason: String },
+}
+
+impl fmt::Display for PickleError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PickleError::Truncated { at } => write!(f, "the pickle is cut short at byte {at}"),
+            PickleError::UnknownOpcode { opcode, at } => write!(f, "unknown pickle opcode 0x{opcode:02x} at byte {at}"),
+            PickleError::Forbidden { global } => write!(
+                f,
+                "the pickle asks for `{global}`, which is refused: a state_dict needs only \
+                 collections.OrderedDict, torch._utils._rebuild_tensor_v2 / _rebuild_parameter and torch storage types"
+            ),
+            PickleError::Malformed { at, reason } => write!(f, "malformed pickle at byte {at}: {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for PickleError {}
+
+fn allowed(module: &str, name: &str) -> Option<Global> {
+    match (module, name) {
+        ("collections", "OrderedDict") => Some(Global::OrderedDict),
+        ("torch._utils", "_rebuild_tensor_v2") => Some(Global::RebuildTensorV2),
+        ("torch._utils", "_rebuild_parameter") => Some(Global::RebuildParameter),
+        ("torch", storage) => StorageType::from_name(storage).map(Global::Storage),
+        _ => None,
+    }
+}
+
+enum Item {
+    Mark,
+    V(Value),
+}
+
+struct Machine<'a> {
+    data: &'a [u8],
+    pos: usize,
+    stack: Vec<Item>,
+    memo: HashMap<u32, Value>,
+}
+
+impl<'a> Machine<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], PickleError> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or(PickleError::Truncated { at: self.data.len() })?;
+        let s = &self.data[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+
+    fn u8(&mut self) -> Result<u8, PickleError> {
+        Ok(self.take(1)?[0])
+    }
+
+    fn u16(&mut self) -> Result<u16, PickleError> {
+        let b = self.take(2)?;
+        Ok(u16::from_le_bytes([b[0], b[1]]))
+    }
+
+    fn u32(&mut self) -> Result<u32, PickleError> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    fn u64(&mut self) -> Result<u64, PickleError> {
+        let b = self.take(8)?;
+        Ok(u64::from_le_bytes(b.try_into().expect("8 bytes")))
+    }
+
+    fn line(&mut self) -> Result<&'a str, PickleError> {
+        let rest = &self.data[self.pos..];
+        let n = rest.iter().position(|&b| b == b'\n').ok_or(PickleError::Truncated { at: self.data.len() })?;
+        let s = std::str::from_utf8(&rest[..n]).map_err(|_| self.bad("a GLOBAL name is not UTF-8"))?;
+        self.pos += n + 1;
+        Ok(s)
+    }
+
+    fn bad(&self, reason: &str) -> PickleError {
+        PickleError::Malformed { at: self.pos, reason: reason.to_string() }
+    }
+
+    fn push(&mut self, v: Value) {
+        self.stack.push(Item::V(v));
+    }
+
+    fn pop(&mut self) -> Result<Value, PickleError> {
+        match self.stack.pop() {
+            Some(Item::V(v)) => Ok(v),
+            Some(Item::Mark) => Err(self.bad("a value was expected, found a MARK")),
+            None => Err(self.bad("the stack is empty")),
+        }
+    }
+
+    fn top(&mut self) -> Result<&mut Value, PickleError> {
+        let at = self.pos;
+        match self.stack.last_mut() {
+            Some(Item::V(v)) => Ok(v),
+            _ => Err(PickleError::Malformed { at, reason: "a value was expected on the stack".into() }),
+        }
+    }
+
+    /// Everything above the topmost MARK, which is removed.
+    fn pop_mark(&mut self) -> Result<Vec<Value>, PickleError> {
+        let mut items = Vec::new();
+        loop {
+            match self.stack.pop() {
+                Some(Item::Mark) => break,
+                Some(Item::V(v)) => items.push(v),
+                None => return Err(self.bad("no MARK on the stack")),
+            }
+        }
+        items.reverse();
+        Ok(items)
+    }
+
+    fn str(&mut self, n: usize) -> Result<Value, PickleError> {
+        let b = self.take(n)?;
+        let s = std::str::from_utf8(b).map_err(|_| self.bad("a string is not UTF-8"))?;
+        Ok(Value::Str(s.to_string()))
+    }
+
+    fn global(&mut self, module: &str, name: &str) -> Result<(), PickleError> {
+        let g = allowed(module, name).ok_or_else(|| PickleError::Forbidden { global: format!("{module}.{name}") })?;
+        self.push(Value::Global(g));
+        Ok(())
+    }
+
+    fn set_items(&mut self, pairs: Vec<Value>) -> Result<(), PickleError> {
+        if pairs.len() % 2 != 0 {
+            return Err(self.bad("SETITEMS with an odd number of values"));
+        }
+        let at = self.pos;
+        match self.top()? {
+            Value::Dict(d) => {
+                let mut it = pairs.into_iter();
+                while let (Some(k), Some(v)) = (it.next(), it.next()) {
+                    d.push((k, v));
+                }
+                Ok(())
+            }
+            _ => Err(PickleError::Malformed { at, reason: "SETITEM on something that is not a dict".into() }),
+        }
+    }
+
+    fn reduce(&mut self, callable: Value, args: Value) -> Result<Value, PickleError> {
+        let Value::Tuple(args) = args else { return Err(self.bad("REDUCE arguments are not a tuple")) };
+        match callable {
+            Value::Global(Global::OrderedDict) => Ok(Value::Dict(Vec::new())),
+            Value::Global(Global::RebuildParameter) => {
+                args.into_iter().next().ok_or_else(|| self.bad("_rebuild_parameter without data"))
+            }
+            Value::Global(Global::RebuildTensorV2) => self.rebuild_tensor(args),
+            _ => Err(self.bad("REDUCE of something that is not an allowed callable")),
+        }
+    }
+
+    fn rebuild_tensor(&self, args: Vec<Value>) -> Result<Value, PickleError> {
+        // (storage, storage_offset, size, stride, requires_grad, backward_hooks[, metadata])
+        let mut it = args.into_iter();
+        let (Some(Value::Storage { storage, key, numel }), Some(Value::Int(offset)), Some(size), Some(stride)) =
+            (it.next(), it.next(), it.next(), it.next())
+        else {
+            return Err(self.bad("_rebuild_tensor_v2 arguments are not (storage, offset, size, stride, …)"));
+        };
+        let dims = |v: Value| -> Option<Vec<usize>> {
+            match v {
+                Value::Tuple(t) => t.into_iter().map(|d| if let Value::Int(i) = d { usize::try_from(i).ok() } else { None }).collect(),
+                _ => None,
+            }
+        };
+        let shape = dims(size).ok_or_else(|| self.bad("tensor size is not a tuple of non-negative ints"))?;
+        let stride = dims(stride).ok_or_else(|| self.bad("tensor stride is not a tuple of non-negative ints"))?;
+        if shape.len() != stride.len() {
+            return Err(self.bad("tensor size and stride differ in length"));
+        }
+        let offset = usize::try_from(offset).map_err(|_| self.bad("negative storage offset"))?;
+        Ok(Value::Tensor(TensorRef { storage, key, storage_numel: numel, offset, shape, stride }))
+    }
+
+    fn persistent(&self, pid: Value) -> Result<Value, PickleError> {
+        // ('storage', storage_type, key, location, numel)
+        if let Value::Tuple(t) = pid {
+            if let [Value::Str(tag), Value::Global(Global::Storage(storage)), Value::Str(key), _, Value::Int(numel)] = t.as_slice()
+            {
+                if tag == "storage" && *numel >= 0 {
+                    return Ok(Value::Storage { storage: *storage, key: key.clone(), numel: *numel as usize });
+                }
+            }
+        }
+        Err(self.bad("a persistent id that is not ('storage', type, key, location, numel)"))
+    }
+
+    fn run(mut self) -> Result<Value, PickleError> {
+        loop {
+            let at = self.pos;
+            let op = self.u8()?;
+            match op {
+                0x80 => {
+                    self.u8()?; // PROTO n
+                }
+                0x95 => {
+                    self.u64()?; // FRAME length
+                }
+                b'.' => return self.pop(), // STOP
+                b'(' => self.stack.push(Item::Mark),
+                b'}' => self.push(Value::Dict(Vec::new())),
+                b']' => self.push(Value::List(Vec::new())),
+                b')' => self.push(Value::Tuple(Vec::new())),
+                b'N' => self.push(Value::None),
+                0x88 => self.push(Value::Bool(true)),
+                0x89 => self.push(Value::Bool(false)),
+                b'K' => {
+                    let v = self.u8()? as i64;
+                    self.push(Value::Int(v))
+                }
+                b'M' => {
+                    let v = self.u16()? as i64;
+                    self.push(Value::Int(v))
+                }
+                b'J' => {
+                    let v = self.u32()? as i32 as i64;
+                    self.push(Value::Int(v))
+                }
+                0x8a => {
+                    // LONG1: little-endian two's complement of n bytes
+                    let n = self.u8()? as usize;
+                    let b = self.take(n)?;
+                    if n > 8 {
+                        return Err(self.bad("an integer wider than 64 bits"));
+                    }
+                    let mut v: i64 = 0;
+                    for (i, &byte) in b.iter().enumerate() {
+                        v |= (byte as i64) << (8 * i);
+                    }
+                    if n > 0 && n < 8 && b[n - 1] & 0x80 != 0 {
+                        v -= 1i64 << (8 * n);
+                    }
+                    self.push(Value::Int(v))
+                }
+                b'G' => {
+                    let b = self.take(8)?;
+                    self.push(Value::Float(f64::from_be_bytes(b.try_into().expect("8 bytes"))))
+                }
+                b'X' => {
+                    let n = self.u32()? as usize;
+                    let v = self.str(n)?;
+                    self.push(v)
+                }
+                0x8c => {
+                    let n = self.u8()? as usize;
+                    let v = self.str(n)?;
+                    self.push(v)
+                }
+                0x8d => {
+                    let n = self.u64()? as usize;
+                    let v = self.str(n)?;
+                    self.push(v)
+                }
+                b'U' => {
+                    let n = self.u8()? as usize;
+                    let v = self.take(n)?.to_vec();
+                    self.push(Value::Bytes(v))
+                }
+                b'T' | b'B' => {
+                    let n = self.u32()? as usize;
+                    let v = self.take(n)?.to_vec();
+                    self.push(Value::Bytes(v))
+                }
+                b'C' => {
+                    let n = self.u8()? as usize;
+                    let v = self.take(n)?.to_vec();
+                    self.push(Value::Bytes(v))
+                }
+                b'c' => {
+                    let module = self.line()?.to_string();
+                    let name = self.line()?.to_string();
+                    self.global(&module, &name)?
+                }
+                0x93 => {
+                    // STACK_GLOBAL
+                    let (Value::Str(name), Value::Str(module)) = (self.pop()?, self.pop()?) else {
+                        return Err(self.bad("STACK_GLOBAL needs two strings"));
+                    };
+                    self.global(&module, &name)?
+                }
+                b'q' => {
+                    let k = self.u8()? as u32;
+                    let v = self.top()?.clone();
+                    self.memo.insert(k, v);
+                }
+                b'r' => {
+                    let k = self.u32()?;
+                    let v = self.top()?.clone();
+                    self.memo.insert(k, v);
+                }
+                0x94 => {
+                    let k = self.memo.len() as u32;
+                    let v = self.top()?.clone();
+                    self.memo.insert(k, v);
+                }
+                b'h' | b'j' => {
+                    let k = if op == b'h' { self.u8()? as u32 } else { self.u32()? };
+                    let v = self.memo.get(&k).cloned().ok_or_else(|| self.bad("BINGET of an unset memo entry"))?;
+                    self.push(v)
+                }
+                b't' => {
+                    let items = self.pop_mark()?;
+                    self.push(Value::Tuple(items))
+                }
+                0x85 => {
+                    let a = self.pop()?;
+                    self.push(Value::Tuple(vec![a]))
+                }
+                0x86 => {
+                    let b = self.pop()?;
+                    let a = self.pop()?;
+                    self.push(Value::Tuple(vec![a, b]))
+                }
+                0x87 => {
+                    let c = self.pop()?;
+                    let b = self.pop()?;
+                    let a = self.pop()?;
+                    self.push(Value::Tuple(vec![a, b, c]))
+                }
+                b's' => {
+                    let v = self.pop()?;
+                    let k = self.pop()?;
+                    self.set_items(vec![k, v])?
+                }
+                b'u' => {
+                    let items = self.pop_mark()?;
+                    self.set_items(items)?
+                }
+                b'a' | b'e' => {
+                    let items = if op == b'a' { vec![self.pop()?] } else { self.pop_mark()? };
+                    match self.top()? {
+                        Value::List(l) => l.extend(items),
+                        _ => return Err(PickleError::Malformed { at, reason: "APPEND to something that is not a list".into() }),
+                    }
+                }
+                b'R' => {
+                    let args = self.pop()?;
+                    let callable = self.pop()?;
+                    let v = self.reduce(callable, args)?;
+                    self.push(v)
+                }
+                b'b' => {
+                    // BUILD: state for a dict (`_metadata` of a state_dict) or tensor; ignored
+                    self.pop()?;
+                    self.top()?;
+                }
+                b'Q' => {
+                    let pid = self.pop()?;
+                    let v = self.persistent(pid)?;
+                    self.push(v)
+                }
+                other => return Err(PickleError::UnknownOpcode { opcode: other, at }),
+            }
+        }
+    }
+}
+
+/// Run the pickle in `data` and return the object it builds.
+pub fn load(data: &[u8]) -> Result<Value, PickleError> {
+    Machine { data, pos: 0, stack: Vec::new(), memo: HashMap::new() }.run()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // pickle.dumps({'a': 1, 'b': [2.5, 'x'], 'c': (-3, 70000)}, protocol=2)
+    const PLAIN: &[u8] = b"\x80\x02}q\x00(X\x01\x00\x00\x00aq\x01K\x01X\x01\x00\x00\x00bq\x02]q\x03(G@\x04\x00\x00\x00\x00\x00\x00X\x01\x00\x00\x00xq\x04eX\x01\x00\x00\x00cq\x05J\xfd\xff\xff\xffJp\x11\x01\x00\x86q\x06u.";
+
+    #[test]
+    fn reads_plain_data() {
+        let v = load(PLAIN).unwrap();
+        let Value::Dict(d) = v else { panic!("{v:?}") };
+        assert_eq!(d[0], (Value::Str("a".into()), Value::Int(1)));
+        assert_eq!(d[1].1, Value::List(vec![Value::Float(2.5), Value::Str("x".into())]));
+        assert_eq!(d[2].1, Value::Tuple(vec![Value::Int(-3), Value::Int(70000)]));
+    }
+
+    #[test]
+    fn refuses_globals_by_name_before_calling_anything() {
+        // pickle.dumps of an object whose __reduce__ is (os.system, ('touch /tmp/x',))
+        let evil = b"\x80\x02cposix\nsystem\nq\x00X\x0c\x00\x00\x00touch /tmp/xq\x01\x85q\x02Rq\x03.";
+        let e = load(evil).unwrap_err();
+        assert!(matches!(&e, PickleError::Forbidden { global } if global == "posix.system"), "{e}");
+    }
+
+    #[test]
+    fn cut_short_and_unknown_opcodes_are_errors() {
+        for cut in [0, 1, 5, PLAIN.len() / 2, PLAIN.len() - 1] {
+            assert!(matches!(load(&PLAIN[..cut]), Err(PickleError::Truncated { .. })), "cut at {cut}");
+        }
+        assert_eq!(load(b"\x80\x02\xff."), Err(PickleError::UnknownOpcode { opcode: 0xff, at: 2 }));
+        assert!(matches!(load(b"\x80\x02s."), Err(PickleError::Malformed { .. })));
+    }
+}
