@@ -4,6 +4,11 @@ every probed layer's output and the final eps_hat, computed in float64 from the 
     python export/python/dump_reference.py --sizes tiny --out tests/data/reference
     python export/python/dump_reference.py --sizes small --out target/reference
 
+Or, for `mofusion-export verify`, from a trained checkpoint and its config (one file, with a
+DDIM-20 generation `ddim20.motion` [frames, J, 3] made with the portable RNG's noise):
+
+    python export/python/dump_reference.py --checkpoint model.pt --config config.json --out ref.safetensors
+
 One model file per (size, conditioning) named `{size}-{kind}.safetensors`, and one vector file
 per case named `{size}-{kind}-{frames}.safetensors` holding `input.x_t` [n, C], `input.t` [1],
 `input.context` [k, input_dim], `input.mask` [k] (1 = a real token), `layer.<module>` for each
@@ -67,7 +72,7 @@ def context_for(cfg: dict, frames: int, g: torch.Generator):
     return torch.randn(TEXT_TOKENS, cfg["conditioning"]["input_dim"], generator=g), mask
 
 
-def dump_case(model, cfg, frames, path, seed):
+def dump_case(model, cfg, frames, path, seed, extra=None):
     g = torch.Generator().manual_seed(seed)
     x_t = torch.randn(frames, cfg["channels"], generator=g)
     t = torch.tensor([float(TIMESTEPS[frames])])
@@ -101,8 +106,58 @@ def dump_case(model, cfg, frames, path, seed):
     }
     for name, out in outputs.items():
         tensors[f"layer.{name}"] = out
-    save_file(tensors, path, metadata={"case": json.dumps({"frames": frames, "t": int(t.item())})})
+    case = {"frames": frames, "t": int(t.item())}
+    if extra is not None:
+        more, meta = extra(context, mask)
+        tensors.update(more)
+        case.update(meta)
+    save_file(tensors, path, metadata={"case": json.dumps(case)})
     return len(outputs)
+
+
+NESTING_KEYS = ["ema", "model_state_dict", "state_dict", "model"]
+
+
+def state_dict_of(obj):
+    """The state_dict inside a torch.load result, as the Rust reader finds it."""
+    while isinstance(obj, dict) and not any(torch.is_tensor(v) for v in obj.values()):
+        key = next((k for k in NESTING_KEYS if isinstance(obj.get(k), dict)), None)
+        if key is None:
+            raise ValueError(f"no state_dict found among keys {list(obj)}")
+        obj = obj[key]
+    sd = {k: v for k, v in obj.items() if torch.is_tensor(v)}
+    if sd and all(k.startswith("module.") for k in sd):
+        sd = {k[len("module."):]: v for k, v in sd.items()}
+    return sd
+
+
+def dump_checkpoint(args):
+    from mofusion_ref.sampler import sample, to_positions
+
+    cfg = json.load(open(args.config))
+    sd = state_dict_of(torch.load(args.checkpoint, map_location="cpu", weights_only=True))
+    stats = cfg.pop("stats", None)
+    mean = sd.pop("stats.mean", None)
+    std = sd.pop("stats.std", None)
+    if mean is None:
+        mean, std = torch.tensor(stats["mean"]), torch.tensor(stats["std"])
+    model = MoFusionUNet(cfg)
+    model.load_state_dict({k: v.float() for k, v in sd.items()})
+    model = model.eval()
+    seed = args.seed
+
+    def ddim20(context, mask):
+        m64 = model.double()
+        traj, _ = sample(m64, cfg, args.frames, {"kind": "ddim", "steps": 20, "eta": 0.0, "spacing": "trailing"},
+                         seed, context.double() if context.numel() else None,
+                         mask if context.numel() else None)
+        model.float()
+        motion = to_positions(traj[-1], mean.double(), std.double(), cfg["joints"])
+        return {"ddim20.motion": motion.float().contiguous()}, {"seed": seed, "ddim_steps": 20}
+
+    TIMESTEPS.setdefault(args.frames, 500)
+    n = dump_case(model, cfg, args.frames, args.out, seed, extra=ddim20)
+    print(f"{args.out}: {n} layers, {args.frames} frames, DDIM-20 motion with seed {seed}")
 
 
 def main():
@@ -112,7 +167,13 @@ def main():
     ap.add_argument("--frames", nargs="+", type=int, default=FRAMES)
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=1234)
+    ap.add_argument("--checkpoint", help="a torch.save checkpoint: write one vector file for verify")
+    ap.add_argument("--config", help="the checkpoint's config JSON (with --checkpoint)")
+    ap.add_argument("--verify-frames", dest="frames_one", type=int, default=64, help="frames of the --checkpoint case")
     args = ap.parse_args()
+    if args.checkpoint:
+        args.frames = args.frames_one
+        return dump_checkpoint(args)
     os.makedirs(args.out, exist_ok=True)
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     for si, size in enumerate(args.sizes):

@@ -3,7 +3,10 @@
 //! and numerics verification against the PyTorch reference ([`verify`]).
 
 pub mod checkpoint;
+pub mod convert;
 pub mod pickle;
 pub mod spec;
+pub mod vectors;
+pub mod verify;
 
 pub use spec::{spec_report, tensor_specs};

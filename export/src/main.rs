@@ -1,12 +1,16 @@
-//! `mofusion-export`: the bridge from PyTorch checkpoints to model files. This first
-//! version lists what a config implies; conversion and quantisation build on it.
+//! `mofusion-export`: PyTorch checkpoints → model files, and the proof that the numbers held.
 
 use clap::{Parser, Subcommand};
-use mofusion_export::spec_report;
+use mofusion_export::checkpoint::{self, Checkpoint};
+use mofusion_export::convert::{convert, parse_rules, write_atomic, WeightType};
+use mofusion_export::{spec_report, verify};
+use mofusion_runtime::Model;
+use std::fmt::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "mofusion-export", version, about = "Convert and check MoFusion models")]
+#[command(name = "mofusion-export", version, about = "Convert, quantise and verify MoFusion models")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -14,24 +18,114 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// List every tensor (name and shape) a model config implies, in load order.
+    /// List every tensor (name, shape, role) a model config implies, in load order.
     Spec {
         /// A config JSON file (the `config` entry of a model file's metadata).
-        config: String,
+        config: PathBuf,
+    },
+    /// Every tensor of a checkpoint (name, dtype, shape) and where the state_dict was found.
+    Inspect {
+        /// `.pt`, `.pth`, `.ckpt` (torch.save zip) or `.safetensors`.
+        checkpoint: PathBuf,
+        /// The key the state_dict is nested under (default: the first of ema,
+        /// model_state_dict, state_dict, model that holds one).
+        #[arg(long)]
+        key: Option<String>,
+    },
+    /// Write a model file from a checkpoint and a config, checking every tensor.
+    Convert {
+        checkpoint: PathBuf,
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Weight matrices and kernels as f32, f16 or int8 (per-output-channel scales).
+        #[arg(long, default_value = "f32")]
+        dtype: String,
+        /// Rename rules, one `FROM -> TO` a line, for checkpoints whose module names differ.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        #[arg(long)]
+        key: Option<String>,
+    },
+    /// Compare a model file with reference vectors of the PyTorch reference
+    /// (`export/python/dump_reference.py --checkpoint`); exits 1 above the tolerance.
+    Verify {
+        model: PathBuf,
+        #[arg(long)]
+        reference: PathBuf,
     },
 }
 
+fn inspect(ck: &Checkpoint) -> String {
+    let mut s = String::new();
+    let nesting = if ck.nesting.is_empty() { "top level".to_string() } else { ck.nesting.join(" → ") };
+    let _ = writeln!(s, "format     {}", ck.format);
+    let _ = writeln!(s, "state_dict {nesting}{}", if ck.stripped_module_prefix { ", `module.` prefix stripped" } else { "" });
+    if !ck.skipped.is_empty() {
+        let _ = writeln!(s, "skipped    {} non-tensor entries: {}", ck.skipped.len(), ck.skipped.join(", "));
+    }
+    let mut total = 0usize;
+    for (name, t) in &ck.tensors {
+        total += t.shape.iter().product::<usize>();
+        let _ = writeln!(s, "{name} {} {:?}", t.dtype, t.shape);
+    }
+    let _ = writeln!(s, "{} tensors, {total} values", ck.tensors.len());
+    s
+}
+
+fn run(cli: Cli) -> Result<(String, bool), String> {
+    match cli.command {
+        Command::Spec { config } => {
+            let json = std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            Ok((spec_report(&json).map_err(|e| format!("{}: {e}", config.display()))?, true))
+        }
+        Command::Inspect { checkpoint, key } => {
+            let ck = checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+            Ok((inspect(&ck), true))
+        }
+        Command::Convert { checkpoint, config, output, dtype, map, key } => {
+            let weight_type =
+                WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
+            let json = std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            let rules = match &map {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+                    parse_rules(&text).map_err(|e| format!("{}: {e}", p.display()))?
+                }
+                None => Vec::new(),
+            };
+            let ck = checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+            let done = convert(&ck, &json, weight_type, &rules).map_err(|e| e.to_string())?;
+            write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
+            Ok((
+                format!(
+                    "{}: {} tensors, {} weights, {} bytes\n",
+                    output.display(),
+                    done.tensors,
+                    done.weight_type.as_str(),
+                    done.bytes.len()
+                ),
+                true,
+            ))
+        }
+        Command::Verify { model, reference } => {
+            let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;
+            let report = verify::verify(&m, &reference)?;
+            Ok((report.table(), report.pass()))
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Spec { config } => std::fs::read_to_string(&config)
-            .map_err(|e| format!("cannot read {config}: {e}"))
-            .and_then(|json| spec_report(&json).map_err(|e| format!("{config}: {e}"))),
-    };
-    match result {
-        Ok(text) => {
+    match run(Cli::parse()) {
+        Ok((text, pass)) => {
             print!("{text}");
-            ExitCode::SUCCESS
+            if pass {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -46,69 +46,7 @@ pub fn max_abs(a: &[f32], b: &[f32]) -> f64 {
     a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).fold(0.0, f64::max)
 }
 
-/// A vector file's tensors as f32 (U8 tensors are widened), with their shapes.
-pub struct Vectors {
-    pub tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
-    pub metadata: std::collections::HashMap<String, String>,
-}
-
-impl Vectors {
-    pub fn read(path: &Path) -> Vectors {
-        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let st = SafeTensors::deserialize(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
-        let mut metadata = meta.metadata().clone().unwrap_or_default();
-        // a single entry holding a JSON object (the writers' `case` or `request`) is flattened
-        if metadata.len() == 1 {
-            let value = metadata.values().next().unwrap().clone();
-            if let Ok(serde_json::Value::Object(fields)) = serde_json::from_str::<serde_json::Value>(&value) {
-                for (k, v) in fields {
-                    let text = match v {
-                        serde_json::Value::String(s) => s,
-                        other => other.to_string(),
-                    };
-                    metadata.insert(k, text);
-                }
-            }
-        }
-        let mut tensors = BTreeMap::new();
-        for (name, view) in st.tensors() {
-            let values: Vec<f32> = match view.dtype() {
-                Dtype::F32 => {
-                    view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
-                }
-                Dtype::U8 => view.data().iter().map(|&b| b as f32).collect(),
-                other => panic!("{}: tensor {name} has unexpected dtype {other:?}", path.display()),
-            };
-            tensors.insert(name, (view.shape().to_vec(), values));
-        }
-        Vectors { tensors, metadata }
-    }
-
-    /// A metadata entry, parsed.
-    pub fn meta<T: std::str::FromStr>(&self, key: &str) -> T {
-        let v = self.metadata.get(key).unwrap_or_else(|| panic!("no metadata {key}"));
-        v.parse().unwrap_or_else(|_| panic!("metadata {key} = {v} does not parse"))
-    }
-
-    /// Raw bytes of a U8 tensor.
-    pub fn bytes(&self, name: &str) -> Vec<u8> {
-        self.get(name).iter().map(|&v| v as u8).collect()
-    }
-
-    pub fn get(&self, name: &str) -> &[f32] {
-        &self.tensors.get(name).unwrap_or_else(|| panic!("no tensor {name} in the vectors")).1
-    }
-
-    pub fn shape(&self, name: &str) -> &[usize] {
-        &self.tensors.get(name).unwrap_or_else(|| panic!("no tensor {name} in the vectors")).0
-    }
-
-    /// The `layer.*` entries, names without the prefix.
-    pub fn layers(&self) -> impl Iterator<Item = (&str, &[f32])> {
-        self.tensors.iter().filter_map(|(k, (_, v))| k.strip_prefix("layer.").map(|n| (n, v.as_slice())))
-    }
-}
+pub use mofusion_export::vectors::Vectors;
 
 /// A safetensors file taken apart, to be changed and written again (for bad-input tests).
 pub struct RawFile {

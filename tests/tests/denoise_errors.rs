@@ -166,7 +166,7 @@ fn plan_is_used_to_its_last_float() {
     use mofusion_tests::Vectors;
     for kind in ["none", "audio", "text"] {
         let m = model(kind);
-        let v = Vectors::read(&reference_dir().join(format!("tiny-{kind}-304.safetensors")));
+        let v = Vectors::read(&reference_dir().join(format!("tiny-{kind}-304.safetensors"))).unwrap();
         let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
         let plan = Plan::new(m.core_config(), frames, tokens).unwrap();
         let sentinel = f32::from_bits(0x7fc0_1234);

@@ -64,7 +64,7 @@ fn denoiser_allocates_nothing() {
     for kind in ["none", "audio", "text"] {
         let dir = reference_dir();
         let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
-        let v = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors")));
+        let v = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors"))).unwrap();
         let cfg = model.core_config();
         let unet = model.unet().unwrap();
         let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);

@@ -100,7 +100,7 @@ fn run_dir(dir: &Path, cx: &dyn Compute, backend: &str) -> usize {
         let model_stem = stem.rsplit_once('-').unwrap().0;
         let model_path = dir.join(format!("{model_stem}.safetensors"));
         let model = Model::load(&model_path).unwrap_or_else(|e| panic!("{}: {e}", model_path.display()));
-        let vectors = Vectors::read(case);
+        let vectors = Vectors::read(case).unwrap();
         match run_case(&model, &vectors, cx) {
             Ok(o) => println!(
                 "{backend:8} {stem:18} worst NMSE {:.3e} ({}), max-abs {:.3e} over {} layers + eps",

@@ -10,7 +10,7 @@ use mofusion_tests::{max_abs, nmse, reference_dir, sampler_dir, Vectors, SAMPLER
 
 #[test]
 fn rng_matches_the_python_port_bit_for_bit() {
-    let v = Vectors::read(&sampler_dir().join("rng.safetensors"));
+    let v = Vectors::read(&sampler_dir().join("rng.safetensors")).unwrap();
     for seed in [0u64, 42, 12345678901234567] {
         let mut r = Rng::new(seed);
         let bytes = v.bytes(&format!("u64.{seed}"));
@@ -54,8 +54,8 @@ fn method_of(v: &Vectors) -> Method {
     match v.metadata["method"].as_str() {
         "ddpm" => Method::Ddpm,
         _ => Method::Ddim {
-            steps: v.meta("steps"),
-            eta: v.meta("eta"),
+            steps: v.meta("steps").unwrap(),
+            eta: v.meta("eta").unwrap(),
             spacing: match v.metadata["spacing"].as_str() {
                 "linspace" => Spacing::Linspace,
                 "leading" => Spacing::Leading,
@@ -67,11 +67,11 @@ fn method_of(v: &Vectors) -> Method {
 
 fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
     let model = Model::load(reference_dir().join("tiny-audio.safetensors")).unwrap();
-    let v = Vectors::read(&sampler_dir().join(format!("{case}.safetensors")));
+    let v = Vectors::read(&sampler_dir().join(format!("{case}.safetensors"))).unwrap();
     let cfg = model.core_config();
     let unet = model.unet().unwrap();
-    let frames: usize = v.meta("frames");
-    let guidance: f32 = v.meta("guidance");
+    let frames: usize = v.meta("frames").unwrap();
+    let guidance: f32 = v.meta("guidance").unwrap();
     let tokens = v.shape("context")[0];
     let mask: Vec<bool> = v.get("mask").iter().map(|&m| m != 0.0).collect();
     let plan = Plan::sampling(cfg, frames, tokens, guidance != 1.0).unwrap();
@@ -97,7 +97,7 @@ fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
     let s = Sampling { method: method_of(&v), guidance, known };
     let mut x = vec![0.0f32; frames * cfg.channels];
     let mut trace = Collect(Vec::new());
-    let mut noise = Counting(Rng::new(v.meta("seed")), 0);
+    let mut noise = Counting(Rng::new(v.meta("seed").unwrap()), 0);
     sample(&unet, cx, &mut ws, frames, &s, &mut noise, &mut x, &mut trace).unwrap();
 
     let traj = v.get("trajectory");

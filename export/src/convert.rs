@@ -1,0 +1,334 @@
+//! Checkpoint + config → model file: rename rules, every shape checked against the config
+//! (all problems listed at once), the data statistics, quantisation, an atomic write.
+
+use crate::checkpoint::Checkpoint;
+use crate::spec::{tensor_specs, Spec};
+use mofusion_core::Role;
+use mofusion_runtime::model::{SCALE_SUFFIX, STATS_MEAN, STATS_STD};
+use mofusion_runtime::{LoadError, Model, ModelConfig};
+use safetensors::tensor::{Dtype, TensorView};
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::Path;
+
+/// How weight matrices and kernels are stored; biases, norms and statistics stay f32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightType {
+    F32,
+    F16,
+    /// Symmetric int8, one f32 scale per output channel.
+    Int8,
+}
+
+impl WeightType {
+    pub fn parse(s: &str) -> Option<WeightType> {
+        match s {
+            "f32" => Some(WeightType::F32),
+            "f16" => Some(WeightType::F16),
+            "int8" => Some(WeightType::Int8),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WeightType::F32 => "f32",
+            WeightType::F16 => "f16",
+            WeightType::Int8 => "int8",
+        }
+    }
+}
+
+#[derive(Debug)]
+pub enum ConvertError {
+    Config(LoadError),
+    /// The checkpoint and the config disagree; every problem is listed.
+    Mismatch {
+        missing: Vec<(String, Vec<usize>)>,
+        unexpected: Vec<(String, Vec<usize>)>,
+        misshaped: Vec<(String, Vec<usize>, Vec<usize>)>,
+        not_float: Vec<(String, String)>,
+    },
+    Stats(String),
+    Rules(String),
+    Io(String),
+}
+
+impl fmt::Display for ConvertError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConvertError::Config(e) => write!(f, "config: {e}"),
+            ConvertError::Mismatch { missing, unexpected, misshaped, not_float } => {
+                writeln!(
+                    f,
+                    "the checkpoint does not fit the config: {} missing, {} unexpected, {} mis-shaped, {} not float",
+                    missing.len(),
+                    unexpected.len(),
+                    misshaped.len(),
+                    not_float.len()
+                )?;
+                for (n, s) in missing {
+                    writeln!(f, "  missing     {n} {s:?}")?;
+                }
+                for (n, s) in unexpected {
+                    writeln!(f, "  unexpected  {n} {s:?}")?;
+                }
+                for (n, want, got) in misshaped {
+                    writeln!(f, "  mis-shaped  {n}: checkpoint {got:?}, config {want:?}")?;
+                }
+                for (n, d) in not_float {
+                    writeln!(f, "  not float   {n} ({d})")?;
+                }
+                write!(f, "(a mapping file of rename rules fixes names that differ: --map RULES)")
+            }
+            ConvertError::Stats(e) => write!(f, "data statistics: {e}"),
+            ConvertError::Rules(e) => write!(f, "mapping rules: {e}"),
+            ConvertError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for ConvertError {}
+
+/// Rename rules, one `FROM -> TO` a line (`#` starts a comment): every occurrence of FROM in a
+/// checkpoint name becomes TO, rules applied in order.
+pub fn parse_rules(text: &str) -> Result<Vec<(String, String)>, ConvertError> {
+    let mut rules = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let Some((from, to)) = line.split_once("->") else {
+            return Err(ConvertError::Rules(format!("line {}: `{line}` is not `FROM -> TO`", i + 1)));
+        };
+        let from = from.trim();
+        if from.is_empty() {
+            return Err(ConvertError::Rules(format!("line {}: empty FROM", i + 1)));
+        }
+        rules.push((from.to_string(), to.trim().to_string()));
+    }
+    Ok(rules)
+}
+
+fn rename(name: &str, rules: &[(String, String)]) -> String {
+    rules.iter().fold(name.to_string(), |n, (from, to)| n.replace(from, to))
+}
+
+/// The statistics from the checkpoint (`stats.mean`, `stats.std`) or the config's `stats`
+/// object (`{"mean": [...], "std": [...]}`).
+fn statistics(
+    tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+    config: &serde_json::Value,
+    channels: usize,
+) -> Result<(Vec<f32>, Vec<f32>), ConvertError> {
+    let from_ckpt = |n: &str| tensors.get(n).map(|(_, v)| v.clone());
+    let from_config = |k: &str| -> Option<Vec<f32>> {
+        config.get("stats")?.get(k)?.as_array()?.iter().map(|v| v.as_f64().map(|x| x as f32)).collect()
+    };
+    let mean = from_ckpt(STATS_MEAN).or_else(|| from_config("mean"));
+    let std = from_ckpt(STATS_STD).or_else(|| from_config("std"));
+    let (Some(mean), Some(std)) = (mean, std) else {
+        return Err(ConvertError::Stats(
+            "none found: put tensors stats.mean and stats.std in the checkpoint, or \
+             \"stats\": {\"mean\": [...], \"std\": [...]} (one value per channel) in the config"
+                .into(),
+        ));
+    };
+    if mean.len() != channels || std.len() != channels {
+        return Err(ConvertError::Stats(format!(
+            "{} means and {} stds for {channels} channels",
+            mean.len(),
+            std.len()
+        )));
+    }
+    if let Some(i) = std.iter().position(|s| !(*s > 0.0 && s.is_finite())) {
+        return Err(ConvertError::Stats(format!("std[{i}] = {} is not positive", std[i])));
+    }
+    if let Some(i) = mean.iter().position(|m| !m.is_finite()) {
+        return Err(ConvertError::Stats(format!("mean[{i}] is not finite")));
+    }
+    Ok((mean, std))
+}
+
+/// Symmetric int8 per output channel: scale = max|w| / 127 over each output channel (axis
+/// `out_axis` of `shape`), q = round(w / scale).
+pub fn quantise_int8(values: &[f32], shape: &[usize], out_axis: usize) -> (Vec<i8>, Vec<f32>) {
+    let outputs = shape[out_axis];
+    let inner: usize = shape[out_axis + 1..].iter().product();
+    let channel = |i: usize| (i / inner) % outputs;
+    let mut max = vec![0.0f32; outputs];
+    for (i, &v) in values.iter().enumerate() {
+        let c = channel(i);
+        max[c] = max[c].max(v.abs());
+    }
+    let scale: Vec<f32> = max.iter().map(|m| m / 127.0).collect();
+    let q = values
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let s = scale[channel(i)];
+            if s == 0.0 {
+                0
+            } else {
+                (v / s).round().clamp(-127.0, 127.0) as i8
+            }
+        })
+        .collect();
+    (q, scale)
+}
+
+enum Out {
+    F32(Vec<f32>),
+    F16(Vec<half::f16>),
+    I8(Vec<i8>),
+}
+
+impl Out {
+    fn bytes(&self) -> (Dtype, Vec<u8>) {
+        match self {
+            Out::F32(v) => (Dtype::F32, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+            Out::F16(v) => (Dtype::F16, v.iter().flat_map(|x| x.to_bits().to_le_bytes()).collect()),
+            Out::I8(v) => (Dtype::I8, v.iter().map(|&x| x as u8).collect()),
+        }
+    }
+}
+
+/// What a conversion produced.
+pub struct Converted {
+    pub bytes: Vec<u8>,
+    pub tensors: usize,
+    pub weight_type: WeightType,
+}
+
+/// Build the model file's bytes from a checkpoint, a config JSON and the weight type.
+pub fn convert(
+    ck: &Checkpoint,
+    config_json: &str,
+    weight_type: WeightType,
+    rules: &[(String, String)],
+) -> Result<Converted, ConvertError> {
+    let config = ModelConfig::from_json(config_json).map_err(ConvertError::Config)?;
+    let raw: serde_json::Value = serde_json::from_str(config_json).map_err(|e| ConvertError::Io(e.to_string()))?;
+    let specs = tensor_specs(&config).map_err(ConvertError::Config)?;
+
+    let mut tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)> = BTreeMap::new();
+    let mut not_float = Vec::new();
+    let mut shapes: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (name, t) in &ck.tensors {
+        let name = rename(name, rules);
+        shapes.insert(name.clone(), t.shape.clone());
+        match &t.values {
+            Some(v) => {
+                tensors.insert(name, (t.shape.clone(), v.clone()));
+            }
+            None => not_float.push((name, t.dtype.clone())),
+        }
+    }
+    let wanted: HashMap<&str, &Spec> = specs.iter().map(|s| (s.name.as_str(), s)).collect();
+    let is_stat = |n: &str| n == STATS_MEAN || n == STATS_STD;
+    let missing: Vec<_> = specs
+        .iter()
+        .filter(|s| !is_stat(&s.name) && !shapes.contains_key(&s.name))
+        .map(|s| (s.name.clone(), s.shape.clone()))
+        .collect();
+    let unexpected: Vec<_> = shapes
+        .iter()
+        .filter(|(n, _)| !wanted.contains_key(n.as_str()))
+        .map(|(n, s)| (n.clone(), s.clone()))
+        .collect();
+    let misshaped: Vec<_> = specs
+        .iter()
+        .filter_map(|s| shapes.get(&s.name).filter(|got| **got != s.shape).map(|got| (s.name.clone(), s.shape.clone(), got.clone())))
+        .collect();
+    not_float.retain(|(n, _)| wanted.contains_key(n.as_str()));
+    if !(missing.is_empty() && unexpected.is_empty() && misshaped.is_empty() && not_float.is_empty()) {
+        return Err(ConvertError::Mismatch { missing, unexpected, misshaped, not_float });
+    }
+    let (mean, std) = statistics(&tensors, &raw, config.channels)?;
+
+    let mut out: Vec<(String, Vec<usize>, Out)> = Vec::new();
+    for s in &specs {
+        if is_stat(&s.name) {
+            continue;
+        }
+        let values = &tensors[&s.name].1;
+        match (s.role, weight_type) {
+            (Role::Vector, _) | (Role::Matrix { .. }, WeightType::F32) => {
+                out.push((s.name.clone(), s.shape.clone(), Out::F32(values.clone())))
+            }
+            (Role::Matrix { .. }, WeightType::F16) => out.push((
+                s.name.clone(),
+                s.shape.clone(),
+                Out::F16(values.iter().map(|&v| half::f16::from_f32(v)).collect()),
+            )),
+            (Role::Matrix { out_axis }, WeightType::Int8) => {
+                let (q, scale) = quantise_int8(values, &s.shape, out_axis);
+                let outputs = s.shape[out_axis];
+                out.push((s.name.clone(), s.shape.clone(), Out::I8(q)));
+                out.push((format!("{}{SCALE_SUFFIX}", s.name), vec![outputs], Out::F32(scale)));
+            }
+        }
+    }
+    let channels = config.channels;
+    out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
+    out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
+
+    let encoded: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> =
+        out.iter().map(|(n, s, o)| {
+            let (d, b) = o.bytes();
+            (n.clone(), s.clone(), d, b)
+        }).collect();
+    let views: Vec<(String, TensorView)> = encoded
+        .iter()
+        .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).expect("sizes match by construction")))
+        .collect();
+    let metadata = HashMap::from([("config".to_string(), config.to_json())]);
+    let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Io(e.to_string()))?;
+    // the runtime must accept what was written
+    Model::from_bytes(&bytes).map_err(ConvertError::Config)?;
+    Ok(Converted { bytes, tensors: out.len(), weight_type })
+}
+
+/// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a
+/// failed run leaves nothing behind.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ConvertError> {
+    use std::io::Write;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("model");
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    match result.and_then(|_| std::fs::rename(&tmp, path)) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(ConvertError::Io(format!("cannot write {}: {e}", path.display())))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn int8_is_per_output_channel_and_symmetric() {
+        // [out=2, in=3]: channel 0 max 1.27 → scale 0.01; channel 1 all zero → scale 0
+        let (q, s) = quantise_int8(&[1.27, -0.5, 0.004, 0.0, 0.0, 0.0], &[2, 3], 0);
+        assert_eq!(s, vec![0.01, 0.0]);
+        assert_eq!(q, vec![127, -50, 0, 0, 0, 0]);
+        // transposed-conv layout [in=2, out=2, k=1]: outputs along axis 1
+        let (q, s) = quantise_int8(&[1.0, 2.0, -1.0, 0.5], &[2, 2, 1], 1);
+        assert_eq!(s, vec![1.0 / 127.0, 2.0 / 127.0]);
+        assert_eq!(q, vec![127, 127, -127, 32]);
+    }
+
+    #[test]
+    fn rules_parse_and_apply_in_order() {
+        let rules = parse_rules("# from the training repo\nnet.unet. -> \nmid.attn -> mid_attn  # renamed\n").unwrap();
+        assert_eq!(rename("net.unet.mid.attn.to_q.weight", &rules), "mid_attn.to_q.weight");
+        assert!(parse_rules("a = b").unwrap_err().to_string().contains("line 1"));
+    }
+}
