@@ -106,8 +106,8 @@ fn every_mismatch_is_listed_at_once() {
     assert_eq!(missing.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(), ["mid_attn.ff.2.weight", "mid_attn.ff.2.bias"]);
     assert_eq!(unexpected.len(), 2);
     assert!(unexpected.iter().all(|u| u.0.starts_with("mid_attn.ffn.2.")));
-    // 2 convolutions per ResBlock × 15 ResBlocks + the final block
-    assert_eq!(misshaped.len(), 31);
+    // 2 convolutions per ResBlock × 16 ResBlocks (8 down, 2 middle, 6 up) + the final block
+    assert_eq!(misshaped.len(), 33);
     assert!(misshaped.contains(&("final_conv.0.block.0.weight".into(), vec![8, 8, 3], vec![8, 8, 5])));
     assert!(not_float.is_empty());
 }
