@@ -118,7 +118,9 @@ pub trait Compute: Sync {
     /// to `gemm` and runs the scalar reference for f16 and int8.
     fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
         match b.weight {
-            Weight::F32(data) => self.gemm(m, k, n, a, MatRef { data, offset: b.offset, rs: b.rs, cs: b.cs }, c, accumulate),
+            Weight::F32(data) => {
+                self.gemm(m, k, n, a, MatRef { data, offset: b.offset, rs: b.rs, cs: b.cs }, c, accumulate)
+            }
             _ => gemm_weight_scalar(m, k, n, a, b, c, accumulate),
         }
     }

@@ -42,7 +42,11 @@ pub enum CkptError {
     /// The archive or pickle is readable but not a state_dict this reader understands.
     Layout(String),
     /// A tensor's shape and strides reach past its storage.
-    Storage { tensor: String, needs: usize, has: usize },
+    Storage {
+        tensor: String,
+        needs: usize,
+        has: usize,
+    },
     Safetensors(String),
 }
 
@@ -58,10 +62,9 @@ impl fmt::Display for CkptError {
             CkptError::Zip(e) => write!(f, "not a readable torch.save zip archive (truncated or corrupt?): {e}"),
             CkptError::Pickle(e) => write!(f, "{e}"),
             CkptError::Layout(e) => write!(f, "{e}"),
-            CkptError::Storage { tensor, needs, has } => write!(
-                f,
-                "tensor `{tensor}` reaches element {needs} of its storage, which holds {has} elements"
-            ),
+            CkptError::Storage { tensor, needs, has } => {
+                write!(f, "tensor `{tensor}` reaches element {needs} of its storage, which holds {has} elements")
+            }
             CkptError::Safetensors(e) => write!(f, "not a valid safetensors file: {e}"),
         }
     }
@@ -184,7 +187,8 @@ fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<CkptTensor, 
         return Err(CkptError::Storage { tensor: name.into(), needs: last, has: t.storage_numel });
     }
     let dtype = t.storage.dtype().to_string();
-    let float = matches!(t.storage, StorageType::Float | StorageType::Half | StorageType::BFloat16 | StorageType::Double);
+    let float =
+        matches!(t.storage, StorageType::Float | StorageType::Half | StorageType::BFloat16 | StorageType::Double);
     if !float {
         return Ok(CkptTensor { dtype, shape: t.shape.clone(), values: None });
     }
@@ -228,14 +232,24 @@ fn read_safetensors(bytes: &[u8]) -> Result<Checkpoint, CkptError> {
     for (name, view) in st.tensors() {
         let d = view.data();
         let (dtype, values) = match view.dtype() {
-            Dtype::F32 => ("float32", Some(d.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())),
+            Dtype::F32 => {
+                ("float32", Some(d.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()))
+            }
             Dtype::F16 => (
                 "float16",
-                Some(d.chunks_exact(2).map(|b| half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32()).collect()),
+                Some(
+                    d.chunks_exact(2)
+                        .map(|b| half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32())
+                        .collect(),
+                ),
             ),
             Dtype::BF16 => (
                 "bfloat16",
-                Some(d.chunks_exact(2).map(|b| f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16)).collect()),
+                Some(
+                    d.chunks_exact(2)
+                        .map(|b| f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16))
+                        .collect(),
+                ),
             ),
             Dtype::I8 => ("int8", None),
             Dtype::I64 => ("int64", None),

@@ -232,14 +232,13 @@ pub fn convert(
         .filter(|s| !is_stat(&s.name) && !shapes.contains_key(&s.name))
         .map(|s| (s.name.clone(), s.shape.clone()))
         .collect();
-    let unexpected: Vec<_> = shapes
-        .iter()
-        .filter(|(n, _)| !wanted.contains_key(n.as_str()))
-        .map(|(n, s)| (n.clone(), s.clone()))
-        .collect();
+    let unexpected: Vec<_> =
+        shapes.iter().filter(|(n, _)| !wanted.contains_key(n.as_str())).map(|(n, s)| (n.clone(), s.clone())).collect();
     let misshaped: Vec<_> = specs
         .iter()
-        .filter_map(|s| shapes.get(&s.name).filter(|got| **got != s.shape).map(|got| (s.name.clone(), s.shape.clone(), got.clone())))
+        .filter_map(|s| {
+            shapes.get(&s.name).filter(|got| **got != s.shape).map(|got| (s.name.clone(), s.shape.clone(), got.clone()))
+        })
         .collect();
     not_float.retain(|(n, _)| wanted.contains_key(n.as_str()));
     if !(missing.is_empty() && unexpected.is_empty() && misshaped.is_empty() && not_float.is_empty()) {
@@ -274,11 +273,13 @@ pub fn convert(
     out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
     out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
 
-    let encoded: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> =
-        out.iter().map(|(n, s, o)| {
+    let encoded: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = out
+        .iter()
+        .map(|(n, s, o)| {
             let (d, b) = o.bytes();
             (n.clone(), s.clone(), d, b)
-        }).collect();
+        })
+        .collect();
     let views: Vec<(String, TensorView)> = encoded
         .iter()
         .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).expect("sizes match by construction")))

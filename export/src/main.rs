@@ -61,7 +61,11 @@ fn inspect(ck: &Checkpoint) -> String {
     let mut s = String::new();
     let nesting = if ck.nesting.is_empty() { "top level".to_string() } else { ck.nesting.join(" → ") };
     let _ = writeln!(s, "format     {}", ck.format);
-    let _ = writeln!(s, "state_dict {nesting}{}", if ck.stripped_module_prefix { ", `module.` prefix stripped" } else { "" });
+    let _ = writeln!(
+        s,
+        "state_dict {nesting}{}",
+        if ck.stripped_module_prefix { ", `module.` prefix stripped" } else { "" }
+    );
     if !ck.skipped.is_empty() {
         let _ = writeln!(s, "skipped    {} non-tensor entries: {}", ck.skipped.len(), ck.skipped.join(", "));
     }
@@ -77,17 +81,20 @@ fn inspect(ck: &Checkpoint) -> String {
 fn run(cli: Cli) -> Result<(String, bool), String> {
     match cli.command {
         Command::Spec { config } => {
-            let json = std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            let json =
+                std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
             Ok((spec_report(&json).map_err(|e| format!("{}: {e}", config.display()))?, true))
         }
         Command::Inspect { checkpoint, key } => {
-            let ck = checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+            let ck =
+                checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
             Ok((inspect(&ck), true))
         }
         Command::Convert { checkpoint, config, output, dtype, map, key } => {
             let weight_type =
                 WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
-            let json = std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            let json =
+                std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
             let rules = match &map {
                 Some(p) => {
                     let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
@@ -95,7 +102,8 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
                 }
                 None => Vec::new(),
             };
-            let ck = checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+            let ck =
+                checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
             let done = convert(&ck, &json, weight_type, &rules).map_err(|e| e.to_string())?;
             write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
             Ok((

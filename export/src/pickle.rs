@@ -107,12 +107,22 @@ pub enum Value {
 #[derive(Debug, Clone, PartialEq)]
 pub enum PickleError {
     /// The data ends before STOP or inside an opcode's argument.
-    Truncated { at: usize },
-    UnknownOpcode { opcode: u8, at: usize },
+    Truncated {
+        at: usize,
+    },
+    UnknownOpcode {
+        opcode: u8,
+        at: usize,
+    },
     /// A global outside the allow-list: never imported, never called.
-    Forbidden { global: String },
+    Forbidden {
+        global: String,
+    },
     /// An opcode met a stack it cannot work on (a malformed or hostile pickle).
-    Malformed { at: usize, reason: String },
+    Malformed {
+        at: usize,
+        reason: String,
+    },
 }
 
 impl fmt::Display for PickleError {
@@ -156,7 +166,11 @@ struct Machine<'a> {
 
 impl<'a> Machine<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], PickleError> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or(PickleError::Truncated { at: self.data.len() })?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.data.len())
+            .ok_or(PickleError::Truncated { at: self.data.len() })?;
         let s = &self.data[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -240,7 +254,7 @@ impl<'a> Machine<'a> {
     }
 
     fn set_items(&mut self, pairs: Vec<Value>) -> Result<(), PickleError> {
-        if pairs.len() % 2 != 0 {
+        if !pairs.len().is_multiple_of(2) {
             return Err(self.bad("SETITEMS with an odd number of values"));
         }
         let at = self.pos;
@@ -278,7 +292,9 @@ impl<'a> Machine<'a> {
         };
         let dims = |v: Value| -> Option<Vec<usize>> {
             match v {
-                Value::Tuple(t) => t.into_iter().map(|d| if let Value::Int(i) = d { usize::try_from(i).ok() } else { None }).collect(),
+                Value::Tuple(t) => {
+                    t.into_iter().map(|d| if let Value::Int(i) = d { usize::try_from(i).ok() } else { None }).collect()
+                }
                 _ => None,
             }
         };
@@ -294,7 +310,8 @@ impl<'a> Machine<'a> {
     fn persistent(&self, pid: Value) -> Result<Value, PickleError> {
         // ('storage', storage_type, key, location, numel)
         if let Value::Tuple(t) = pid {
-            if let [Value::Str(tag), Value::Global(Global::Storage(storage)), Value::Str(key), _, Value::Int(numel)] = t.as_slice()
+            if let [Value::Str(tag), Value::Global(Global::Storage(storage)), Value::Str(key), _, Value::Int(numel)] =
+                t.as_slice()
             {
                 if tag == "storage" && *numel >= 0 {
                     return Ok(Value::Storage { storage: *storage, key: key.clone(), numel: *numel as usize });
@@ -449,7 +466,12 @@ impl<'a> Machine<'a> {
                     let items = if op == b'a' { vec![self.pop()?] } else { self.pop_mark()? };
                     match self.top()? {
                         Value::List(l) => l.extend(items),
-                        _ => return Err(PickleError::Malformed { at, reason: "APPEND to something that is not a list".into() }),
+                        _ => {
+                            return Err(PickleError::Malformed {
+                                at,
+                                reason: "APPEND to something that is not a list".into(),
+                            })
+                        }
                     }
                 }
                 b'R' => {

@@ -34,9 +34,13 @@ impl Vectors {
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let values: Vec<f32> = match view.dtype() {
-                Dtype::F32 => view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+                Dtype::F32 => {
+                    view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+                }
                 Dtype::U8 => view.data().iter().map(|&b| b as f32).collect(),
-                other => return Err(format!("{}: tensor {name} has dtype {other:?}, expected F32 or U8", path.display())),
+                other => {
+                    return Err(format!("{}: tensor {name} has dtype {other:?}, expected F32 or U8", path.display()))
+                }
             };
             tensors.insert(name, (view.shape().to_vec(), values));
         }

@@ -107,7 +107,9 @@ impl Probe for Collect {
 /// Run `model` on the vectors at `path` and compare.
 pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
     let v = Vectors::read(path)?;
-    let need = |n: &str| v.try_get(n).ok_or_else(|| format!("{}: no tensor `{n}` (not a reference vector file?)", path.display()));
+    let need = |n: &str| {
+        v.try_get(n).ok_or_else(|| format!("{}: no tensor `{n}` (not a reference vector file?)", path.display()))
+    };
     let cfg = model.core_config();
     let x_t = need("input.x_t")?;
     let frames = v.shape("input.x_t").first().copied().unwrap_or(0);
@@ -134,9 +136,14 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
 
     let mpjpe_mm = match (v.try_get("ddim20.motion"), v.meta::<u64>("seed")) {
         (Some(want), Some(seed)) => {
-            let s = Sampling { method: Method::Ddim { steps: 20, eta: 0.0, spacing: Spacing::Trailing }, guidance: 1.0, known: None };
+            let s = Sampling {
+                method: Method::Ddim { steps: 20, eta: 0.0, spacing: Spacing::Trailing },
+                guidance: 1.0,
+                known: None,
+            };
             let mut x = vec![0.0f32; frames * cfg.channels];
-            sample(&unet, &cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace).map_err(|e| e.to_string())?;
+            sample(&unet, &cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)
+                .map_err(|e| e.to_string())?;
             let mut p = vec![0.0f32; x.len()];
             to_positions(&x, model.stats_mean(), model.stats_std(), &mut p).map_err(|e| e.to_string())?;
             if want.len() != p.len() {

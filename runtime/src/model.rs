@@ -3,11 +3,11 @@
 
 use crate::config::ModelConfig;
 use crate::error::LoadError;
+use half::f16;
 use mofusion_core::error::{name, shape};
 use mofusion_core::{Config, Error, Role, UNet, Weight, WeightSource};
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
-use half::f16;
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
 use std::path::Path;

@@ -103,7 +103,10 @@ fn every_mismatch_is_listed_at_once() {
     else {
         panic!("expected a mismatch")
     };
-    assert_eq!(missing.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(), ["mid_attn.ff.2.weight", "mid_attn.ff.2.bias"]);
+    assert_eq!(
+        missing.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(),
+        ["mid_attn.ff.2.weight", "mid_attn.ff.2.bias"]
+    );
     assert_eq!(unexpected.len(), 2);
     assert!(unexpected.iter().all(|u| u.0.starts_with("mid_attn.ffn.2.")));
     // 2 convolutions per ResBlock × 16 ResBlocks (8 down, 2 middle, 6 up) + the final block
