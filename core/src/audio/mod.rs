@@ -1,0 +1,9 @@
+//! The audio front end of `docs/MODEL.md`: resampling to 16 kHz and a streaming log-mel
+//! spectrogram matching `librosa.feature.melspectrogram` (Slaney mel scale and norm).
+
+pub mod fft;
+pub mod mel;
+pub mod resample;
+
+pub use mel::{LogMel, MelConfig};
+pub use resample::{resample, resampled_len};

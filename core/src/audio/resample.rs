@@ -1,0 +1,71 @@
+//! Band-limited resampling by a windowed sinc: each output sample is the input evaluated at
+//! its instant through a low-pass kernel (cut-off at 0.945 × the lower Nyquist, 32 zero
+//! crossings each side, 4-term Blackman–Harris window), computed exactly per tap.
+
+use crate::error::{check_len, Error};
+
+const ZERO_CROSSINGS: f64 = 32.0;
+const ROLLOFF: f64 = 0.945;
+
+/// Output samples for `n` input samples: ⌈n · to / from⌉ (librosa's length).
+pub fn resampled_len(n: usize, from: u32, to: u32) -> usize {
+    ((n as u128 * to as u128).div_ceil(from.max(1) as u128)) as usize
+}
+
+fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
+    let u = d / half_width;
+    if u.abs() >= 1.0 {
+        return 0.0;
+    }
+    let pi = core::f64::consts::PI;
+    let sinc = if d == 0.0 { 1.0 } else { libm::sin(pi * fc * d) / (pi * fc * d) };
+    let w = 0.35875 + 0.48829 * libm::cos(pi * u) + 0.14128 * libm::cos(2.0 * pi * u) + 0.01168 * libm::cos(3.0 * pi * u);
+    fc * sinc * w
+}
+
+/// Resample `x` from `from` Hz to `to` Hz into `out` (exactly [`resampled_len`] long).
+pub fn resample(x: &[f32], from: u32, to: u32, out: &mut [f32]) -> Result<(), Error> {
+    if from == 0 || to == 0 {
+        return Err(Error::Config { field: "sample_rate", reason: "must be positive", value: 0.0 });
+    }
+    check_len("resampled output", resampled_len(x.len(), from, to), out.len())?;
+    if from == to {
+        out.copy_from_slice(x);
+        return Ok(());
+    }
+    let ratio = from as f64 / to as f64; // input samples per output sample
+    let fc = (to as f64 / from as f64).min(1.0) * ROLLOFF;
+    let half_width = ZERO_CROSSINGS / fc;
+    let n = x.len() as isize;
+    for (j, y) in out.iter_mut().enumerate() {
+        let t = j as f64 * ratio;
+        let lo = (libm::ceil(t - half_width) as isize).max(0);
+        let hi = (libm::floor(t + half_width) as isize).min(n - 1);
+        let mut acc = 0.0f64;
+        for i in lo..=hi {
+            acc += x[i as usize] as f64 * kernel(t - i as f64, fc, half_width);
+        }
+        *y = acc as f32;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tone_survives_and_lengths_match_librosa() {
+        assert_eq!(resampled_len(44100, 44100, 16000), 16000);
+        assert_eq!(resampled_len(11025, 11025, 16000), 16000);
+        assert_eq!(resampled_len(1001, 44100, 16000), 364); // ⌈1001·16000/44100⌉ = ⌈363.2⌉
+        // 1 kHz at 44.1 kHz → 16 kHz: the same tone, amplitude within 1e-3 away from the edges
+        let x: [f32; 4410] = core::array::from_fn(|i| libm::sin(2.0 * core::f64::consts::PI * 1000.0 * i as f64 / 44100.0) as f32);
+        let mut y = [0.0f32; 1600];
+        resample(&x, 44100, 16000, &mut y).unwrap();
+        for (j, &v) in y.iter().enumerate().skip(100).take(1400) {
+            let want = libm::sin(2.0 * core::f64::consts::PI * 1000.0 * j as f64 / 16000.0) as f32;
+            assert!((v - want).abs() < 1e-3, "sample {j}: {v} vs {want}");
+        }
+    }
+}
