@@ -1,11 +1,13 @@
 //! Band-limited resampling by a windowed sinc: each output sample is the input evaluated at
-//! its instant through a low-pass kernel (cut-off at 0.945 × the lower Nyquist, 32 zero
-//! crossings each side, 4-term Blackman–Harris window), computed exactly per tap.
+//! its instant through a low-pass kernel, computed exactly per tap: cut-off (−6 dB) at
+//! `ROLLOFF` × the lower Nyquist, `ZERO_CROSSINGS` each side, a Kaiser window with β = 12
+//! (≈ −120 dB stop band, so that what lies above the lower Nyquist stays below the log-mel
+//! floor as it does with librosa's soxr_hq).
 
 use crate::error::{check_len, Error};
 
-const ZERO_CROSSINGS: f64 = 32.0;
-const ROLLOFF: f64 = 0.945;
+const ZERO_CROSSINGS: f64 = 86.0;
+const ROLLOFF: f64 = 0.9565;
 
 /// Output samples for `n` input samples: ⌈n · to / from⌉ (librosa's length).
 pub fn resampled_len(n: usize, from: u32, to: u32) -> usize {
@@ -19,8 +21,24 @@ fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
     }
     let pi = core::f64::consts::PI;
     let sinc = if d == 0.0 { 1.0 } else { libm::sin(pi * fc * d) / (pi * fc * d) };
-    let w = 0.35875 + 0.48829 * libm::cos(pi * u) + 0.14128 * libm::cos(2.0 * pi * u) + 0.01168 * libm::cos(3.0 * pi * u);
+    let w = bessel_i0(KAISER_BETA * libm::sqrt(1.0 - u * u)) / bessel_i0(KAISER_BETA);
     fc * sinc * w
+}
+
+const KAISER_BETA: f64 = 12.27;
+
+/// The modified Bessel function I₀ by its power series (converged to f64 for x ≤ 20).
+fn bessel_i0(x: f64) -> f64 {
+    let q = x * x / 4.0;
+    let (mut term, mut sum) = (1.0f64, 1.0f64);
+    for k in 1..60 {
+        term *= q / (k * k) as f64;
+        sum += term;
+        if term < sum * 1e-17 {
+            break;
+        }
+    }
+    sum
 }
 
 /// Resample `x` from `from` Hz to `to` Hz into `out` (exactly [`resampled_len`] long).
@@ -37,7 +55,13 @@ pub fn resample(x: &[f32], from: u32, to: u32, out: &mut [f32]) -> Result<(), Er
     let fc = (to as f64 / from as f64).min(1.0) * ROLLOFF;
     let half_width = ZERO_CROSSINGS / fc;
     let n = x.len() as isize;
+    // librosa pads soxr's round(n·to/from) samples with zeros up to ⌈n·to/from⌉; so do we
+    let valid = ((x.len() as u128 * to as u128 * 2 + from as u128) / (2 * from as u128)) as usize;
     for (j, y) in out.iter_mut().enumerate() {
+        if j >= valid {
+            *y = 0.0;
+            continue;
+        }
         let t = j as f64 * ratio;
         let lo = (libm::ceil(t - half_width) as isize).max(0);
         let hi = (libm::floor(t + half_width) as isize).min(n - 1);
