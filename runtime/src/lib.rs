@@ -1,6 +1,7 @@
 //! `mofusion-runtime`: MoFusion models on CPU threads. Loads and validates model files,
 //! supplies the threaded [`Threaded`] backend, and prints what a model is (`mofusion info`).
 
+pub mod audio;
 pub mod compute;
 pub mod config;
 pub mod error;

@@ -83,8 +83,9 @@ mod tests {
         assert_eq!(resampled_len(44100, 44100, 16000), 16000);
         assert_eq!(resampled_len(11025, 11025, 16000), 16000);
         assert_eq!(resampled_len(1001, 44100, 16000), 364); // ⌈1001·16000/44100⌉ = ⌈363.2⌉
-        // 1 kHz at 44.1 kHz → 16 kHz: the same tone, amplitude within 1e-3 away from the edges
-        let x: [f32; 4410] = core::array::from_fn(|i| libm::sin(2.0 * core::f64::consts::PI * 1000.0 * i as f64 / 44100.0) as f32);
+                                                            // 1 kHz at 44.1 kHz → 16 kHz: the same tone, amplitude within 1e-3 away from the edges
+        let x: [f32; 4410] =
+            core::array::from_fn(|i| libm::sin(2.0 * core::f64::consts::PI * 1000.0 * i as f64 / 44100.0) as f32);
         let mut y = [0.0f32; 1600];
         resample(&x, 44100, 16000, &mut y).unwrap();
         for (j, &v) in y.iter().enumerate().skip(100).take(1400) {

@@ -1,0 +1,170 @@
+//! Audio files to the model's conditioning: decode (WAV, FLAC, OGG/Vorbis, MP3 through
+//! symphonia; any rate, channel count and sample type) to mono f32, resample to the model's
+//! rate, and take the log-mel frames of `mofusion_core::audio`.
+
+use mofusion_core::audio::{resample, resampled_len, LogMel, MelConfig};
+use std::fmt;
+use std::path::Path;
+use symphonia::core::audio::SampleBuffer;
+use symphonia::core::codecs::{DecoderOptions, CODEC_TYPE_NULL};
+use symphonia::core::errors::Error as SymphoniaError;
+use symphonia::core::formats::FormatOptions;
+use symphonia::core::io::MediaSourceStream;
+use symphonia::core::meta::MetadataOptions;
+use symphonia::core::probe::Hint;
+
+/// Decoded audio: mono (the channels averaged), f32 in [−1, 1].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Audio {
+    pub sample_rate: u32,
+    /// Channels of the source.
+    pub channels: usize,
+    pub samples: Vec<f32>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum AudioError {
+    Io(String),
+    /// The container or codec is not one this build decodes.
+    Unsupported(String),
+    /// The file is damaged.
+    Corrupt(String),
+    /// The file decodes to no samples.
+    Empty,
+    NonFinite {
+        index: usize,
+    },
+    Mel(mofusion_core::Error),
+}
+
+impl fmt::Display for AudioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AudioError::Io(e) => write!(f, "{e}"),
+            AudioError::Unsupported(e) => write!(f, "unsupported audio (WAV, FLAC, OGG/Vorbis and MP3 are read): {e}"),
+            AudioError::Corrupt(e) => write!(f, "corrupted audio: {e}"),
+            AudioError::Empty => write!(f, "the audio has no samples"),
+            AudioError::NonFinite { index } => write!(f, "the audio holds a NaN or infinite sample at {index}"),
+            AudioError::Mel(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for AudioError {}
+
+fn classify(e: SymphoniaError) -> AudioError {
+    match e {
+        SymphoniaError::Unsupported(what) => AudioError::Unsupported(what.to_string()),
+        SymphoniaError::IoError(e) => AudioError::Corrupt(format!("the stream ends early ({e})")),
+        other => AudioError::Corrupt(other.to_string()),
+    }
+}
+
+/// Decode a file; its extension is a hint to the format probe.
+pub fn decode_file(path: &Path) -> Result<Audio, AudioError> {
+    let bytes = std::fs::read(path).map_err(|e| AudioError::Io(format!("cannot read {}: {e}", path.display())))?;
+    decode(bytes, path.extension().and_then(|e| e.to_str()))
+}
+
+/// Decode the bytes of an audio file.
+pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioError> {
+    if bytes.is_empty() {
+        return Err(AudioError::Empty);
+    }
+    let mss = MediaSourceStream::new(Box::new(std::io::Cursor::new(bytes)), Default::default());
+    let mut hint = Hint::new();
+    if let Some(ext) = extension {
+        hint.with_extension(ext);
+    }
+    let probed = symphonia::default::get_probe()
+        .format(&hint, mss, &FormatOptions::default(), &MetadataOptions::default())
+        .map_err(classify)?;
+    let mut format = probed.format;
+    let track = format
+        .tracks()
+        .iter()
+        .find(|t| t.codec_params.codec != CODEC_TYPE_NULL)
+        .ok_or_else(|| AudioError::Unsupported("no audio track".into()))?;
+    let track_id = track.id;
+    let declared = track.codec_params.n_frames;
+    let mut sample_rate = track.codec_params.sample_rate.unwrap_or(0);
+    let mut decoder =
+        symphonia::default::get_codecs().make(&track.codec_params, &DecoderOptions::default()).map_err(classify)?;
+    let mut samples = Vec::new();
+    let mut channels = 0usize;
+    loop {
+        let packet = match format.next_packet() {
+            Ok(p) => p,
+            Err(SymphoniaError::IoError(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+            Err(SymphoniaError::ResetRequired) => break,
+            Err(e) => return Err(classify(e)),
+        };
+        if packet.track_id() != track_id {
+            continue;
+        }
+        let decoded = match decoder.decode(&packet) {
+            Ok(d) => d,
+            Err(SymphoniaError::DecodeError(e)) => return Err(AudioError::Corrupt(e.to_string())),
+            Err(e) => return Err(classify(e)),
+        };
+        let spec = *decoded.spec();
+        sample_rate = spec.rate;
+        channels = spec.channels.count();
+        let mut buf = SampleBuffer::<f32>::new(decoded.capacity() as u64, spec);
+        buf.copy_interleaved_ref(decoded);
+        for frame in buf.samples().chunks_exact(channels.max(1)) {
+            samples.push(frame.iter().sum::<f32>() / channels as f32);
+        }
+    }
+    if let Some(n) = declared.filter(|&n| n > 0) {
+        if (samples.len() as u64) < n {
+            return Err(AudioError::Corrupt(format!(
+                "the file declares {n} samples per channel, only {} are there (truncated or damaged?)",
+                samples.len()
+            )));
+        }
+    }
+    if samples.is_empty() {
+        return Err(AudioError::Empty);
+    }
+    if let Some(index) = samples.iter().position(|s| !s.is_finite()) {
+        return Err(AudioError::NonFinite { index });
+    }
+    if sample_rate == 0 {
+        return Err(AudioError::Corrupt("no sample rate".into()));
+    }
+    Ok(Audio { sample_rate, channels, samples })
+}
+
+/// Log-mel frames `[frames, n_mels]` of `audio`, resampled to `cfg.sample_rate` first.
+pub fn log_mel(audio: &Audio, cfg: MelConfig) -> Result<(Vec<f32>, usize), AudioError> {
+    let resampled;
+    let x = if audio.sample_rate == cfg.sample_rate {
+        &audio.samples
+    } else {
+        let mut y = vec![0.0f32; resampled_len(audio.samples.len(), audio.sample_rate, cfg.sample_rate)];
+        resample(&audio.samples, audio.sample_rate, cfg.sample_rate, &mut y).map_err(AudioError::Mel)?;
+        resampled = y;
+        &resampled
+    };
+    let mut mel = Box::new(LogMel::new(cfg).map_err(AudioError::Mel)?);
+    let mut out = Vec::with_capacity(cfg.frames(x.len()) * cfg.n_mels);
+    let mut keep = |f: &[f32]| out.extend_from_slice(f);
+    mel.push(x, &mut keep).map_err(AudioError::Mel)?;
+    mel.finish(&mut keep);
+    let frames = out.len() / cfg.n_mels;
+    Ok((out, frames))
+}
+
+/// The mel settings of a model file's `audio` config.
+pub fn mel_config(cfg: &crate::config::AudioConfig) -> MelConfig {
+    MelConfig {
+        sample_rate: cfg.sample_rate,
+        n_fft: cfg.n_fft,
+        hop: cfg.hop,
+        n_mels: cfg.n_mels,
+        fmin: cfg.fmin,
+        fmax: cfg.fmax,
+        floor: 1e-10,
+    }
+}
