@@ -2,7 +2,7 @@
 
 use clap::{Args, ValueEnum};
 use mofusion_core::{Method, Spacing};
-use mofusion_runtime::{npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request};
+use mofusion_runtime::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -45,8 +45,12 @@ pub struct GenerateArgs {
     guidance: f32,
     /// Conditioning features, float32 `.npy` [tokens, features]: log-mel frames for an audio
     /// model, text-encoder token features for a text model.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "music")]
     condition: Option<PathBuf>,
+    /// Music for an audio model (WAV, FLAC, OGG/Vorbis, MP3): decoded, resampled and turned
+    /// into log-mel frames on the device. Without a length, the motion lasts as long as it.
+    #[arg(long)]
+    music: Option<PathBuf>,
     /// Known motion, float32 `.npy` [frames, joints, 3] in metres, with --forecast,
     /// --keyframes or --joints saying which parts are held.
     #[arg(long)]
@@ -65,11 +69,25 @@ pub struct GenerateArgs {
 pub fn run(a: GenerateArgs) -> Result<String, String> {
     let model = Model::load(&a.model).map_err(|e| format!("{}: {e}", a.model))?;
     let fps = model.config.fps;
-    let frames = match (a.frames, a.seconds) {
-        (Some(f), _) => f,
-        (None, Some(s)) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
-        (None, Some(s)) => return Err(format!("--seconds {s}: must be a positive number")),
-        (None, None) => return Err("give the length with --seconds or --frames".into()),
+    let music = match &a.music {
+        None => None,
+        Some(p) => {
+            if model.core_config().conditioning != mofusion_core::Conditioning::Audio {
+                return Err("--music: this model is not conditioned on audio".into());
+            }
+            let audio = audio::decode_file(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            let seconds = audio.samples.len() as f64 / audio.sample_rate as f64;
+            let (mel, tokens) = audio::log_mel(&audio, audio::mel_config(&model.config.audio))
+                .map_err(|e| format!("{}: {e}", p.display()))?;
+            Some((mel, tokens, seconds))
+        }
+    };
+    let frames = match (a.frames, a.seconds, &music) {
+        (Some(f), _, _) => f,
+        (None, Some(s), _) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
+        (None, Some(s), _) => return Err(format!("--seconds {s}: must be a positive number")),
+        (None, None, Some((_, _, seconds))) => ((seconds * fps).floor() as usize).max(1),
+        (None, None, None) => return Err("give the length with --seconds or --frames".into()),
     };
     let mut req = Request::new(frames);
     req.seed = a.seed;
@@ -94,6 +112,9 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
             mofusion_core::Conditioning::Text => Condition::Text { features: values, tokens: shape[0], mask: None },
             mofusion_core::Conditioning::None => return Err("--condition: this model has no conditioning".into()),
         };
+    }
+    if let Some((mel, tokens, _)) = &music {
+        req.condition = Condition::Audio { mel, tokens: *tokens };
     }
     let joints = model.config.joints;
     let known = a.known.as_ref().map(|p| npy::read(p)).transpose()?;

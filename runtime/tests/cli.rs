@@ -105,3 +105,37 @@ fn generate_refuses_bad_requests_and_writes_nothing() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "no temporary file is left either");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn generate_dances_to_a_music_file() {
+    let dir = temp_dir("music");
+    let out = dir.join("dance.npy");
+    let music = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/audio-files/tone-48k-pcm24-stereo.wav");
+    let model = reference("tiny-audio.safetensors");
+    let (ok, stdout, err) = mofusion(&[
+        "generate",
+        model.to_str().unwrap(),
+        "--music",
+        music.to_str().unwrap(),
+        "--steps",
+        "4",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // 0.5 s of music → 15 frames at 30 fps
+    assert!(stdout.contains("15 frames (0.50 s at 30 fps)"), "{stdout}");
+    let (shape, _) = mofusion_runtime::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(shape, vec![15, 21, 3]);
+    let none = reference("tiny-none.safetensors");
+    let (ok, _, err) = mofusion(&[
+        "generate",
+        none.to_str().unwrap(),
+        "--music",
+        music.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--music: this model is not conditioned on audio"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
