@@ -47,7 +47,7 @@ impl MelConfig {
         if !(self.fmin >= 0.0 && self.fmin < self.fmax && self.fmax <= nyquist) {
             return bad("audio.fmax", "need 0 ≤ fmin < fmax ≤ sample_rate / 2", self.fmax);
         }
-        if !(self.floor > 0.0) {
+        if self.floor.is_nan() || self.floor <= 0.0 {
             return bad("audio.floor", "must be positive", self.floor);
         }
         Ok(())
