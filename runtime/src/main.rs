@@ -24,7 +24,7 @@ enum Command {
         frames: usize,
     },
     /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
-    Generate(generate_cmd::GenerateArgs),
+    Generate(Box<generate_cmd::GenerateArgs>),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -36,7 +36,7 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Generate(args) => {
-            print!("{}", generate_cmd::run(args)?);
+            print!("{}", generate_cmd::run(*args)?);
             Ok(())
         }
     }
