@@ -22,6 +22,7 @@ pub mod nn;
 pub mod plan;
 pub mod probe;
 pub mod tensor;
+pub mod text;
 pub mod unet;
 
 pub use compute::{Compute, MatMut, MatRef, Scalar, WeightMat};

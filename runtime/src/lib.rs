@@ -9,6 +9,7 @@ pub mod generate;
 pub mod info;
 pub mod model;
 pub mod npy;
+pub mod store;
 
 pub use compute::Threaded;
 pub use config::ModelConfig;

@@ -14,6 +14,13 @@ pub fn gelu(xs: &mut [f32]) {
     }
 }
 
+/// QuickGELU, x · σ(1.702 x), as CLIP's text tower.
+pub fn quick_gelu(xs: &mut [f32]) {
+    for x in xs {
+        *x /= 1.0 + libm::expf(-1.702 * *x);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

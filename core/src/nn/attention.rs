@@ -12,7 +12,8 @@ pub fn attention_scratch(queries: usize, keys: usize, width: usize, heads: usize
 ///
 /// `q` `[queries, width]`, `k` and `v` `[keys, width]`, `key_bias` `[keys]` or `None`,
 /// `scratch` at least [`attention_scratch`] floats, `out` `[queries, width]`. At least one key
-/// must have a finite bias (the caller refuses an all-padding context).
+/// must have a finite bias (the caller refuses an all-padding context). With `causal`, query
+/// i sees keys 0..=i only.
 pub fn attend(
     cx: &dyn Compute,
     q: &[f32],
@@ -23,6 +24,7 @@ pub fn attend(
     width: usize,
     heads: usize,
     key_bias: Option<&[f32]>,
+    causal: bool,
     scratch: &mut [f32],
     out: &mut [f32],
 ) {
@@ -35,12 +37,15 @@ pub fn attend(
         let qh = MatRef { data: q, offset: h * dh, rs: width, cs: 1 };
         let kt = MatRef { data: k, offset: h * dh, rs: 1, cs: width };
         cx.gemm(queries, dh, keys, qh, kt, MatMut::rows(scores, keys), false);
-        for row in scores.chunks_exact_mut(keys) {
+        for (i, row) in scores.chunks_exact_mut(keys).enumerate() {
             let mut max = f32::NEG_INFINITY;
             for (j, s) in row.iter_mut().enumerate() {
                 *s *= scale;
                 if let Some(b) = key_bias {
                     *s += b[j];
+                }
+                if causal && j > i {
+                    *s = f32::NEG_INFINITY;
                 }
                 max = max.max(*s);
             }
@@ -78,12 +83,12 @@ mod tests {
         let bias = [0.0f32, f32::NEG_INFINITY];
         let mut scratch = [0.0f32; 16];
         let mut out = [0.0f32; 2];
-        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, None, &mut scratch, &mut out);
+        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, None, false, &mut scratch, &mut out);
         assert!((out[0] - 20.0).abs() < 1e-5);
         // head 1 unmasked: softmax([1.5, 6]) weights on [20, 40]
         let w1 = 1.0 / (1.0 + libm::expf(1.5 - 6.0));
         assert!((out[1] - (20.0 * (1.0 - w1) + 40.0 * w1)).abs() < 1e-4);
-        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, Some(&bias), &mut scratch, &mut out);
+        attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, Some(&bias), false, &mut scratch, &mut out);
         assert_eq!(out, [10.0, 20.0]);
     }
 }

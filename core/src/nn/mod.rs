@@ -7,7 +7,7 @@ pub mod embedding;
 pub mod linear;
 pub mod norm;
 
-pub use activation::{gelu, mish};
+pub use activation::{gelu, mish, quick_gelu};
 pub use attention::{attend, attention_scratch};
 pub use conv::{Conv1d, ConvTranspose1d};
 pub use embedding::{add_sinusoidal, sinusoidal};

@@ -121,7 +121,7 @@ impl<'w> CrossModalBlock<'w> {
             };
             let (att, rest) = rest.split_at_mut(attention_scratch(frames, nk, d, self.heads));
             let gathered = &mut rest[..nd];
-            attend(cx, q, k, v, frames, nk, d, self.heads, bias, att, gathered);
+            attend(cx, q, k, v, frames, nk, d, self.heads, bias, false, att, gathered);
             self.to_out.forward(cx, gathered, frames, x, true);
         }
         self.norm2.forward(x, frames, ln);

@@ -1,0 +1,147 @@
+//! The tensors of a safetensors file in memory, native-endian and aligned (one buffer per
+//! stored type), served to the core as weight views. Shared by model files and text-encoder
+//! files.
+
+use crate::error::LoadError;
+use half::f16;
+use mofusion_core::error::{name, shape};
+use mofusion_core::{Error, Role, Weight, WeightSource};
+use safetensors::tensor::Dtype;
+use safetensors::SafeTensors;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::ops::Range;
+
+/// Suffix of the per-output-channel scales of an int8 weight: `X.weight` → `X.weight.scale`.
+pub const SCALE_SUFFIX: &str = ".scale";
+
+/// Where a tensor's values are: a range of the buffer of its type.
+#[derive(Clone, Debug)]
+enum Storage {
+    F32(Range<usize>),
+    F16(Range<usize>),
+    I8(Range<usize>),
+}
+
+/// One tensor of the file: its data type as stored, shape, and where its values are.
+#[derive(Clone, Debug)]
+pub struct TensorEntry {
+    pub dtype: String,
+    pub shape: Vec<usize>,
+    storage: Storage,
+}
+
+#[derive(Debug, Default)]
+pub struct TensorStore {
+    f32s: Vec<f32>,
+    f16s: Vec<f16>,
+    i8s: Vec<i8>,
+    pub tensors: BTreeMap<String, TensorEntry>,
+    pub metadata: HashMap<String, String>,
+    pub file_bytes: usize,
+}
+
+fn describe(e: &safetensors::SafeTensorError, len: usize) -> String {
+    use safetensors::SafeTensorError as E;
+    match e {
+        E::HeaderTooSmall => format!("{len} bytes is too short for a safetensors header (truncated?)"),
+        E::InvalidHeaderLength => format!("the header length runs past the end of the {len}-byte file (truncated?)"),
+        E::MetadataIncompleteBuffer => {
+            format!("the tensor data does not end where the file ends ({len} bytes): truncated or padded")
+        }
+        other => other.to_string(),
+    }
+}
+
+impl TensorStore {
+    /// Parse a safetensors file's bytes; F32, F16 and I8 tensors are taken, others refused.
+    pub fn from_bytes(bytes: &[u8]) -> Result<TensorStore, LoadError> {
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| LoadError::Format { reason: describe(&e, bytes.len()) })?;
+        let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| LoadError::Format { reason: e.to_string() })?;
+        let mut store = TensorStore {
+            metadata: meta.metadata().clone().unwrap_or_default(),
+            file_bytes: bytes.len(),
+            ..Default::default()
+        };
+        let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
+        names.sort();
+        for n in names {
+            let view = st.tensor(&n).map_err(|e| LoadError::Format { reason: e.to_string() })?;
+            let data = view.data();
+            let storage = match view.dtype() {
+                Dtype::F32 => {
+                    let start = store.f32s.len();
+                    store.f32s.extend(data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+                    Storage::F32(start..store.f32s.len())
+                }
+                Dtype::F16 => {
+                    let start = store.f16s.len();
+                    store.f16s.extend(data.chunks_exact(2).map(|b| f16::from_bits(u16::from_le_bytes([b[0], b[1]]))));
+                    Storage::F16(start..store.f16s.len())
+                }
+                Dtype::I8 => {
+                    let start = store.i8s.len();
+                    store.i8s.extend(data.iter().map(|&b| b as i8));
+                    Storage::I8(start..store.i8s.len())
+                }
+                other => return Err(LoadError::Dtype { name: n, dtype: format!("{other:?}") }),
+            };
+            let entry = TensorEntry { dtype: format!("{:?}", view.dtype()), shape: view.shape().to_vec(), storage };
+            store.tensors.insert(n, entry);
+        }
+        Ok(store)
+    }
+
+    /// An F32 tensor's values (empty for another type or a missing name).
+    pub fn f32_values(&self, tensor: &str) -> &[f32] {
+        match self.tensors.get(tensor).map(|t| &t.storage) {
+            Some(Storage::F32(r)) => &self.f32s[r.clone()],
+            _ => &[],
+        }
+    }
+
+    /// A weight source over this store that records the names it served.
+    pub fn source(&self) -> Source<'_> {
+        Source { store: self, used: BTreeSet::new() }
+    }
+
+    /// The first tensor of the file that `used` does not contain.
+    pub fn first_unused(&self, used: &BTreeSet<String>) -> Option<&str> {
+        self.tensors.keys().find(|n| !used.contains(*n)).map(String::as_str)
+    }
+}
+
+/// Serves a [`TensorStore`]'s tensors to the core, recording which ones were asked for.
+pub struct Source<'m> {
+    store: &'m TensorStore,
+    pub used: BTreeSet<String>,
+}
+
+impl<'m> WeightSource<'m> for Source<'m> {
+    fn tensor(&mut self, tensor: &str, expected: &[usize], _role: Role) -> Result<Weight<'m>, Error> {
+        let m = self.store;
+        let entry = m.tensors.get(tensor).ok_or_else(|| Error::MissingTensor { name: name(tensor) })?;
+        if entry.shape != expected {
+            return Err(Error::TensorShape {
+                name: name(tensor),
+                expected: shape(expected),
+                found: shape(&entry.shape),
+            });
+        }
+        self.used.insert(tensor.to_string());
+        Ok(match &entry.storage {
+            Storage::F32(r) => Weight::F32(&m.f32s[r.clone()]),
+            Storage::F16(r) => Weight::F16(&m.f16s[r.clone()]),
+            Storage::I8(r) => {
+                let scale_name = format!("{tensor}{SCALE_SUFFIX}");
+                let scale = match m.tensors.get(&scale_name).map(|e| &e.storage) {
+                    Some(Storage::F32(sr)) => &m.f32s[sr.clone()],
+                    Some(_) => return Err(Error::TensorDtype { name: name(&scale_name), found: "not F32" }),
+                    None => return Err(Error::MissingTensor { name: name(&scale_name) }),
+                };
+                self.used.insert(scale_name);
+                Weight::I8 { q: &m.i8s[r.clone()], scale }
+            }
+        })
+    }
+}
