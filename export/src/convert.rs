@@ -178,7 +178,7 @@ pub fn quantise_int8(values: &[f32], shape: &[usize], out_axis: usize) -> (Vec<i
     (q, scale)
 }
 
-enum Out {
+pub(crate) enum Out {
     F32(Vec<f32>),
     F16(Vec<half::f16>),
     I8(Vec<i8>),
@@ -246,11 +246,26 @@ pub fn convert(
     }
     let (mean, std) = statistics(&tensors, &raw, config.channels)?;
 
-    let mut out: Vec<(String, Vec<usize>, Out)> = Vec::new();
-    for s in &specs {
-        if is_stat(&s.name) {
-            continue;
-        }
+    let model_specs: Vec<Spec> = specs.iter().filter(|s| !is_stat(&s.name)).cloned().collect();
+    let mut out = encode(&model_specs, &tensors, weight_type);
+    let channels = config.channels;
+    out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
+    out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
+    let bytes = serialize(&out, config.to_json())?;
+    // the runtime must accept what was written
+    Model::from_bytes(&bytes).map_err(ConvertError::Config)?;
+    Ok(Converted { bytes, tensors: out.len(), weight_type })
+}
+
+/// The stored form of every tensor of `specs`: matrices in the weight type (int8 with a
+/// `.scale` tensor), the rest f32.
+pub(crate) fn encode(
+    specs: &[Spec],
+    tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+    weight_type: WeightType,
+) -> Vec<(String, Vec<usize>, Out)> {
+    let mut out = Vec::new();
+    for s in specs {
         let values = &tensors[&s.name].1;
         match (s.role, weight_type) {
             (Role::Vector, _) | (Role::Matrix { .. }, WeightType::F32) => {
@@ -269,10 +284,11 @@ pub fn convert(
             }
         }
     }
-    let channels = config.channels;
-    out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
-    out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
+    out
+}
 
+/// A safetensors file of `out` with `config` as its one metadata entry.
+pub(crate) fn serialize(out: &[(String, Vec<usize>, Out)], config: String) -> Result<Vec<u8>, ConvertError> {
     let encoded: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = out
         .iter()
         .map(|(n, s, o)| {
@@ -284,13 +300,9 @@ pub fn convert(
         .iter()
         .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).expect("sizes match by construction")))
         .collect();
-    let metadata = HashMap::from([("config".to_string(), config.to_json())]);
-    let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Io(e.to_string()))?;
-    // the runtime must accept what was written
-    Model::from_bytes(&bytes).map_err(ConvertError::Config)?;
-    Ok(Converted { bytes, tensors: out.len(), weight_type })
+    let metadata = HashMap::from([("config".to_string(), config)]);
+    safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Io(e.to_string()))
 }
-
 /// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// failed run leaves nothing behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ConvertError> {

@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod convert;
 pub mod pickle;
 pub mod spec;
+pub mod text_encoder;
 pub mod vectors;
 pub mod verify;
 

@@ -48,6 +48,23 @@ enum Command {
         #[arg(long)]
         key: Option<String>,
     },
+    /// Write a text-encoder file from a BERT (Hugging Face) or CLIP (open_clip) checkpoint.
+    TextEncoder {
+        checkpoint: PathBuf,
+        /// `bert` (all-MiniLM-L6-v2 and other BertModels) or `clip` (open_clip text tower).
+        #[arg(long)]
+        arch: String,
+        /// Attention heads (not readable from the shapes): 12 for MiniLM-L6, 8 for CLIP ViT-B/32.
+        #[arg(long)]
+        heads: usize,
+        /// LayerNorm epsilon (default: 1e-12 for BERT, 1e-5 for CLIP).
+        #[arg(long)]
+        eps: Option<f64>,
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long, default_value = "f32")]
+        dtype: String,
+    },
     /// Compare a model file with reference vectors of the PyTorch reference
     /// (`export/python/dump_reference.py --checkpoint`); exits 1 above the tolerance.
     Verify {
@@ -114,6 +131,23 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
                     done.weight_type.as_str(),
                     done.bytes.len()
                 ),
+                true,
+            ))
+        }
+        Command::TextEncoder { checkpoint, arch, heads, eps, output, dtype } => {
+            let weight_type =
+                WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
+            let arch = match arch.as_str() {
+                "bert" => mofusion_core::text::TextArch::Bert,
+                "clip" => mofusion_core::text::TextArch::Clip,
+                other => return Err(format!("--arch {other}: expected bert or clip")),
+            };
+            let ck = checkpoint::read(&checkpoint, None).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+            let done = mofusion_export::text_encoder::convert_text(&ck, arch, heads, eps, weight_type)
+                .map_err(|e| e.to_string())?;
+            write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
+            Ok((
+                format!("{}: {} tensors, {} weights\n", output.display(), done.tensors, done.weight_type.as_str()),
                 true,
             ))
         }

@@ -10,6 +10,7 @@ pub mod info;
 pub mod model;
 pub mod npy;
 pub mod store;
+pub mod text;
 
 pub use compute::Threaded;
 pub use config::ModelConfig;

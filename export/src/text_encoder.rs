@@ -1,0 +1,179 @@
+//! `text-encoder`: a BERT (Hugging Face `BertModel`, e.g. all-MiniLM-L6-v2) or CLIP text tower
+//! (open_clip) checkpoint → a text-encoder file, tensors renamed onto
+//! `mofusion_core::text::encoder`'s names and the sizes read off the shapes.
+
+use crate::checkpoint::Checkpoint;
+use crate::convert::{encode, serialize, ConvertError, Converted, WeightType};
+use crate::spec::Spec;
+use mofusion_core::tensor::SpecRecorder;
+use mofusion_core::text::{TextArch, TextEncoder, TextEncoderConfig};
+use mofusion_runtime::text::{TextModel, TextModelConfig, TEXT_ARCHITECTURE};
+use std::collections::BTreeMap;
+
+type Tensors = BTreeMap<String, (Vec<usize>, Vec<f32>)>;
+
+fn get<'a>(t: &'a Tensors, name: &str) -> Result<&'a (Vec<usize>, Vec<f32>), ConvertError> {
+    t.get(name).ok_or_else(|| ConvertError::Io(format!("the checkpoint has no `{name}`")))
+}
+
+fn layers_of(t: &Tensors, prefix: &str) -> usize {
+    t.keys().filter_map(|k| k.strip_prefix(prefix)?.split('.').next()?.parse::<usize>().ok()).max().map_or(0, |m| m + 1)
+}
+
+/// Hugging Face BERT names → ours.
+fn bert(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
+    let mut out = Tensors::new();
+    let mut put = |to: String, from: &str| -> Result<(), ConvertError> {
+        out.insert(to, get(t, from)?.clone());
+        Ok(())
+    };
+    put("text.token_embedding.weight".into(), "embeddings.word_embeddings.weight")?;
+    put("text.position_embedding.weight".into(), "embeddings.position_embeddings.weight")?;
+    put("text.type_embedding.weight".into(), "embeddings.token_type_embeddings.weight")?;
+    for p in ["weight", "bias"] {
+        put(format!("text.embed_norm.{p}"), &format!("embeddings.LayerNorm.{p}"))?;
+    }
+    let layers = layers_of(t, "encoder.layer.");
+    for i in 0..layers {
+        let from = |s: &str| format!("encoder.layer.{i}.{s}");
+        for p in ["weight", "bias"] {
+            for (ours, theirs) in [
+                ("attn.q", "attention.self.query"),
+                ("attn.k", "attention.self.key"),
+                ("attn.v", "attention.self.value"),
+                ("attn.o", "attention.output.dense"),
+                ("norm1", "attention.output.LayerNorm"),
+                ("ff.0", "intermediate.dense"),
+                ("ff.2", "output.dense"),
+                ("norm2", "output.LayerNorm"),
+            ] {
+                put(format!("text.layers.{i}.{ours}.{p}"), &from(&format!("{theirs}.{p}")))?;
+            }
+        }
+    }
+    let (vs, ps, ts) = (
+        &get(t, "embeddings.word_embeddings.weight")?.0,
+        &get(t, "embeddings.position_embeddings.weight")?.0,
+        &get(t, "embeddings.token_type_embeddings.weight")?.0,
+    );
+    let ffn = get(t, "encoder.layer.0.intermediate.dense.weight")?.0[0];
+    let config = TextModelConfig {
+        format_version: 1,
+        architecture: TEXT_ARCHITECTURE.into(),
+        name: String::new(),
+        arch: "bert".into(),
+        vocab: vs[0],
+        width: vs[1],
+        layers,
+        heads: 0,
+        ffn,
+        max_positions: ps[0],
+        types: ts[0],
+        eps: 1e-12,
+    };
+    Ok((out, config))
+}
+
+/// open_clip text-tower names → ours; the packed `in_proj` is split into q, k, v.
+fn clip(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
+    let mut out = Tensors::new();
+    out.insert("text.token_embedding.weight".into(), get(t, "token_embedding.weight")?.clone());
+    out.insert("text.position_embedding.weight".into(), get(t, "positional_embedding")?.clone());
+    for p in ["weight", "bias"] {
+        out.insert(format!("text.final_norm.{p}"), get(t, &format!("ln_final.{p}"))?.clone());
+    }
+    let d = get(t, "token_embedding.weight")?.0[1];
+    let layers = layers_of(t, "transformer.resblocks.");
+    for i in 0..layers {
+        let from = |s: &str| format!("transformer.resblocks.{i}.{s}");
+        let (ws, w) = get(t, &from("attn.in_proj_weight"))?;
+        let (_, b) = get(t, &from("attn.in_proj_bias"))?;
+        if ws.as_slice() != [3 * d, d] {
+            return Err(ConvertError::Io(format!(
+                "{}: shape {ws:?}, expected [{}, {d}]",
+                from("attn.in_proj_weight"),
+                3 * d
+            )));
+        }
+        for (j, part) in ["q", "k", "v"].iter().enumerate() {
+            out.insert(
+                format!("text.layers.{i}.attn.{part}.weight"),
+                (vec![d, d], w[j * d * d..(j + 1) * d * d].to_vec()),
+            );
+            out.insert(format!("text.layers.{i}.attn.{part}.bias"), (vec![d], b[j * d..(j + 1) * d].to_vec()));
+        }
+        for p in ["weight", "bias"] {
+            for (ours, theirs) in [
+                ("attn.o", "attn.out_proj"),
+                ("norm1", "ln_1"),
+                ("ff.0", "mlp.c_fc"),
+                ("ff.2", "mlp.c_proj"),
+                ("norm2", "ln_2"),
+            ] {
+                out.insert(format!("text.layers.{i}.{ours}.{p}"), get(t, &from(&format!("{theirs}.{p}")))?.clone());
+            }
+        }
+    }
+    let (vs, ps) = (&get(t, "token_embedding.weight")?.0, &get(t, "positional_embedding")?.0);
+    let ffn = get(t, "transformer.resblocks.0.mlp.c_fc.weight")?.0[0];
+    let config = TextModelConfig {
+        format_version: 1,
+        architecture: TEXT_ARCHITECTURE.into(),
+        name: String::new(),
+        arch: "clip".into(),
+        vocab: vs[0],
+        width: vs[1],
+        layers,
+        heads: 0,
+        ffn,
+        max_positions: ps[0],
+        types: 0,
+        eps: 1e-5,
+    };
+    Ok((out, config))
+}
+
+/// Convert a text-encoder checkpoint; `heads` cannot be read off the shapes.
+pub fn convert_text(
+    ck: &Checkpoint,
+    arch: TextArch,
+    heads: usize,
+    eps: Option<f64>,
+    weight_type: WeightType,
+) -> Result<Converted, ConvertError> {
+    let mut floats = Tensors::new();
+    for (name, t) in &ck.tensors {
+        if let Some(v) = &t.values {
+            floats.insert(name.clone(), (t.shape.clone(), v.clone()));
+        }
+    }
+    let (tensors, mut config) = match arch {
+        TextArch::Bert => bert(&floats)?,
+        TextArch::Clip => clip(&floats)?,
+    };
+    config.heads = heads;
+    if let Some(e) = eps {
+        config.eps = e;
+    }
+    let core: TextEncoderConfig = config.to_core().map_err(ConvertError::Config)?;
+    let mut specs = Vec::new();
+    let mut rec = SpecRecorder {
+        visit: |name: &str, shape: &[usize], role| {
+            specs.push(Spec { name: name.to_string(), shape: shape.to_vec(), role })
+        },
+    };
+    TextEncoder::load(core, &mut rec).map_err(|e| ConvertError::Config(e.into()))?;
+    let misshaped: Vec<_> = specs
+        .iter()
+        .filter(|s| tensors[&s.name].0 != s.shape)
+        .map(|s| (s.name.clone(), s.shape.clone(), tensors[&s.name].0.clone()))
+        .collect();
+    if !misshaped.is_empty() {
+        return Err(ConvertError::Mismatch { missing: vec![], unexpected: vec![], misshaped, not_float: vec![] });
+    }
+    let out = encode(&specs, &tensors, weight_type);
+    let json = serde_json::to_string(&config).map_err(|e| ConvertError::Io(e.to_string()))?;
+    let bytes = serialize(&out, json)?;
+    TextModel::from_bytes(&bytes).map_err(ConvertError::Config)?;
+    Ok(Converted { bytes, tensors: out.len(), weight_type })
+}
