@@ -1,6 +1,9 @@
-//! The text front end: the transformer text encoders (BERT as in all-MiniLM-L6-v2, CLIP's
-//! text tower) over one implementation.
+//! The text front end: tokenisers and the transformer text encoders (BERT as in
+//! all-MiniLM-L6-v2, CLIP's text tower) over one implementation.
 
 pub mod encoder;
+mod unicode_tables;
+pub mod wordpiece;
 
 pub use encoder::{TextArch, TextEncoder, TextEncoderConfig};
+pub use wordpiece::{Encoded, Vocab, WordPiece};

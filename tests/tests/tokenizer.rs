@@ -1,0 +1,30 @@
+//! WordPiece against Hugging Face `tokenizers` with all-MiniLM-L6-v2's tokenizer.json
+//! (`export/python/dump_tokens.py`): 60 sentences with accents, punctuation, numbers,
+//! unknown words, scripts, control characters and a 600-word input truncated at 512 ids.
+
+use mofusion_core::text::{Vocab, WordPiece};
+use std::path::Path;
+
+#[test]
+fn wordpiece_matches_the_minilm_tokenizer_on_60_sentences() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/text");
+    let vocab_text = std::fs::read_to_string(dir.join("minilm-vocab.txt")).unwrap();
+    let mut index = vec![0u64; Vocab::size(&vocab_text)];
+    let wp = WordPiece::new(Vocab::new(&vocab_text, &mut index).unwrap());
+    let cases: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("wordpiece.json")).unwrap()).unwrap();
+    let cases = cases["cases"].as_array().unwrap();
+    assert!(cases.len() >= 50);
+    let mut ids = vec![0u32; 512];
+    let mut failures = Vec::new();
+    for case in cases {
+        let text = case["text"].as_str().unwrap();
+        let want: Vec<u32> = case["ids"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+        let e = wp.encode(text, &mut ids).unwrap();
+        if ids[..e.len] != want[..] {
+            failures.push(format!("{text:?}:\n  ours   {:?}\n  theirs {want:?}", &ids[..e.len]));
+        }
+        assert_eq!(e.truncated, want.len() == 512 && text.len() > 2000, "{text:?}");
+    }
+    assert!(failures.is_empty(), "{} of {} differ:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}
