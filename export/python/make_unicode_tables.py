@@ -1,5 +1,5 @@
 """Generate core/src/text/unicode_tables.rs from Python's unicodedata: the just-enough Unicode
-the BERT normaliser needs without a normalisation crate (which pulls an allocator into the
+the BERT normaliser and CLIP's pre-tokeniser need without a normalisation crate (which pulls an allocator into the
 no_std core).
 
     python export/python/make_unicode_tables.py > core/src/text/unicode_tables.rs
@@ -42,6 +42,8 @@ for name, doc, pred in [
     ("MARKS", "Nonspacing marks (Mn), dropped by strip-accents.", lambda c: unicodedata.category(c) == "Mn"),
     ("PUNCTUATION", "Punctuation (P*): each one is a token of its own.", lambda c: unicodedata.category(c).startswith("P")),
     ("FORMAT", "Format characters (Cf): removed like control characters.", lambda c: unicodedata.category(c) == "Cf"),
+    ("LETTERS", "Letters (L*): CLIP's \\p{L}.", lambda c: unicodedata.category(c).startswith("L")),
+    ("NUMBERS", "Numbers (N*): CLIP's \\p{N}.", lambda c: unicodedata.category(c).startswith("N")),
 ]:
     r = ranges(pred)
     print(f"/// {doc} Inclusive ranges, sorted.")

@@ -28,3 +28,28 @@ fn wordpiece_matches_the_minilm_tokenizer_on_60_sentences() {
     }
     assert!(failures.is_empty(), "{} of {} differ:\n{}", failures.len(), cases.len(), failures.join("\n"));
 }
+
+#[test]
+fn clip_bpe_matches_open_clip_on_67_sentences() {
+    use mofusion_core::text::bpe::CLIP_MERGES;
+    use mofusion_core::text::{Bpe, Merges};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/text");
+    let merges = std::fs::read_to_string(dir.join("clip-merges.txt")).unwrap();
+    let (mut by_pair, mut by_token) = (vec![0u64; CLIP_MERGES], vec![0u64; CLIP_MERGES]);
+    let bpe = Bpe::new(Merges::new(&merges, &mut by_pair, &mut by_token).unwrap());
+    let cases: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("clip-bpe.json")).unwrap()).unwrap();
+    let cases = cases["cases"].as_array().unwrap();
+    let mut ids = vec![0u32; 77];
+    let mut failures = Vec::new();
+    for case in cases {
+        let text = case["text"].as_str().unwrap();
+        let want: Vec<u32> = case["ids"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+        match bpe.encode(text, &mut ids) {
+            Ok(e) if ids[..e.len] == want[..] => {}
+            Ok(e) => failures.push(format!("{text:?}:\n  ours   {:?}\n  theirs {want:?}", &ids[..e.len])),
+            Err(e) => failures.push(format!("{text:?}: {e}")),
+        }
+    }
+    assert!(failures.is_empty(), "{} of {} differ:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}
