@@ -178,7 +178,7 @@ pub fn quantise_int8(values: &[f32], shape: &[usize], out_axis: usize) -> (Vec<i
     (q, scale)
 }
 
-pub(crate) enum Out {
+pub enum Out {
     F32(Vec<f32>),
     F16(Vec<half::f16>),
     I8(Vec<i8>),
@@ -251,7 +251,7 @@ pub fn convert(
     let channels = config.channels;
     out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
     out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
-    let bytes = serialize(&out, config.to_json())?;
+    let bytes = serialize(&out, config.to_json(), &[])?;
     // the runtime must accept what was written
     Model::from_bytes(&bytes).map_err(ConvertError::Config)?;
     Ok(Converted { bytes, tensors: out.len(), weight_type })
@@ -287,8 +287,12 @@ pub(crate) fn encode(
     out
 }
 
-/// A safetensors file of `out` with `config` as its one metadata entry.
-pub(crate) fn serialize(out: &[(String, Vec<usize>, Out)], config: String) -> Result<Vec<u8>, ConvertError> {
+/// A safetensors file of `out` with `config` as its metadata entry, and `extra` entries.
+pub(crate) fn serialize(
+    out: &[(String, Vec<usize>, Out)],
+    config: String,
+    extra: &[(&str, String)],
+) -> Result<Vec<u8>, ConvertError> {
     let encoded: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = out
         .iter()
         .map(|(n, s, o)| {
@@ -300,7 +304,10 @@ pub(crate) fn serialize(out: &[(String, Vec<usize>, Out)], config: String) -> Re
         .iter()
         .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).expect("sizes match by construction")))
         .collect();
-    let metadata = HashMap::from([("config".to_string(), config)]);
+    let mut metadata = HashMap::from([("config".to_string(), config)]);
+    for (k, v) in extra {
+        metadata.insert(k.to_string(), v.clone());
+    }
     safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Io(e.to_string()))
 }
 /// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a

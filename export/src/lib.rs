@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod convert;
 pub mod pickle;
+pub mod prompt_bank;
 pub mod spec;
 pub mod text_encoder;
 pub mod vectors;

@@ -64,6 +64,19 @@ enum Command {
         output: PathBuf,
         #[arg(long, default_value = "f32")]
         dtype: String,
+        /// The tokenizer to store with it: `vocab.txt` (BERT) or `bpe_simple_vocab_16e6.txt(.gz)` (CLIP).
+        #[arg(long)]
+        vocab: Option<PathBuf>,
+    },
+    /// Store the text-encoder features of prompts (one a line of PROMPTS) in a text model file.
+    PromptBank {
+        model: PathBuf,
+        #[arg(long)]
+        text_encoder: PathBuf,
+        #[arg(long)]
+        prompts: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
     },
     /// Compare a model file with reference vectors of the PyTorch reference
     /// (`export/python/dump_reference.py --checkpoint`); exits 1 above the tolerance.
@@ -134,7 +147,7 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
                 true,
             ))
         }
-        Command::TextEncoder { checkpoint, arch, heads, eps, output, dtype } => {
+        Command::TextEncoder { checkpoint, arch, heads, eps, output, dtype, vocab } => {
             let weight_type =
                 WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
             let arch = match arch.as_str() {
@@ -143,13 +156,37 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
                 other => return Err(format!("--arch {other}: expected bert or clip")),
             };
             let ck = checkpoint::read(&checkpoint, None).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-            let done = mofusion_export::text_encoder::convert_text(&ck, arch, heads, eps, weight_type)
-                .map_err(|e| e.to_string())?;
+            let tokenizer = match &vocab {
+                Some(p) => Some(mofusion_export::text_encoder::read_tokenizer(p).map_err(|e| e.to_string())?),
+                None => None,
+            };
+            let done =
+                mofusion_export::text_encoder::convert_text(&ck, arch, heads, eps, weight_type, tokenizer.as_deref())
+                    .map_err(|e| e.to_string())?;
             write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
             Ok((
                 format!("{}: {} tensors, {} weights\n", output.display(), done.tensors, done.weight_type.as_str()),
                 true,
             ))
+        }
+        Command::PromptBank { model, text_encoder, prompts, output } => {
+            let text = mofusion_runtime::text::TextModel::load(&text_encoder)
+                .map_err(|e| format!("{}: {e}", text_encoder.display()))?;
+            let list = std::fs::read(&prompts).map_err(|e| format!("cannot read {}: {e}", prompts.display()))?;
+            let list =
+                mofusion_export::prompt_bank::read_prompts(&list).map_err(|e| format!("{}: {e}", prompts.display()))?;
+            let bytes = std::fs::read(&model).map_err(|e| format!("cannot read {}: {e}", model.display()))?;
+            let (out, cut) = mofusion_export::prompt_bank::add_prompt_bank(&bytes, &text, &list)?;
+            for (p, c) in list.iter().zip(&cut) {
+                if *c {
+                    eprintln!(
+                        "warning: prompt `{p}` was cut at the encoder's {} tokens",
+                        text.core_config().max_positions
+                    );
+                }
+            }
+            write_atomic(&output, &out).map_err(|e| e.to_string())?;
+            Ok((format!("{}: {} prompts in the bank\n", output.display(), list.len()), true))
         }
         Command::Verify { model, reference } => {
             let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;

@@ -133,13 +133,31 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
     Ok((out, config))
 }
 
-/// Convert a text-encoder checkpoint; `heads` cannot be read off the shapes.
+/// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text.
+pub fn read_tokenizer(path: &std::path::Path) -> Result<String, ConvertError> {
+    use std::io::Read;
+    let bytes = std::fs::read(path).map_err(|e| ConvertError::Io(format!("cannot read {}: {e}", path.display())))?;
+    let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
+        let mut out = Vec::new();
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_end(&mut out)
+            .map_err(|e| ConvertError::Io(format!("{}: not a readable gzip file: {e}", path.display())))?;
+        out
+    } else {
+        bytes
+    };
+    String::from_utf8(bytes).map_err(|_| ConvertError::Io(format!("{}: not UTF-8 text", path.display())))
+}
+
+/// Convert a text-encoder checkpoint; `heads` cannot be read off the shapes. `tokenizer` is
+/// the text of its `vocab.txt` (BERT) or BPE merges (CLIP), stored with the weights.
 pub fn convert_text(
     ck: &Checkpoint,
     arch: TextArch,
     heads: usize,
     eps: Option<f64>,
     weight_type: WeightType,
+    tokenizer: Option<&str>,
 ) -> Result<Converted, ConvertError> {
     let mut floats = Tensors::new();
     for (name, t) in &ck.tensors {
@@ -173,7 +191,25 @@ pub fn convert_text(
     }
     let out = encode(&specs, &tensors, weight_type);
     let json = serde_json::to_string(&config).map_err(|e| ConvertError::Io(e.to_string()))?;
-    let bytes = serialize(&out, json)?;
-    TextModel::from_bytes(&bytes).map_err(ConvertError::Config)?;
+    let extra: Vec<(&str, String)> = tokenizer
+        .map(|t| {
+            // CLIP's merges file holds far more lines than the vocabulary uses
+            let t = if arch == TextArch::Clip {
+                t.split_inclusive('\n').take(mofusion_core::text::bpe::CLIP_MERGES + 1).collect()
+            } else {
+                t.to_string()
+            };
+            vec![("tokenizer", t)]
+        })
+        .unwrap_or_default();
+    let bytes = serialize(&out, json, &extra)?;
+    let model = TextModel::from_bytes(&bytes).map_err(ConvertError::Config)?;
+    if tokenizer.is_some() {
+        // the tokenizer must load and give ids inside the vocabulary
+        let (ids, _) = model.tokenize("a person walks").map_err(ConvertError::Io)?;
+        if ids.iter().any(|&i| i as usize >= config.vocab) {
+            return Err(ConvertError::Io("the tokenizer gives ids beyond the encoder's vocabulary".into()));
+        }
+    }
     Ok(Converted { bytes, tensors: out.len(), weight_type })
 }

@@ -33,6 +33,10 @@ pub struct ModelConfig {
     pub text: TextConfig,
     pub diffusion: DiffusionConfig,
     pub skeleton: Skeleton,
+    /// Names of the prompt bank's entries: entry i is the tensor `prompt_bank.{i}`
+    /// (`[tokens, conditioning.input_dim]` text-encoder features), for devices with no encoder.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prompts: Vec<String>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

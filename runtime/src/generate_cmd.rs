@@ -47,6 +47,15 @@ pub struct GenerateArgs {
     /// model, text-encoder token features for a text model.
     #[arg(long, conflicts_with = "music")]
     condition: Option<PathBuf>,
+    /// A prompt of the model file's prompt bank (`mofusion-export prompt-bank`), for a text model.
+    #[arg(long, conflicts_with_all = ["condition", "text"])]
+    prompt: Option<String>,
+    /// Text to encode on the device with --text-encoder, for a text model.
+    #[arg(long, requires = "text_encoder", conflicts_with = "condition")]
+    text: Option<String>,
+    /// A text-encoder file (`mofusion-export text-encoder … --vocab`).
+    #[arg(long)]
+    text_encoder: Option<PathBuf>,
     /// Music for an audio model (WAV, FLAC, OGG/Vorbis, MP3): decoded, resampled and turned
     /// into log-mel frames on the device. Without a length, the motion lasts as long as it.
     #[arg(long)]
@@ -115,6 +124,23 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     }
     if let Some((mel, tokens, _)) = &music {
         req.condition = Condition::Audio { mel, tokens: *tokens };
+    }
+    let text_features;
+    match (&a.prompt, &a.text, &a.text_encoder) {
+        (Some(name), _, _) => {
+            let (features, tokens) = model.prompt(name)?;
+            req.condition = Condition::Text { features, tokens, mask: None };
+        }
+        (None, Some(text), Some(path)) => {
+            let enc = mofusion_runtime::text::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let (f, tokens, cut) = enc.encode_text(&mofusion_runtime::Threaded, text)?;
+            if cut {
+                eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
+            }
+            text_features = f;
+            req.condition = Condition::Text { features: &text_features, tokens, mask: None };
+        }
+        _ => {}
     }
     let joints = model.config.joints;
     let known = a.known.as_ref().map(|p| npy::read(p)).transpose()?;

@@ -70,6 +70,9 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
     }
     let list: Vec<String> = types.iter().map(|(k, (n, p))| format!("{k}: {n} tensors, {} values", group(*p))).collect();
     let _ = writeln!(s, "weight types {}", list.join("; "));
+    if !c.prompts.is_empty() {
+        let _ = writeln!(s, "prompt bank  {} prompts: {}", c.prompts.len(), c.prompts.join(", "));
+    }
     let tokens = tokens_for(model, frames);
     let plan = Plan::new(core, frames, tokens)?;
     let _ = writeln!(

@@ -14,6 +14,11 @@ use std::path::Path;
 pub const STATS_MEAN: &str = "stats.mean";
 pub const STATS_STD: &str = "stats.std";
 
+/// The tensor of prompt-bank entry `i`.
+pub fn prompt_tensor(i: usize) -> String {
+    format!("prompt_bank.{i}")
+}
+
 /// A loaded and validated model.
 #[derive(Debug)]
 pub struct Model {
@@ -49,6 +54,23 @@ impl Model {
         for stat in [STATS_MEAN, STATS_STD] {
             f32_tensor(&mut src, stat, &[c])?;
         }
+        let width = self.core.context_input_dim;
+        for (i, name) in self.config.prompts.iter().enumerate() {
+            let tensor = prompt_tensor(i);
+            let tokens = self.store.tensors.get(&tensor).map(|t| t.shape.first().copied().unwrap_or(0));
+            match tokens {
+                Some(n) if n > 0 => {
+                    f32_tensor(&mut src, &tensor, &[n, width])?;
+                }
+                _ => return Err(LoadError::Model(Error::MissingTensor { name: mofusion_core::error::name(&tensor) })),
+            }
+            if self.config.prompts[..i].contains(name) {
+                return Err(LoadError::ConfigJson {
+                    path: "prompts".into(),
+                    reason: format!("`{name}` is listed twice"),
+                });
+            }
+        }
         if let Some(extra) = self.store.first_unused(&src.used) {
             return Err(LoadError::UnexpectedTensor { name: extra.to_string() });
         }
@@ -59,6 +81,22 @@ impl Model {
             }));
         }
         Ok(())
+    }
+
+    /// The prompt bank's entry `name`: text-encoder features `[tokens, input_dim]` and the
+    /// token count; the error lists the known prompts.
+    pub fn prompt(&self, name: &str) -> Result<(&[f32], usize), String> {
+        match self.config.prompts.iter().position(|p| p == name) {
+            Some(i) => {
+                let t = prompt_tensor(i);
+                let values = self.store.f32_values(&t);
+                Ok((values, self.store.tensors[&t].shape[0]))
+            }
+            None if self.config.prompts.is_empty() => {
+                Err(format!("unknown prompt `{name}`: this model file has no prompt bank"))
+            }
+            None => Err(format!("unknown prompt `{name}`; the prompt bank holds: {}", self.config.prompts.join(", "))),
+        }
     }
 
     /// The denoiser over this model's weights.
@@ -89,7 +127,7 @@ impl Model {
         self.store
             .tensors
             .iter()
-            .filter(|(n, _)| !n.starts_with("stats.") && !n.ends_with(SCALE_SUFFIX))
+            .filter(|(n, _)| !n.starts_with("stats.") && !n.starts_with("prompt_bank.") && !n.ends_with(SCALE_SUFFIX))
             .map(|(_, t)| t.shape.iter().product::<usize>())
             .sum()
     }

@@ -4,7 +4,8 @@
 
 use crate::error::LoadError;
 use crate::store::{TensorEntry, TensorStore};
-use mofusion_core::text::{TextArch, TextEncoder, TextEncoderConfig};
+use mofusion_core::text::bpe::CLIP_MERGES;
+use mofusion_core::text::{Bpe, Merges, TextArch, TextEncoder, TextEncoderConfig, Vocab, WordPiece};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -83,6 +84,49 @@ impl TextModel {
             return Err(LoadError::UnexpectedTensor { name: extra.to_string() });
         }
         Ok(TextModel { config, core, store })
+    }
+
+    /// The tokeniser's data stored with the encoder (`vocab.txt` for BERT, the BPE merges for
+    /// CLIP), if the file has it.
+    pub fn tokenizer_text(&self) -> Option<&str> {
+        self.store.metadata.get("tokenizer").map(String::as_str)
+    }
+
+    /// Token ids of `text`: `[CLS] … [SEP]` (BERT, at most `max_positions`) or
+    /// `<start_of_text> … <end_of_text>` (CLIP, at most `max_positions`); and whether the text
+    /// was cut at the encoder's limit.
+    pub fn tokenize(&self, text: &str) -> Result<(Vec<u32>, bool), String> {
+        let data = self.tokenizer_text().ok_or("this text-encoder file has no tokenizer (convert it with --vocab)")?;
+        let mut ids = vec![0u32; self.core.max_positions];
+        let (len, truncated) = match self.core.arch {
+            TextArch::Bert => {
+                let mut index = vec![0u64; Vocab::size(data)];
+                let wp = WordPiece::new(Vocab::new(data, &mut index).map_err(|e| e.to_string())?);
+                let e = wp.encode(text, &mut ids).map_err(|e| e.to_string())?;
+                (e.len, e.truncated)
+            }
+            TextArch::Clip => {
+                let (mut a, mut b) = (vec![0u64; CLIP_MERGES], vec![0u64; CLIP_MERGES]);
+                let bpe = Bpe::new(Merges::new(data, &mut a, &mut b).map_err(|e| e.to_string())?);
+                let e = bpe.encode(text, &mut ids).map_err(|e| e.to_string())?;
+                (e.len, e.truncated)
+            }
+        };
+        if len <= 2 {
+            return Err("the text is empty (no words to encode)".into());
+        }
+        ids.truncate(len);
+        Ok((ids, truncated))
+    }
+
+    /// Token features `[tokens, width]` of `text` and the token count, on `cx`.
+    pub fn encode_text(&self, cx: &dyn mofusion_core::Compute, text: &str) -> Result<(Vec<f32>, usize, bool), String> {
+        let (ids, truncated) = self.tokenize(text)?;
+        let enc = self.encoder().map_err(|e| e.to_string())?;
+        let mut ws = vec![0.0f32; self.core.workspace(ids.len())];
+        let mut out = vec![0.0f32; ids.len() * self.core.width];
+        enc.forward(cx, &ids, ids.len(), &mut ws, &mut out).map_err(|e| e.to_string())?;
+        Ok((out, ids.len(), truncated))
     }
 
     pub fn encoder(&self) -> Result<TextEncoder<'_>, LoadError> {

@@ -21,7 +21,7 @@ fn data(name: &str) -> PathBuf {
 /// Worst NMSE over the cases of `reference` for `checkpoint` converted to `wt`.
 fn run(checkpoint: &Path, reference: &Path, arch: TextArch, heads: usize, eps: f64, wt: WeightType) -> (f64, f64) {
     let ck = checkpoint::read(checkpoint, None).unwrap();
-    let done = convert_text(&ck, arch, heads, Some(eps), wt).unwrap();
+    let done = convert_text(&ck, arch, heads, Some(eps), wt, None).unwrap();
     let model = TextModel::from_bytes(&done.bytes).unwrap();
     let enc = model.encoder().unwrap();
     let v = Vectors::read(reference).unwrap();
