@@ -23,6 +23,15 @@ enum Command {
         #[arg(long, default_value_t = 304)]
         frames: usize,
     },
+    /// The log-mel frames the audio front end gives for a music file, as float32 `.npy`
+    /// [frames, bands] (MODEL.md's settings, or a model file's with --model).
+    Mel {
+        audio: std::path::PathBuf,
+        #[arg(short, long)]
+        output: std::path::PathBuf,
+        #[arg(long)]
+        model: Option<String>,
+    },
     /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
     Generate(Box<generate_cmd::GenerateArgs>),
 }
@@ -33,6 +42,29 @@ fn run(cli: Cli) -> Result<(), String> {
             let m = Model::load(&model).map_err(|e| format!("{model}: {e}"))?;
             let report = info::report(&m, &model, frames).map_err(|e| e.to_string())?;
             print!("{report}");
+            Ok(())
+        }
+        Command::Mel { audio, output, model } => {
+            let cfg = match model {
+                Some(m) => {
+                    let m = Model::load(&m).map_err(|e| format!("{m}: {e}"))?;
+                    mofusion_runtime::audio::mel_config(&m.config.audio)
+                }
+                None => mofusion_core::audio::MelConfig::MOFUSION,
+            };
+            let a = mofusion_runtime::audio::decode_file(&audio).map_err(|e| format!("{}: {e}", audio.display()))?;
+            let (mel, frames) =
+                mofusion_runtime::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
+            mofusion_runtime::npy::write(&output, &[frames, cfg.n_mels], &mel)
+                .map_err(|e| format!("cannot write {}: {e}", output.display()))?;
+            println!(
+                "{}: {frames} frames × {} bands from {:.2} s at {} Hz ({} channels)",
+                output.display(),
+                cfg.n_mels,
+                a.samples.len() as f64 / a.sample_rate as f64,
+                a.sample_rate,
+                a.channels
+            );
             Ok(())
         }
         Command::Generate(args) => {
