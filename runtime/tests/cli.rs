@@ -139,3 +139,20 @@ fn generate_dances_to_a_music_file() {
     assert!(!ok && err.contains("--music: this model is not conditioned on audio"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn mel_writes_the_frames_of_a_music_file() {
+    let dir = temp_dir("mel");
+    let out = dir.join("mel.npy");
+    let music = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/audio-files/tone-44k.flac");
+    let (ok, stdout, err) = mofusion(&["mel", music.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    // 0.5 s at 44.1 kHz → 8000 samples at 16 kHz → 1 + 8000/512 = 16 frames
+    assert!(stdout.contains("16 frames × 80 bands from 0.50 s at 44100 Hz (1 channels)"), "{stdout}");
+    let (shape, _) = mofusion_runtime::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(shape, vec![16, 80]);
+    let bad = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/audio-files/nan-float.wav");
+    let (ok, _, err) = mofusion(&["mel", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("NaN or infinite sample at 100"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
