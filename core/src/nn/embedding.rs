@@ -4,14 +4,8 @@
 /// sin(p·f_i)` for the first half and `cos(p·f_i)` for the second, `f_i = exp(−ln(base)·i/(half−1))`.
 /// Computed in f64 so that large positions (t = 999) lose no precision before the cast.
 pub fn sinusoidal(position: f64, base: f64, out: &mut [f32]) {
-    let half = out.len() / 2;
-    let denom = (half.max(2) - 1) as f64;
-    let ln_base = libm::log(base);
-    for i in 0..half {
-        let arg = position * libm::exp(-ln_base * i as f64 / denom);
-        out[i] = libm::sin(arg) as f32;
-        out[half + i] = libm::cos(arg) as f32;
-    }
+    out.fill(0.0);
+    add_sinusoidal(position, base, out);
 }
 
 /// Add the embedding of `position` to `row` (`[width]`), as [`sinusoidal`] would write it.

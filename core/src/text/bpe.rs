@@ -6,7 +6,7 @@
 //! `<start_of_text> … <end_of_text>`. No allocation: the merges are the caller's text plus two
 //! caller-owned indices.
 
-use super::unicode_tables::{LETTERS, NUMBERS};
+use super::unicode_tables::{in_ranges, LETTERS, NUMBERS};
 use crate::error::Error;
 use core::cmp::Ordering;
 
@@ -16,21 +16,6 @@ pub const START_OF_TEXT: u32 = 49406;
 pub const END_OF_TEXT: u32 = 49407;
 /// Bytes of one pre-token while it is merged.
 const MAX_WORD: usize = 1024;
-
-fn in_ranges(table: &[(u32, u32)], c: char) -> bool {
-    let cp = c as u32;
-    table
-        .binary_search_by(|&(lo, hi)| {
-            if hi < cp {
-                Ordering::Less
-            } else if lo > cp {
-                Ordering::Greater
-            } else {
-                Ordering::Equal
-            }
-        })
-        .is_ok()
-}
 
 fn is_letter(c: char) -> bool {
     in_ranges(&LETTERS, c)

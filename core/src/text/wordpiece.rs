@@ -5,27 +5,12 @@
 //! `[CLS] … [SEP]`. No allocation: the vocabulary is the caller's `vocab.txt` text plus a
 //! caller-owned index.
 
-use super::unicode_tables::{FORMAT, MARKS, PUNCTUATION, STRIP_ACCENTS};
+use super::unicode_tables::{in_ranges, FORMAT, MARKS, PUNCTUATION, STRIP_ACCENTS};
 use crate::error::Error;
 
 const MAX_WORD_CHARS: usize = 100;
 /// Bytes of one word while it is split (100 chars of up to 4 bytes, plus `##`).
 const WORD_BYTES: usize = 4 * MAX_WORD_CHARS + 2;
-
-fn in_ranges(table: &[(u32, u32)], c: char) -> bool {
-    let cp = c as u32;
-    table
-        .binary_search_by(|&(lo, hi)| {
-            if hi < cp {
-                core::cmp::Ordering::Less
-            } else if lo > cp {
-                core::cmp::Ordering::Greater
-            } else {
-                core::cmp::Ordering::Equal
-            }
-        })
-        .is_ok()
-}
 
 /// ASCII punctuation or Unicode category P*, as BERT's `_is_punctuation`.
 pub fn is_punctuation(c: char) -> bool {
