@@ -52,12 +52,7 @@ fn resampled_logmel_is_close_to_librosa() {
             let lm = logmel(&y, usize::MAX);
             let (max, mean) = diffs(&lm, v.get("logmel"));
             println!("{name:8} {rate:5} Hz → 16 kHz: max-abs {max:.3e}, mean-abs {mean:.3e}");
-            // Known gap (issue 5): white noise from 11.025 kHz has full energy up to the input
-            // Nyquist, so the mel band that straddles it (band 71, ~5.5 kHz) depends on each
-            // resampler's transition band (ours −17.9, soxr_hq −19.2 in ln power): 1.7e-2 over
-            // all bands today. Every other case meets 1e-2.
-            let bound = if (name, rate) == ("noise", 11025) { 2e-2 } else { 1e-2 };
-            assert!(mean <= bound, "{name} from {rate} Hz: mean-abs {mean}");
+            assert!(mean <= 1e-2, "{name} from {rate} Hz: mean-abs {mean}");
         }
     }
 }

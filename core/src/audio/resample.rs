@@ -1,13 +1,14 @@
 //! Band-limited resampling by a windowed sinc: each output sample is the input evaluated at
 //! its instant through a low-pass kernel, computed exactly per tap: cut-off (−6 dB) at
-//! `ROLLOFF` × the lower Nyquist, `ZERO_CROSSINGS` each side, a Kaiser window with β = 12
-//! (≈ −120 dB stop band, so that what lies above the lower Nyquist stays below the log-mel
-//! floor as it does with librosa's soxr_hq).
+//! `ROLLOFF` × the lower Nyquist, `ZERO_CROSSINGS` each side, a Kaiser window. The three
+//! were fitted to the impulse response of librosa's soxr_hq (11.025 → 16 kHz: −1.1 dB at
+//! 5.2 kHz, −18.6 at 5.35, −33.5 at 5.4, −57 at 5.45, ours within 1 dB), so that the mel
+//! band straddling the lower Nyquist gets the energy librosa gives it.
 
 use crate::error::{check_len, Error};
 
-const ZERO_CROSSINGS: f64 = 86.0;
-const ROLLOFF: f64 = 0.9565;
+const ZERO_CROSSINGS: f64 = 96.0;
+const ROLLOFF: f64 = 0.957;
 
 /// Output samples for `n` input samples: ⌈n · to / from⌉ (librosa's length).
 pub fn resampled_len(n: usize, from: u32, to: u32) -> usize {
@@ -25,7 +26,7 @@ fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
     fc * sinc * w
 }
 
-const KAISER_BETA: f64 = 12.27;
+const KAISER_BETA: f64 = 13.0; // ≈ −130 dB stop band
 
 /// The modified Bessel function I₀ by its power series (converged to f64 for x ≤ 20).
 fn bessel_i0(x: f64) -> f64 {
