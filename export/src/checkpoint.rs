@@ -99,7 +99,8 @@ fn read_zip(bytes: &[u8], key: Option<&str>) -> Result<Checkpoint, CkptError> {
     let prefix = pkl.trim_end_matches("data.pkl").to_string();
     let mut read_entry = |name: &str| -> Result<Vec<u8>, CkptError> {
         let mut f = zip.by_name(name).map_err(|e| CkptError::Zip(format!("record {name}: {e}")))?;
-        let mut out = Vec::with_capacity(f.size() as usize);
+        // the declared size is only a hint: a hostile archive may claim anything
+        let mut out = Vec::with_capacity((f.size() as usize).min(1 << 26));
         f.read_to_end(&mut out).map_err(|e| CkptError::Zip(format!("record {name}: {e}")))?;
         Ok(out)
     };
@@ -176,12 +177,17 @@ fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<CkptTensor, 
     if t.storage_numel > has {
         return Err(CkptError::Storage { tensor: name.into(), needs: t.storage_numel, has });
     }
-    let count: usize = t.shape.iter().product();
-    // the last element the view reaches
+    let too_big = || CkptError::Storage { tensor: name.into(), needs: usize::MAX, has: t.storage_numel };
+    let count = t.shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or_else(too_big)?;
+    // the last element the view reaches, without overflow on hostile strides
     let last = if count == 0 {
         0
     } else {
-        t.offset + t.shape.iter().zip(&t.stride).map(|(&d, &s)| (d - 1) * s).sum::<usize>() + 1
+        let mut reach = t.offset;
+        for (&d, &s) in t.shape.iter().zip(&t.stride) {
+            reach = (d - 1).checked_mul(s).and_then(|x| reach.checked_add(x)).ok_or_else(too_big)?;
+        }
+        reach + 1
     };
     if last > t.storage_numel {
         return Err(CkptError::Storage { tensor: name.into(), needs: last, has: t.storage_numel });
@@ -298,5 +304,26 @@ mod tests {
         let t = TensorRef { storage_numel: 10, offset: 0, ..t };
         let e = materialise("w", &t, &storage).unwrap_err();
         assert_eq!(e.to_string(), "tensor `w` reaches element 10 of its storage, which holds 6 elements");
+    }
+}
+
+#[cfg(test)]
+mod hostile {
+    use super::*;
+
+    #[test]
+    fn overflowing_shapes_and_strides_are_errors_not_panics() {
+        let storage = vec![0u8; 16];
+        let t = TensorRef {
+            storage: StorageType::Float,
+            key: "0".into(),
+            storage_numel: 4,
+            offset: 0,
+            shape: vec![usize::MAX, 3],
+            stride: vec![usize::MAX / 2, 1],
+        };
+        assert!(matches!(materialise("w", &t, &storage), Err(CkptError::Storage { .. })));
+        let t = TensorRef { shape: vec![2, 2], stride: vec![usize::MAX, 1], ..t };
+        assert!(matches!(materialise("w", &t, &storage), Err(CkptError::Storage { .. })));
     }
 }
