@@ -213,7 +213,8 @@ impl<'w> UNet<'w> {
     ) -> Result<(), Error> {
         self.check_plan(ws)?;
         self.check_call(ws, x_t, frames, t, eps)?;
-        self.denoise_in(cx, ws, 0, x_t, frames, t, eps, probe)
+        let (parts, _) = ws.split();
+        self.denoise_parts(cx, parts, 0, x_t, frames, t, eps, probe)
     }
 
     /// The checks of [`UNet::denoise`] that do not depend on the context slot.
@@ -242,24 +243,8 @@ impl<'w> UNet<'w> {
         Ok(())
     }
 
-    /// The denoiser on context slot `slot`, inputs already checked (the sampler calls this
-    /// with its own buffers, which live outside the denoiser's regions).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn denoise_in(
-        &self,
-        cx: &dyn Compute,
-        ws: &mut Workspace,
-        slot: usize,
-        x_t: &[f32],
-        frames: usize,
-        t: u32,
-        eps: &mut [f32],
-        probe: &mut dyn Probe,
-    ) -> Result<(), Error> {
-        let (parts, _) = ws.split();
-        self.denoise_parts(cx, parts, slot, x_t, frames, t, eps, probe)
-    }
-
+    /// The denoiser on context slot `slot` over the workspace's denoiser regions, inputs
+    /// already checked (the sampler calls this with its own buffers beside them).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn denoise_parts(
         &self,
