@@ -198,15 +198,7 @@ fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<CkptTensor, 
     if !float {
         return Ok(CkptTensor { dtype, shape: t.shape.clone(), values: None });
     }
-    let element = |i: usize| -> f32 {
-        let b = &storage[i * t.storage.size()..];
-        match t.storage {
-            StorageType::Float => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-            StorageType::Half => half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32(),
-            StorageType::BFloat16 => f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16),
-            _ => f64::from_le_bytes(b[..8].try_into().expect("8 bytes")) as f32,
-        }
-    };
+    let element = |i: usize| -> f32 { to_f32(t.storage, &storage[i * t.storage.size()..]) };
     // walk the view in row-major order of its shape
     let mut values = Vec::with_capacity(count);
     let mut index = vec![0usize; t.shape.len()];
@@ -224,6 +216,16 @@ fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<CkptTensor, 
     Ok(CkptTensor { dtype, shape: t.shape.clone(), values: Some(values) })
 }
 
+/// The little-endian float element at the start of `b`, as f32 (f16 and bf16 exactly).
+fn to_f32(ty: StorageType, b: &[u8]) -> f32 {
+    match ty {
+        StorageType::Half => half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32(),
+        StorageType::BFloat16 => f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16),
+        StorageType::Double => f64::from_le_bytes(b[..8].try_into().expect("8 bytes")) as f32,
+        _ => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+    }
+}
+
 fn strip_module(ck: &mut Checkpoint) {
     if !ck.tensors.is_empty() && ck.tensors.keys().all(|k| k.starts_with("module.")) {
         let tensors = std::mem::take(&mut ck.tensors);
@@ -237,26 +239,11 @@ fn read_safetensors(bytes: &[u8]) -> Result<Checkpoint, CkptError> {
     let mut ck = Checkpoint { format: "safetensors", ..Default::default() };
     for (name, view) in st.tensors() {
         let d = view.data();
+        let floats = |ty: StorageType| Some(d.chunks_exact(ty.size()).map(|b| to_f32(ty, b)).collect());
         let (dtype, values) = match view.dtype() {
-            Dtype::F32 => {
-                ("float32", Some(d.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()))
-            }
-            Dtype::F16 => (
-                "float16",
-                Some(
-                    d.chunks_exact(2)
-                        .map(|b| half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32())
-                        .collect(),
-                ),
-            ),
-            Dtype::BF16 => (
-                "bfloat16",
-                Some(
-                    d.chunks_exact(2)
-                        .map(|b| f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16))
-                        .collect(),
-                ),
-            ),
+            Dtype::F32 => ("float32", floats(StorageType::Float)),
+            Dtype::F16 => ("float16", floats(StorageType::Half)),
+            Dtype::BF16 => ("bfloat16", floats(StorageType::BFloat16)),
             Dtype::I8 => ("int8", None),
             Dtype::I64 => ("int64", None),
             Dtype::I32 => ("int32", None),

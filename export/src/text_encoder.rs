@@ -20,6 +20,33 @@ fn layers_of(t: &Tensors, prefix: &str) -> usize {
     t.keys().filter_map(|k| k.strip_prefix(prefix)?.split('.').next()?.parse::<usize>().ok()).max().map_or(0, |m| m + 1)
 }
 
+/// The sizes read off the shapes (`token` is the token embedding's `[vocab, width]`); the
+/// heads are set by the caller.
+fn config_of(
+    arch: &str,
+    token: &[usize],
+    positions: usize,
+    layers: usize,
+    ffn: usize,
+    types: usize,
+    eps: f64,
+) -> TextModelConfig {
+    TextModelConfig {
+        format_version: 1,
+        architecture: TEXT_ARCHITECTURE.into(),
+        name: String::new(),
+        arch: arch.into(),
+        vocab: token[0],
+        width: token[1],
+        layers,
+        heads: 0,
+        ffn,
+        max_positions: positions,
+        types,
+        eps,
+    }
+}
+
 /// Hugging Face BERT names → ours.
 fn bert(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
     let mut out = Tensors::new();
@@ -57,21 +84,7 @@ fn bert(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
         &get(t, "embeddings.token_type_embeddings.weight")?.0,
     );
     let ffn = get(t, "encoder.layer.0.intermediate.dense.weight")?.0[0];
-    let config = TextModelConfig {
-        format_version: 1,
-        architecture: TEXT_ARCHITECTURE.into(),
-        name: String::new(),
-        arch: "bert".into(),
-        vocab: vs[0],
-        width: vs[1],
-        layers,
-        heads: 0,
-        ffn,
-        max_positions: ps[0],
-        types: ts[0],
-        eps: 1e-12,
-    };
-    Ok((out, config))
+    Ok((out, config_of("bert", vs, ps[0], layers, ffn, ts[0], 1e-12)))
 }
 
 /// open_clip text-tower names → ours; the packed `in_proj` is split into q, k, v.
@@ -116,21 +129,7 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
     }
     let (vs, ps) = (&get(t, "token_embedding.weight")?.0, &get(t, "positional_embedding")?.0);
     let ffn = get(t, "transformer.resblocks.0.mlp.c_fc.weight")?.0[0];
-    let config = TextModelConfig {
-        format_version: 1,
-        architecture: TEXT_ARCHITECTURE.into(),
-        name: String::new(),
-        arch: "clip".into(),
-        vocab: vs[0],
-        width: vs[1],
-        layers,
-        heads: 0,
-        ffn,
-        max_positions: ps[0],
-        types: 0,
-        eps: 1e-5,
-    };
-    Ok((out, config))
+    Ok((out, config_of("clip", vs, ps[0], layers, ffn, 0, 1e-5)))
 }
 
 /// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text.
