@@ -91,7 +91,6 @@ impl<'w> UNet<'w> {
         self.prepare_slot(cx, ws, 1, tokens, Features::Zeros, mask, &mut crate::probe::NoProbe)
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn prepare_slot(
         &self,
         cx: &dyn Compute,
@@ -245,7 +244,6 @@ impl<'w> UNet<'w> {
 
     /// The denoiser on context slot `slot` over the workspace's denoiser regions, inputs
     /// already checked (the sampler calls this with its own buffers beside them).
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn denoise_parts(
         &self,
         cx: &dyn Compute,
