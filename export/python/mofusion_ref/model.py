@@ -190,13 +190,17 @@ class MoFusionUNet(nn.Module):
 
     def forward(self, x, t, context=None, key_mask=None):
         """x [B, n, C]; t [B] timesteps; context [B, k, input_dim]; key_mask [B, k] bool.
-        Returns eps_hat [B, n, C]."""
+        Returns the network output [B, n, C]: eps_hat, x0_hat or v_hat as the config's
+        `diffusion.prediction` says (`prediction.py` turns it into the others). Runs in the
+        dtype of `x` and the weights (float32 for training, float64 for reference vectors)."""
         cfg = self.cfg
         b, n, _ = x.shape
         if n % (2 ** (self.levels - 1)):
             raise ValueError(f"frames {n} not a multiple of {2 ** (self.levels - 1)}")
         dtype = x.dtype
-        temb = self.time_mlp(t).to(dtype)
+        # the sinusoid is computed in float64 (docs/MODEL.md), the MLP in the weights' dtype
+        temb = self.time_mlp[0](t).to(self.time_mlp[1].weight.dtype)
+        temb = self.time_mlp[1:](temb).to(dtype)
         c = None
         pe_k_pos = None
         if self.kind != "none":

@@ -3,6 +3,7 @@ stream contract: x_T, [known q(x_T|x0)], then per step: step noise, [known q(x_{
 import numpy as np
 import torch
 
+from .prediction import x0_and_eps
 from .rng import Rng
 
 
@@ -42,7 +43,11 @@ def sample(model, cfg, frames, method, seed, context=None, mask=None, guidance=1
     def ab(t):
         return torch.tensor(1.0, dtype=torch.float64) if t is None else abar[t]
 
-    def eps_of(x, t):
+    prediction = cfg["diffusion"].get("prediction", "epsilon")
+
+    def output_of(x, t):
+        """The network output, guided: guidance mixes raw outputs, which is the same mix of
+        eps_hat and of x0_hat for every prediction type (each is affine in the output)."""
         tt = torch.tensor([float(t)], dtype=torch.float64)
         if context is None:
             return model(x[None], tt)[0]
@@ -63,10 +68,10 @@ def sample(model, cfg, frames, method, seed, context=None, mask=None, guidance=1
     for i, t in enumerate(ts):
         prev = ts[i + 1] if i + 1 < len(ts) else None
         with torch.no_grad():
-            e = eps_of(x, t)
+            out = output_of(x, t)
         z = draw()
         a_t, a_p = abar[t], ab(prev)
-        x0 = (x - (1 - a_t).sqrt() * e) / a_t.sqrt()
+        x0, e = x0_and_eps(prediction, out, x, a_t)
         if method["kind"] == "ddim":
             eta = method["eta"]
             sigma = eta * ((1 - a_p) / (1 - a_t)).sqrt() * (1 - a_t / a_p).sqrt()

@@ -1,0 +1,348 @@
+"""Train a MoFusion denoiser on CPU (paper §3.3; ../shared/design/MODEL.md "Training").
+
+    python export/python/train.py --data ../shared/data/bandai-namco-1/data \
+        --conditioning text --features target/train/text-features.safetensors \
+        --out target/train/text --steps 40000 --threads 2
+    python export/python/train.py ... --resume        # continues from OUT/last.pt
+
+Loss: L = L_da + abar_t * (lambda_s L_s + lambda_a L_a + lambda_m L_m + lambda_v L_v), with
+- L_da the squared error of the network output against its target (eps, x0 or v, as the
+  config's `diffusion.prediction` says), in normalised channels;
+- x0_hat the re-parameterised estimate, turned into joint positions in metres, and
+- L_s the temporal variance of every bone's length (skeleton consistency, m^2),
+- L_a the left/right bone-length difference |BL(j) - BL(mirror j)| (symmetry, m),
+- L_m = |x0_hat - x0|^2 of the positions (the paper's ground-truth term, m^2),
+- L_v = |d/dt x0_hat - d/dt x0|^2 of the positions (smoothness, m^2 per frame^2).
+Random windows of `window_frames` (shorter clips are held at their last frame), each moved
+to start at the origin facing +z, mirrored with probability 1/2; condition dropout replaces
+the features by zeros (what guidance's null condition feeds the model). AdamW with a linear
+warm-up then cosine decay, EMA weights. OUT/last.pt (everything to resume) every
+`--checkpoint-minutes`, OUT/best.pt (EMA weights + stats, the lowest held-out loss), losses
+in OUT/log.csv, OUT/config.json. Deterministic given --seed and --threads.
+"""
+import argparse
+import copy
+import csv
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mofusion_ref import MoFusionUNet  # noqa: E402
+from mofusion_ref.bandai_text import MIRRORED_CONTENT, sentences  # noqa: E402
+from mofusion_ref.config import BANDAI_21, named_config  # noqa: E402
+from mofusion_ref.data import canonical, load_bvh_folder, mirror, to_channels  # noqa: E402
+from mofusion_ref.prediction import target, x0_and_eps  # noqa: E402
+
+# Held out from training for evaluation: one clip of each 15-style content (a style it is
+# seen with elsewhere), plus a second walk.
+HELD_OUT = [
+    "dataset-1_bow_sad_001", "dataset-1_bye_proud_001", "dataset-1_byebye_feminine_001",
+    "dataset-1_dash_old_001", "dataset-1_guide_active_001", "dataset-1_run_happy_001",
+    "dataset-1_walk_angry_002", "dataset-1_walk_giant_002", "dataset-1_walk-back_childish_001",
+    "dataset-1_walk-left_tired_001", "dataset-1_walk-right_masculinity_001",
+]
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True, help="folder of BVH files (Bandai-Namco layout)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--conditioning", choices=["none", "text"], default="text")
+    p.add_argument("--features", help="text features (text_features.py) for --conditioning text")
+    p.add_argument("--prediction", choices=["epsilon", "sample", "v"], default="sample")
+    p.add_argument("--dim", type=int, default=64)
+    p.add_argument("--mults", default="1,2,4")
+    p.add_argument("--context-dim", type=int, default=128)
+    p.add_argument("--heads", type=int, default=4)
+    p.add_argument("--groups", type=int, default=8)
+    p.add_argument("--window", type=int, default=120)
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--steps", type=int, default=40000)
+    p.add_argument("--minutes", type=float, default=0.0, help="stop after this wall time (0: no limit)")
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--warmup", type=int, default=500)
+    p.add_argument("--weight-decay", type=float, default=0.01)
+    p.add_argument("--ema", type=float, default=0.999)
+    p.add_argument("--cond-dropout", type=float, default=0.1)
+    # the kinematic terms are in metres: these weights bring each to ~1e-2 for a 1 cm error
+    p.add_argument("--lambda-s", type=float, default=100.0)
+    p.add_argument("--lambda-a", type=float, default=1.0)
+    p.add_argument("--lambda-m", type=float, default=10.0)
+    p.add_argument("--lambda-v", type=float, default=100.0)
+    p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--checkpoint-minutes", type=float, default=5.0)
+    p.add_argument("--eval-every", type=int, default=1000)
+    p.add_argument("--resume", action="store_true")
+    return p.parse_args(argv)
+
+
+def make_config(a, stats_channels):
+    cfg = named_config("small", a.conditioning)
+    cfg["name"] = f"bandai-{a.conditioning}"
+    cfg["dim"], cfg["mults"] = a.dim, [int(m) for m in a.mults.split(",")]
+    cfg["heads"], cfg["groups"], cfg["window_frames"] = a.heads, a.groups, a.window
+    if a.conditioning != "none":
+        cfg["conditioning"]["context_dim"] = a.context_dim
+    cfg["diffusion"]["prediction"] = a.prediction
+    cfg["diffusion"]["cond_dropout"] = a.cond_dropout
+    assert cfg["channels"] == stats_channels
+    return cfg
+
+
+class Windows:
+    """Random training windows [window, C] in normalised channels, with their condition."""
+
+    def __init__(self, clips, window, skeleton, rng, texts=None):
+        self.clips, self.window, self.rng, self.texts = clips, window, rng, texts
+        names = skeleton["names"]
+        self.lh, self.rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
+        self.mirror_map = skeleton["mirror"]
+        lengths = np.array([max(len(c["positions"]) - window + 1, 1) for c in clips], float)
+        self.weights = lengths / lengths.sum()  # every window start equally likely
+
+    def window_of(self, clip, start, mirrored):
+        pos = clip["positions"][start:start + self.window]
+        if len(pos) < self.window:  # a short clip holds its last pose
+            pos = np.concatenate([pos, np.repeat(pos[-1:], self.window - len(pos), 0)])
+        w = canonical(pos, self.lh, self.rh)
+        if mirrored:
+            w = mirror(w, self.mirror_map)
+        return to_channels(w)
+
+    def draw(self):
+        i = self.rng.choice(len(self.clips), p=self.weights)
+        clip = self.clips[i]
+        start = self.rng.integers(0, max(len(clip["positions"]) - self.window, 0) + 1)
+        mirrored = bool(self.rng.integers(0, 2))
+        content = clip["content"]
+        if mirrored:
+            content = MIRRORED_CONTENT.get(content, content)
+        sentence = None
+        if self.texts is not None:
+            options = sentences(content, clip["style"])
+            sentence = options[self.rng.integers(0, len(options))]
+        return self.window_of(clip, start, mirrored), sentence
+
+
+def load_features(path):
+    from safetensors.torch import load_file
+
+    tensors = load_file(path)
+    with open(path[: -len(".safetensors")] + ".json") as f:
+        names = json.load(f)
+    return {name: tensors[f"prompt_bank.{i}"].float() for i, name in enumerate(names)}
+
+
+def batch_context(sentences_, features, dropout, gen):
+    """Pad the token features of a batch: context [B, k, input_dim], key_mask [B, k]; rows
+    dropped with probability `dropout` become zeros (the null condition)."""
+    feats = [features[s] for s in sentences_]
+    k = max(f.shape[0] for f in feats)
+    ctx = torch.zeros(len(feats), k, feats[0].shape[1])
+    mask = torch.zeros(len(feats), k, dtype=torch.bool)
+    drop = torch.rand(len(feats), generator=gen) < dropout
+    for b, f in enumerate(feats):
+        mask[b, : f.shape[0]] = True
+        if not drop[b]:
+            ctx[b, : f.shape[0]] = f
+    return ctx, mask
+
+
+class Kinematics:
+    """Positions in metres from normalised channels, and the paper's kinematic terms."""
+
+    def __init__(self, cfg, mean, std):
+        sk = cfg["skeleton"]
+        self.J = cfg["joints"]
+        self.mean, self.std = mean, std
+        self.child = torch.arange(1, self.J)
+        self.parent = torch.tensor(sk["parents"][1:])
+        mirror_ = sk["mirror"]
+        # bone b joins joint b+1 to its parent; its mirror is the bone of the mirrored joint
+        self.mirror_bone = torch.tensor([mirror_[j] - 1 for j in range(1, self.J)])
+
+    def positions(self, x):
+        m = (x * self.std + self.mean).view(x.shape[0], x.shape[1], self.J, 3)
+        root = m[:, :, :1]
+        return torch.cat([root, m[:, :, 1:] + root], dim=2)
+
+    def bones(self, p):
+        return (p[:, :, self.child] - p[:, :, self.parent]).norm(dim=-1)  # [B, F, J-1]
+
+    def losses(self, x0_hat, x0):
+        p, q = self.positions(x0_hat), self.positions(x0)
+        bl = self.bones(p)
+        l_s = bl.var(dim=1).mean(dim=-1)
+        l_a = (bl - bl[:, :, self.mirror_bone]).abs().mean(dim=(1, 2))
+        l_m = ((p - q) ** 2).sum(-1).mean(dim=(1, 2))
+        dv = (p[:, 1:] - p[:, :-1]) - (q[:, 1:] - q[:, :-1])
+        l_v = (dv ** 2).sum(-1).mean(dim=(1, 2))
+        return l_s, l_a, l_m, l_v
+
+
+def lr_at(step, a):
+    if step < a.warmup:
+        return a.lr * (step + 1) / a.warmup
+    progress = min((step - a.warmup) / max(a.steps - a.warmup, 1), 1.0)
+    return a.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * progress)))
+
+
+def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
+    eps = torch.randn(x0.shape, generator=gen)
+    ab = abar[t].float()[:, None, None]
+    x_t = ab.sqrt() * x0 + (1 - ab).sqrt() * eps
+    out = model(x_t, t.double(), ctx, mask) if ctx is not None else model(x_t, t.double())
+    pred = a.prediction
+    l_da = ((out - target(pred, x0, eps, ab)) ** 2).mean(dim=(1, 2))
+    x0_hat, _ = x0_and_eps(pred, out, x_t, ab)
+    l_s, l_a, l_m, l_v = kin.losses(x0_hat, x0)
+    kinematic = l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v
+    w = 0.0 if a.no_kinematic else ab[:, 0, 0]
+    total = (l_da + w * kinematic).mean()
+    parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean()}
+    return total, parts, l_da
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    torch.set_num_threads(a.threads)
+    os.makedirs(a.out, exist_ok=True)
+    names = BANDAI_21["names"]
+    clips = [c for c in load_bvh_folder(a.data, names, 30.0)]
+    train = [c for c in clips if c["name"] not in HELD_OUT]
+    held = [c for c in clips if c["name"] in HELD_OUT]
+    assert len(held) == len(HELD_OUT), "a held-out clip is missing from --data"
+    texts = load_features(a.features) if a.conditioning == "text" else None
+
+    # statistics of the training windows (both mirror images), seeded
+    stat_rng = np.random.default_rng(12345)
+    sampler = Windows(train, a.window, BANDAI_21, stat_rng)
+    sample = np.stack([sampler.window_of(c, s, m) for c in train
+                       for s in range(0, max(len(c["positions"]) - a.window, 0) + 1, 15) for m in (0, 1)])
+    flat = sample.reshape(-1, sample.shape[-1])
+    mean = torch.tensor(flat.mean(0), dtype=torch.float32)
+    std = torch.tensor(np.maximum(flat.std(0), 1e-2), dtype=torch.float32)
+    cfg = make_config(a, flat.shape[-1])
+    with open(os.path.join(a.out, "config.json"), "w") as f:
+        json.dump({**cfg, "stats": {"mean": mean.tolist(), "std": std.tolist()}}, f)
+
+    torch.manual_seed(a.seed)
+    model = MoFusionUNet(cfg).float()
+    ema = copy.deepcopy(model).eval()
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
+    kin = Kinematics(cfg, mean, std)
+    d = cfg["diffusion"]
+    betas = torch.linspace(d["beta_start"], d["beta_end"], d["steps"], dtype=torch.float64)
+    abar = torch.cumprod(1 - betas, 0)
+    T = d["steps"]
+
+    data_rng = np.random.default_rng(a.seed)
+    gen = torch.Generator().manual_seed(a.seed)
+    windows = Windows(train, a.window, BANDAI_21, data_rng, texts)
+    step, best, elapsed_before = 0, float("inf"), 0.0
+    last = os.path.join(a.out, "last.pt")
+    if a.resume and os.path.exists(last):
+        ck = torch.load(last, weights_only=False)
+        model.load_state_dict(ck["model"])
+        ema.load_state_dict(ck["ema"])
+        opt.load_state_dict(ck["optimizer"])
+        step, best, elapsed_before = ck["step"], ck["best"], ck["elapsed"]
+        data_rng.bit_generator.state = ck["data_rng"]
+        gen.set_state(ck["gen"])
+        windows.rng = data_rng
+        print(f"resumed at step {step} ({elapsed_before / 60:.1f} min)")
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"{cfg['name']}: {n_params:,} parameters; {len(train)} training clips, {len(held)} held out")
+
+    # fixed held-out windows and noise, for the validation loss by t
+    val_rng = np.random.default_rng(999)
+    val_windows = Windows(held, a.window, BANDAI_21, val_rng, texts)
+    val = [val_windows.draw() for _ in range(64)]
+    val_x0 = (torch.tensor(np.stack([v[0] for v in val]), dtype=torch.float32) - mean) / std
+    val_sent = [v[1] for v in val]
+    val_t = torch.arange(64) * T // 64
+
+    def validate():
+        g = torch.Generator().manual_seed(4242)
+        ctx, mask = (batch_context(val_sent, texts, 0.0, g) if texts else (None, None))
+        with torch.no_grad():
+            _, parts, l_da = compute_loss(ema, kin, val_x0, val_t, abar, ctx, mask, a, g)
+        bins = {f"val_t{lo}": l_da[(val_t >= lo) & (val_t < lo + 250)].mean().item() for lo in (0, 250, 500, 750)}
+        return l_da.mean().item(), parts, bins
+
+    log_path = os.path.join(a.out, "log.csv")
+    new_log = not (a.resume and os.path.exists(log_path))
+    log = open(log_path, "w" if new_log else "a", newline="")
+    writer = csv.writer(log)
+    cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "val", "val_t0", "val_t250", "val_t500", "val_t750", "val_l_s", "val_l_m"]
+    if new_log:
+        writer.writerow(cols)
+    start = time.time()
+    last_ck = start
+    running = {}
+
+    def save(kind):
+        state = {"model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
+                 "step": step, "best": best, "elapsed": elapsed_before + time.time() - start,
+                 "data_rng": data_rng.bit_generator.state, "gen": gen.get_state(), "config": cfg}
+        tmp = last + ".tmp"
+        torch.save(state, tmp)
+        os.replace(tmp, last)
+
+    while step < a.steps:
+        if a.minutes and elapsed_before + time.time() - start > a.minutes * 60:
+            break
+        batch = [windows.draw() for _ in range(a.batch)]
+        x0 = (torch.tensor(np.stack([b[0] for b in batch]), dtype=torch.float32) - mean) / std
+        t = torch.randint(0, T, (a.batch,), generator=gen)
+        ctx, mask = (batch_context([b[1] for b in batch], texts, a.cond_dropout, gen) if texts else (None, None))
+        for group in opt.param_groups:
+            group["lr"] = lr_at(step, a)
+        loss, parts, _ = compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        decay = 0.0 if step < a.warmup else a.ema
+        with torch.no_grad():
+            for pe, pm in zip(ema.parameters(), model.parameters()):
+                pe.mul_(decay).add_(pm.detach(), alpha=1 - decay)
+        step += 1
+        for k, v in {"loss": loss.item(), **{k: v.item() for k, v in parts.items()}}.items():
+            running[k] = running.get(k, 0.0) + v
+        if step % a.eval_every == 0 or step == a.steps:
+            n = a.eval_every if step % a.eval_every == 0 else (step % a.eval_every)
+            v, vparts, bins = validate()
+            minutes = (elapsed_before + time.time() - start) / 60
+            writer.writerow([step, f"{minutes:.2f}", f"{lr_at(step, a):.3g}"]
+                            + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v")]
+                            + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
+                            + [f"{vparts['l_s'].item():.4g}", f"{vparts['l_m'].item():.4g}"])
+            log.flush()
+            print(f"step {step} {minutes:.1f} min loss {running['loss'] / n:.4f} val {v:.4f} "
+                  + " ".join(f"{k}={bins[k]:.3f}" for k in bins), flush=True)
+            running = {}
+            if v < best:
+                best = v
+                best_state = {k: t.clone() for k, t in ema.state_dict().items()}
+                best_state["stats.mean"], best_state["stats.std"] = mean.clone(), std.clone()
+                torch.save({"ema": best_state, "step": step, "val": v}, os.path.join(a.out, "best.pt"))
+        if time.time() - last_ck > a.checkpoint_minutes * 60:
+            save("last")
+            last_ck = time.time()
+    save("last")
+    print(f"stopped at step {step}; best held-out loss {best:.4f}")
+
+
+if __name__ == "__main__":
+    main()
