@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
-use mofusion_runtime::{info, Model, Threaded};
+use mofusion_runtime::{Model, Threaded};
 use std::path::{Path, PathBuf};
 
 const FRAMES: usize = 304;
@@ -27,18 +27,19 @@ fn bench(c: &mut Criterion) {
         let model = Model::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let cfg = model.core_config();
         let unet = model.unet().unwrap();
-        let tokens = info::tokens_for(&model, FRAMES);
+        let tokens = cfg.tokens_covering(FRAMES); // the mel frames of 10 s (audio models)
         let plan = Plan::new(cfg, FRAMES, tokens).unwrap();
         let mut buf = vec![0.0f32; plan.floats];
         let mut ws = Workspace::new(plan, &mut buf).unwrap();
-        let features: Vec<f32> = (0..tokens * cfg.context_input_dim).map(|i| ((i % 97) as f32 / 97.0) - 0.5).collect();
+        let features: Vec<f32> =
+            (0..tokens * cfg.conditioning.input_dim).map(|i| ((i % 97) as f32 / 97.0) - 0.5).collect();
         let x: Vec<f32> = (0..FRAMES * cfg.channels).map(|i| ((i % 31) as f32 / 31.0) - 0.5).collect();
         let mut eps = vec![0.0f32; x.len()];
         let backends: [(&str, &dyn Compute); 2] = [("scalar", &Scalar), ("threaded", &Threaded)];
         for (name, cx) in backends {
             let ctx = (tokens > 0).then(|| Context { features: &features, tokens, mask: None });
             unet.set_context(cx, &mut ws, ctx, &mut NoProbe).unwrap();
-            let id = format!("denoise/{}/{name}/{FRAMES}f", model.config.name);
+            let id = format!("denoise/{}/{name}/{FRAMES}f", model.config.file.name);
             c.bench_function(&id, |b| {
                 b.iter(|| unet.denoise(cx, &mut ws, &x, FRAMES, 500, &mut eps, &mut NoProbe).unwrap())
             });

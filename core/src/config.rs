@@ -1,13 +1,20 @@
-//! The model config: every architectural choice of `docs/MODEL.md` as a field. The runtime
-//! reads it from the model file's JSON; [`Config::validate`] refuses values the U-Net cannot run.
+//! The model config: every architectural fact of `docs/MODEL.md`, the one source the U-Net,
+//! the plan, the sampler and the front ends read. With the `serde` feature it is the JSON of a
+//! model file's `__metadata__["config"]` (less the file's own fields: format, skeleton,
+//! window, prompt bank, which the runtime keeps). [`Config::validate`] refuses values the
+//! U-Net cannot run and settings the front end does not implement, by field name.
 
+use crate::audio::MelConfig;
 use crate::error::Error;
+#[cfg(feature = "serde")]
+use serde::{Deserialize, Serialize};
 
 /// The deepest U-Net this crate plans for (levels = `mults.len()`).
 pub const MAX_LEVELS: usize = 6;
 
 /// What the cross-modal blocks attend to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
 pub enum Conditioning {
     /// No condition: the blocks are self-attention over the frames.
     None,
@@ -27,13 +34,79 @@ impl Conditioning {
     }
 }
 
+/// `conditioning.*`: the condition and its projection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
+pub struct ConditioningConfig {
+    pub kind: Conditioning,
+    /// Width of one context token as given to the model (80 mel bands, 384 MiniLM, 512 CLIP).
+    pub input_dim: usize,
+    /// Width of the projected context `c` that keys and values are computed from.
+    pub context_dim: usize,
+    /// Audio tokens per second (16000 / 512 = 31.25); unused for other kinds.
+    pub tokens_per_second: f64,
+}
+
+/// `text.*`: which text encoder's features the model was trained on, and the most tokens a
+/// generation plans for.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
+pub struct TextConfig {
+    pub encoder: heapless::String<64>,
+    pub max_tokens: usize,
+}
+
+/// What the network predicts: the noise ε (the paper's), the clean motion x₀ (`sample`, as
+/// MDM and EDGE) or v = √ᾱ·ε − √(1−ᾱ)·x₀.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
+pub enum Prediction {
+    Epsilon,
+    Sample,
+    V,
+}
+
+impl Prediction {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Prediction::Epsilon => "epsilon",
+            Prediction::Sample => "sample",
+            Prediction::V => "v",
+        }
+    }
+}
+
+/// The β schedule: only linear in β (`torch.linspace(beta_start, beta_end, steps)`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
+pub enum BetaSchedule {
+    Linear,
+}
+
+/// `diffusion.*`
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
+pub struct DiffusionConfig {
+    /// Diffusion steps T.
+    pub steps: u32,
+    /// β₁ and β_T of the linear β schedule.
+    pub beta_start: f64,
+    pub beta_end: f64,
+    pub schedule: BetaSchedule,
+    pub prediction: Prediction,
+    /// The probability training dropped the condition (what guidance's null condition is).
+    pub cond_dropout: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
 pub struct Config {
     /// Motion channels C = 3 × joints.
     pub channels: usize,
     /// Width of level 0 and of the time embedding.
     pub dim: usize,
     /// Level widths are `dim × mults[l]`; `mults.len()` levels, `mults.len() - 1` downsamplings.
+    #[cfg_attr(feature = "serde", serde(deserialize_with = "levels"))]
     pub mults: heapless::Vec<usize, MAX_LEVELS>,
     /// Kernel of the ResBlock convolutions (odd; padding `kernel / 2`).
     pub kernel: usize,
@@ -49,18 +122,36 @@ pub struct Config {
     pub time_embed_base: f64,
     /// Motion frame rate, frames per second.
     pub fps: f64,
-    pub conditioning: Conditioning,
-    /// Width of one context token as given to the model (80 mel bands, 384 MiniLM, 512 CLIP).
-    pub context_input_dim: usize,
-    /// Width of the projected context `c` that keys and values are computed from.
-    pub context_dim: usize,
-    /// Audio tokens per second (16000 / 512 = 31.25); unused for other kinds.
-    pub tokens_per_second: f64,
-    /// Diffusion steps T.
-    pub diffusion_steps: u32,
-    /// β₁ and β_T of the linear β schedule.
-    pub beta_start: f64,
-    pub beta_end: f64,
+    pub conditioning: ConditioningConfig,
+    /// The log-mel front end of audio models.
+    pub audio: MelConfig,
+    pub text: TextConfig,
+    pub diffusion: DiffusionConfig,
+}
+
+/// `mults` with an error that says how many levels are supported.
+#[cfg(feature = "serde")]
+fn levels<'de, D: serde::Deserializer<'de>>(d: D) -> Result<heapless::Vec<usize, MAX_LEVELS>, D::Error> {
+    struct Visit;
+    impl<'de> serde::de::Visitor<'de> for Visit {
+        type Value = heapless::Vec<usize, MAX_LEVELS>;
+        fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+            write!(f, "a list of at most {MAX_LEVELS} level multipliers")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+            let mut v = heapless::Vec::new();
+            let mut n = 0;
+            while let Some(m) = seq.next_element::<usize>()? {
+                n += 1;
+                let _ = v.push(m);
+            }
+            if n > MAX_LEVELS {
+                return Err(serde::de::Error::custom(format_args!("{n} levels, at most {MAX_LEVELS} are supported")));
+            }
+            Ok(v)
+        }
+    }
+    d.deserialize_seq(Visit)
 }
 
 fn bad(field: &'static str, reason: &'static str, value: f64) -> Error {
@@ -78,16 +169,92 @@ impl Config {
         self.dim * self.mults[level]
     }
 
+    /// Joints J = C / 3.
+    pub fn joints(&self) -> usize {
+        self.channels / 3
+    }
+
     /// The frame count must be a multiple of this (2^(L−1)).
     pub fn frame_multiple(&self) -> usize {
-        1 << (self.levels().max(1) - 1)
+        1 << (self.levels().clamp(1, MAX_LEVELS) - 1)
     }
 
     /// The width keys and values are projected from (the block width for self-attention).
     pub fn kv_input_dim(&self, block_width: usize) -> usize {
-        match self.conditioning {
+        match self.conditioning.kind {
             Conditioning::None => block_width,
-            _ => self.context_dim,
+            _ => self.conditioning.context_dim,
+        }
+    }
+
+    /// Audio token `j` is the mel frame at `j / tokens_per_second` s: the motion frame
+    /// `j · fps / tokens_per_second` (where its key's time encoding puts it).
+    pub fn token_frame(&self, token: usize) -> f64 {
+        token as f64 * self.fps / self.conditioning.tokens_per_second
+    }
+
+    /// The first audio token at or before motion frame `frame`: ⌊frame · rate / fps⌋.
+    pub fn token_at(&self, frame: usize) -> usize {
+        libm::floor(frame as f64 * self.conditioning.tokens_per_second / self.fps) as usize
+    }
+
+    /// Audio tokens covering frames `0 .. frames`: ⌈frames · rate / fps⌉.
+    pub fn tokens_covering(&self, frames: usize) -> usize {
+        libm::ceil(frames as f64 * self.conditioning.tokens_per_second / self.fps) as usize
+    }
+
+    /// Context tokens a generation of `frames` frames plans for: the audio tokens covering the
+    /// same time (plus one each side for a window that starts between mel frames), the text
+    /// limit, or none.
+    pub fn tokens_for(&self, frames: usize) -> usize {
+        match self.conditioning.kind {
+            Conditioning::None => 0,
+            Conditioning::Audio => self.tokens_covering(frames) + 2,
+            Conditioning::Text => self.text.max_tokens,
+        }
+    }
+
+    /// The `tiny` test size of `export/python/mofusion_ref/config.py` (dim 8, four levels, the
+    /// 21-joint rig), the model of the committed reference vectors and of `ensure_no_std`.
+    pub fn tiny(kind: Conditioning) -> Config {
+        let mut mults = heapless::Vec::new();
+        for m in [1, 2, 4, 8] {
+            let _ = mults.push(m);
+        }
+        let (input_dim, context_dim) = match kind {
+            Conditioning::None => (0, 0),
+            Conditioning::Audio => (80, 16),
+            Conditioning::Text => (384, 16),
+        };
+        let mut encoder = heapless::String::new();
+        let _ = encoder.push_str("all-MiniLM-L6-v2");
+        Config {
+            channels: 63,
+            dim: 8,
+            mults,
+            kernel: 5,
+            groups: 4,
+            heads: 2,
+            ffn_mult: 4,
+            norm_eps: 1e-5,
+            time_embed_base: 10000.0,
+            fps: 30.0,
+            conditioning: ConditioningConfig {
+                kind,
+                input_dim,
+                context_dim,
+                tokens_per_second: if kind == Conditioning::Audio { 31.25 } else { 0.0 },
+            },
+            audio: MelConfig::MOFUSION,
+            text: TextConfig { encoder, max_tokens: 77 },
+            diffusion: DiffusionConfig {
+                steps: 1000,
+                beta_start: 1e-4,
+                beta_end: 0.02,
+                schedule: BetaSchedule::Linear,
+                prediction: Prediction::Epsilon,
+                cond_dropout: 0.1,
+            },
         }
     }
 
@@ -135,95 +302,103 @@ impl Config {
         if !(self.time_embed_base > 1.0 && self.time_embed_base.is_finite()) {
             return Err(bad("time_embed_base", "must be a finite number above 1", self.time_embed_base));
         }
-        if !(self.fps > 0.0 && self.fps <= 1000.0) {
-            return Err(bad("fps", "must be in (0, 1000]", self.fps));
+        if !(self.fps >= 1.0 && self.fps <= 1000.0) {
+            return Err(bad("fps", "must be in [1, 1000]", self.fps));
         }
-        match self.conditioning {
+        let cond = &self.conditioning;
+        match cond.kind {
             Conditioning::None => {}
             kind => {
-                if self.context_input_dim == 0 || self.context_input_dim > 8192 {
-                    return Err(bad("conditioning.input_dim", "must be in 1..=8192", self.context_input_dim as f64));
+                if cond.input_dim == 0 || cond.input_dim > 8192 {
+                    return Err(bad("conditioning.input_dim", "must be in 1..=8192", cond.input_dim as f64));
                 }
-                if self.context_dim == 0 || self.context_dim > 8192 {
-                    return Err(bad("conditioning.context_dim", "must be in 1..=8192", self.context_dim as f64));
+                if cond.context_dim == 0 || cond.context_dim > 8192 {
+                    return Err(bad("conditioning.context_dim", "must be in 1..=8192", cond.context_dim as f64));
                 }
-                if kind == Conditioning::Audio && !(self.tokens_per_second > 0.0 && self.tokens_per_second <= 1000.0) {
-                    return Err(bad(
-                        "conditioning.tokens_per_second",
-                        "audio needs a token rate in (0, 1000]",
-                        self.tokens_per_second,
-                    ));
+                if kind == Conditioning::Audio {
+                    if !(cond.tokens_per_second >= 1.0 && cond.tokens_per_second <= 1000.0) {
+                        return Err(bad(
+                            "conditioning.tokens_per_second",
+                            "audio needs a token rate in [1, 1000]",
+                            cond.tokens_per_second,
+                        ));
+                    }
+                    self.audio.validate()?;
+                    if cond.input_dim != self.audio.n_mels {
+                        return Err(bad(
+                            "conditioning.input_dim",
+                            "an audio model's tokens are its mel frames: input_dim must equal audio.n_mels",
+                            cond.input_dim as f64,
+                        ));
+                    }
+                }
+                if kind == Conditioning::Text && (self.text.max_tokens == 0 || self.text.max_tokens > 512) {
+                    return Err(bad("text.max_tokens", "must be in 1..=512", self.text.max_tokens as f64));
                 }
             }
         }
-        if self.diffusion_steps == 0 || self.diffusion_steps > 100_000 {
-            return Err(bad("diffusion.steps", "must be in 1..=100000", self.diffusion_steps as f64));
+        let d = &self.diffusion;
+        if d.steps == 0 || d.steps > 100_000 {
+            return Err(bad("diffusion.steps", "must be in 1..=100000", d.steps as f64));
         }
-        if !(self.beta_start > 0.0 && self.beta_start < 1.0) {
-            return Err(bad("diffusion.beta_start", "must be in (0, 1)", self.beta_start));
+        if !(d.beta_start > 0.0 && d.beta_start < 1.0) {
+            return Err(bad("diffusion.beta_start", "must be in (0, 1)", d.beta_start));
         }
-        if !(self.beta_end >= self.beta_start && self.beta_end < 1.0) {
-            return Err(bad("diffusion.beta_end", "must be in [beta_start, 1)", self.beta_end));
+        if !(d.beta_end >= d.beta_start && d.beta_end < 1.0) {
+            return Err(bad("diffusion.beta_end", "must be in [beta_start, 1)", d.beta_end));
+        }
+        if !(d.cond_dropout >= 0.0 && d.cond_dropout < 1.0) {
+            return Err(bad("diffusion.cond_dropout", "must be in [0, 1)", d.cond_dropout));
         }
         Ok(())
     }
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-
-    /// The `tiny` config of `export/python/mofusion_ref/config.py`.
-    pub fn tiny(conditioning: Conditioning) -> Config {
-        let mut mults = heapless::Vec::new();
-        for m in [1, 2, 4, 8] {
-            mults.push(m).unwrap();
-        }
-        let (input, ctx) = match conditioning {
-            Conditioning::None => (0, 0),
-            Conditioning::Audio => (80, 16),
-            Conditioning::Text => (384, 16),
-        };
-        Config {
-            channels: 63,
-            dim: 8,
-            mults,
-            kernel: 5,
-            groups: 4,
-            heads: 2,
-            ffn_mult: 4,
-            norm_eps: 1e-5,
-            time_embed_base: 10000.0,
-            fps: 30.0,
-            conditioning,
-            context_input_dim: input,
-            context_dim: ctx,
-            tokens_per_second: 31.25,
-            diffusion_steps: 1000,
-            beta_start: 1e-4,
-            beta_end: 0.02,
-        }
-    }
 
     #[test]
     fn tiny_is_valid() {
-        assert_eq!(tiny(Conditioning::Audio).validate(), Ok(()));
-        assert_eq!(tiny(Conditioning::None).frame_multiple(), 8);
+        assert_eq!(Config::tiny(Conditioning::Audio).validate(), Ok(()));
+        assert_eq!(Config::tiny(Conditioning::None).frame_multiple(), 8);
+    }
+
+    #[test]
+    fn token_time_is_frame_time() {
+        let c = Config::tiny(Conditioning::Audio);
+        // 31.25 tokens/s at 30 fps: token 25 is 0.8 s, frame 24
+        assert_eq!(c.token_frame(25), 24.0);
+        assert_eq!(c.token_at(24), 25);
+        assert_eq!(c.token_at(23), 23); // 23 · 31.25 / 30 = 23.96
+        assert_eq!(c.tokens_covering(300), 313); // 312.5 ↑
+        assert_eq!(c.tokens_for(300), 315);
+        assert_eq!(Config::tiny(Conditioning::Text).tokens_for(300), 77);
+        assert_eq!(Config::tiny(Conditioning::None).tokens_for(300), 0);
     }
 
     #[test]
     fn out_of_range_fields_are_named() {
-        let mut c = tiny(Conditioning::Audio);
+        let mut c = Config::tiny(Conditioning::Audio);
         c.groups = 3;
         assert!(matches!(c.validate(), Err(Error::Config { field: "groups", .. })));
-        let mut c = tiny(Conditioning::Audio);
+        let mut c = Config::tiny(Conditioning::Audio);
         c.kernel = 4;
         assert!(matches!(c.validate(), Err(Error::Config { field: "kernel", .. })));
-        let mut c = tiny(Conditioning::Text);
-        c.context_dim = 0;
+        let mut c = Config::tiny(Conditioning::Text);
+        c.conditioning.context_dim = 0;
         assert!(matches!(c.validate(), Err(Error::Config { field: "conditioning.context_dim", .. })));
-        let mut c = tiny(Conditioning::None);
-        c.beta_end = f64::NAN;
+        let mut c = Config::tiny(Conditioning::None);
+        c.diffusion.beta_end = f64::NAN;
         assert!(matches!(c.validate(), Err(Error::Config { field: "diffusion.beta_end", .. })));
+        let mut c = Config::tiny(Conditioning::Audio);
+        c.audio.center = false;
+        assert!(matches!(c.validate(), Err(Error::Config { field: "audio.center", .. })));
+        let mut c = Config::tiny(Conditioning::Audio);
+        c.audio.power = 1.0;
+        assert!(matches!(c.validate(), Err(Error::Config { field: "audio.power", .. })));
+        let mut c = Config::tiny(Conditioning::Audio);
+        c.conditioning.input_dim = 64;
+        assert!(matches!(c.validate(), Err(Error::Config { field: "conditioning.input_dim", .. })));
     }
 }

@@ -89,7 +89,7 @@ impl Plan {
         if n == 0 {
             return Err(Error::Frames { frames: max_frames, multiple: m });
         }
-        let conditioned = config.conditioning != Conditioning::None;
+        let conditioned = config.conditioning.kind != Conditioning::None;
         let tokens = if conditioned { max_tokens } else { 0 };
         if conditioned && tokens == 0 {
             return Err(Error::Context { reason: "a conditioned model needs max_tokens ≥ 1" });
@@ -113,8 +113,8 @@ impl Plan {
         }
         // set_context: c and the text hidden layer; the null context: one zero row, its hidden
         // row and its embedding, then c broadcast
-        let (cd, id) = (config.context_dim, config.context_input_dim);
-        scratch = scratch.max(match config.conditioning {
+        let (cd, id) = (config.conditioning.context_dim, config.conditioning.input_dim);
+        scratch = scratch.max(match config.conditioning.kind {
             Conditioning::None => 0,
             Conditioning::Audio => (tokens * cd).max(id + cd + tokens * cd),
             Conditioning::Text => (2 * tokens * cd).max(id + 2 * cd + tokens * cd),

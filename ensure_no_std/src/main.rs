@@ -21,37 +21,11 @@ impl WeightSource<'static> for Zeros {
     }
 }
 
-fn tiny() -> Config {
-    let mut mults = heapless::Vec::new();
-    for m in [1, 2, 4, 8] {
-        let _ = mults.push(m);
-    }
-    Config {
-        channels: 63,
-        dim: 8,
-        mults,
-        kernel: 5,
-        groups: 4,
-        heads: 2,
-        ffn_mult: 4,
-        norm_eps: 1e-5,
-        time_embed_base: 10000.0,
-        fps: 30.0,
-        conditioning: Conditioning::None,
-        context_input_dim: 0,
-        context_dim: 0,
-        tokens_per_second: 0.0,
-        diffusion_steps: 1000,
-        beta_start: 1e-4,
-        beta_end: 0.02,
-    }
-}
-
 const FRAMES: usize = 16;
 const WORKSPACE: usize = 8192;
 
 fn run() -> Result<bool, Error> {
-    let cfg = tiny();
+    let cfg = Config::tiny(Conditioning::None);
     let unet = UNet::load(&cfg, &mut Zeros)?;
     let plan = Plan::new(&cfg, FRAMES, 0)?;
     let mut buf = [0.0f32; WORKSPACE];

@@ -62,6 +62,7 @@ def parse_args(argv=None):
     p.add_argument("--heads", type=int, default=4)
     p.add_argument("--groups", type=int, default=8)
     p.add_argument("--window", type=int, default=120)
+    p.add_argument("--no-level0-skip", action="store_true", help="Diffuser's up path alone (ablation)")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--steps", type=int, default=40000)
     p.add_argument("--minutes", type=float, default=0.0, help="stop after this wall time (0: no limit)")
@@ -73,8 +74,8 @@ def parse_args(argv=None):
     # the kinematic terms are in metres: these weights bring each to ~1e-2 for a 1 cm error
     p.add_argument("--lambda-s", type=float, default=100.0)
     p.add_argument("--lambda-a", type=float, default=1.0)
-    p.add_argument("--lambda-m", type=float, default=10.0)
-    p.add_argument("--lambda-v", type=float, default=100.0)
+    p.add_argument("--lambda-m", type=float, default=1.0)
+    p.add_argument("--lambda-v", type=float, default=10.0)
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -92,6 +93,7 @@ def make_config(a, stats_channels):
     if a.conditioning != "none":
         cfg["conditioning"]["context_dim"] = a.context_dim
     cfg["diffusion"]["prediction"] = a.prediction
+    cfg["level0_skip"] = not a.no_level0_skip
     cfg["diffusion"]["cond_dropout"] = a.cond_dropout
     assert cfg["channels"] == stats_channels
     return cfg

@@ -119,12 +119,12 @@ fn rename(name: &str, rules: &[(String, String)]) -> String {
 /// object (`{"mean": [...], "std": [...]}`).
 fn statistics(
     tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
-    config: &serde_json::Value,
+    config_stats: Option<&serde_json::Value>,
     channels: usize,
 ) -> Result<(Vec<f32>, Vec<f32>), ConvertError> {
     let from_ckpt = |n: &str| tensors.get(n).map(|(_, v)| v.clone());
     let from_config = |k: &str| -> Option<Vec<f32>> {
-        config.get("stats")?.get(k)?.as_array()?.iter().map(|v| v.as_f64().map(|x| x as f32)).collect()
+        config_stats?.get(k)?.as_array()?.iter().map(|v| v.as_f64().map(|x| x as f32)).collect()
     };
     let mean = from_ckpt(STATS_MEAN).or_else(|| from_config("mean"));
     let std = from_ckpt(STATS_STD).or_else(|| from_config("std"));
@@ -208,8 +208,12 @@ pub fn convert(
     weight_type: WeightType,
     rules: &[(String, String)],
 ) -> Result<Converted, ConvertError> {
-    let config = ModelConfig::from_json(config_json).map_err(ConvertError::Config)?;
-    let raw: serde_json::Value = serde_json::from_str(config_json).map_err(|e| ConvertError::Io(e.to_string()))?;
+    let mut raw: serde_json::Value = serde_json::from_str(config_json).map_err(|e| {
+        ConvertError::Config(LoadError::ConfigJson { path: "(top level)".into(), reason: e.to_string() })
+    })?;
+    // `stats` in the config is convert's input, not part of the model file's config
+    let stats = raw.as_object_mut().and_then(|o| o.remove("stats"));
+    let config = ModelConfig::from_value(raw).map_err(ConvertError::Config)?;
     let specs = tensor_specs(&config).map_err(ConvertError::Config)?;
 
     let mut tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)> = BTreeMap::new();
@@ -244,11 +248,11 @@ pub fn convert(
     if !(missing.is_empty() && unexpected.is_empty() && misshaped.is_empty() && not_float.is_empty()) {
         return Err(ConvertError::Mismatch { missing, unexpected, misshaped, not_float });
     }
-    let (mean, std) = statistics(&tensors, &raw, config.channels)?;
+    let (mean, std) = statistics(&tensors, stats.as_ref(), config.core.channels)?;
 
     let model_specs: Vec<Spec> = specs.iter().filter(|s| !is_stat(&s.name)).cloned().collect();
     let mut out = encode(&model_specs, &tensors, weight_type);
-    let channels = config.channels;
+    let channels = config.core.channels;
     out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
     out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
     let bytes = serialize(&out, config.to_json(), &[])?;

@@ -30,14 +30,14 @@ pub fn read_prompts(bytes: &[u8]) -> Result<Vec<String>, String> {
 pub fn add_prompt_bank(model: &[u8], text: &TextModel, prompts: &[String]) -> Result<(Vec<u8>, Vec<bool>), String> {
     let parsed = Model::from_bytes(model).map_err(|e| e.to_string())?;
     let mut config = parsed.config.clone();
-    if parsed.core_config().conditioning != mofusion_core::Conditioning::Text {
+    if parsed.core_config().conditioning.kind != mofusion_core::Conditioning::Text {
         return Err("the model is not conditioned on text".into());
     }
     let width = text.core_config().width;
-    if config.conditioning.input_dim != width {
+    if config.core.conditioning.input_dim != width {
         return Err(format!(
             "the model takes text features of width {}, the encoder gives {width}",
-            config.conditioning.input_dim
+            config.core.conditioning.input_dim
         ));
     }
     let mut features = Vec::new();
@@ -55,7 +55,7 @@ pub fn add_prompt_bank(model: &[u8], text: &TextModel, prompts: &[String]) -> Re
         let view = TensorView::new(safetensors::Dtype::F32, vec![*n, width], b).map_err(|e| e.to_string())?;
         views.push((prompt_tensor(i), view));
     }
-    config.prompts = prompts.to_vec();
+    config.file.prompts = prompts.to_vec();
     let metadata = HashMap::from([("config".to_string(), config.to_json())]);
     let out = safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())?;
     Model::from_bytes(&out).map_err(|e| format!("the written model does not load: {e}"))?;

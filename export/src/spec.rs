@@ -15,9 +15,9 @@ pub struct Spec {
 
 /// Every tensor of a model file with this config, in load order, the statistics last.
 pub fn tensor_specs(config: &ModelConfig) -> Result<Vec<Spec>, LoadError> {
-    let core = config.to_core()?;
+    let core = &config.core;
     let mut specs = Vec::new();
-    UNet::tensor_specs(&core, |name, shape, role| {
+    UNet::tensor_specs(core, |name, shape, role| {
         specs.push(Spec { name: name.to_string(), shape: shape.to_vec(), role })
     })?;
     for stat in [STATS_MEAN, STATS_STD] {

@@ -7,7 +7,7 @@ use crate::convert::{encode, serialize, ConvertError, Converted, WeightType};
 use crate::spec::Spec;
 use mofusion_core::tensor::SpecRecorder;
 use mofusion_core::text::{TextArch, TextEncoder, TextEncoderConfig};
-use mofusion_runtime::text::{TextModel, TextModelConfig, TEXT_ARCHITECTURE};
+use mofusion_runtime::text::{TextModel, TextModelConfig};
 use std::collections::BTreeMap;
 
 type Tensors = BTreeMap<String, (Vec<usize>, Vec<f32>)>;
@@ -23,19 +23,16 @@ fn layers_of(t: &Tensors, prefix: &str) -> usize {
 /// The sizes read off the shapes (`token` is the token embedding's `[vocab, width]`); the
 /// heads are set by the caller.
 fn config_of(
-    arch: &str,
+    arch: TextArch,
     token: &[usize],
     positions: usize,
     layers: usize,
     ffn: usize,
     types: usize,
     eps: f64,
-) -> TextModelConfig {
-    TextModelConfig {
-        format_version: 1,
-        architecture: TEXT_ARCHITECTURE.into(),
-        name: String::new(),
-        arch: arch.into(),
+) -> TextEncoderConfig {
+    TextEncoderConfig {
+        arch,
         vocab: token[0],
         width: token[1],
         layers,
@@ -48,7 +45,7 @@ fn config_of(
 }
 
 /// Hugging Face BERT names → ours.
-fn bert(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
+fn bert(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
     let mut out = Tensors::new();
     let mut put = |to: String, from: &str| -> Result<(), ConvertError> {
         out.insert(to, get(t, from)?.clone());
@@ -84,11 +81,11 @@ fn bert(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
         &get(t, "embeddings.token_type_embeddings.weight")?.0,
     );
     let ffn = get(t, "encoder.layer.0.intermediate.dense.weight")?.0[0];
-    Ok((out, config_of("bert", vs, ps[0], layers, ffn, ts[0], 1e-12)))
+    Ok((out, config_of(TextArch::Bert, vs, ps[0], layers, ffn, ts[0], 1e-12)))
 }
 
 /// open_clip text-tower names → ours; the packed `in_proj` is split into q, k, v.
-fn clip(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
+fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
     let mut out = Tensors::new();
     out.insert("text.token_embedding.weight".into(), get(t, "token_embedding.weight")?.clone());
     out.insert("text.position_embedding.weight".into(), get(t, "positional_embedding")?.clone());
@@ -129,7 +126,7 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextModelConfig), ConvertError> {
     }
     let (vs, ps) = (&get(t, "token_embedding.weight")?.0, &get(t, "positional_embedding")?.0);
     let ffn = get(t, "transformer.resblocks.0.mlp.c_fc.weight")?.0[0];
-    Ok((out, config_of("clip", vs, ps[0], layers, ffn, 0, 1e-5)))
+    Ok((out, config_of(TextArch::Clip, vs, ps[0], layers, ffn, 0, 1e-5)))
 }
 
 /// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text.
@@ -172,7 +169,8 @@ pub fn convert_text(
     if let Some(e) = eps {
         config.eps = e;
     }
-    let core: TextEncoderConfig = config.to_core().map_err(ConvertError::Config)?;
+    config.validate().map_err(|e| ConvertError::Config(e.into()))?;
+    let core = config;
     let mut specs = Vec::new();
     let mut rec = SpecRecorder {
         visit: |name: &str, shape: &[usize], role| {
@@ -189,7 +187,7 @@ pub fn convert_text(
         return Err(ConvertError::Mismatch { missing: vec![], unexpected: vec![], misshaped, not_float: vec![] });
     }
     let out = encode(&specs, &tensors, weight_type);
-    let json = serde_json::to_string(&config).map_err(|e| ConvertError::Io(e.to_string()))?;
+    let json = TextModelConfig::new(config).to_json();
     let extra: Vec<(&str, String)> = tokenizer
         .map(|t| {
             // CLIP's merges file holds far more lines than the vocabulary uses

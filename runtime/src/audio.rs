@@ -155,16 +155,3 @@ pub fn log_mel(audio: &Audio, cfg: MelConfig) -> Result<(Vec<f32>, usize), Audio
     let frames = out.len() / cfg.n_mels;
     Ok((out, frames))
 }
-
-/// The mel settings of a model file's `audio` config.
-pub fn mel_config(cfg: &crate::config::AudioConfig) -> MelConfig {
-    MelConfig {
-        sample_rate: cfg.sample_rate,
-        n_fft: cfg.n_fft,
-        hop: cfg.hop,
-        n_mels: cfg.n_mels,
-        fmin: cfg.fmin,
-        fmax: cfg.fmax,
-        floor: 1e-10,
-    }
-}

@@ -1,37 +1,35 @@
-//! The model config as stored in the file (`__metadata__["config"]`, JSON), and its mapping
-//! onto the core's [`mofusion_core::Config`]. `docs/MODEL.md` documents every field.
+//! The model file's config (`__metadata__["config"]`, JSON): the core's [`Config`] — every
+//! architectural fact — plus the few fields that are the file's business (format, name,
+//! skeleton, generation window, prompt bank). `docs/MODEL.md` documents every field; unknown
+//! fields are refused by name.
 
 use crate::error::LoadError;
-use mofusion_core::config::MAX_LEVELS;
-use mofusion_core::{Conditioning, Config};
+use mofusion_core::Config;
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 
 pub const FORMAT_VERSION: u32 = 1;
 pub const ARCHITECTURE: &str = "mofusion-unet1d";
 
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+/// A model file's config: the file's own fields and the core config.
+#[derive(Clone, Debug, PartialEq)]
 pub struct ModelConfig {
+    pub file: FileFields,
+    pub core: Config,
+}
+
+/// The fields of the config that are the file's, not the architecture's.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FileFields {
     pub format_version: u32,
     pub architecture: String,
     #[serde(default)]
     pub name: String,
+    /// J; must be `channels / 3` (stored for readers of the JSON).
     pub joints: usize,
-    pub channels: usize,
-    pub dim: usize,
-    pub mults: Vec<usize>,
-    pub kernel: usize,
-    pub groups: usize,
-    pub heads: usize,
-    pub ffn_mult: usize,
-    pub norm_eps: f64,
-    pub time_embed_base: f64,
-    pub fps: f64,
     /// Frames one denoiser pass covers; longer requests are generated in overlapping windows.
     pub window_frames: usize,
-    pub conditioning: ConditioningConfig,
-    pub audio: AudioConfig,
-    pub text: TextConfig,
-    pub diffusion: DiffusionConfig,
     pub skeleton: Skeleton,
     /// Names of the prompt bank's entries: entry i is the tensor `prompt_bank.{i}`
     /// (`[tokens, conditioning.input_dim]` text-encoder features), for devices with no encoder.
@@ -39,51 +37,12 @@ pub struct ModelConfig {
     pub prompts: Vec<String>,
 }
 
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct ConditioningConfig {
-    /// `none`, `audio` or `text`.
-    pub kind: String,
-    pub input_dim: usize,
-    pub context_dim: usize,
-    pub tokens_per_second: f64,
-}
-
-/// The log-mel front end (librosa `feature.melspectrogram` settings).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct AudioConfig {
-    pub sample_rate: u32,
-    pub n_mels: usize,
-    pub n_fft: usize,
-    pub hop: usize,
-    pub fmin: f64,
-    pub fmax: f64,
-    pub window: String,
-    pub center: bool,
-    pub pad_mode: String,
-    pub power: f64,
-    pub mel_scale: String,
-    pub mel_norm: String,
-    pub log: String,
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct TextConfig {
-    pub encoder: String,
-    pub max_tokens: usize,
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct DiffusionConfig {
-    pub steps: u32,
-    pub beta_start: f64,
-    pub beta_end: f64,
-    pub schedule: String,
-    pub prediction: String,
-    pub cond_dropout: f64,
-}
+const FILE_KEYS: [&str; 7] =
+    ["format_version", "architecture", "name", "joints", "window_frames", "skeleton", "prompts"];
 
 /// Joint names, parent indices (−1 for the root, joint 0) and left/right mirror indices.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Skeleton {
     pub names: Vec<String>,
     pub parents: Vec<i64>,
@@ -94,87 +53,93 @@ fn field(path: &str, reason: impl Into<String>) -> LoadError {
     LoadError::ConfigJson { path: path.to_string(), reason: reason.into() }
 }
 
+/// Deserialise `value`; the error names the field path that does not fit.
+fn parse<T: serde::de::DeserializeOwned>(value: Value) -> Result<T, LoadError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        field(if path == "." { "(top level)" } else { &path }, e.inner().to_string())
+    })
+}
+
+/// Split a config object into the file's own `keys` and the rest (the core's), then parse
+/// each: `(file fields, core config)`.
+pub(crate) fn split_parse<F, C>(value: Value, keys: &[&str]) -> Result<(F, C), LoadError>
+where
+    F: serde::de::DeserializeOwned,
+    C: serde::de::DeserializeOwned,
+{
+    let Value::Object(mut all) = value else { return Err(field("(top level)", "the config is not a JSON object")) };
+    let mut file = Map::new();
+    for &key in keys {
+        if let Some(v) = all.remove(key) {
+            file.insert(key.to_string(), v);
+        }
+    }
+    Ok((parse(Value::Object(file))?, parse(Value::Object(all))?))
+}
+
+/// The JSON object of `core` with the file's fields added.
+pub(crate) fn join_json(core: &impl Serialize, file: &impl Serialize) -> String {
+    let mut all = match serde_json::to_value(core) {
+        Ok(Value::Object(m)) => m,
+        _ => unreachable!("a config serialises as an object"),
+    };
+    if let Ok(Value::Object(f)) = serde_json::to_value(file) {
+        all.extend(f);
+    }
+    Value::Object(all).to_string()
+}
+
 impl ModelConfig {
-    /// Parse the JSON; the error names the field that does not fit.
+    /// Parse and check the JSON; the error names the field that does not fit.
     pub fn from_json(json: &str) -> Result<ModelConfig, LoadError> {
-        let de = &mut serde_json::Deserializer::from_str(json);
-        serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            // the field path says where; the JSON position adds nothing to it
-            let reason = e.inner().to_string();
-            let reason = reason.split(" at line ").next().unwrap_or(&reason).to_string();
-            field(if path == "." { "(top level)" } else { &path }, reason)
-        })
+        let value: Value = serde_json::from_str(json).map_err(|e| field("(top level)", e.to_string()))?;
+        ModelConfig::from_value(value)
     }
 
-    pub fn to_json(&self) -> String {
-        serde_json::to_string(self).expect("a config always serialises")
-    }
-
-    /// The core config; checks the fields only this level knows (format, kinds, skeleton).
-    pub fn to_core(&self) -> Result<Config, LoadError> {
-        if self.format_version != FORMAT_VERSION {
-            return Err(field(
-                "format_version",
-                format!("{} is not supported (this runtime reads {FORMAT_VERSION})", self.format_version),
-            ));
-        }
-        if self.architecture != ARCHITECTURE {
-            return Err(field("architecture", format!("`{}` is not `{ARCHITECTURE}`", self.architecture)));
-        }
-        let conditioning = match self.conditioning.kind.as_str() {
-            "none" => Conditioning::None,
-            "audio" => Conditioning::Audio,
-            "text" => Conditioning::Text,
-            other => return Err(field("conditioning.kind", format!("`{other}` is not one of none, audio, text"))),
-        };
-        if self.mults.len() > MAX_LEVELS {
-            return Err(field("mults", format!("{} levels, at most {MAX_LEVELS} are supported", self.mults.len())));
-        }
-        if self.diffusion.schedule != "linear" || self.diffusion.prediction != "epsilon" {
-            return Err(field("diffusion", "only the linear β schedule with ε-prediction is supported"));
-        }
-        self.check_skeleton()?;
-        let multiple = 1usize << self.mults.len().max(1).saturating_sub(1).min(16);
-        if self.window_frames == 0 || !self.window_frames.is_multiple_of(multiple) || self.window_frames > 100_000 {
-            return Err(field(
-                "window_frames",
-                format!("{} is not a positive multiple of {multiple} (at most 100000)", self.window_frames),
-            ));
-        }
-        let mut mults = heapless::Vec::new();
-        for &m in &self.mults {
-            let _ = mults.push(m);
-        }
-        let config = Config {
-            channels: self.channels,
-            dim: self.dim,
-            mults,
-            kernel: self.kernel,
-            groups: self.groups,
-            heads: self.heads,
-            ffn_mult: self.ffn_mult,
-            norm_eps: self.norm_eps,
-            time_embed_base: self.time_embed_base,
-            fps: self.fps,
-            conditioning,
-            context_input_dim: self.conditioning.input_dim,
-            context_dim: self.conditioning.context_dim,
-            tokens_per_second: self.conditioning.tokens_per_second,
-            diffusion_steps: self.diffusion.steps,
-            beta_start: self.diffusion.beta_start,
-            beta_end: self.diffusion.beta_end,
-        };
-        config.validate()?;
+    /// [`ModelConfig::from_json`] on parsed JSON.
+    pub fn from_value(value: Value) -> Result<ModelConfig, LoadError> {
+        let (file, core) = split_parse(value, &FILE_KEYS)?;
+        let config = ModelConfig { file, core };
+        config.check()?;
         Ok(config)
     }
 
+    pub fn to_json(&self) -> String {
+        join_json(&self.core, &self.file)
+    }
+
+    /// The checks only this level knows (format, architecture, skeleton, window), then the
+    /// core's.
+    fn check(&self) -> Result<(), LoadError> {
+        let f = &self.file;
+        if f.format_version != FORMAT_VERSION {
+            return Err(field(
+                "format_version",
+                format!("{} is not supported (this runtime reads {FORMAT_VERSION})", f.format_version),
+            ));
+        }
+        if f.architecture != ARCHITECTURE {
+            return Err(field("architecture", format!("`{}` is not `{ARCHITECTURE}`", f.architecture)));
+        }
+        self.core.validate()?;
+        self.check_skeleton()?;
+        let multiple = self.core.frame_multiple();
+        if f.window_frames == 0 || !f.window_frames.is_multiple_of(multiple) || f.window_frames > 100_000 {
+            return Err(field(
+                "window_frames",
+                format!("{} is not a positive multiple of {multiple} (at most 100000)", f.window_frames),
+            ));
+        }
+        Ok(())
+    }
+
     fn check_skeleton(&self) -> Result<(), LoadError> {
-        let s = &self.skeleton;
-        let j = self.joints;
+        let s = &self.file.skeleton;
+        let j = self.file.joints;
         let bad = |reason: String| Err(LoadError::Skeleton { reason });
-        if self.channels != 3 * j {
-            return bad(format!("channels {} is not 3 × joints ({j})", self.channels));
+        if self.core.channels != 3 * j {
+            return bad(format!("channels {} is not 3 × joints ({j})", self.core.channels));
         }
         if s.names.len() != j || s.parents.len() != j || s.mirror.len() != j {
             return bad(format!(

@@ -1,12 +1,12 @@
 //! `mofusion-runtime`: MoFusion models on CPU threads. Loads and validates model files,
-//! supplies the threaded [`Threaded`] backend, and prints what a model is (`mofusion info`).
+//! supplies the threaded [`Threaded`] backend and the [`Generator`]. The `mofusion` command
+//! line lives beside it in `src/cli/` and `src/main.rs`.
 
 pub mod audio;
 pub mod compute;
 pub mod config;
 pub mod error;
 pub mod generate;
-pub mod info;
 pub mod model;
 pub mod npy;
 pub mod store;

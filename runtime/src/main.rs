@@ -1,9 +1,10 @@
 //! `mofusion`: the command line of the runtime.
 
-mod generate_cmd;
+mod cli;
 
 use clap::{Parser, Subcommand};
-use mofusion_runtime::{info, Model};
+use cli::{generate, info};
+use mofusion_runtime::Model;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -33,7 +34,7 @@ enum Command {
         model: Option<String>,
     },
     /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
-    Generate(Box<generate_cmd::GenerateArgs>),
+    Generate(Box<generate::GenerateArgs>),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -48,7 +49,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let cfg = match model {
                 Some(m) => {
                     let m = Model::load(&m).map_err(|e| format!("{m}: {e}"))?;
-                    mofusion_runtime::audio::mel_config(&m.config.audio)
+                    m.core_config().audio
                 }
                 None => mofusion_core::audio::MelConfig::MOFUSION,
             };
@@ -68,7 +69,7 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Generate(args) => {
-            print!("{}", generate_cmd::run(*args)?);
+            print!("{}", generate::run(*args)?);
             Ok(())
         }
     }

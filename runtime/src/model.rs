@@ -23,7 +23,6 @@ pub fn prompt_tensor(i: usize) -> String {
 #[derive(Debug)]
 pub struct Model {
     pub config: ModelConfig,
-    core: Config,
     store: TensorStore,
 }
 
@@ -40,8 +39,7 @@ impl Model {
         let store = TensorStore::from_bytes(bytes)?;
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
-        let core = config.to_core()?;
-        let model = Model { config, core, store };
+        let model = Model { config, store };
         model.validate()?;
         Ok(model)
     }
@@ -49,13 +47,13 @@ impl Model {
     /// Every tensor the config implies is present with its shape, and nothing else is there.
     fn validate(&self) -> Result<(), LoadError> {
         let mut src = self.store.source();
-        UNet::load(&self.core, &mut src)?;
-        let c = self.core.channels;
+        UNet::load(&self.config.core, &mut src)?;
+        let c = self.config.core.channels;
         for stat in [STATS_MEAN, STATS_STD] {
             f32_tensor(&mut src, stat, &[c])?;
         }
-        let width = self.core.context_input_dim;
-        for (i, name) in self.config.prompts.iter().enumerate() {
+        let width = self.config.core.conditioning.input_dim;
+        for (i, name) in self.config.file.prompts.iter().enumerate() {
             let tensor = prompt_tensor(i);
             let tokens = self.store.tensors.get(&tensor).map(|t| t.shape.first().copied().unwrap_or(0));
             match tokens {
@@ -64,7 +62,7 @@ impl Model {
                 }
                 _ => return Err(LoadError::Model(Error::MissingTensor { name: mofusion_core::error::name(&tensor) })),
             }
-            if self.config.prompts[..i].contains(name) {
+            if self.config.file.prompts[..i].contains(name) {
                 return Err(LoadError::ConfigJson {
                     path: "prompts".into(),
                     reason: format!("`{name}` is listed twice"),
@@ -86,26 +84,29 @@ impl Model {
     /// The prompt bank's entry `name`: text-encoder features `[tokens, input_dim]` and the
     /// token count; the error lists the known prompts.
     pub fn prompt(&self, name: &str) -> Result<(&[f32], usize), String> {
-        match self.config.prompts.iter().position(|p| p == name) {
+        match self.config.file.prompts.iter().position(|p| p == name) {
             Some(i) => {
                 let t = prompt_tensor(i);
                 let values = self.store.f32_values(&t);
                 Ok((values, self.store.tensors[&t].shape[0]))
             }
-            None if self.config.prompts.is_empty() => {
+            None if self.config.file.prompts.is_empty() => {
                 Err(format!("unknown prompt `{name}`: this model file has no prompt bank"))
             }
-            None => Err(format!("unknown prompt `{name}`; the prompt bank holds: {}", self.config.prompts.join(", "))),
+            None => {
+                Err(format!("unknown prompt `{name}`; the prompt bank holds: {}", self.config.file.prompts.join(", ")))
+            }
         }
     }
 
     /// The denoiser over this model's weights.
-    pub fn unet(&self) -> Result<UNet<'_>, LoadError> {
-        Ok(UNet::load(&self.core, &mut self.store.source())?)
+    /// (The file was validated at load, so only a core error can come back.)
+    pub fn unet(&self) -> Result<UNet<'_>, Error> {
+        UNet::load(&self.config.core, &mut self.store.source())
     }
 
     pub fn core_config(&self) -> &Config {
-        &self.core
+        &self.config.core
     }
 
     /// The per-channel mean of the training data `[channels]`.

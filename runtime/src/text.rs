@@ -2,6 +2,7 @@
 //! tensors named as `mofusion_core::text::encoder` documents (`mofusion-export text-encoder`
 //! writes them from a BERT or CLIP checkpoint).
 
+use crate::config::{join_json, split_parse};
 use crate::error::LoadError;
 use crate::store::{TensorEntry, TensorStore};
 use mofusion_core::text::bpe::CLIP_MERGES;
@@ -12,56 +13,54 @@ use std::path::Path;
 
 pub const TEXT_ARCHITECTURE: &str = "mofusion-text-encoder";
 
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+/// A text-encoder file's config: its format fields and the core's [`TextEncoderConfig`].
+#[derive(Clone, Debug, PartialEq)]
 pub struct TextModelConfig {
+    pub file: TextFileFields,
+    pub core: TextEncoderConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TextFileFields {
     pub format_version: u32,
     pub architecture: String,
     #[serde(default)]
     pub name: String,
-    /// `bert` or `clip`.
-    pub arch: String,
-    pub vocab: usize,
-    pub width: usize,
-    pub layers: usize,
-    pub heads: usize,
-    pub ffn: usize,
-    pub max_positions: usize,
-    #[serde(default)]
-    pub types: usize,
-    pub eps: f64,
 }
 
 impl TextModelConfig {
-    pub fn to_core(&self) -> Result<TextEncoderConfig, LoadError> {
+    pub fn new(core: TextEncoderConfig) -> TextModelConfig {
+        let file = TextFileFields { format_version: 1, architecture: TEXT_ARCHITECTURE.into(), name: String::new() };
+        TextModelConfig { file, core }
+    }
+
+    pub fn from_json(json: &str) -> Result<TextModelConfig, LoadError> {
         let bad = |path: &str, reason: String| LoadError::ConfigJson { path: path.into(), reason };
-        if self.architecture != TEXT_ARCHITECTURE {
-            return Err(bad("architecture", format!("`{}` is not `{TEXT_ARCHITECTURE}`", self.architecture)));
+        let value = serde_json::from_str(json).map_err(|e| bad("(top level)", e.to_string()))?;
+        let (file, core): (TextFileFields, TextEncoderConfig) =
+            split_parse(value, &["format_version", "architecture", "name"])?;
+        if file.architecture != TEXT_ARCHITECTURE {
+            return Err(bad("architecture", format!("`{}` is not `{TEXT_ARCHITECTURE}`", file.architecture)));
         }
-        let arch = match self.arch.as_str() {
-            "bert" => TextArch::Bert,
-            "clip" => TextArch::Clip,
-            other => return Err(bad("arch", format!("`{other}` is not bert or clip"))),
-        };
-        let c = TextEncoderConfig {
-            arch,
-            vocab: self.vocab,
-            width: self.width,
-            layers: self.layers,
-            heads: self.heads,
-            ffn: self.ffn,
-            max_positions: self.max_positions,
-            types: self.types,
-            eps: self.eps,
-        };
-        c.validate()?;
-        Ok(c)
+        if file.format_version != 1 {
+            return Err(bad(
+                "format_version",
+                format!("{} is not supported (this runtime reads 1)", file.format_version),
+            ));
+        }
+        core.validate()?;
+        Ok(TextModelConfig { file, core })
+    }
+
+    pub fn to_json(&self) -> String {
+        join_json(&self.core, &self.file)
     }
 }
 
 #[derive(Debug)]
 pub struct TextModel {
     pub config: TextModelConfig,
-    core: TextEncoderConfig,
     store: TensorStore,
 }
 
@@ -75,15 +74,13 @@ impl TextModel {
     pub fn from_bytes(bytes: &[u8]) -> Result<TextModel, LoadError> {
         let store = TensorStore::from_bytes(bytes)?;
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
-        let config: TextModelConfig = serde_json::from_str(json)
-            .map_err(|e| LoadError::ConfigJson { path: "(text encoder)".into(), reason: e.to_string() })?;
-        let core = config.to_core()?;
+        let config = TextModelConfig::from_json(json)?;
         let mut src = store.source();
-        TextEncoder::load(core, &mut src)?;
+        TextEncoder::load(config.core, &mut src)?;
         if let Some(extra) = store.first_unused(&src.used) {
             return Err(LoadError::UnexpectedTensor { name: extra.to_string() });
         }
-        Ok(TextModel { config, core, store })
+        Ok(TextModel { config, store })
     }
 
     /// The tokeniser's data stored with the encoder (`vocab.txt` for BERT, the BPE merges for
@@ -97,8 +94,8 @@ impl TextModel {
     /// was cut at the encoder's limit.
     pub fn tokenize(&self, text: &str) -> Result<(Vec<u32>, bool), String> {
         let data = self.tokenizer_text().ok_or("this text-encoder file has no tokenizer (convert it with --vocab)")?;
-        let mut ids = vec![0u32; self.core.max_positions];
-        let (len, truncated) = match self.core.arch {
+        let mut ids = vec![0u32; self.config.core.max_positions];
+        let (len, truncated) = match self.config.core.arch {
             TextArch::Bert => {
                 let mut index = vec![0u64; Vocab::size(data)];
                 let wp = WordPiece::new(Vocab::new(data, &mut index).map_err(|e| e.to_string())?);
@@ -123,18 +120,18 @@ impl TextModel {
     pub fn encode_text(&self, cx: &dyn mofusion_core::Compute, text: &str) -> Result<(Vec<f32>, usize, bool), String> {
         let (ids, truncated) = self.tokenize(text)?;
         let enc = self.encoder().map_err(|e| e.to_string())?;
-        let mut ws = vec![0.0f32; self.core.workspace(ids.len())];
-        let mut out = vec![0.0f32; ids.len() * self.core.width];
+        let mut ws = vec![0.0f32; self.config.core.workspace(ids.len())];
+        let mut out = vec![0.0f32; ids.len() * self.config.core.width];
         enc.forward(cx, &ids, ids.len(), &mut ws, &mut out).map_err(|e| e.to_string())?;
         Ok((out, ids.len(), truncated))
     }
 
     pub fn encoder(&self) -> Result<TextEncoder<'_>, LoadError> {
-        Ok(TextEncoder::load(self.core, &mut self.store.source())?)
+        Ok(TextEncoder::load(self.config.core, &mut self.store.source())?)
     }
 
     pub fn core_config(&self) -> &TextEncoderConfig {
-        &self.core
+        &self.config.core
     }
 
     pub fn tensors(&self) -> &BTreeMap<String, TensorEntry> {

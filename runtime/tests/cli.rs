@@ -23,7 +23,7 @@ fn info_prints_config_parameters_types_and_size() {
     assert!(out.contains("conditioning audio: 80 mel bands at 31.25 tokens/s → context 16"), "{out}");
     assert!(out.contains("parameters   448,855 (denoiser)"), "{out}");
     assert!(out.contains("weight types F32: 395 tensors, 448,981 values"), "{out}");
-    assert!(out.contains("for 304 frames and 317 context tokens"), "{out}");
+    assert!(out.contains("for 304 frames and 319 context tokens"), "{out}");
 }
 
 #[test]

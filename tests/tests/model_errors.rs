@@ -66,12 +66,12 @@ fn config_fields_out_of_range_are_named() {
         ("kernel", json!(4), "config field `kernel` = 4: must be odd and at most 31"),
         ("dim", json!(-8), "config field `dim`: invalid value: integer `-8`, expected usize"),
         ("mults", json!([1, 2, 4, 8, 8, 8, 8]), "config field `mults`: 7 levels, at most 6 are supported"),
-        ("fps", json!(0.0), "config field `fps` = 0: must be in (0, 1000]"),
+        ("fps", json!(0.0), "config field `fps` = 0: must be in [1, 1000]"),
         ("format_version", json!(9), "config field `format_version`: 9 is not supported (this runtime reads 1)"),
         (
             "conditioning",
             json!({"kind": "video", "input_dim": 80, "context_dim": 16, "tokens_per_second": 31.25}),
-            "config field `conditioning.kind`: `video` is not one of none, audio, text",
+            "config field `conditioning.kind`: unknown variant `video`, expected one of `none`, `audio`, `text`",
         ),
     ];
     for (key, value, want) in cases {
@@ -162,4 +162,47 @@ fn zero_std_is_refused() {
 fn unreadable_path_is_named() {
     let e = Model::load("no/such/model.safetensors").unwrap_err();
     assert!(e.to_string().starts_with("cannot read no/such/model.safetensors:"), "{e}");
+}
+
+#[test]
+fn front_end_settings_that_are_not_implemented_are_refused_by_name() {
+    let cases: [(&str, &str, serde_json::Value, &str); 5] = [
+        ("audio", "window", json!("hamming"), "config field `audio.window`: unknown variant `hamming`, expected `hann`"),
+        ("audio", "center", json!(false), "config field `audio.center` = 0: only centred frames (true) are implemented"),
+        ("audio", "power", json!(1.0), "config field `audio.power` = 1: only the power spectrum (2) is implemented"),
+        (
+            "audio",
+            "log",
+            json!("log10(x)"),
+            "config field `audio.log`: invalid value: string \"log10(x)\", expected `ln(max(x, FLOOR))` with a positive number FLOOR",
+        ),
+        ("diffusion", "prediction", json!("score"), "config field `diffusion.prediction`: unknown variant `score`, expected one of `epsilon`, `sample`, `v`"),
+    ];
+    for (section, key, value, want) in cases {
+        let mut raw = tiny_audio();
+        let mut cfg = raw.config();
+        cfg[section][key] = value;
+        raw.set_config(&cfg);
+        let (_, m) = message(load(&raw));
+        assert_eq!(m, want, "{section}.{key}");
+    }
+}
+
+#[test]
+fn unknown_config_fields_are_named() {
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["dropout"] = json!(0.5);
+    cfg["audio"]["preemphasis"] = json!(0.97);
+    raw.set_config(&cfg);
+    let (_, m) = message(load(&raw));
+    assert!(
+        m.starts_with("config field `audio.preemphasis`: unknown field `preemphasis`")
+            || m.starts_with("config field `dropout`"),
+        "{m}"
+    );
+    cfg["audio"].as_object_mut().unwrap().remove("preemphasis");
+    raw.set_config(&cfg);
+    let (_, m) = message(load(&raw));
+    assert!(m.starts_with("config field `dropout`: unknown field `dropout`"), "{m}");
 }

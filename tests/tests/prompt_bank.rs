@@ -46,12 +46,12 @@ fn prompts_are_encoded_stored_and_used_by_name() {
     let (bytes, cut) = add_prompt_bank(&tiny_text_model_64(), &enc, &prompts).unwrap();
     assert_eq!(cut, vec![false, false]);
     let model = Model::from_bytes(&bytes).unwrap();
-    assert_eq!(model.config.prompts, prompts);
+    assert_eq!(model.config.file.prompts, prompts);
     // the bank holds exactly what the encoder gives on the device
     let (features, tokens) = model.prompt("walk happily").unwrap();
     let (direct, n, _) = enc.encode_text(&Threaded, "walk happily").unwrap();
     assert_eq!((features, tokens), (&direct[..], n));
-    let mut g = Generator::new(&model, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&model, &Threaded, GeneratorOptions::default()).unwrap();
     let mut req = Request::new(40);
     req.method = mofusion_core::Method::Ddim { steps: 5, eta: 0.0, spacing: mofusion_core::Spacing::Trailing };
     req.guidance = 2.0;

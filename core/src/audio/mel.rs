@@ -6,28 +6,114 @@
 
 use super::fft::{fft, twiddles};
 use crate::error::Error;
+#[cfg(feature = "serde")]
+use serde::{Deserialize, Serialize};
 
 /// The largest FFT and mel count the fixed buffers hold.
 pub const MAX_FFT: usize = 2048;
 pub const MAX_MELS: usize = 128;
 
+/// The periodic Hann window (`audio.window`), the only one implemented.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
+pub enum Window {
+    Hann,
+}
+
+/// Zero padding of the centred frames (`audio.pad_mode`), the only mode implemented.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
+pub enum PadMode {
+    Constant,
+}
+
+/// Slaney's mel scale and area normalisation (`audio.mel_scale`, `audio.mel_norm`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "lowercase"))]
+pub enum Slaney {
+    Slaney,
+}
+
+/// `audio.log`: `ln(max(x, FLOOR))`, the natural log of the power clamped at a floor.
 #[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogFloor(pub f64);
+
+#[cfg(feature = "serde")]
+impl Serialize for LogFloor {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(&format_args!("ln(max(x, {:e}))", self.0))
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> Deserialize<'de> for LogFloor {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl serde::de::Visitor<'_> for Visit {
+            type Value = LogFloor;
+            fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+                f.write_str("`ln(max(x, FLOOR))` with a positive number FLOOR")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<LogFloor, E> {
+                v.strip_prefix("ln(max(x,")
+                    .and_then(|r| r.strip_suffix("))"))
+                    .and_then(|r| r.trim().parse::<f64>().ok())
+                    .filter(|f| *f > 0.0 && f.is_finite())
+                    .map(LogFloor)
+                    .ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_str(Visit)
+    }
+}
+
+/// The log-mel front end (librosa `feature.melspectrogram` settings), the `audio` part of a
+/// model config. Fields that name a choice the front end does not implement (another window,
+/// uncentred frames, a power other than 2, …) are refused by name, not ignored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
 pub struct MelConfig {
     pub sample_rate: u32,
+    pub n_mels: usize,
     /// Window length, a power of two ≤ [`MAX_FFT`].
     pub n_fft: usize,
     pub hop: usize,
-    pub n_mels: usize,
     pub fmin: f64,
     pub fmax: f64,
-    /// Powers below this are clamped before the natural log.
-    pub floor: f64,
+    pub window: Window,
+    /// Centred frames (n_fft / 2 padding each side); must be true.
+    pub center: bool,
+    pub pad_mode: PadMode,
+    /// |STFT|^power; must be 2.
+    pub power: f64,
+    pub mel_scale: Slaney,
+    pub mel_norm: Slaney,
+    /// Powers below the floor are clamped before the natural log.
+    pub log: LogFloor,
 }
 
 impl MelConfig {
     /// The front end of `docs/MODEL.md`: 16 kHz, n_fft 2048, hop 512, 80 bands over 0–8 kHz.
-    pub const MOFUSION: MelConfig =
-        MelConfig { sample_rate: 16000, n_fft: 2048, hop: 512, n_mels: 80, fmin: 0.0, fmax: 8000.0, floor: 1e-10 };
+    pub const MOFUSION: MelConfig = MelConfig {
+        sample_rate: 16000,
+        n_mels: 80,
+        n_fft: 2048,
+        hop: 512,
+        fmin: 0.0,
+        fmax: 8000.0,
+        window: Window::Hann,
+        center: true,
+        pad_mode: PadMode::Constant,
+        power: 2.0,
+        mel_scale: Slaney::Slaney,
+        mel_norm: Slaney::Slaney,
+        log: LogFloor(1e-10),
+    };
+
+    /// Powers below this are clamped before the natural log.
+    pub fn floor(&self) -> f64 {
+        self.log.0
+    }
 
     pub fn validate(&self) -> Result<(), Error> {
         let bad = |field, reason, value: f64| Err(Error::Config { field, reason, value });
@@ -40,15 +126,22 @@ impl MelConfig {
         if self.n_mels == 0 || self.n_mels > MAX_MELS {
             return bad("audio.n_mels", "must be in 1..=128", self.n_mels as f64);
         }
-        if self.sample_rate == 0 {
-            return bad("audio.sample_rate", "must be positive", 0.0);
+        if !(8000..=192_000).contains(&self.sample_rate) {
+            return bad("audio.sample_rate", "must be in 8000..=192000 Hz", self.sample_rate as f64);
         }
         let nyquist = self.sample_rate as f64 / 2.0;
         if !(self.fmin >= 0.0 && self.fmin < self.fmax && self.fmax <= nyquist) {
             return bad("audio.fmax", "need 0 ≤ fmin < fmax ≤ sample_rate / 2", self.fmax);
         }
-        if self.floor.is_nan() || self.floor <= 0.0 {
-            return bad("audio.floor", "must be positive", self.floor);
+        if !self.center {
+            return bad("audio.center", "only centred frames (true) are implemented", 0.0);
+        }
+        if self.power != 2.0 {
+            return bad("audio.power", "only the power spectrum (2) is implemented", self.power);
+        }
+        let floor = self.floor();
+        if !(floor > 0.0 && floor.is_finite()) {
+            return bad("audio.log", "the floor must be positive", floor);
         }
         Ok(())
     }
@@ -196,7 +289,7 @@ impl LogMel {
                     energy += w * (self.re[k] * self.re[k] + self.im[k] * self.im[k]);
                 }
             }
-            self.out[m] = libm::log(energy.max(cfg.floor)) as f32;
+            self.out[m] = libm::log(energy.max(cfg.floor())) as f32;
         }
         emit(&self.out[..cfg.n_mels]);
     }

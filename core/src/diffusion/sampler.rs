@@ -70,9 +70,9 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
     let n = frames * cfg.channels;
     check_len("motion output", n, x.len())?;
     let steps = match s.method {
-        Method::Ddpm => cfg.diffusion_steps,
+        Method::Ddpm => cfg.diffusion.steps,
         Method::Ddim { steps, eta, .. } => {
-            check_steps(steps, cfg.diffusion_steps)?;
+            check_steps(steps, cfg.diffusion.steps)?;
             if !(eta.is_finite() && eta >= 0.0) {
                 return Err(Error::Request { field: "eta", reason: "must be finite and at least 0" });
             }
@@ -83,7 +83,7 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
         return Err(Error::Request { field: "guidance", reason: "must be a finite weight" });
     }
     if s.guidance != 1.0 {
-        if cfg.conditioning == Conditioning::None {
+        if cfg.conditioning.kind == Conditioning::None {
             return Err(Error::Request { field: "guidance", reason: "a model without conditioning takes guidance 1" });
         }
         if ws.plan.slots < 2 {
@@ -113,7 +113,7 @@ pub fn sample(
     let steps = check_request(unet, ws, frames, s, x)?;
     let cfg = &unet.config;
     let sched = Schedule::from_config(cfg);
-    let total = cfg.diffusion_steps;
+    let total = cfg.diffusion.steps;
     let n = frames * cfg.channels;
     let guided = s.guidance != 1.0;
     let t_at = |i: usize| -> Option<u32> {

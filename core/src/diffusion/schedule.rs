@@ -12,7 +12,7 @@ pub struct Schedule {
 
 impl Schedule {
     pub fn from_config(cfg: &Config) -> Schedule {
-        Schedule { steps: cfg.diffusion_steps, beta_start: cfg.beta_start, beta_end: cfg.beta_end }
+        Schedule { steps: cfg.diffusion.steps, beta_start: cfg.diffusion.beta_start, beta_end: cfg.diffusion.beta_end }
     }
 
     /// β_t for t in 0..steps, as `torch.linspace` computes it (from the start for the first

@@ -19,12 +19,15 @@ use core::fmt::Write;
 pub const MAX_TEXT_LAYERS: usize = 24;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum TextArch {
     Bert,
     Clip,
 }
 
+/// A text encoder's sizes: the config JSON of a text-encoder file (less its format fields).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct TextEncoderConfig {
     pub arch: TextArch,
     pub vocab: usize,
@@ -34,6 +37,7 @@ pub struct TextEncoderConfig {
     pub ffn: usize,
     pub max_positions: usize,
     /// Token-type embeddings (BERT: 2; CLIP: 0).
+    #[cfg_attr(feature = "serde", serde(default))]
     pub types: usize,
     pub eps: f64,
 }

@@ -65,7 +65,7 @@ impl<'w> UNet<'w> {
             }
             (Some(_), Some(c)) => c,
         };
-        check_len("context features", ctx.tokens * cfg.context_input_dim, ctx.features.len())?;
+        check_len("context features", ctx.tokens * cfg.conditioning.input_dim, ctx.features.len())?;
         check_finite("context features", ctx.features)?;
         self.prepare_slot(cx, ws, 0, ctx.tokens, Features::Given(ctx.features), ctx.mask, probe)
     }
@@ -126,7 +126,7 @@ impl<'w> UNet<'w> {
             let real = mask.is_none_or(|m| m[j]);
             *b = if real { 0.0 } else { f32::NEG_INFINITY };
         }
-        let cd = cfg.context_dim;
+        let cd = cfg.conditioning.context_dim;
         let c = match features {
             Features::Given(f) => {
                 let (c, hidden) = p.scratch.split_at_mut(tokens * cd);
@@ -144,7 +144,7 @@ impl<'w> UNet<'w> {
             }
             Features::Zeros => {
                 // every token embeds the same zero row: compute it once, then broadcast
-                let (row_in, rest) = p.scratch.split_at_mut(cfg.context_input_dim);
+                let (row_in, rest) = p.scratch.split_at_mut(cfg.conditioning.input_dim);
                 let (hidden, rest) = rest.split_at_mut(cd);
                 let (row, c) = rest.split_at_mut(cd);
                 row_in.fill(0.0);
@@ -163,7 +163,7 @@ impl<'w> UNet<'w> {
                 &*c
             }
         };
-        let audio = cfg.conditioning == Conditioning::Audio;
+        let audio = cfg.conditioning.kind == Conditioning::Audio;
         let mut b = 0;
         self.for_each_block(|blk| {
             let d = blk.width;
@@ -172,7 +172,7 @@ impl<'w> UNet<'w> {
             blk.to_k.forward(cx, c, tokens, k, false);
             if audio {
                 // key j is the mel frame at j / tokens_per_second s, i.e. the motion frame j·fps/rate
-                let step = cfg.fps / cfg.tokens_per_second;
+                let step = cfg.fps / cfg.conditioning.tokens_per_second;
                 for (j, row) in k[..tokens * d].chunks_exact_mut(d).enumerate() {
                     add_sinusoidal(j as f64 * step, cfg.time_embed_base, row);
                 }
@@ -236,8 +236,8 @@ impl<'w> UNet<'w> {
         check_len("x_t", frames * cfg.channels, x_t.len())?;
         check_len("eps output", frames * cfg.channels, eps.len())?;
         check_finite("x_t", x_t)?;
-        if t >= cfg.diffusion_steps {
-            return Err(Error::Timestep { t, steps: cfg.diffusion_steps });
+        if t >= cfg.diffusion.steps {
+            return Err(Error::Timestep { t, steps: cfg.diffusion.steps });
         }
         Ok(())
     }
@@ -256,7 +256,7 @@ impl<'w> UNet<'w> {
         probe: &mut dyn Probe,
     ) -> Result<(), Error> {
         let cfg = &self.config;
-        let conditioned = cfg.conditioning != Conditioning::None;
+        let conditioned = cfg.conditioning.kind != Conditioning::None;
         let tokens = parts.tokens[slot];
         if conditioned && tokens == 0 {
             return Err(Error::Context {

@@ -81,15 +81,33 @@ impl<'w> UNet<'w> {
         let shape = BlockShape { kernel: cfg.kernel, groups: cfg.groups, eps: cfg.norm_eps, temb: dim };
         let time1 = Linear::load(src, "time_mlp.1", dim, 4 * dim, true)?;
         let time2 = Linear::load(src, "time_mlp.3", 4 * dim, dim, true)?;
-        let context = match cfg.conditioning {
+        let context = match cfg.conditioning.kind {
             Conditioning::None => None,
             Conditioning::Audio => Some(ContextEmbed {
-                first: Linear::load(src, "context_embed.0", cfg.context_input_dim, cfg.context_dim, true)?,
+                first: Linear::load(
+                    src,
+                    "context_embed.0",
+                    cfg.conditioning.input_dim,
+                    cfg.conditioning.context_dim,
+                    true,
+                )?,
                 second: None,
             }),
             Conditioning::Text => Some(ContextEmbed {
-                first: Linear::load(src, "context_embed.0", cfg.context_input_dim, cfg.context_dim, true)?,
-                second: Some(Linear::load(src, "context_embed.2", cfg.context_dim, cfg.context_dim, true)?),
+                first: Linear::load(
+                    src,
+                    "context_embed.0",
+                    cfg.conditioning.input_dim,
+                    cfg.conditioning.context_dim,
+                    true,
+                )?,
+                second: Some(Linear::load(
+                    src,
+                    "context_embed.2",
+                    cfg.conditioning.context_dim,
+                    cfg.conditioning.context_dim,
+                    true,
+                )?),
             }),
         };
         let levels = cfg.levels();

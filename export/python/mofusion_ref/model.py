@@ -180,8 +180,12 @@ class MoFusionUNet(nn.Module):
             self.ups.append(nn.ModuleList([
                 res(2 * widths[l], o), blk(o), res(o, o), blk(o), Upsample1d(o),
             ]))
+        # `level0_skip`: the final block also sees the skip of level 0 (full resolution), the
+        # path a small model needs to carry the motion through (docs/MODEL.md)
+        self.level0_skip = cfg.get("level0_skip", False)
+        final_in = 2 * dim if self.level0_skip else dim
         self.final_conv = nn.Sequential(
-            Conv1dBlock(dim, dim, k, groups, eps), nn.Conv1d(dim, channels, 1)
+            Conv1dBlock(final_in, dim, k, groups, eps), nn.Conv1d(dim, channels, 1)
         )
 
     def embed_context(self, context):
@@ -244,6 +248,8 @@ class MoFusionUNet(nn.Module):
             h = r1(h, temb)
             h = a1(h, c, pq, pk, key_mask)
             h = up(h)
+        if self.level0_skip:
+            h = torch.cat([h, skips.pop()], dim=1)
         h = self.final_conv(h)
         return h.transpose(1, 2)
 

@@ -8,13 +8,11 @@ mod windows;
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use windows::{windows, Window};
 
-use crate::info::tokens_for;
 use crate::model::Model;
-use crate::Threaded;
 use mofusion_core::diffusion::{sample, Known, NoTrace, Sampling};
 use mofusion_core::motion::{channel_mask, from_positions, to_positions};
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Conditioning, Context, NoProbe, Plan, Rng, UNet};
+use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
 
 #[derive(Clone, Copy, Debug)]
@@ -35,9 +33,11 @@ impl Default for GeneratorOptions {
     }
 }
 
-/// Generates motions from one model, reusing its workspace and buffers across calls.
+/// Generates motions from one model on one backend, reusing its workspace and buffers
+/// across calls.
 pub struct Generator<'m> {
     model: &'m Model,
+    cx: &'m dyn Compute,
     unet: UNet<'m>,
     plan: Plan,
     buf: Vec<f32>,
@@ -54,10 +54,15 @@ pub struct Generator<'m> {
 }
 
 impl<'m> Generator<'m> {
-    pub fn new(model: &'m Model, options: GeneratorOptions) -> Result<Generator<'m>, GenerateError> {
+    /// A generator of `model` on the backend `cx` (`&Threaded`, `&Scalar`, …).
+    pub fn new(
+        model: &'m Model,
+        cx: &'m dyn Compute,
+        options: GeneratorOptions,
+    ) -> Result<Generator<'m>, GenerateError> {
         let cfg = model.core_config();
         let m = cfg.frame_multiple();
-        let window = options.window_frames.unwrap_or(model.config.window_frames) / m * m;
+        let window = options.window_frames.unwrap_or(model.config.file.window_frames) / m * m;
         if window == 0 {
             return refuse("window_frames", format!("must be at least {m} frames"));
         }
@@ -65,13 +70,13 @@ impl<'m> Generator<'m> {
         if overlap >= window {
             return refuse("overlap_frames", format!("{overlap} must be shorter than the window ({window})"));
         }
-        let max_frames = options.max_frames.unwrap_or((600.0 * model.config.fps) as usize);
-        let tokens = tokens_for(model, window) + 2;
-        let guided = options.guidance && cfg.conditioning != Conditioning::None;
-        let plan = Plan::sampling(cfg, window, tokens, guided)?;
-        let unet = model.unet().map_err(|e| GenerateError::Request { field: "model", reason: e.to_string() })?;
+        let max_frames = options.max_frames.unwrap_or((600.0 * cfg.fps) as usize);
+        let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
+        let plan = Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?;
+        let unet = model.unet()?;
         Ok(Generator {
             model,
+            cx,
             unet,
             buf: vec![0.0; plan.floats],
             plan,
@@ -101,8 +106,8 @@ impl<'m> Generator<'m> {
     }
 
     pub fn generate(&mut self, req: &Request) -> Result<Motion, GenerateError> {
-        let cfg = self.model.core_config().clone();
-        let (c, joints, fps) = (cfg.channels, self.model.config.joints, cfg.fps);
+        let cfg = self.model.core_config();
+        let (c, joints) = (cfg.channels, cfg.joints());
         let frames = req.frames;
         if frames == 0 {
             return refuse("frames", "a motion needs at least one frame");
@@ -122,7 +127,7 @@ impl<'m> Generator<'m> {
         self.output.clear();
         self.output.resize(frames * c, 0.0);
         let mut rng = Rng::new(req.seed);
-        let cx = Threaded;
+        let cx = self.cx;
         let plan = self.plan.clone();
         let mut ws = Workspace::new(plan, &mut self.buf)?;
         for w in windows(frames, self.window, self.overlap, cfg.frame_multiple()) {
@@ -141,26 +146,25 @@ impl<'m> Generator<'m> {
                 self.window_mask[..w.held * c].fill(true);
             }
             let any_known = self.window_mask.iter().any(|&m| m);
-            set_condition(&self.unet, &cx, &mut ws, req, &w, fps, &self.model.config)?;
+            set_condition(&self.unet, cx, &mut ws, req, &w, cfg)?;
             let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
             let s = Sampling { method: req.method, guidance: req.guidance, known };
             self.x.clear();
             self.x.resize(n, 0.0);
-            sample(&self.unet, &cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut NoTrace)?;
+            sample(&self.unet, cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut NoTrace)?;
             self.output[w.start * c..(w.start + w.len) * c].copy_from_slice(&self.x[..w.len * c]);
         }
         let mut positions = vec![0.0f32; frames * c];
         to_positions(&self.output, self.model.stats_mean(), self.model.stats_std(), &mut positions)?;
-        Ok(Motion { fps, frames, joints, positions })
+        Ok(Motion { fps: cfg.fps, frames, joints, positions })
     }
 
     fn check_condition(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
-        let cfg = &self.model.config;
-        let kind = self.model.core_config().conditioning;
-        match (kind, req.condition) {
+        let cfg = self.model.core_config();
+        match (cfg.conditioning.kind, req.condition) {
             (Conditioning::None, Condition::None) => Ok(()),
             (Conditioning::Audio, Condition::Audio { mel, tokens }) => {
-                let need = (frames as f64 / cfg.fps * cfg.conditioning.tokens_per_second).ceil() as usize;
+                let need = cfg.tokens_covering(frames);
                 if mel.len() != tokens * cfg.conditioning.input_dim {
                     return refuse(
                         "condition",
@@ -236,21 +240,19 @@ impl<'m> Generator<'m> {
 /// Prepare the context slots for one window: the audio frames of its time span, or the text.
 fn set_condition(
     unet: &UNet,
-    cx: &Threaded,
+    cx: &dyn Compute,
     ws: &mut Workspace,
     req: &Request,
     w: &Window,
-    fps: f64,
-    cfg: &crate::ModelConfig,
+    cfg: &Config,
 ) -> Result<(), GenerateError> {
     let guided = req.guidance != 1.0;
     match req.condition {
         Condition::None => unet.set_context(cx, ws, None, &mut NoProbe)?,
         Condition::Audio { mel, tokens } => {
-            let rate = cfg.conditioning.tokens_per_second / fps;
             let bands = cfg.conditioning.input_dim;
-            let t0 = ((w.start as f64 * rate).floor() as usize).min(tokens - 1);
-            let t1 = (((w.start + w.padded) as f64 * rate).ceil() as usize).clamp(t0 + 1, tokens);
+            let t0 = cfg.token_at(w.start).min(tokens - 1);
+            let t1 = cfg.tokens_covering(w.start + w.padded).clamp(t0 + 1, tokens);
             let ctx = Context { features: &mel[t0 * bands..t1 * bands], tokens: t1 - t0, mask: None };
             unet.set_context(cx, ws, Some(ctx), &mut NoProbe)?;
             if guided {

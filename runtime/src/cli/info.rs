@@ -1,20 +1,9 @@
 //! `mofusion info`: what a model file holds, in a few lines a person can read.
 
-use crate::model::Model;
 use mofusion_core::{Conditioning, Plan};
+use mofusion_runtime::Model;
 use std::collections::BTreeMap;
 use std::fmt::Write;
-
-/// Context tokens a generation of `frames` frames plans for: the audio tokens covering the
-/// same time, or the text encoder's token limit.
-pub fn tokens_for(model: &Model, frames: usize) -> usize {
-    let cfg = &model.config;
-    match model.core_config().conditioning {
-        Conditioning::None => 0,
-        Conditioning::Audio => (frames as f64 / cfg.fps * cfg.conditioning.tokens_per_second).ceil() as usize,
-        Conditioning::Text => cfg.text.max_tokens,
-    }
-}
 
 fn megabytes(bytes: usize) -> String {
     format!("{:.2} MB", bytes as f64 / 1e6)
@@ -22,13 +11,13 @@ fn megabytes(bytes: usize) -> String {
 
 /// The report of `mofusion info`, with the workspace planned for `frames` frames.
 pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusion_core::Error> {
-    let c = &model.config;
-    let core = model.core_config();
+    let f = &model.config.file;
+    let c = model.core_config();
     let mut s = String::new();
     let _ = writeln!(s, "model        {path} ({}, {} bytes)", megabytes(model.file_bytes()), model.file_bytes());
-    let _ = writeln!(s, "name         {} ({} format {})", c.name, c.architecture, c.format_version);
-    let root = c.skeleton.names.first().map(String::as_str).unwrap_or("?");
-    let _ = writeln!(s, "motion       {} joints ({} channels), {} fps, root `{root}`", c.joints, c.channels, c.fps);
+    let _ = writeln!(s, "name         {} ({} format {})", f.name, f.architecture, f.format_version);
+    let root = f.skeleton.names.first().map(String::as_str).unwrap_or("?");
+    let _ = writeln!(s, "motion       {} joints ({} channels), {} fps, root `{root}`", c.joints(), c.channels, c.fps);
     let _ = writeln!(
         s,
         "u-net        dim {}, mults {:?}, kernel {}, groups {}, heads {}, ffn ×{}; frames a multiple of {}",
@@ -38,10 +27,10 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
         c.groups,
         c.heads,
         c.ffn_mult,
-        core.frame_multiple()
+        c.frame_multiple()
     );
     let cond = &c.conditioning;
-    let _ = match core.conditioning {
+    let _ = match cond.kind {
         Conditioning::None => writeln!(s, "conditioning none (self-attention)"),
         Conditioning::Audio => writeln!(
             s,
@@ -57,8 +46,11 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
     let d = &c.diffusion;
     let _ = writeln!(
         s,
-        "diffusion    T = {}, β {} from {} to {}, {}-prediction",
-        d.steps, d.schedule, d.beta_start, d.beta_end, d.prediction
+        "diffusion    T = {}, β linear from {} to {}, {}-prediction",
+        d.steps,
+        d.beta_start,
+        d.beta_end,
+        d.prediction.as_str()
     );
     let _ =
         writeln!(s, "parameters   {} (denoiser), plus mean/std of {} channels", group(model.parameters()), c.channels);
@@ -70,11 +62,10 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
     }
     let list: Vec<String> = types.iter().map(|(k, (n, p))| format!("{k}: {n} tensors, {} values", group(*p))).collect();
     let _ = writeln!(s, "weight types {}", list.join("; "));
-    if !c.prompts.is_empty() {
-        let _ = writeln!(s, "prompt bank  {} prompts: {}", c.prompts.len(), c.prompts.join(", "));
+    if !f.prompts.is_empty() {
+        let _ = writeln!(s, "prompt bank  {} prompts: {}", f.prompts.len(), f.prompts.join(", "));
     }
-    let tokens = tokens_for(model, frames);
-    let plan = Plan::new(core, frames, tokens)?;
+    let plan = Plan::new(c, frames, c.tokens_for(frames))?;
     let _ = writeln!(
         s,
         "workspace    {} for {} frames and {} context tokens",

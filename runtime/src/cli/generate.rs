@@ -2,7 +2,7 @@
 
 use clap::{Args, ValueEnum};
 use mofusion_core::{Method, Spacing};
-use mofusion_runtime::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request};
+use mofusion_runtime::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request, Threaded};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -77,17 +77,17 @@ pub struct GenerateArgs {
 
 pub fn run(a: GenerateArgs) -> Result<String, String> {
     let model = Model::load(&a.model).map_err(|e| format!("{}: {e}", a.model))?;
-    let fps = model.config.fps;
+    let fps = model.core_config().fps;
     let music = match &a.music {
         None => None,
         Some(p) => {
-            if model.core_config().conditioning != mofusion_core::Conditioning::Audio {
+            if model.core_config().conditioning.kind != mofusion_core::Conditioning::Audio {
                 return Err("--music: this model is not conditioned on audio".into());
             }
             let audio = audio::decode_file(p).map_err(|e| format!("{}: {e}", p.display()))?;
             let seconds = audio.samples.len() as f64 / audio.sample_rate as f64;
-            let (mel, tokens) = audio::log_mel(&audio, audio::mel_config(&model.config.audio))
-                .map_err(|e| format!("{}: {e}", p.display()))?;
+            let (mel, tokens) =
+                audio::log_mel(&audio, model.core_config().audio).map_err(|e| format!("{}: {e}", p.display()))?;
             Some((mel, tokens, seconds))
         }
     };
@@ -116,7 +116,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         if shape.len() != 2 {
             return Err(format!("--condition: shape {shape:?}, expected [tokens, features]"));
         }
-        req.condition = match model.core_config().conditioning {
+        req.condition = match model.core_config().conditioning.kind {
             mofusion_core::Conditioning::Audio => Condition::Audio { mel: values, tokens: shape[0] },
             mofusion_core::Conditioning::Text => Condition::Text { features: values, tokens: shape[0], mask: None },
             mofusion_core::Conditioning::None => return Err("--condition: this model has no conditioning".into()),
@@ -142,7 +142,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         }
         _ => {}
     }
-    let joints = model.config.joints;
+    let joints = model.core_config().joints();
     let known = a.known.as_ref().map(|p| npy::read(p)).transpose()?;
     let mask = match &known {
         None => None,
@@ -162,7 +162,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         req.known = Some(KnownMotion { positions, mask });
     }
     let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
-    let mut generator = Generator::new(&model, options).map_err(|e| e.to_string())?;
+    let mut generator = Generator::new(&model, &Threaded, options).map_err(|e| e.to_string())?;
     let start = Instant::now();
     let motion = generator.generate(&req).map_err(|e| e.to_string())?;
     let seconds = start.elapsed().as_secs_f64();

@@ -1,0 +1,4 @@
+//! The `mofusion` subcommands: argument parsing and printing around the library.
+
+pub mod generate;
+pub mod info;
