@@ -114,6 +114,11 @@ pub struct Config {
     pub groups: usize,
     /// Attention heads of every cross-modal block.
     pub heads: usize,
+    /// The final block also takes the skip of level 0 (full resolution), concatenated after
+    /// the up path's output: the path that lets a small model carry the motion through.
+    /// Diffuser's up path (false) uses the skips of levels 1 … L−1 only.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub level0_skip: bool,
     /// FFN hidden width = `ffn_mult × d`.
     pub ffn_mult: usize,
     /// Epsilon of GroupNorm and LayerNorm.
@@ -235,6 +240,7 @@ impl Config {
             kernel: 5,
             groups: 4,
             heads: 2,
+            level0_skip: false,
             ffn_mult: 4,
             norm_eps: 1e-5,
             time_embed_base: 10000.0,

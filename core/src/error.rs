@@ -16,6 +16,16 @@ pub fn name(s: &str) -> Name {
     n
 }
 
+/// `prefix.suffix` as a tensor or module name (`join("downs", 2)`, `join(&level, "conv")`):
+/// the one name builder of the crate.
+pub fn join(prefix: impl fmt::Display, suffix: impl fmt::Display) -> Name {
+    use core::fmt::Write;
+    let mut n = Name::new();
+    // Names are built from the module tree and stay far below the capacity.
+    let _ = write!(n, "{prefix}.{suffix}");
+    n
+}
+
 /// A tensor shape as reported in errors.
 pub type Shape = heapless::Vec<usize, 4>;
 

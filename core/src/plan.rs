@@ -1,29 +1,12 @@
-//! The memory plan: exactly how many `f32` one denoiser needs for (config, frames, tokens),
-//! and the [`Workspace`] that carves a caller's buffer into the regions the U-Net uses.
+//! The memory plan: exactly how many `f32` one denoiser needs for (config, frames, tokens,
+//! batch), and the [`Workspace`] that carves a caller's buffer into the regions the U-Net
+//! uses. The sizes come from the U-Net's own layout (`unet::layout`, `Plan::new`).
 
-use crate::config::{Conditioning, Config, MAX_LEVELS};
+use crate::config::{Config, MAX_LEVELS};
 use crate::error::Error;
-use crate::unet::cross_modal::cross_modal_scratch;
 
 /// Cross-modal blocks of the deepest U-Net: 2 per down level, 1 in the middle, 2 per up level.
 pub const MAX_BLOCKS: usize = 4 * MAX_LEVELS - 1;
-
-/// `(level, width)` of every cross-modal block in forward order: down levels `l` (width d_l,
-/// twice), the middle (d_{L−1}), then up levels `l = L−1 … 1` (width d_{l−1}, twice).
-pub fn blocks(cfg: &Config) -> heapless::Vec<(usize, usize), MAX_BLOCKS> {
-    let mut v = heapless::Vec::new();
-    let levels = cfg.levels();
-    for l in 0..levels {
-        let _ = v.push((l, cfg.width(l)));
-        let _ = v.push((l, cfg.width(l)));
-    }
-    let _ = v.push((levels - 1, cfg.width(levels - 1)));
-    for l in (1..levels).rev() {
-        let _ = v.push((l, cfg.width(l - 1)));
-        let _ = v.push((l, cfg.width(l - 1)));
-    }
-    v
-}
 
 /// Region lengths in `f32`, in buffer order.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,15 +19,19 @@ pub(crate) struct Regions {
     pub kv_offsets: heapless::Vec<usize, MAX_BLOCKS>,
     /// Additive key bias `[slots, max_tokens]`: 0 for a token, −∞ for padding.
     pub bias: usize,
-    /// sinusoid `[dim]`, hidden `[4·dim]`, temb `[dim]`, Mish(temb) `[dim]`, ResBlock time projection `[max width]`.
+    /// Per item: sinusoid `[dim]`, hidden `[4·dim]`, temb `[dim]`, Mish(temb) `[dim]`; then
+    /// one ResBlock time projection `[max width]`.
     pub temb: usize,
-    /// The skips of levels 1 … L−1 (`[n_l, d_l]` each).
+    /// The kept skips (`[n_l, d_l]` each) of every item; one item's length and each level's
+    /// offset inside it.
     pub skips: usize,
+    pub skip_item: usize,
     pub skip_offsets: heapless::Vec<usize, MAX_LEVELS>,
-    /// Each of the two ping-pong activation buffers.
+    /// Each of the two ping-pong activation buffers (the whole batch).
     pub act: usize,
     pub scratch: usize,
-    /// The sampler's buffers: ε̂, the noise draw, and the unconditional ε̂ when guided (`[max_frames, channels]` each).
+    /// The sampler's buffers: the batch input, the batch output and a noise draw
+    /// (`[max_frames, channels]` each per item).
     pub sampler: usize,
 }
 
@@ -56,7 +43,9 @@ pub struct Plan {
     pub max_frames: usize,
     /// The most context tokens (0 without conditioning).
     pub max_tokens: usize,
-    /// Context slots: 1, or 2 for classifier-free guidance (the second holds the null context).
+    /// Items per denoiser call: 1, or 2 for classifier-free guidance (conditional and null).
+    pub batch: usize,
+    /// Context slots: one per item of a conditioned model (the second holds the null context).
     pub slots: usize,
     /// Total workspace length in `f32`.
     pub floats: usize,
@@ -64,95 +53,6 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// Plan one denoiser for up to `max_frames` frames (rounded down to the U-Net's frame
-    /// multiple) and `max_tokens` context tokens (ignored without conditioning).
-    pub fn new(config: &Config, max_frames: usize, max_tokens: usize) -> Result<Plan, Error> {
-        Plan::build(config, max_frames, max_tokens, false, false)
-    }
-
-    /// Plan a whole sampling run (the denoiser plus the sampler's buffers); `guided` reserves
-    /// the second context slot and ε̂ buffer of classifier-free guidance.
-    pub fn sampling(config: &Config, max_frames: usize, max_tokens: usize, guided: bool) -> Result<Plan, Error> {
-        Plan::build(config, max_frames, max_tokens, true, guided)
-    }
-
-    fn build(
-        config: &Config,
-        max_frames: usize,
-        max_tokens: usize,
-        sampling: bool,
-        guided: bool,
-    ) -> Result<Plan, Error> {
-        config.validate()?;
-        let m = config.frame_multiple();
-        let n = max_frames / m * m;
-        if n == 0 {
-            return Err(Error::Frames { frames: max_frames, multiple: m });
-        }
-        let conditioned = config.conditioning.kind != Conditioning::None;
-        let tokens = if conditioned { max_tokens } else { 0 };
-        if conditioned && tokens == 0 {
-            return Err(Error::Context { reason: "a conditioned model needs max_tokens ≥ 1" });
-        }
-        let levels = config.levels();
-        let frames = |l: usize| n >> l;
-        let max_width = (0..levels).map(|l| config.width(l)).max().unwrap_or(0);
-        let (heads, ffn) = (config.heads, config.ffn_mult);
-
-        let slots = if conditioned && guided { 2 } else { 1 };
-        let mut kv_offsets = heapless::Vec::new();
-        let mut kv = 0;
-        let mut scratch = 0;
-        for (l, d) in blocks(config) {
-            let _ = kv_offsets.push(kv);
-            if conditioned {
-                kv += 2 * tokens * d;
-            }
-            let keys = if conditioned { tokens } else { frames(l) };
-            scratch = scratch.max(cross_modal_scratch(frames(l), keys, d, heads, ffn, !conditioned));
-        }
-        // set_context: c and the text hidden layer; the null context: one zero row, its hidden
-        // row and its embedding, then c broadcast
-        let (cd, id) = (config.conditioning.context_dim, config.conditioning.input_dim);
-        scratch = scratch.max(match config.conditioning.kind {
-            Conditioning::None => 0,
-            Conditioning::Audio => (tokens * cd).max(id + cd + tokens * cd),
-            Conditioning::Text => (2 * tokens * cd).max(id + 2 * cd + tokens * cd),
-        });
-
-        let mut skip_offsets = heapless::Vec::new();
-        let mut skips = 0;
-        let mut act = 0;
-        for l in 0..levels {
-            let (nl, d) = (frames(l), config.width(l));
-            let _ = skip_offsets.push(skips);
-            if l >= 1 {
-                skips += nl * d;
-            }
-            // down: ResBlock outputs, ResBlock hidden, downsample output
-            act = act.max(nl * d);
-            scratch = scratch.max(nl * d);
-            if l + 1 < levels {
-                act = act.max(frames(l + 1) * d);
-            }
-            if l >= 1 {
-                // up: concat input, ResBlock outputs and hidden, upsample output
-                let o = config.width(l - 1);
-                act = act.max(nl * 2 * d).max(nl * o).max(frames(l - 1) * o);
-                scratch = scratch.max(nl * o);
-            }
-        }
-        act = act.max(n * config.dim);
-        let temb = 7 * config.dim + max_width;
-        let kv_slot = kv;
-        let kv = slots * kv_slot;
-        let bias = slots * tokens;
-        let sampler = if sampling { (if slots == 2 { 3 } else { 2 }) * n * config.channels } else { 0 };
-        let floats = kv + bias + temb + skips + 2 * act + scratch + sampler;
-        let regions = Regions { kv, kv_slot, kv_offsets, bias, temb, skips, skip_offsets, act, scratch, sampler };
-        Ok(Plan { config: config.clone(), max_frames: n, max_tokens: tokens, slots, floats, regions })
-    }
-
     /// Workspace size in bytes.
     pub fn bytes(&self) -> usize {
         self.floats * core::mem::size_of::<f32>()

@@ -84,7 +84,7 @@ pub fn weight_tensor<'w>(
     if let Weight::I8 { scale, .. } = w {
         if scale.len() != outputs && !(scale.is_empty() && shape.iter().product::<usize>() == 0) {
             return Err(Error::TensorShape {
-                name: crate::nn::join(tensor, "scale"),
+                name: crate::error::join(tensor, "scale"),
                 expected: crate::error::shape(&[outputs]),
                 found: crate::error::shape(&[scale.len()]),
             });

@@ -65,7 +65,7 @@ fn wrong_lengths_nan_and_timesteps_are_refused() {
     let mut small_eps = vec![0.0; 10];
     assert!(matches!(
         unet.denoise(&Scalar, &mut ws, &x, 16, 10, &mut small_eps, &mut NoProbe),
-        Err(Error::BufferLength { what: "eps output", .. })
+        Err(Error::BufferLength { what: "denoiser output", .. })
     ));
 }
 

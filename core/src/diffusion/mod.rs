@@ -1,6 +1,7 @@
 //! Turning a denoiser into motion: the schedule, the timesteps, the noise, and the DDPM and
 //! DDIM samplers with guidance and editing masks.
 
+pub mod prediction;
 pub mod rng;
 pub mod sampler;
 pub mod schedule;

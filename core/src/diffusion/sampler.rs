@@ -6,6 +6,7 @@
 //! their q(x_T | x₀); then per step one draw for the step's noise (drawn even when its scale is
 //! 0) and, with known parts, one for their q(x_{t−1} | x₀).
 
+use super::prediction::x0_and_eps;
 use super::rng::NoiseSource;
 use super::schedule::Schedule;
 use super::timesteps::{check_steps, timestep, Spacing};
@@ -14,7 +15,7 @@ use crate::config::Conditioning;
 use crate::error::{check_finite, check_len, Error};
 use crate::plan::Workspace;
 use crate::probe::NoProbe;
-use crate::unet::UNet;
+use crate::unet::{Item, UNet};
 
 /// How to walk from noise to motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,7 +39,7 @@ pub struct Known<'a> {
 #[derive(Clone, Copy, Debug)]
 pub struct Sampling<'a> {
     pub method: Method,
-    /// Classifier-free guidance weight w: ε = ε_u + w·(ε_c − ε_u); 1 runs the conditional pass only.
+    /// Classifier-free guidance weight w: ε̂ = ε̂_u + w·(ε̂_c − ε̂_u); 1 runs the conditional pass only.
     pub guidance: f32,
     pub known: Option<Known<'a>>,
 }
@@ -60,13 +61,7 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
     if ws.plan.regions.sampler == 0 {
         return Err(Error::Request { field: "workspace", reason: "plan it with Plan::sampling, not Plan::new" });
     }
-    let m = cfg.frame_multiple();
-    if frames == 0 || !frames.is_multiple_of(m) {
-        return Err(Error::Frames { frames, multiple: m });
-    }
-    if frames > ws.plan.max_frames {
-        return Err(Error::ExceedsPlan { what: "frames", requested: frames, planned: ws.plan.max_frames });
-    }
+    unet.check_frames(ws, frames)?;
     let n = frames * cfg.channels;
     check_len("motion output", n, x.len())?;
     let steps = match s.method {
@@ -99,7 +94,9 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
 }
 
 /// Run the sampler: `x` `[frames, channels]` receives the generated x₀ (normalised channels).
-/// A conditioned model needs `set_context` (and `set_null_context` when guided) first.
+/// A conditioned model needs `set_context` (and `set_null_context` when guided) first; a
+/// guided run evaluates the conditional and the null pass as one batch of two.
+#[allow(clippy::too_many_arguments)]
 pub fn sample(
     unet: &UNet,
     cx: &dyn Compute,
@@ -114,8 +111,10 @@ pub fn sample(
     let cfg = &unet.config;
     let sched = Schedule::from_config(cfg);
     let total = cfg.diffusion.steps;
+    let prediction = cfg.diffusion.prediction;
     let n = frames * cfg.channels;
     let guided = s.guidance != 1.0;
+    let batch = if guided { 2 } else { 1 };
     let t_at = |i: usize| -> Option<u32> {
         if i >= steps {
             return None;
@@ -125,11 +124,13 @@ pub fn sample(
             Method::Ddim { steps, spacing, .. } => timestep(spacing, i as u32, steps, total),
         })
     };
+    // the sampler region: the batch input [batch, n], the batch output [batch, n], a noise draw
+    let draw_at = 2 * batch * n;
 
     noise.fill_normal(x);
     if let Some(k) = &s.known {
         let (_, smp) = ws.split();
-        let z = &mut smp[n..2 * n];
+        let z = &mut smp[draw_at..draw_at + n];
         noise.fill_normal(z);
         replace_known(x, k, z, sched.alpha_bar(t_at(0)));
     }
@@ -138,21 +139,31 @@ pub fn sample(
     for i in 0..steps {
         let t = t_at(i).expect("i < steps");
         let prev = t_at(i + 1);
-        // ε̂, guided: ε_u + w·(ε_c − ε_u)
+        // the network output, guided: u + w·(c − u) (the same mix of ε̂ and of x̂₀, each
+        // being affine in the output)
         {
             let (parts, smp) = ws.split();
-            unet.denoise_parts(cx, parts, 0, x, frames, t, &mut smp[..n], &mut NoProbe)?;
-        }
-        if guided {
-            let (parts, smp) = ws.split();
-            unet.denoise_parts(cx, parts, 1, x, frames, t, &mut smp[2 * n..3 * n], &mut NoProbe)?;
-            let (eps, rest) = smp.split_at_mut(n);
-            let eps_u = &rest[n..2 * n];
-            let w = s.guidance;
-            eps.iter_mut().zip(eps_u).for_each(|(e, u)| *e = u + w * (*e - u));
+            let (input, rest) = smp.split_at_mut(batch * n);
+            let out = &mut rest[..batch * n];
+            let items = [Item { t, slot: 0 }, Item { t, slot: 1 }];
+            let input: &[f32] = if guided {
+                input[..n].copy_from_slice(x);
+                input[n..].copy_from_slice(x);
+                input
+            } else {
+                x
+            };
+            unet.forward(cx, parts, input, frames, &items[..batch], out, &mut NoProbe)?;
+            if guided {
+                let (c, u) = out.split_at_mut(n);
+                let w = s.guidance;
+                c.iter_mut().zip(u.iter()).for_each(|(c, u)| *c = u + w * (*c - u));
+            }
         }
         let (_, smp) = ws.split();
-        let (eps, rest) = smp.split_at_mut(n);
+        let (_, rest) = smp.split_at_mut(batch * n);
+        let (out, rest) = rest.split_at_mut(batch * n);
+        let out = &out[..n];
         let z = &mut rest[..n];
         noise.fill_normal(z);
         let a_t = sched.alpha_bar(Some(t));
@@ -163,9 +174,9 @@ pub fn sample(
                 let sigma = eta as f64 * libm::sqrt((1.0 - a_p) / (1.0 - a_t)) * libm::sqrt(1.0 - a_t / a_p);
                 let dir = libm::sqrt((1.0 - a_p - sigma * sigma).max(0.0));
                 let sa_p = libm::sqrt(a_p);
-                for ((xv, &e), &zv) in x.iter_mut().zip(eps.iter()).zip(z.iter()) {
-                    let x0 = (*xv as f64 - s1a_t * e as f64) / sa_t;
-                    *xv = (sa_p * x0 + dir * e as f64 + sigma * zv as f64) as f32;
+                for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
+                    let (x0, e) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
+                    *xv = (sa_p * x0 + dir * e + sigma * zv as f64) as f32;
                 }
             }
             Method::Ddpm => {
@@ -173,8 +184,8 @@ pub fn sample(
                 let c0 = beta * libm::sqrt(a_p) / (1.0 - a_t);
                 let ct = (1.0 - a_p) * libm::sqrt(1.0 - beta) / (1.0 - a_t);
                 let sd = libm::sqrt(beta * (1.0 - a_p) / (1.0 - a_t));
-                for ((xv, &e), &zv) in x.iter_mut().zip(eps.iter()).zip(z.iter()) {
-                    let x0 = (*xv as f64 - s1a_t * e as f64) / sa_t;
+                for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
+                    let (x0, _) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
                     *xv = (c0 * x0 + ct * *xv as f64 + sd * zv as f64) as f32;
                 }
             }

@@ -12,7 +12,8 @@ pub struct Schedule {
 
 impl Schedule {
     pub fn from_config(cfg: &Config) -> Schedule {
-        Schedule { steps: cfg.diffusion.steps, beta_start: cfg.diffusion.beta_start, beta_end: cfg.diffusion.beta_end }
+        let d = &cfg.diffusion;
+        Schedule { steps: d.steps, beta_start: d.beta_start, beta_end: d.beta_end }
     }
 
     /// β_t for t in 0..steps, as `torch.linspace` computes it (from the start for the first

@@ -3,8 +3,8 @@
 //! Each kernel tap is one strided matrix product over the frames it reaches, so zero padding
 //! costs nothing and no im2col buffer is needed.
 
-use super::join;
 use crate::compute::{Compute, MatMut, MatRef, WeightMat};
+use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
 

@@ -1,7 +1,7 @@
 //! `torch.nn.Linear` over token rows.
 
-use super::join;
 use crate::compute::{Compute, MatMut, MatRef, WeightMat};
+use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
 

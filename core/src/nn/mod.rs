@@ -13,14 +13,3 @@ pub use conv::{Conv1d, ConvTranspose1d};
 pub use embedding::{add_sinusoidal, sinusoidal};
 pub use linear::Linear;
 pub use norm::{GroupNorm, LayerNorm};
-
-use crate::error::Name;
-use core::fmt::Write;
-
-/// `prefix.suffix` as a tensor name.
-pub(crate) fn join(prefix: &str, suffix: &str) -> Name {
-    let mut n = Name::new();
-    // Names are built from the module tree and stay far below the capacity.
-    let _ = write!(n, "{prefix}.{suffix}");
-    n
-}

@@ -1,6 +1,6 @@
 //! GroupNorm and LayerNorm, with f64 statistics (biased variance, as PyTorch).
 
-use super::join;
+use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, WeightSource};
 

@@ -10,10 +10,9 @@
 //! and per layer `text.layers.{i}.attn.{q,k,v,o}`, `.norm1`, `.ff.0`, `.ff.2`, `.norm2`.
 
 use crate::compute::Compute;
-use crate::error::{check_len, Error, Name};
+use crate::error::{check_len, join, Error, Name};
 use crate::nn::{attend, attention_scratch, gelu, quick_gelu, LayerNorm, Linear};
 use crate::tensor::{f32_tensor, WeightSource};
-use core::fmt::Write;
 
 /// The deepest encoder this crate builds (CLIP ViT-L has 12 text layers).
 pub const MAX_TEXT_LAYERS: usize = 24;
@@ -92,9 +91,7 @@ pub struct TextEncoder<'w> {
 }
 
 fn layer_name(i: usize, part: &str) -> Name {
-    let mut n = Name::new();
-    let _ = write!(n, "text.layers.{i}.{part}");
-    n
+    join(join("text.layers", i), part)
 }
 
 impl<'w> TextEncoder<'w> {

@@ -1,8 +1,9 @@
 //! The convolutional blocks of the temporal U-Net: `Conv1dBlock` and `ResBlock`.
 
 use crate::compute::Compute;
+use crate::error::join;
 use crate::error::Error;
-use crate::nn::{join, mish, Conv1d, GroupNorm, Linear};
+use crate::nn::{mish, Conv1d, GroupNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// Conv1d(i, o, k, padding k/2) → GroupNorm → Mish; tensors `{prefix}.block.0` and `.block.1`.
@@ -74,6 +75,11 @@ impl<'w> ResBlock<'w> {
             None
         };
         Ok(ResBlock { block0, block1, time, residual, input, output })
+    }
+
+    /// Scratch floats [`ResBlock::forward`] needs (its hidden `h`) for `frames` frames.
+    pub fn scratch(frames: usize, output: usize) -> usize {
+        frames * output
     }
 
     /// `x` `[frames, input]`, `mish_temb` = Mish(temb) `[temb]` → `out` `[frames, output]`.

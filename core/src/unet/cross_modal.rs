@@ -1,8 +1,9 @@
 //! The cross-modal transformer block that follows every ResBlock (paper §3.3).
 
 use crate::compute::Compute;
+use crate::error::join;
 use crate::error::Error;
-use crate::nn::{add_sinusoidal, attend, attention_scratch, gelu, join, LayerNorm, Linear};
+use crate::nn::{add_sinusoidal, attend, attention_scratch, gelu, LayerNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// `x ← x + W_o·Attn(Q = W_q·LN₁(x) + PE(frame time), K, V)`, then `x ← x + FFN(LN₂(x))` with
@@ -43,24 +44,25 @@ pub struct FrameTime {
     pub base: f64,
 }
 
-/// Scratch floats [`CrossModalBlock::forward`] needs for `frames` queries of `width` against
-/// `keys` keys (`frames` for self-attention, whose keys and values then live in the scratch).
-pub fn cross_modal_scratch(
-    frames: usize,
-    keys: usize,
-    width: usize,
-    heads: usize,
-    ffn_mult: usize,
-    self_attention: bool,
-) -> usize {
-    let nd = frames * width;
-    let kv = if self_attention { 2 * nd } else { 0 };
-    let attention = 2 * nd + kv + attention_scratch(frames, keys, width, heads) + nd;
-    let ffn = nd + frames * ffn_mult * width;
-    attention.max(ffn)
-}
-
 impl<'w> CrossModalBlock<'w> {
+    /// Scratch floats [`CrossModalBlock::forward`] needs for `frames` queries of `width`
+    /// against `keys` keys (`frames` for self-attention, whose keys and values then live in
+    /// the scratch).
+    pub fn scratch(
+        frames: usize,
+        keys: usize,
+        width: usize,
+        heads: usize,
+        ffn_mult: usize,
+        self_attention: bool,
+    ) -> usize {
+        let nd = frames * width;
+        let kv = if self_attention { 2 * nd } else { 0 };
+        let attention = 2 * nd + kv + attention_scratch(frames, keys, width, heads) + nd;
+        let ffn = nd + frames * ffn_mult * width;
+        attention.max(ffn)
+    }
+
     pub fn load(
         src: &mut impl WeightSource<'w>,
         prefix: &str,

@@ -2,14 +2,14 @@
 //! diffusion step, all inside the caller's [`Workspace`].
 
 use super::cross_modal::{FrameTime, Keys};
-use super::{Level, Resample, UNet};
+use super::layout::{Stage, StageKind};
+use super::{stage_prefix, Level, Resample, UNet};
 use crate::compute::Compute;
 use crate::config::Conditioning;
-use crate::error::{check_finite, check_len, Error, Name};
+use crate::error::{check_finite, check_len, join, Error};
 use crate::nn::{add_sinusoidal, gelu, mish, sinusoidal};
 use crate::plan::{Parts, Workspace};
 use crate::probe::Probe;
-use core::fmt::Write;
 
 /// The conditioning of one generation.
 #[derive(Clone, Copy, Debug)]
@@ -21,10 +21,12 @@ pub struct Context<'c> {
     pub mask: Option<&'c [bool]>,
 }
 
-fn probe_name(prefix: &str, a: usize, b: usize) -> Name {
-    let mut n = Name::new();
-    let _ = write!(n, "{prefix}.{a}.{b}");
-    n
+/// One item of a batched denoiser call: its timestep and the context slot its blocks attend
+/// to (0, or 1 for the null context of guidance).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Item {
+    pub t: u32,
+    pub slot: usize,
 }
 
 /// Where a context slot's features come from.
@@ -164,39 +166,28 @@ impl<'w> UNet<'w> {
             }
         };
         let audio = cfg.conditioning.kind == Conditioning::Audio;
-        let mut b = 0;
-        self.for_each_block(|blk| {
-            let d = blk.width;
-            let at = kv_base + kv_offsets[b];
-            let (k, v) = p.kv[at..at + 2 * max_tokens * d].split_at_mut(max_tokens * d);
-            blk.to_k.forward(cx, c, tokens, k, false);
-            if audio {
-                // key j is the mel frame at j / tokens_per_second s, i.e. the motion frame j·fps/rate
-                let step = cfg.fps / cfg.conditioning.tokens_per_second;
-                for (j, row) in k[..tokens * d].chunks_exact_mut(d).enumerate() {
-                    add_sinusoidal(j as f64 * step, cfg.time_embed_base, row);
+        for s in &self.stages {
+            let (blocks, count) = self.stage_blocks(s);
+            for (j, blk) in blocks[..count].iter().enumerate() {
+                let d = blk.width;
+                let at = kv_base + kv_offsets[s.first_block + j];
+                let (k, v) = p.kv[at..at + 2 * max_tokens * d].split_at_mut(max_tokens * d);
+                blk.to_k.forward(cx, c, tokens, k, false);
+                if audio {
+                    // key j is the mel frame at j / tokens_per_second s
+                    for (j, row) in k[..tokens * d].chunks_exact_mut(d).enumerate() {
+                        add_sinusoidal(cfg.token_frame(j), cfg.time_embed_base, row);
+                    }
                 }
+                blk.to_v.forward(cx, c, tokens, v, false);
             }
-            blk.to_v.forward(cx, c, tokens, v, false);
-            b += 1;
-        });
+        }
         ws.tokens[slot] = tokens;
         Ok(())
     }
 
-    fn for_each_block(&self, mut f: impl FnMut(&super::CrossModalBlock<'w>)) {
-        for lv in &self.downs {
-            f(&lv.attn0);
-            f(&lv.attn1);
-        }
-        f(&self.mid_attn);
-        for lv in &self.ups {
-            f(&lv.attn0);
-            f(&lv.attn1);
-        }
-    }
-
-    /// One denoiser call: `x_t` `[frames, channels]` at timestep `t` → `eps` `[frames, channels]`.
+    /// One denoiser call: `x_t` `[frames, channels]` at timestep `t` → the network output
+    /// `[frames, channels]` (ε̂, x̂₀ or v̂, as `config.diffusion.prediction` says).
     ///
     /// `frames` must be a positive multiple of `config.frame_multiple()` and at most the plan's
     /// `max_frames`; a conditioned model needs [`UNet::set_context`] first. Allocates nothing.
@@ -207,192 +198,291 @@ impl<'w> UNet<'w> {
         x_t: &[f32],
         frames: usize,
         t: u32,
-        eps: &mut [f32],
+        out: &mut [f32],
+        probe: &mut dyn Probe,
+    ) -> Result<(), Error> {
+        self.denoise_batch(cx, ws, x_t, frames, &[Item { t, slot: 0 }], out, probe)
+    }
+
+    /// A batch of denoiser calls over the same frame count: `x` `[batch, frames, channels]`,
+    /// item i at `items[i].t` against the context of slot `items[i].slot` → `out`
+    /// `[batch, frames, channels]`. At most the plan's `batch` items. Probes see the whole
+    /// batch (`[batch, frames, width]`; `time_mlp` `[batch, dim]`).
+    pub fn denoise_batch(
+        &self,
+        cx: &dyn Compute,
+        ws: &mut Workspace,
+        x: &[f32],
+        frames: usize,
+        items: &[Item],
+        out: &mut [f32],
         probe: &mut dyn Probe,
     ) -> Result<(), Error> {
         self.check_plan(ws)?;
-        self.check_call(ws, x_t, frames, t, eps)?;
+        self.check_frames(ws, frames)?;
+        let n = items.len() * frames * self.config.channels;
+        check_len("x_t", n, x.len())?;
+        check_len("denoiser output", n, out.len())?;
+        check_finite("x_t", x)?;
         let (parts, _) = ws.split();
-        self.denoise_parts(cx, parts, 0, x_t, frames, t, eps, probe)
+        self.forward(cx, parts, x, frames, items, out, probe)
     }
 
-    /// The checks of [`UNet::denoise`] that do not depend on the context slot.
-    pub(crate) fn check_call(
-        &self,
-        ws: &Workspace,
-        x_t: &[f32],
-        frames: usize,
-        t: u32,
-        eps: &[f32],
-    ) -> Result<(), Error> {
-        let cfg = &self.config;
-        let m = cfg.frame_multiple();
+    /// Frames a call may ask for: a positive multiple of the frame multiple, within the plan.
+    pub(crate) fn check_frames(&self, ws: &Workspace, frames: usize) -> Result<(), Error> {
+        let m = self.config.frame_multiple();
         if frames == 0 || !frames.is_multiple_of(m) {
             return Err(Error::Frames { frames, multiple: m });
         }
         if frames > ws.plan.max_frames {
             return Err(Error::ExceedsPlan { what: "frames", requested: frames, planned: ws.plan.max_frames });
         }
-        check_len("x_t", frames * cfg.channels, x_t.len())?;
-        check_len("eps output", frames * cfg.channels, eps.len())?;
-        check_finite("x_t", x_t)?;
-        if t >= cfg.diffusion.steps {
-            return Err(Error::Timestep { t, steps: cfg.diffusion.steps });
+        Ok(())
+    }
+
+    /// The checks of the items: batch within the plan, timesteps in range, contexts prepared.
+    fn check_items(&self, parts: &Parts, items: &[Item]) -> Result<(), Error> {
+        let plan = parts.plan;
+        if items.is_empty() || items.len() > plan.batch {
+            return Err(Error::ExceedsPlan { what: "batch items", requested: items.len(), planned: plan.batch });
+        }
+        let conditioned = self.config.conditioning.kind != Conditioning::None;
+        for it in items {
+            if it.t >= self.config.diffusion.steps {
+                return Err(Error::Timestep { t: it.t, steps: self.config.diffusion.steps });
+            }
+            if conditioned && (it.slot >= plan.slots || parts.tokens[it.slot] == 0) {
+                return Err(Error::Context {
+                    reason: if it.slot == 0 {
+                        "set_context must be called before denoise"
+                    } else {
+                        "set_null_context must be called before guided sampling"
+                    },
+                });
+            }
         }
         Ok(())
     }
 
-    /// The denoiser on context slot `slot` over the workspace's denoiser regions, inputs
-    /// already checked (the sampler calls this with its own buffers beside them).
-    pub(crate) fn denoise_parts(
+    /// The denoiser over the workspace's denoiser regions, frames and lengths already checked
+    /// (the sampler calls this with its own buffers beside them).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn forward(
         &self,
         cx: &dyn Compute,
         parts: Parts,
-        slot: usize,
-        x_t: &[f32],
+        x: &[f32],
         frames: usize,
-        t: u32,
-        eps: &mut [f32],
+        items: &[Item],
+        out: &mut [f32],
         probe: &mut dyn Probe,
     ) -> Result<(), Error> {
+        self.check_items(&parts, items)?;
         let cfg = &self.config;
         let conditioned = cfg.conditioning.kind != Conditioning::None;
-        let tokens = parts.tokens[slot];
-        if conditioned && tokens == 0 {
-            return Err(Error::Context {
-                reason: if slot == 0 {
-                    "set_context must be called before denoise"
-                } else {
-                    "set_null_context must be called before guided sampling"
-                },
-            });
-        }
         let plan = parts.plan;
-        let max_tokens = plan.max_tokens;
-        let kv_base = slot * plan.regions.kv_slot;
+        let (max_tokens, kv_slot) = (plan.max_tokens, plan.regions.kv_slot);
         let kv_offsets = &plan.regions.kv_offsets;
-        let skip_offsets = &plan.regions.skip_offsets;
-        let Parts { kv, bias, temb, skips, act0, act1, scratch, .. } = parts;
-        let (kv, bias) = (&*kv, &bias[slot * max_tokens..slot * max_tokens + tokens]);
+        let (skip_item, skip_offsets) = (plan.regions.skip_item, &plan.regions.skip_offsets);
+        let Parts { kv, bias, temb, skips, act0, act1, scratch, tokens, .. } = parts;
+        let (kv, bias) = (&*kv, &*bias);
+        let b = items.len();
 
-        // time embedding: sinusoidal(t) → Linear → Mish → Linear; ResBlocks take Mish(temb)
+        // time embeddings of every item: sinusoidal(t) → Linear → Mish → Linear; the
+        // ResBlocks take Mish(temb)
         let dim = cfg.dim;
-        let (sin, rest) = temb.split_at_mut(dim);
-        let (hidden, rest) = rest.split_at_mut(4 * dim);
-        let (te, rest) = rest.split_at_mut(dim);
-        let (mish_te, tproj) = rest.split_at_mut(dim);
-        sinusoidal(t as f64, cfg.time_embed_base, sin);
-        self.time1.forward(cx, sin, 1, hidden, false);
-        mish(hidden);
-        self.time2.forward(cx, hidden, 1, te, false);
-        probe.layer("time_mlp", te);
-        mish_te.copy_from_slice(te);
-        mish(mish_te);
-        let mish_te = &*mish_te;
+        let (sin, rest) = temb.split_at_mut(plan.batch * dim);
+        let (hidden, rest) = rest.split_at_mut(plan.batch * 4 * dim);
+        let (te, rest) = rest.split_at_mut(plan.batch * dim);
+        let (mish_te, tproj) = rest.split_at_mut(plan.batch * dim);
+        for (i, it) in items.iter().enumerate() {
+            sinusoidal(it.t as f64, cfg.time_embed_base, &mut sin[i * dim..(i + 1) * dim]);
+        }
+        self.time1.forward(cx, &sin[..b * dim], b, hidden, false);
+        mish(&mut hidden[..b * 4 * dim]);
+        self.time2.forward(cx, &hidden[..b * 4 * dim], b, te, false);
+        probe.layer("time_mlp", &te[..b * dim]);
+        mish_te[..b * dim].copy_from_slice(&te[..b * dim]);
+        mish(&mut mish_te[..b * dim]);
+        let mish_te = &mish_te[..b * dim];
 
-        let mut block_index = 0;
-        let mut keys = |d: usize| -> Keys<'_> {
-            let b = block_index;
-            block_index += 1;
+        // keys and values of block `blk` for item `i`
+        let keys = |blk: usize, d: usize, i: usize| -> Keys<'_> {
             if !conditioned {
                 return Keys::SelfAttention;
             }
-            let at = kv_base + kv_offsets[b];
+            let slot = items[i].slot;
+            let t = tokens[slot];
+            let at = slot * kv_slot + kv_offsets[blk];
             let (k, v) = kv[at..at + 2 * max_tokens * d].split_at(max_tokens * d);
-            Keys::Context { k: &k[..tokens * d], v: &v[..tokens * d], tokens, bias }
+            let bias = &bias[slot * max_tokens..slot * max_tokens + t];
+            Keys::Context { k: &k[..t * d], v: &v[..t * d], tokens: t, bias }
         };
+        let run = Run { cx, items, mish_te, base: cfg.time_embed_base };
 
         let (mut cur, mut nxt) = (act0, act1);
         let mut n = frames;
-        let base = cfg.time_embed_base;
-        let levels = cfg.levels();
-        // down
-        for (l, lv) in self.downs.iter().enumerate() {
-            let time = FrameTime { stride: 1 << l, base };
-            let input: &[f32] = if l == 0 { x_t } else { cur };
-            let d = lv.res0.output;
-            lv.res0.forward(cx, input, n, mish_te, tproj, scratch, nxt);
-            probe.layer(&probe_name("downs", l, 0), &nxt[..n * d]);
-            lv.attn0.forward(cx, nxt, n, time, keys(d), scratch);
-            probe.layer(&probe_name("downs", l, 1), &nxt[..n * d]);
-            lv.res1.forward(cx, nxt, n, mish_te, tproj, scratch, cur);
-            probe.layer(&probe_name("downs", l, 2), &cur[..n * d]);
-            lv.attn1.forward(cx, cur, n, time, keys(d), scratch);
-            probe.layer(&probe_name("downs", l, 3), &cur[..n * d]);
-            if l >= 1 {
-                skips[skip_offsets[l]..skip_offsets[l] + n * d].copy_from_slice(&cur[..n * d]);
+        let mut width = cfg.channels;
+        for s in &self.stages {
+            let p = stage_prefix(s);
+            match s.kind {
+                StageKind::Down => {
+                    let lv = &self.downs[s.index];
+                    let input: Option<&[f32]> = if s.index == 0 { Some(x) } else { None };
+                    let keep = s.skip.then(|| (&mut *skips, skip_item, skip_offsets[s.level]));
+                    n = run.level(lv, s, &p, input, &mut cur, &mut nxt, n, width, tproj, scratch, keep, &keys, probe);
+                }
+                StageKind::Mid => {
+                    let d = s.width;
+                    let time = FrameTime { stride: 1 << s.level, base: run.base };
+                    run.per_item(&*cur, &mut *nxt, n * width, n * d, |i, x, y| {
+                        self.mid_block1.forward(cx, x, n, run.temb(i), tproj, scratch, y)
+                    });
+                    probe.layer("mid_block1", &nxt[..b * n * d]);
+                    run.per_item_mut(&mut *nxt, n * d, |i, y| {
+                        self.mid_attn.forward(cx, y, n, time, keys(s.first_block, d, i), scratch)
+                    });
+                    probe.layer("mid_attn", &nxt[..b * n * d]);
+                    run.per_item(&*nxt, &mut *cur, n * d, n * d, |i, x, y| {
+                        self.mid_block2.forward(cx, x, n, run.temb(i), tproj, scratch, y)
+                    });
+                    probe.layer("mid_block2", &cur[..b * n * d]);
+                }
+                StageKind::Up => {
+                    // concat(x, skip of this level) along channels, x first
+                    let sd = s.input - width;
+                    join_skip(&*cur, &*skips, &mut *nxt, b, n, width, sd, skip_item, skip_offsets[s.level]);
+                    core::mem::swap(&mut cur, &mut nxt);
+                    let lv = &self.ups[s.index];
+                    n = run.level(lv, s, &p, None, &mut cur, &mut nxt, n, s.input, tproj, scratch, None, &keys, probe);
+                }
             }
-            if let Resample::Down(conv) = &lv.resample {
-                conv.forward(cx, cur, n, nxt, false);
-                n = conv.output_frames(n);
-                probe.layer(&probe_name("downs", l, 4), &nxt[..n * d]);
-                core::mem::swap(&mut cur, &mut nxt);
-            }
+            width = s.width;
         }
-        // middle
-        let time = FrameTime { stride: 1 << (levels - 1), base };
-        let d = self.mid_block1.output;
-        self.mid_block1.forward(cx, cur, n, mish_te, tproj, scratch, nxt);
-        probe.layer("mid_block1", &nxt[..n * d]);
-        self.mid_attn.forward(cx, nxt, n, time, keys(d), scratch);
-        probe.layer("mid_attn", &nxt[..n * d]);
-        self.mid_block2.forward(cx, nxt, n, mish_te, tproj, scratch, cur);
-        probe.layer("mid_block2", &cur[..n * d]);
-        // up: concat(x, skip of level l) → level
-        let mut width = d;
-        for (u, lv) in self.ups.iter().enumerate() {
-            let l = levels - 1 - u;
-            let sd = cfg.width(l);
-            let skip = &skips[skip_offsets[l]..skip_offsets[l] + n * sd];
-            for (i, row) in nxt[..n * (width + sd)].chunks_exact_mut(width + sd).enumerate() {
-                row[..width].copy_from_slice(&cur[i * width..(i + 1) * width]);
-                row[width..].copy_from_slice(&skip[i * sd..(i + 1) * sd]);
-            }
+        // final: [concat(x, skip of level 0) →] Conv1dBlock → Conv1d(dim, C, 1)
+        if cfg.level0_skip {
+            join_skip(&*cur, &*skips, &mut *nxt, b, n, width, dim, skip_item, skip_offsets[0]);
             core::mem::swap(&mut cur, &mut nxt);
-            width = self.up_level(cx, lv, u, l, &mut cur, &mut nxt, &mut n, mish_te, tproj, scratch, &mut keys, probe);
+            width += dim;
         }
-        // final: Conv1dBlock(dim, dim) → Conv1d(dim, C, 1)
-        self.final_block.forward(cx, cur, n, nxt);
-        probe.layer("final_conv.0", &nxt[..n * width]);
-        self.final_conv.forward(cx, nxt, n, eps, false);
-        probe.layer("final_conv.1", eps);
+        run.per_item(&*cur, &mut *nxt, n * width, n * dim, |_, x, y| self.final_block.forward(cx, x, n, y));
+        probe.layer("final_conv.0", &nxt[..b * n * dim]);
+        let c = cfg.channels;
+        run.per_item(&*nxt, &mut *out, n * dim, n * c, |_, x, y| self.final_conv.forward(cx, x, n, y, false));
+        probe.layer("final_conv.1", &out[..b * n * c]);
         Ok(())
     }
+}
 
-    /// One up level on `cur` (the concatenated input); leaves its output in `cur` and
-    /// returns its width.
-    fn up_level<'a, 'k>(
+/// `dst` item i ← concat(`cur` item i `[n, width]`, its kept skip `[n, sd]`) along channels.
+#[allow(clippy::too_many_arguments)]
+fn join_skip(
+    cur: &[f32],
+    skips: &[f32],
+    dst: &mut [f32],
+    batch: usize,
+    n: usize,
+    width: usize,
+    sd: usize,
+    skip_item: usize,
+    offset: usize,
+) {
+    for i in 0..batch {
+        let x = &cur[i * n * width..(i + 1) * n * width];
+        let skip = &skips[i * skip_item + offset..i * skip_item + offset + n * sd];
+        let d = &mut dst[i * n * (width + sd)..(i + 1) * n * (width + sd)];
+        for ((row, xr), sr) in d.chunks_exact_mut(width + sd).zip(x.chunks_exact(width)).zip(skip.chunks_exact(sd)) {
+            row[..width].copy_from_slice(xr);
+            row[width..].copy_from_slice(sr);
+        }
+    }
+}
+
+/// What every stage of one forward call shares.
+struct Run<'r> {
+    cx: &'r dyn Compute,
+    items: &'r [Item],
+    /// Mish(temb) of every item, `[batch, dim]`.
+    mish_te: &'r [f32],
+    base: f64,
+}
+
+impl Run<'_> {
+    fn temb(&self, i: usize) -> &[f32] {
+        let dim = self.mish_te.len() / self.items.len();
+        &self.mish_te[i * dim..(i + 1) * dim]
+    }
+
+    /// `f(i, x_i, y_i)` for each item over `[batch, …]` buffers of `xn` and `yn` floats per item.
+    fn per_item(&self, x: &[f32], y: &mut [f32], xn: usize, yn: usize, mut f: impl FnMut(usize, &[f32], &mut [f32])) {
+        for i in 0..self.items.len() {
+            f(i, &x[i * xn..(i + 1) * xn], &mut y[i * yn..(i + 1) * yn]);
+        }
+    }
+
+    /// `f(i, y_i)` for each item, in place.
+    fn per_item_mut(&self, y: &mut [f32], yn: usize, mut f: impl FnMut(usize, &mut [f32])) {
+        for i in 0..self.items.len() {
+            f(i, &mut y[i * yn..(i + 1) * yn]);
+        }
+    }
+
+    /// One level, down or up: ResBlock → block → ResBlock → block → [keep the skip] →
+    /// [resample]. The input is `input` (the motion, at level 0) or `cur`, `[batch, n, in_width]`;
+    /// the output is left in `cur`. Returns the frames after resampling.
+    #[allow(clippy::too_many_arguments)]
+    fn level<'a, 'k>(
         &self,
-        cx: &dyn Compute,
-        lv: &Level<'w>,
-        u: usize,
-        l: usize,
+        lv: &Level,
+        s: &Stage,
+        prefix: &str,
+        input: Option<&[f32]>,
         cur: &mut &'a mut [f32],
         nxt: &mut &'a mut [f32],
-        n: &mut usize,
-        mish_te: &[f32],
+        n: usize,
+        in_width: usize,
         tproj: &mut [f32],
         scratch: &mut [f32],
-        keys: &mut impl FnMut(usize) -> Keys<'k>,
+        keep: Option<(&mut [f32], usize, usize)>,
+        keys: &impl Fn(usize, usize, usize) -> Keys<'k>,
         probe: &mut dyn Probe,
     ) -> usize {
-        let time = FrameTime { stride: 1 << l, base: self.config.time_embed_base };
-        let d = lv.res0.output;
-        let f = *n;
-        lv.res0.forward(cx, cur, f, mish_te, tproj, scratch, nxt);
-        probe.layer(&probe_name("ups", u, 0), &nxt[..f * d]);
-        lv.attn0.forward(cx, nxt, f, time, keys(d), scratch);
-        probe.layer(&probe_name("ups", u, 1), &nxt[..f * d]);
-        lv.res1.forward(cx, nxt, f, mish_te, tproj, scratch, cur);
-        probe.layer(&probe_name("ups", u, 2), &cur[..f * d]);
-        lv.attn1.forward(cx, cur, f, time, keys(d), scratch);
-        probe.layer(&probe_name("ups", u, 3), &cur[..f * d]);
-        if let Resample::Up(conv) = &lv.resample {
-            conv.forward(cx, cur, f, nxt);
-            *n = conv.output_frames(f);
-            probe.layer(&probe_name("ups", u, 4), &nxt[..*n * d]);
-            core::mem::swap(cur, nxt);
+        let (cx, b, d) = (self.cx, self.items.len(), s.width);
+        let time = FrameTime { stride: 1 << s.level, base: self.base };
+        let src: &[f32] = match input {
+            Some(x) => x,
+            None => cur,
+        };
+        self.per_item(src, nxt, n * in_width, n * d, |i, x, y| {
+            lv.res0.forward(cx, x, n, self.temb(i), tproj, scratch, y)
+        });
+        probe.layer(&join(prefix, 0), &nxt[..b * n * d]);
+        self.per_item_mut(nxt, n * d, |i, y| lv.attn0.forward(cx, y, n, time, keys(s.first_block, d, i), scratch));
+        probe.layer(&join(prefix, 1), &nxt[..b * n * d]);
+        self.per_item(nxt, cur, n * d, n * d, |i, x, y| lv.res1.forward(cx, x, n, self.temb(i), tproj, scratch, y));
+        probe.layer(&join(prefix, 2), &cur[..b * n * d]);
+        self.per_item_mut(cur, n * d, |i, y| lv.attn1.forward(cx, y, n, time, keys(s.first_block + 1, d, i), scratch));
+        probe.layer(&join(prefix, 3), &cur[..b * n * d]);
+        if let Some((skips, item, offset)) = keep {
+            for i in 0..b {
+                skips[i * item + offset..i * item + offset + n * d].copy_from_slice(&cur[i * n * d..(i + 1) * n * d]);
+            }
         }
-        d
+        let out_n = match &lv.resample {
+            Resample::None => return n,
+            Resample::Down(conv) => {
+                let m = conv.output_frames(n);
+                self.per_item(cur, nxt, n * d, m * d, |_, x, y| conv.forward(cx, x, n, y, false));
+                m
+            }
+            Resample::Up(conv) => {
+                let m = conv.output_frames(n);
+                self.per_item(cur, nxt, n * d, m * d, |_, x, y| conv.forward(cx, x, n, y));
+                m
+            }
+        };
+        probe.layer(&join(prefix, 4), &nxt[..b * out_n * d]);
+        core::mem::swap(cur, nxt);
+        out_n
     }
 }

@@ -4,16 +4,17 @@
 pub mod blocks;
 pub mod cross_modal;
 mod forward;
+pub mod layout;
 
 use crate::config::{Conditioning, Config, MAX_LEVELS};
-use crate::error::{Error, Name};
-use crate::nn::{join, Conv1d, ConvTranspose1d, Linear};
+use crate::error::{join, Error, Name};
+use crate::nn::{Conv1d, ConvTranspose1d, Linear};
 use crate::tensor::{Role, SpecRecorder, WeightSource};
 use blocks::{BlockShape, Conv1dBlock, ResBlock};
-use core::fmt::Write;
 use cross_modal::CrossModalBlock;
+use layout::{stages, Stage, StageKind, MAX_STAGES};
 
-pub use forward::Context;
+pub use forward::{Context, Item};
 
 /// Between levels: a stride-2 Conv1d (down), a stride-2 ConvTranspose1d (up), or nothing.
 #[derive(Clone, Copy, Debug)]
@@ -44,6 +45,8 @@ pub struct ContextEmbed<'w> {
 #[derive(Clone, Debug)]
 pub struct UNet<'w> {
     pub config: Config,
+    /// The stages in forward order (`layout::stages` of the config).
+    pub stages: heapless::Vec<Stage, MAX_STAGES>,
     pub time1: Linear<'w>,
     pub time2: Linear<'w>,
     pub context: Option<ContextEmbed<'w>>,
@@ -65,10 +68,31 @@ fn block<'w>(
     CrossModalBlock::load(src, prefix, d, cfg.kv_input_dim(d), cfg.heads, cfg.ffn_mult, cfg.norm_eps)
 }
 
-fn indexed(prefix: &str, a: usize, b: usize) -> Name {
-    let mut n = Name::new();
-    let _ = write!(n, "{prefix}.{a}.{b}");
-    n
+/// The module path of a stage (`downs.l`, `ups.u`; the middle's modules have names of their own).
+pub fn stage_prefix(s: &Stage) -> Name {
+    match s.kind {
+        StageKind::Down => join("downs", s.index),
+        StageKind::Up => join("ups", s.index),
+        StageKind::Mid => crate::error::name("mid"),
+    }
+}
+
+impl<'w> Level<'w> {
+    fn load(src: &mut impl WeightSource<'w>, cfg: &Config, s: &Stage, shape: BlockShape) -> Result<Self, Error> {
+        let p = stage_prefix(s);
+        let d = s.width;
+        let res0 = ResBlock::load(src, &join(&p, 0), s.input, d, shape)?;
+        let attn0 = block(src, cfg, &join(&p, 1), d)?;
+        let res1 = ResBlock::load(src, &join(&p, 2), d, d, shape)?;
+        let attn1 = block(src, cfg, &join(&p, 3), d)?;
+        let conv = join(join(&p, 4), "conv");
+        let resample = match (s.kind, s.resample) {
+            (StageKind::Down, true) => Resample::Down(Conv1d::load(src, &conv, d, d, 3, 2, 1)?),
+            (StageKind::Up, true) => Resample::Up(ConvTranspose1d::load(src, &conv, d, d, 4, 2, 1)?),
+            _ => Resample::None,
+        };
+        Ok(Level { res0, attn0, res1, attn1, resample })
+    }
 }
 
 impl<'w> UNet<'w> {
@@ -81,82 +105,46 @@ impl<'w> UNet<'w> {
         let shape = BlockShape { kernel: cfg.kernel, groups: cfg.groups, eps: cfg.norm_eps, temb: dim };
         let time1 = Linear::load(src, "time_mlp.1", dim, 4 * dim, true)?;
         let time2 = Linear::load(src, "time_mlp.3", 4 * dim, dim, true)?;
+        let (input, context_dim) = (cfg.conditioning.input_dim, cfg.conditioning.context_dim);
         let context = match cfg.conditioning.kind {
             Conditioning::None => None,
             Conditioning::Audio => Some(ContextEmbed {
-                first: Linear::load(
-                    src,
-                    "context_embed.0",
-                    cfg.conditioning.input_dim,
-                    cfg.conditioning.context_dim,
-                    true,
-                )?,
+                first: Linear::load(src, "context_embed.0", input, context_dim, true)?,
                 second: None,
             }),
             Conditioning::Text => Some(ContextEmbed {
-                first: Linear::load(
-                    src,
-                    "context_embed.0",
-                    cfg.conditioning.input_dim,
-                    cfg.conditioning.context_dim,
-                    true,
-                )?,
-                second: Some(Linear::load(
-                    src,
-                    "context_embed.2",
-                    cfg.conditioning.context_dim,
-                    cfg.conditioning.context_dim,
-                    true,
-                )?),
+                first: Linear::load(src, "context_embed.0", input, context_dim, true)?,
+                second: Some(Linear::load(src, "context_embed.2", context_dim, context_dim, true)?),
             }),
         };
-        let levels = cfg.levels();
-        let mut downs = heapless::Vec::new();
-        for l in 0..levels {
-            let input = if l == 0 { cfg.channels } else { cfg.width(l - 1) };
-            let d = cfg.width(l);
-            let resample = if l + 1 < levels {
-                Resample::Down(Conv1d::load(src, &join(&indexed("downs", l, 4), "conv"), d, d, 3, 2, 1)?)
-            } else {
-                Resample::None
-            };
-            let level = Level {
-                res0: ResBlock::load(src, &indexed("downs", l, 0), input, d, shape)?,
-                attn0: block(src, cfg, &indexed("downs", l, 1), d)?,
-                res1: ResBlock::load(src, &indexed("downs", l, 2), d, d, shape)?,
-                attn1: block(src, cfg, &indexed("downs", l, 3), d)?,
-                resample,
-            };
-            let _ = downs.push(level);
+        let stages = stages(cfg);
+        let (mut downs, mut ups) = (heapless::Vec::new(), heapless::Vec::new());
+        let mut mid = None;
+        for s in &stages {
+            match s.kind {
+                StageKind::Down => {
+                    let _ = downs.push(Level::load(src, cfg, s, shape)?);
+                }
+                StageKind::Up => {
+                    let _ = ups.push(Level::load(src, cfg, s, shape)?);
+                }
+                StageKind::Mid => {
+                    let d = s.width;
+                    mid = Some((
+                        ResBlock::load(src, "mid_block1", d, d, shape)?,
+                        block(src, cfg, "mid_attn", d)?,
+                        ResBlock::load(src, "mid_block2", d, d, shape)?,
+                    ));
+                }
+            }
         }
-        let deep = cfg.width(levels - 1);
-        let mid_block1 = ResBlock::load(src, "mid_block1", deep, deep, shape)?;
-        let mid_attn = block(src, cfg, "mid_attn", deep)?;
-        let mid_block2 = ResBlock::load(src, "mid_block2", deep, deep, shape)?;
-        let mut ups = heapless::Vec::new();
-        for (u, l) in (1..levels).rev().enumerate() {
-            let o = cfg.width(l - 1);
-            let level = Level {
-                res0: ResBlock::load(src, &indexed("ups", u, 0), 2 * cfg.width(l), o, shape)?,
-                attn0: block(src, cfg, &indexed("ups", u, 1), o)?,
-                res1: ResBlock::load(src, &indexed("ups", u, 2), o, o, shape)?,
-                attn1: block(src, cfg, &indexed("ups", u, 3), o)?,
-                resample: Resample::Up(ConvTranspose1d::load(
-                    src,
-                    &join(&indexed("ups", u, 4), "conv"),
-                    o,
-                    o,
-                    4,
-                    2,
-                    1,
-                )?),
-            };
-            let _ = ups.push(level);
-        }
-        let final_block = Conv1dBlock::load(src, "final_conv.0", dim, dim, cfg.kernel, cfg.groups, cfg.norm_eps)?;
+        let (mid_block1, mid_attn, mid_block2) = mid.expect("every U-Net has a middle stage");
+        let final_in = if cfg.level0_skip { 2 * dim } else { dim };
+        let final_block = Conv1dBlock::load(src, "final_conv.0", final_in, dim, cfg.kernel, cfg.groups, cfg.norm_eps)?;
         let final_conv = Conv1d::load(src, "final_conv.1", dim, cfg.channels, 1, 1, 0)?;
         Ok(UNet {
             config: cfg.clone(),
+            stages,
             time1,
             time2,
             context,
@@ -168,6 +156,15 @@ impl<'w> UNet<'w> {
             final_block,
             final_conv,
         })
+    }
+
+    /// The cross-modal blocks of a stage, in forward order.
+    fn stage_blocks(&self, s: &Stage) -> ([&CrossModalBlock<'w>; 2], usize) {
+        match s.kind {
+            StageKind::Down => ([&self.downs[s.index].attn0, &self.downs[s.index].attn1], 2),
+            StageKind::Up => ([&self.ups[s.index].attn0, &self.ups[s.index].attn1], 2),
+            StageKind::Mid => ([&self.mid_attn, &self.mid_attn], 1),
+        }
     }
 
     /// Call `visit(name, shape, role)` for every tensor the config implies, in load order.

@@ -1,0 +1,262 @@
+//! The U-Net's shape as one list of stages in forward order: the weights are loaded, the
+//! memory is planned and the forward runs from this list, so the order of levels and
+//! cross-modal blocks is written once.
+
+use super::blocks::ResBlock;
+use super::cross_modal::CrossModalBlock;
+use crate::config::{Conditioning, Config, MAX_LEVELS};
+use crate::error::Error;
+use crate::plan::{Plan, Regions, MAX_BLOCKS};
+
+/// Stages of the deepest U-Net: L down levels, the middle, L − 1 up levels.
+pub const MAX_STAGES: usize = 2 * MAX_LEVELS;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StageKind {
+    /// `downs.{index}`: ResBlock → block → ResBlock → block → (skip) → stride-2 Conv1d.
+    Down,
+    /// `mid_block1` → `mid_attn` → `mid_block2`.
+    Mid,
+    /// `ups.{index}`: concat(x, skip) → ResBlock → block → ResBlock → block → ConvTranspose1d.
+    Up,
+}
+
+/// One stage of the U-Net.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stage {
+    pub kind: StageKind,
+    /// The index in the tensor names (`downs.l`, `ups.u`; 0 for the middle).
+    pub index: usize,
+    /// The resolution it runs at: frames n / 2^level.
+    pub level: usize,
+    /// Width of its input (for an up stage, the concatenation of x and the skip).
+    pub input: usize,
+    /// Width of its ResBlocks and cross-modal blocks.
+    pub width: usize,
+    /// Down: its output is kept as the skip of `level`; Up: it joins the skip of `level`.
+    pub skip: bool,
+    /// Down: a stride-2 Conv1d follows; Up: a stride-2 ConvTranspose1d follows.
+    pub resample: bool,
+    /// Its cross-modal blocks (2, or 1 in the middle) and the first one's index in forward order.
+    pub blocks: usize,
+    pub first_block: usize,
+}
+
+/// The stages of `cfg` in forward order.
+pub fn stages(cfg: &Config) -> heapless::Vec<Stage, MAX_STAGES> {
+    let levels = cfg.levels();
+    let mut v = heapless::Vec::new();
+    let mut block = 0;
+    let mut push = |v: &mut heapless::Vec<Stage, MAX_STAGES>, mut s: Stage| {
+        s.first_block = block;
+        block += s.blocks;
+        let _ = v.push(s);
+    };
+    for l in 0..levels {
+        let input = if l == 0 { cfg.channels } else { cfg.width(l - 1) };
+        let skip = l >= 1 || cfg.level0_skip;
+        let s = Stage {
+            kind: StageKind::Down,
+            index: l,
+            level: l,
+            input,
+            width: cfg.width(l),
+            skip,
+            resample: l + 1 < levels,
+            blocks: 2,
+            first_block: 0,
+        };
+        push(&mut v, s);
+    }
+    let deep = cfg.width(levels - 1);
+    let mid = Stage {
+        kind: StageKind::Mid,
+        index: 0,
+        level: levels - 1,
+        input: deep,
+        width: deep,
+        skip: false,
+        resample: false,
+        blocks: 1,
+        first_block: 0,
+    };
+    push(&mut v, mid);
+    for (u, l) in (1..levels).rev().enumerate() {
+        let s = Stage {
+            kind: StageKind::Up,
+            index: u,
+            level: l,
+            input: 2 * cfg.width(l),
+            width: cfg.width(l - 1),
+            skip: true,
+            resample: true,
+            blocks: 2,
+            first_block: 0,
+        };
+        push(&mut v, s);
+    }
+    v
+}
+
+/// `(level, width)` of every cross-modal block in forward order.
+pub fn block_order(cfg: &Config) -> heapless::Vec<(usize, usize), MAX_BLOCKS> {
+    let mut v = heapless::Vec::new();
+    for s in stages(cfg) {
+        for _ in 0..s.blocks {
+            let _ = v.push((s.level, s.width));
+        }
+    }
+    v
+}
+
+/// Frames of a stage's input and of its output (after its resampling).
+fn frames_of(s: &Stage, n: usize) -> (usize, usize) {
+    let here = n >> s.level;
+    let out = match (s.kind, s.resample) {
+        (StageKind::Down, true) => here.div_ceil(2),
+        (StageKind::Up, true) => here * 2,
+        _ => here,
+    };
+    (here, out)
+}
+
+impl Plan {
+    /// Plan one denoiser call for up to `max_frames` frames (rounded down to the U-Net's
+    /// frame multiple) and `max_tokens` context tokens (ignored without conditioning), batch 1.
+    pub fn new(config: &Config, max_frames: usize, max_tokens: usize) -> Result<Plan, Error> {
+        Plan::build(config, max_frames, max_tokens, 1, false)
+    }
+
+    /// Plan a whole sampling run (the denoiser plus the sampler's buffers); `guided` reserves
+    /// the null-context slot of classifier-free guidance and runs both passes as one batch of 2.
+    pub fn sampling(config: &Config, max_frames: usize, max_tokens: usize, guided: bool) -> Result<Plan, Error> {
+        let guided = guided && config.conditioning.kind != Conditioning::None;
+        Plan::build(config, max_frames, max_tokens, if guided { 2 } else { 1 }, true)
+    }
+
+    /// `batch` items per denoiser call (each with its own timestep and context slot; as many
+    /// slots as items).
+    pub fn build(
+        config: &Config,
+        max_frames: usize,
+        max_tokens: usize,
+        batch: usize,
+        sampling: bool,
+    ) -> Result<Plan, Error> {
+        config.validate()?;
+        let m = config.frame_multiple();
+        let n = max_frames / m * m;
+        if n == 0 {
+            return Err(Error::Frames { frames: max_frames, multiple: m });
+        }
+        if batch == 0 || batch > 2 {
+            return Err(Error::Request { field: "batch", reason: "a plan holds 1 or 2 items (guidance) per call" });
+        }
+        let conditioned = config.conditioning.kind != Conditioning::None;
+        let tokens = if conditioned { max_tokens } else { 0 };
+        if conditioned && tokens == 0 {
+            return Err(Error::Context { reason: "a conditioned model needs max_tokens ≥ 1" });
+        }
+        let too_big =
+            Error::ExceedsPlan { what: "floats of workspace", requested: usize::MAX, planned: isize::MAX as usize };
+        let mul = |a: usize, b: usize| a.checked_mul(b).ok_or(too_big.clone());
+        let slots = if conditioned { batch } else { 1 };
+        let (heads, ffn) = (config.heads, config.ffn_mult);
+        let stages = stages(config);
+
+        // keys and values of every block, once per context slot
+        let mut kv_offsets = heapless::Vec::new();
+        let mut kv_slot = 0usize;
+        let mut scratch = 0usize;
+        let mut act = mul(n, config.dim.max(config.channels))?;
+        let mut skips = 0usize;
+        let mut skip_offsets: heapless::Vec<usize, MAX_LEVELS> = heapless::Vec::new();
+        for _ in 0..config.levels() {
+            let _ = skip_offsets.push(0);
+        }
+        for s in &stages {
+            let (here, out) = frames_of(s, n);
+            let d = s.width;
+            for _ in 0..s.blocks {
+                let _ = kv_offsets.push(kv_slot);
+                if conditioned {
+                    kv_slot += mul(mul(2, tokens)?, d)?;
+                }
+                let keys = if conditioned { tokens } else { here };
+                scratch = scratch.max(CrossModalBlock::scratch(here, keys, d, heads, ffn, !conditioned));
+            }
+            scratch = scratch.max(ResBlock::scratch(here, d));
+            act = act.max(mul(here, s.input)?).max(mul(here, d)?).max(mul(out, d)?);
+            if s.kind == StageKind::Down && s.skip {
+                skip_offsets[s.level] = skips;
+                skips += mul(here, d)?;
+            }
+        }
+        // the final block: concat(x, skip of level 0) when the config has it
+        let final_in = if config.level0_skip { 2 * config.dim } else { config.dim };
+        act = act.max(mul(n, final_in)?);
+        // set_context: c and the text hidden layer; the null context: one zero row, its hidden
+        // row and its embedding, then c broadcast
+        let (cd, id) = (config.conditioning.context_dim, config.conditioning.input_dim);
+        scratch = scratch.max(match config.conditioning.kind {
+            Conditioning::None => 0,
+            Conditioning::Audio => mul(tokens, cd)?.max(id + cd + mul(tokens, cd)?),
+            Conditioning::Text => mul(2 * tokens, cd)?.max(id + 2 * cd + mul(tokens, cd)?),
+        });
+        let max_width = (0..config.levels()).map(|l| config.width(l)).max().unwrap_or(0);
+        // per item: sinusoid [dim], hidden [4·dim], temb [dim], Mish(temb) [dim]; then one
+        // ResBlock time projection [max width]
+        let temb = batch * 7 * config.dim + max_width;
+        let motion = mul(n, config.channels)?;
+        // the sampler: the batch's input x (guided: x twice), its output, and a noise draw
+        let sampler = if sampling { mul(2 * batch + 1, motion)? } else { 0 };
+        let regions = Regions {
+            kv: mul(slots, kv_slot)?,
+            kv_slot,
+            kv_offsets,
+            bias: slots * tokens,
+            temb,
+            skips: mul(batch, skips)?,
+            skip_item: skips,
+            skip_offsets,
+            act: mul(batch, act)?,
+            scratch,
+            sampler,
+        };
+        let floats =
+            [regions.kv, regions.bias, regions.temb, regions.skips, regions.act, regions.act, scratch, sampler]
+                .iter()
+                .try_fold(0usize, |a, &b| a.checked_add(b))
+                .ok_or(too_big)?;
+        Ok(Plan { config: config.clone(), max_frames: n, max_tokens: tokens, batch, slots, floats, regions })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stages_follow_the_forward_order() {
+        let cfg = Config::tiny(Conditioning::None);
+        let s = stages(&cfg);
+        let kinds: heapless::Vec<(StageKind, usize, usize), 12> =
+            s.iter().map(|s| (s.kind, s.index, s.level)).collect();
+        use StageKind::*;
+        assert_eq!(
+            kinds.as_slice(),
+            &[(Down, 0, 0), (Down, 1, 1), (Down, 2, 2), (Down, 3, 3), (Mid, 0, 3), (Up, 0, 3), (Up, 1, 2), (Up, 2, 1)]
+        );
+        // up level u = 0 joins the skip of level 3 (width 64) to x (64) and outputs d_2 = 32
+        assert_eq!((s[5].input, s[5].width), (128, 32));
+        let blocks = block_order(&cfg);
+        assert_eq!(blocks.len(), 15);
+        assert_eq!(&blocks[..3], &[(0, 8), (0, 8), (1, 16)]);
+        assert_eq!(blocks[8], (3, 64)); // the middle
+        assert_eq!(blocks[14], (1, 8)); // the last up level, at level 1, width d_0
+        assert!(!s[0].skip);
+        let mut skip0 = cfg.clone();
+        skip0.level0_skip = true;
+        assert!(stages(&skip0)[0].skip);
+    }
+}
