@@ -5,6 +5,9 @@ same generator as the runtime's), plus the RNG's own first values.
     python export/python/dump_sampler.py --model tests/data/reference/tiny-audio.safetensors \
         --out tests/data/sampler
 
+The cases named `sample-…` and `v-…` run the same weights read as x0- and v-predicting
+(`diffusion.prediction` changed in the config, as the Rust test does to the model file).
+
 Each case file holds `trajectory` [S+1, frames, C] (x_T, then x after each step),
 `timesteps` [S], `context` [k, 80], `mask` [k], `motion` [frames, J, 3] (metres, from the
 final x0), and, for editing cases, `known.x0` [frames, C] and `known.mask` [frames, C] (u8).
@@ -69,6 +72,10 @@ CASES = [
 ]
 
 
+# the prediction types other than the model's own epsilon: (prefix, case names of CASES)
+PREDICTION_CASES = ["ddim10-eta0-linspace", "ddim10-eta1-leading", "ddpm1000", "ddim10-guidance2.5", "forecast-ddim10"]
+
+
 def dump_rng(out):
     tensors = {}
     for seed in RNG_SEEDS:
@@ -87,8 +94,11 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     dump_rng(args.out)
     model, cfg, stats = load_model(args.model)
-    for ci, (name, frames, method, guidance, edit) in enumerate(CASES):
+    runs = [(None, c) for c in CASES] + [(p, c) for p in ("sample", "v") for c in CASES if c[0] in PREDICTION_CASES]
+    for ci, (prediction, (name, frames, method, guidance, edit)) in enumerate(runs):
         seed = 1000 + ci
+        cfg["diffusion"]["prediction"] = prediction or "epsilon"
+        name = f"{prediction}-{name}" if prediction else name
         g = torch.Generator().manual_seed(seed)
         k = math.ceil(frames / cfg["fps"] * cfg["conditioning"]["tokens_per_second"])
         context = (2.0 * torch.randn(k, 80, generator=g) - 4.0).double()
@@ -112,7 +122,7 @@ def main():
         meta = {"request": json.dumps({
             "seed": seed, "frames": frames, "guidance": guidance, "method": method["kind"],
             "steps": method.get("steps", cfg["diffusion"]["steps"]), "eta": method.get("eta", 0.0),
-            "spacing": method.get("spacing", "")})}
+            "spacing": method.get("spacing", ""), "prediction": cfg["diffusion"]["prediction"]})}
         path = os.path.join(args.out, f"{name}.safetensors")
         save_file(tensors, path, metadata=meta)
         print(f"{path}: {len(ts)} steps, |x0| rms {traj[-1].pow(2).mean().sqrt():.3f}")

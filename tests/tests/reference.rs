@@ -1,6 +1,7 @@
 //! Every layer's output and the final ε̂ of the Rust denoiser against the PyTorch reference
 //! (`export/python/dump_reference.py`, float64 from the same f32 weights), for every committed
-//! case: `tiny` × {none, audio, text} × {8, 64, 120, 304} frames. With
+//! case: `tiny` × {none, audio, text} × {8, 64, 120, 304} frames, and `tinyskip` (the level-0
+//! skip, x₀-prediction) × text × {8, 64, 120}. With
 //! `MOFUSION_REFERENCE_DIR` set (e.g. to `target/reference`, written by
 //! `python export/python/dump_reference.py --sizes small --out target/reference`), the same test
 //! also runs every case found there; the variable set and no case found is a failure.
@@ -118,12 +119,12 @@ fn run_dir(dir: &Path, cx: &dyn Compute, backend: &str) -> usize {
 
 #[test]
 fn tiny_matches_pytorch_layer_by_layer_scalar() {
-    assert_eq!(run_dir(&reference_dir(), &Scalar, "scalar"), 12);
+    assert_eq!(run_dir(&reference_dir(), &Scalar, "scalar"), 15);
 }
 
 #[test]
 fn tiny_matches_pytorch_layer_by_layer_threaded() {
-    assert_eq!(run_dir(&reference_dir(), &Threaded, "threaded"), 12);
+    assert_eq!(run_dir(&reference_dir(), &Threaded, "threaded"), 15);
 }
 
 #[test]

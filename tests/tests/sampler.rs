@@ -1,12 +1,12 @@
 //! The Rust samplers against the float64 PyTorch sampler (`export/python/dump_sampler.py`),
 //! both fed the noise of the same portable RNG: every intermediate x_t and the final x₀
-//! within NMSE 1e-8, on the committed `tiny-audio` model.
+//! within NMSE 1e-8, on the committed `tiny-audio` model read as predicting ε, x₀ and v.
 
 use mofusion_core::diffusion::{sample, Known, Method, Sampling, Trace};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Context, NoiseSource, Plan, Rng, Spacing};
 use mofusion_runtime::{Model, Threaded};
-use mofusion_tests::{max_abs, nmse, reference_dir, sampler_dir, Vectors, SAMPLER_VS_REFERENCE};
+use mofusion_tests::{max_abs, nmse, reference_dir, sampler_dir, RawFile, Vectors, SAMPLER_VS_REFERENCE};
 
 #[test]
 fn rng_matches_the_python_port_bit_for_bit() {
@@ -59,15 +59,28 @@ fn method_of(v: &Vectors) -> Method {
             spacing: match v.metadata["spacing"].as_str() {
                 "linspace" => Spacing::Linspace,
                 "leading" => Spacing::Leading,
-                _ => Spacing::Trailing,
+                "trailing" => Spacing::Trailing,
+                other => panic!("unknown spacing `{other}` in the sampler vectors"),
             },
         },
     }
 }
 
+/// `tiny-audio`, its weights read as predicting `prediction` (the config changed, as
+/// `dump_sampler.py` does for its `sample-…` and `v-…` cases).
+fn tiny_audio_predicting(prediction: &str) -> Model {
+    let mut raw = RawFile::read(&reference_dir().join("tiny-audio.safetensors"));
+    let mut cfg = raw.config();
+    cfg["diffusion"]["prediction"] = serde_json::json!(prediction);
+    raw.set_config(&cfg);
+    Model::from_bytes(&raw.to_bytes()).unwrap()
+}
+
 fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
-    let model = Model::load(reference_dir().join("tiny-audio.safetensors")).unwrap();
     let v = Vectors::read(&sampler_dir().join(format!("{case}.safetensors"))).unwrap();
+    let prediction = v.metadata.get("prediction").map(String::as_str).unwrap_or("epsilon");
+    let model = tiny_audio_predicting(prediction);
+    assert_eq!(model.core_config().diffusion.prediction.as_str(), prediction);
     let cfg = model.core_config();
     let unet = model.unet().unwrap();
     let frames: usize = v.meta("frames").unwrap();
@@ -129,7 +142,7 @@ fn run(case: &str, cx: &dyn mofusion_core::Compute) -> (f64, f64) {
     (worst, worst_abs)
 }
 
-const CASES: [&str; 8] = [
+const CASES: [&str; 18] = [
     "ddim10-eta0-linspace",
     "ddim10-eta1-leading",
     "ddim50-eta0-trailing",
@@ -138,6 +151,17 @@ const CASES: [&str; 8] = [
     "forecast-ddim10",
     "inbetween-ddim10",
     "joints-ddim10",
+    // x0- and v-prediction
+    "sample-ddim10-eta0-linspace",
+    "sample-ddim10-eta1-leading",
+    "sample-ddpm1000",
+    "sample-ddim10-guidance2.5",
+    "sample-forecast-ddim10",
+    "v-ddim10-eta0-linspace",
+    "v-ddim10-eta1-leading",
+    "v-ddpm1000",
+    "v-ddim10-guidance2.5",
+    "v-forecast-ddim10",
 ];
 
 #[test]

@@ -30,11 +30,16 @@ SIZES = {
 
 CONDITIONING_INPUT = {"none": 0, "audio": 80, "text": 384}
 
+# Variants of a size: `tinyskip` is `tiny` with the level-0 skip and x0-prediction (the
+# architecture of the trained models, at the test size).
+VARIANTS = {"tinyskip": ("tiny", {"level0_skip": True, "prediction": "sample"})}
+
 
 def named_config(size: str, conditioning: str, skeleton=None) -> dict:
     """The config of a named size (`tiny`, `small`, `base`, `paper`) for one conditioning kind
     (`none`, `audio`, `text`)."""
-    dim, context_dim, heads, groups = SIZES[size]
+    base, extra = VARIANTS.get(size, (size, {}))
+    dim, context_dim, heads, groups = SIZES[base]
     skeleton = copy.deepcopy(skeleton or BANDAI_21)
     joints = len(skeleton["parents"])
     cfg = {
@@ -74,4 +79,8 @@ def named_config(size: str, conditioning: str, skeleton=None) -> dict:
         },
         "skeleton": skeleton,
     }
+    if extra.get("level0_skip"):
+        cfg["level0_skip"] = True
+    if "prediction" in extra:
+        cfg["diffusion"]["prediction"] = extra["prediction"]
     return cfg

@@ -22,12 +22,16 @@ def sinusoidal(position: torch.Tensor, width: int, base: float) -> torch.Tensor:
 
 
 class SinusoidalPosEmb(nn.Module):
+    """The sinusoid in float64, handed on in the model's dtype (an empty buffer follows
+    `.float()` / `.double()` to say which)."""
+
     def __init__(self, dim: int, base: float):
         super().__init__()
         self.dim, self.base = dim, base
+        self.register_buffer("dtype_of_model", torch.zeros(0), persistent=False)
 
     def forward(self, t):
-        return sinusoidal(t, self.dim, self.base)
+        return sinusoidal(t, self.dim, self.base).to(self.dtype_of_model.dtype)
 
 
 class Conv1dBlock(nn.Module):
@@ -202,9 +206,7 @@ class MoFusionUNet(nn.Module):
         if n % (2 ** (self.levels - 1)):
             raise ValueError(f"frames {n} not a multiple of {2 ** (self.levels - 1)}")
         dtype = x.dtype
-        # the sinusoid is computed in float64 (docs/MODEL.md), the MLP in the weights' dtype
-        temb = self.time_mlp[0](t).to(self.time_mlp[1].weight.dtype)
-        temb = self.time_mlp[1:](temb).to(dtype)
+        temb = self.time_mlp(t).to(dtype)
         c = None
         pe_k_pos = None
         if self.kind != "none":
