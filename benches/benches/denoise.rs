@@ -35,7 +35,7 @@ fn bench(c: &mut Criterion) {
             (0..tokens * cfg.conditioning.input_dim).map(|i| ((i % 97) as f32 / 97.0) - 0.5).collect();
         let x: Vec<f32> = (0..FRAMES * cfg.channels).map(|i| ((i % 31) as f32 / 31.0) - 0.5).collect();
         let mut eps = vec![0.0f32; x.len()];
-        let backends: [(&str, &dyn Compute); 2] = [("scalar", &Scalar), ("threaded", &Threaded)];
+        let backends: [(&str, &dyn Compute); 2] = [("scalar", &Scalar), ("threaded", Threaded::global())];
         for (name, cx) in backends {
             let ctx = (tokens > 0).then(|| Context { features: &features, tokens, mask: None });
             unet.set_context(cx, &mut ws, ctx, &mut NoProbe).unwrap();

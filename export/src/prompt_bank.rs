@@ -43,7 +43,7 @@ pub fn add_prompt_bank(model: &[u8], text: &TextModel, prompts: &[String]) -> Re
     let mut features = Vec::new();
     let mut truncated = Vec::new();
     for p in prompts {
-        let (f, n, cut) = text.encode_text(&Threaded, p).map_err(|e| format!("prompt `{p}`: {e}"))?;
+        let (f, n, cut) = text.encode_text(Threaded::global(), p).map_err(|e| format!("prompt `{p}`: {e}"))?;
         features.push((f, n));
         truncated.push(cut);
     }

@@ -121,12 +121,12 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
     let plan = Plan::sampling(cfg, frames, tokens.max(1), false).map_err(|e| e.to_string())?;
     let mut buf = vec![0.0f32; plan.floats];
     let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
-    let cx = Threaded;
+    let cx = Threaded::global();
     let context = (tokens > 0).then(|| Context { features, tokens, mask: Some(&mask) });
     let mut probe = Collect::default();
-    unet.set_context(&cx, &mut ws, context, &mut probe).map_err(|e| e.to_string())?;
+    unet.set_context(cx, &mut ws, context, &mut probe).map_err(|e| e.to_string())?;
     let mut eps = vec![0.0f32; frames * cfg.channels];
-    unet.denoise(&cx, &mut ws, x_t, frames, t, &mut eps, &mut probe).map_err(|e| e.to_string())?;
+    unet.denoise(cx, &mut ws, x_t, frames, t, &mut eps, &mut probe).map_err(|e| e.to_string())?;
     let mut layers = Vec::new();
     for (name, want) in v.layers() {
         let got = probe.0.get(name).ok_or_else(|| format!("the model has no layer `{name}`"))?;
@@ -142,7 +142,7 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
                 known: None,
             };
             let mut x = vec![0.0f32; frames * cfg.channels];
-            sample(&unet, &cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)
+            sample(&unet, cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)
                 .map_err(|e| e.to_string())?;
             let mut p = vec![0.0f32; x.len()];
             to_positions(&x, model.stats_mean(), model.stats_std(), &mut p).map_err(|e| e.to_string())?;

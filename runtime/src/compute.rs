@@ -1,53 +1,70 @@
-//! The threaded backend: `matrixmultiply` for the products and rayon for chunked loops.
-//! Each product runs on one thread, so results do not depend on the thread count.
+//! The threaded backend: the allocation-free blocked product of [`crate::gemm`] and chunked
+//! loops, both over the threads of a [`Pool`]. No product is split along k, so results do not
+//! depend on the thread count.
 
-use mofusion_core::compute::check_gemm;
+use crate::pool::Pool;
 use mofusion_core::{Compute, MatMut, MatRef};
-use rayon::prelude::*;
+use std::sync::OnceLock;
 
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Threaded;
+#[derive(Debug)]
+pub struct Threaded {
+    pool: Pool,
+}
+
+/// `data`'s pointer, shared by tasks that each take a disjoint chunk.
+#[derive(Clone, Copy)]
+struct Chunks(*mut f32);
+// SAFETY: task i touches only elements i·chunk .. (i+1)·chunk of the slice.
+unsafe impl Send for Chunks {}
+unsafe impl Sync for Chunks {}
+
+impl Chunks {
+    fn at(self, i: usize) -> *mut f32 {
+        self.0.wrapping_add(i)
+    }
+}
+
+impl Threaded {
+    /// A backend on `threads` threads (the caller's included), 1 to `pool::MAX_THREADS`.
+    pub fn new(threads: usize) -> Threaded {
+        Threaded { pool: Pool::new(threads) }
+    }
+
+    /// The process-wide backend: `MOFUSION_THREADS` threads, or one per core.
+    pub fn global() -> &'static Threaded {
+        static GLOBAL: OnceLock<Threaded> = OnceLock::new();
+        GLOBAL.get_or_init(|| Threaded::new(default_threads()))
+    }
+
+    pub fn threads(&self) -> usize {
+        self.pool.threads()
+    }
+}
+
+/// `MOFUSION_THREADS` when it is a number, else the cores available.
+pub fn default_threads() -> usize {
+    std::env::var("MOFUSION_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
 
 impl Compute for Threaded {
     fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        check_gemm(m, k, n, &a, &b, &c);
-        if m == 0 || n == 0 {
-            return;
-        }
-        if k == 0 {
-            if !accumulate {
-                for i in 0..m {
-                    for j in 0..n {
-                        c.data[c.offset + i * c.rs + j * c.cs] = 0.0;
-                    }
-                }
-            }
-            return;
-        }
-        let beta = if accumulate { 1.0 } else { 0.0 };
-        // SAFETY: check_gemm proved that every (i, j) of the three views lies inside its
-        // slice; C is a unique borrow, so it aliases neither A nor B.
-        unsafe {
-            matrixmultiply::sgemm(
-                m,
-                k,
-                n,
-                1.0,
-                a.data.as_ptr().add(a.offset),
-                a.rs as isize,
-                a.cs as isize,
-                b.data.as_ptr().add(b.offset),
-                b.rs as isize,
-                b.cs as isize,
-                beta,
-                c.data.as_mut_ptr().add(c.offset),
-                c.rs as isize,
-                c.cs as isize,
-            );
-        }
+        crate::gemm::sgemm(&self.pool, m, k, n, a, b, c, accumulate);
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
-        data.par_chunks_mut(chunk.max(1)).enumerate().for_each(|(i, c)| f(i, c));
+        let chunk = chunk.max(1);
+        let len = data.len();
+        let ptr = Chunks(data.as_mut_ptr());
+        self.pool.run(len.div_ceil(chunk), &|i| {
+            let start = i * chunk;
+            let end = (start + chunk).min(len);
+            // SAFETY: chunks of distinct tasks are disjoint and inside `data`, which outlives
+            // the job
+            let piece = unsafe { std::slice::from_raw_parts_mut(ptr.at(start), end - start) };
+            f(i, piece);
+        });
     }
 }

@@ -6,9 +6,11 @@ pub mod audio;
 pub mod compute;
 pub mod config;
 pub mod error;
+pub mod gemm;
 pub mod generate;
 pub mod model;
 pub mod npy;
+pub mod pool;
 pub mod store;
 pub mod text;
 

@@ -20,7 +20,7 @@ fn mel(tokens: usize) -> Vec<f32> {
 #[test]
 fn same_seed_same_bits_other_seed_other_motion() {
     let m = model("audio");
-    let mut g = Generator::new(&m, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let music = mel(70);
     let mut req = Request::new(64);
     req.method = DDIM10;
@@ -36,7 +36,7 @@ fn same_seed_same_bits_other_seed_other_motion() {
     let differing = a.positions.iter().zip(&c.positions).filter(|(x, y)| x != y).count();
     assert!(differing > a.positions.len() * 9 / 10, "only {differing} values differ between seeds 7 and 8");
     // a fresh generator gives the same bits too: nothing leaks between calls
-    let mut g2 = Generator::new(&m, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g2 = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     req.seed = 7;
     assert_eq!(g2.generate(&req).unwrap(), a);
 }
@@ -66,7 +66,7 @@ fn some_motion(frames: usize, joints: usize) -> Vec<f32> {
 #[test]
 fn known_frames_and_joints_are_kept_within_1e5_metres() {
     let m = model("none");
-    let mut g = Generator::new(&m, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let (frames, joints) = (48, 21);
     let given = some_motion(frames, joints);
     let lower_body = [0, 13, 14, 15, 16, 17, 18, 19, 20];
@@ -91,7 +91,7 @@ fn known_frames_and_joints_are_kept_within_1e5_metres() {
 #[test]
 fn any_length_is_padded_and_cropped() {
     let m = model("text");
-    let mut g = Generator::new(&m, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let feats: Vec<f32> = (0..9 * 384).map(|i| ((i % 13) as f32 - 6.0) / 6.0).collect();
     for frames in [1, 7, 50, 121] {
         let mut req = Request::new(frames);
@@ -119,7 +119,7 @@ fn velocity_change(m: &Motion, f: usize) -> f32 {
 #[test]
 fn windows_of_three_times_the_window_have_no_seam() {
     let m = model("audio");
-    let mut g = Generator::new(&m, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let (w, o) = (g.window_frames(), g.overlap_frames());
     assert_eq!((w, o), (120, 30));
     let frames = 3 * w;
@@ -155,7 +155,8 @@ fn refused(g: &mut Generator, req: &Request) -> GenerateError {
 fn bad_requests_are_refused() {
     let m = model("audio");
     let mut g =
-        Generator::new(&m, &Threaded, GeneratorOptions { max_frames: Some(600), ..Default::default() }).unwrap();
+        Generator::new(&m, Threaded::global(), GeneratorOptions { max_frames: Some(600), ..Default::default() })
+            .unwrap();
     let music = mel(700);
     let base = || {
         let mut r = Request::new(64);
@@ -228,7 +229,7 @@ fn bad_requests_are_refused() {
 
     // guidance on a model without conditioning
     let none = model("none");
-    let mut gn = Generator::new(&none, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut gn = Generator::new(&none, Threaded::global(), GeneratorOptions::default()).unwrap();
     let mut r = base();
     r.guidance = 2.0;
     assert!(matches!(refused(&mut gn, &r), GenerateError::Request { field: "guidance", .. }));

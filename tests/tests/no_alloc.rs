@@ -1,24 +1,25 @@
-//! The denoiser allocates nothing once the workspace exists: a counting global allocator
-//! watches this thread while `set_context` and `denoise` run on the committed `tiny` models.
+//! The denoiser and the sampler allocate nothing once the workspace exists: a counting global
+//! allocator counts every allocation on every thread (the pool's workers included) while
+//! `set_context`, `denoise` and `sample` run on the committed `tiny` models, for the scalar
+//! backend and for `Threaded`, the one the `Generator` and the CLI use. The measuring tests
+//! take one lock, so no other test of this binary allocates inside a window.
 
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Context, NoProbe, Plan, Scalar};
-use mofusion_runtime::Model;
+use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
+use mofusion_runtime::{Model, Threaded};
 use mofusion_tests::{reference_dir, Vectors};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static WATCHING: Cell<bool> = const { Cell::new(false) };
-}
+static MEASURING: AtomicBool = AtomicBool::new(false);
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn note() {
-    if WATCHING.with(|w| w.get()) {
+    if MEASURING.load(Ordering::SeqCst) {
         ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
     }
 }
@@ -40,27 +41,53 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Allocations made on this thread while `f` runs.
-fn allocations_in(f: impl FnOnce()) -> usize {
-    ALLOCATIONS.store(0, Ordering::SeqCst);
-    WATCHING.with(|w| w.set(true));
+/// Every test of this binary holds this for its whole run.
+fn alone() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Allocations made on any thread while `f` runs (after `f` ran once unmeasured, so that
+/// one-time set-up — thread-locals, the pool's threads — is not counted).
+fn allocations_in(mut f: impl FnMut()) -> usize {
     f();
-    WATCHING.with(|w| w.set(false));
+    ALLOCATIONS.store(0, Ordering::SeqCst);
+    MEASURING.store(true, Ordering::SeqCst);
+    f();
+    MEASURING.store(false, Ordering::SeqCst);
     ALLOCATIONS.load(Ordering::SeqCst)
 }
 
+/// The scalar reference, and `Threaded` on 1, 2 and 4 threads.
+fn backends() -> Vec<(String, Box<dyn Compute>)> {
+    let mut v: Vec<(String, Box<dyn Compute>)> = vec![("scalar".into(), Box::new(Scalar))];
+    for threads in [1, 2, 4] {
+        v.push((format!("threaded ×{threads}"), Box::new(Threaded::new(threads))));
+    }
+    v
+}
+
 #[test]
-fn counter_sees_an_allocation() {
-    // the instrument itself works: a Vec inside the window is counted
+fn counter_sees_allocations_on_every_thread() {
+    let _alone = alone();
+    // the instrument itself works: a Vec inside the window is counted, and so are those that
+    // the pool's workers make
     let n = allocations_in(|| {
         let v = vec![1u8; 64];
         std::hint::black_box(v);
     });
     assert_eq!(n, 1);
+    let pool = mofusion_runtime::pool::Pool::new(4);
+    let n = allocations_in(|| {
+        pool.run(64, &|i| {
+            std::hint::black_box(vec![i as u8; 16]);
+        })
+    });
+    assert_eq!(n, 64);
 }
 
 #[test]
 fn denoiser_allocates_nothing() {
+    let _alone = alone();
     for kind in ["none", "audio", "text"] {
         let dir = reference_dir();
         let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
@@ -74,19 +101,23 @@ fn denoiser_allocates_nothing() {
         let mut ws = Workspace::new(plan, &mut buf).unwrap();
         let mut eps = vec![0.0f32; frames * cfg.channels];
         let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
-        let n = allocations_in(|| {
-            unet.set_context(&Scalar, &mut ws, context, &mut NoProbe).unwrap();
-            for t in [999, 500, 0] {
-                unet.denoise(&Scalar, &mut ws, v.get("input.x_t"), frames, t, &mut eps, &mut NoProbe).unwrap();
-            }
-        });
-        assert_eq!(n, 0, "tiny-{kind}: {n} allocations inside set_context + 3 denoiser calls");
-        assert!(eps.iter().all(|e| e.is_finite()) && eps.iter().any(|&e| e != 0.0));
+        for (name, cx) in backends() {
+            let cx = &*cx;
+            let n = allocations_in(|| {
+                unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
+                for t in [999, 500, 0] {
+                    unet.denoise(cx, &mut ws, v.get("input.x_t"), frames, t, &mut eps, &mut NoProbe).unwrap();
+                }
+            });
+            assert_eq!(n, 0, "tiny-{kind}, {name}: {n} allocations inside set_context + 3 denoiser calls");
+            assert!(eps.iter().all(|e| e.is_finite()) && eps.iter().any(|&e| e != 0.0));
+        }
     }
 }
 
 #[test]
 fn guided_editing_sampler_allocates_nothing() {
+    let _alone = alone();
     use mofusion_core::diffusion::{sample, Known, Method, NoTrace, Sampling};
     use mofusion_core::{Rng, Spacing};
     let dir = reference_dir();
@@ -106,13 +137,16 @@ fn guided_editing_sampler_allocates_nothing() {
         guidance: 2.5,
         known: Some(Known { x0: &x0, mask: &mask }),
     };
-    let mut rng = Rng::new(5);
-    let n = allocations_in(|| {
-        unet.set_context(&Scalar, &mut ws, Some(Context { features: &feats, tokens, mask: None }), &mut NoProbe)
-            .unwrap();
-        unet.set_null_context(&Scalar, &mut ws, tokens, None).unwrap();
-        sample(&unet, &Scalar, &mut ws, frames, &s, &mut rng, &mut x, &mut NoTrace).unwrap();
-    });
-    assert_eq!(n, 0, "{n} allocations inside a guided, masked DDIM-10 run");
-    assert_eq!(&x[..8 * 63], &x0[..8 * 63]);
+    for (name, cx) in backends() {
+        let cx = &*cx;
+        let n = allocations_in(|| {
+            let mut rng = Rng::new(5);
+            unet.set_context(cx, &mut ws, Some(Context { features: &feats, tokens, mask: None }), &mut NoProbe)
+                .unwrap();
+            unet.set_null_context(cx, &mut ws, tokens, None).unwrap();
+            sample(&unet, cx, &mut ws, frames, &s, &mut rng, &mut x, &mut NoTrace).unwrap();
+        });
+        assert_eq!(n, 0, "{name}: {n} allocations inside a guided, masked DDIM-10 run");
+        assert_eq!(&x[..8 * 63], &x0[..8 * 63]);
+    }
 }

@@ -49,9 +49,9 @@ fn prompts_are_encoded_stored_and_used_by_name() {
     assert_eq!(model.config.file.prompts, prompts);
     // the bank holds exactly what the encoder gives on the device
     let (features, tokens) = model.prompt("walk happily").unwrap();
-    let (direct, n, _) = enc.encode_text(&Threaded, "walk happily").unwrap();
+    let (direct, n, _) = enc.encode_text(Threaded::global(), "walk happily").unwrap();
     assert_eq!((features, tokens), (&direct[..], n));
-    let mut g = Generator::new(&model, &Threaded, GeneratorOptions::default()).unwrap();
+    let mut g = Generator::new(&model, Threaded::global(), GeneratorOptions::default()).unwrap();
     let mut req = Request::new(40);
     req.method = mofusion_core::Method::Ddim { steps: 5, eta: 0.0, spacing: mofusion_core::Spacing::Trailing };
     req.guidance = 2.0;
@@ -70,12 +70,15 @@ fn bad_text_is_refused() {
     assert_eq!(read_prompts(b"\n  \n").unwrap_err(), "the prompt file holds no prompt");
     assert_eq!(read_prompts(b"jump\njump\n").unwrap_err(), "prompt `jump` is listed twice");
     let enc = tiny_encoder();
-    assert_eq!(enc.encode_text(&Threaded, "").unwrap_err(), "the text is empty (no words to encode)");
-    assert_eq!(enc.encode_text(&Threaded, " \t\u{200b} ").unwrap_err(), "the text is empty (no words to encode)");
+    assert_eq!(enc.encode_text(Threaded::global(), "").unwrap_err(), "the text is empty (no words to encode)");
+    assert_eq!(
+        enc.encode_text(Threaded::global(), " \t\u{200b} ").unwrap_err(),
+        "the text is empty (no words to encode)"
+    );
     let bank = Model::load(reference_dir().join("tiny-text.safetensors")).unwrap();
     assert_eq!(bank.prompt("walk").unwrap_err(), "unknown prompt `walk`: this model file has no prompt bank");
     // a long text is cut at the encoder's limit (64 positions here) and says so
     let long = "dance ".repeat(100);
-    let (_, n, cut) = enc.encode_text(&Threaded, &long).unwrap();
+    let (_, n, cut) = enc.encode_text(Threaded::global(), &long).unwrap();
     assert_eq!((n, cut), (64, true));
 }

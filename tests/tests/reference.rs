@@ -124,7 +124,7 @@ fn tiny_matches_pytorch_layer_by_layer_scalar() {
 
 #[test]
 fn tiny_matches_pytorch_layer_by_layer_threaded() {
-    assert_eq!(run_dir(&reference_dir(), &Threaded, "threaded"), 15);
+    assert_eq!(run_dir(&reference_dir(), Threaded::global(), "threaded"), 15);
 }
 
 #[test]
@@ -135,6 +135,6 @@ fn local_reference_dir_matches_pytorch() {
     };
     // a relative path is taken from the repository root, where the README's commands run
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&dir);
-    let n = run_dir(&path, &Threaded, "threaded");
+    let n = run_dir(&path, Threaded::global(), "threaded");
     assert!(n > 0, "MOFUSION_REFERENCE_DIR={dir} holds no reference case");
 }

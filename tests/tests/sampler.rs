@@ -174,7 +174,7 @@ fn trajectories_match_pytorch_scalar() {
 #[test]
 fn trajectories_match_pytorch_threaded() {
     for case in CASES {
-        run(case, &Threaded);
+        run(case, Threaded::global());
     }
 }
 
@@ -190,7 +190,16 @@ fn sampler_refuses_misplanned_or_unprepared_workspaces() {
     let plan = Plan::new(cfg, 16, 20).unwrap();
     let mut buf = vec![0.0; plan.floats];
     let mut ws = Workspace::new(plan, &mut buf).unwrap();
-    let e = sample(&unet, &Threaded, &mut ws, 16, &s, &mut Rng::new(1), &mut x, &mut mofusion_core::diffusion::NoTrace);
+    let e = sample(
+        &unet,
+        Threaded::global(),
+        &mut ws,
+        16,
+        &s,
+        &mut Rng::new(1),
+        &mut x,
+        &mut mofusion_core::diffusion::NoTrace,
+    );
     assert!(matches!(e, Err(Error::Request { field: "workspace", .. })));
     // guidance planned but the null context never set
     let plan = Plan::sampling(cfg, 16, 20, true).unwrap();
@@ -198,7 +207,7 @@ fn sampler_refuses_misplanned_or_unprepared_workspaces() {
     let mut ws = Workspace::new(plan, &mut buf).unwrap();
     let feats = vec![0.0f32; 20 * 80];
     unet.set_context(
-        &Threaded,
+        Threaded::global(),
         &mut ws,
         Some(Context { features: &feats, tokens: 20, mask: None }),
         &mut mofusion_core::NoProbe,
@@ -211,7 +220,7 @@ fn sampler_refuses_misplanned_or_unprepared_workspaces() {
     };
     let e = sample(
         &unet,
-        &Threaded,
+        Threaded::global(),
         &mut ws,
         16,
         &guided,
@@ -224,12 +233,28 @@ fn sampler_refuses_misplanned_or_unprepared_workspaces() {
     let x0 = vec![0.0f32; 16 * 63];
     let mask = vec![true; 15 * 63];
     let edit = Sampling { method: Method::Ddpm, guidance: 1.0, known: Some(Known { x0: &x0, mask: &mask }) };
-    let e =
-        sample(&unet, &Threaded, &mut ws, 16, &edit, &mut Rng::new(1), &mut x, &mut mofusion_core::diffusion::NoTrace);
+    let e = sample(
+        &unet,
+        Threaded::global(),
+        &mut ws,
+        16,
+        &edit,
+        &mut Rng::new(1),
+        &mut x,
+        &mut mofusion_core::diffusion::NoTrace,
+    );
     assert_eq!(e, Err(Error::BufferLength { what: "known mask", expected: 1008, found: 945 }));
     // frames not a multiple of 8 reach the sampler only through a bug: refused all the same
     let mut x12 = vec![0.0f32; 12 * 63];
-    let e =
-        sample(&unet, &Threaded, &mut ws, 12, &s, &mut Rng::new(1), &mut x12, &mut mofusion_core::diffusion::NoTrace);
+    let e = sample(
+        &unet,
+        Threaded::global(),
+        &mut ws,
+        12,
+        &s,
+        &mut Rng::new(1),
+        &mut x12,
+        &mut mofusion_core::diffusion::NoTrace,
+    );
     assert_eq!(e, Err(Error::Frames { frames: 12, multiple: 8 }));
 }

@@ -33,7 +33,7 @@ fn run(checkpoint: &Path, reference: &Path, arch: TextArch, heads: usize, eps: f
         let valid = v.get(&format!("valid.{i}"))[0] as usize;
         let mut ws = vec![0.0f32; cfg.workspace(ids.len())];
         let mut out = vec![0.0f32; ids.len() * cfg.width];
-        enc.forward(&Threaded, &ids, valid, &mut ws, &mut out).unwrap();
+        enc.forward(Threaded::global(), &ids, valid, &mut ws, &mut out).unwrap();
         let want = v.get(&format!("tokens.{i}"));
         worst = worst.max(nmse(&out, want));
         worst_abs = worst_abs.max(max_abs(&out, want));

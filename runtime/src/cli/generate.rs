@@ -133,7 +133,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         }
         (None, Some(text), Some(path)) => {
             let enc = mofusion_runtime::text::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
-            let (f, tokens, cut) = enc.encode_text(&mofusion_runtime::Threaded, text)?;
+            let (f, tokens, cut) = enc.encode_text(mofusion_runtime::Threaded::global(), text)?;
             if cut {
                 eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
             }
@@ -162,7 +162,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         req.known = Some(KnownMotion { positions, mask });
     }
     let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
-    let mut generator = Generator::new(&model, &Threaded, options).map_err(|e| e.to_string())?;
+    let mut generator = Generator::new(&model, Threaded::global(), options).map_err(|e| e.to_string())?;
     let start = Instant::now();
     let motion = generator.generate(&req).map_err(|e| e.to_string())?;
     let seconds = start.elapsed().as_secs_f64();

@@ -54,7 +54,7 @@ pub struct Generator<'m> {
 }
 
 impl<'m> Generator<'m> {
-    /// A generator of `model` on the backend `cx` (`&Threaded`, `&Scalar`, …).
+    /// A generator of `model` on the backend `cx` (`Threaded::global()`, `&Scalar`, …).
     pub fn new(
         model: &'m Model,
         cx: &'m dyn Compute,

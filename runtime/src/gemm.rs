@@ -1,0 +1,161 @@
+//! An f32 matrix product that allocates nothing: blocks of A and panels of B are packed into
+//! fixed-size buffers on the stack, an `MR × NR` kernel accumulates each tile in k order, and
+//! the pool's threads split the output (never the k axis), so every element is summed in the same order
+//! whatever the thread count.
+//!
+//! Element (i, j) is Σ over k blocks of `KC`, each block summed in order with one f32
+//! accumulator and added to C in block order: `c = ((c₀ + s₀) + s₁) + …` — the same bits for
+//! 1, 2 or 64 threads.
+
+use crate::pool::Pool;
+use mofusion_core::compute::check_gemm;
+use mofusion_core::{MatMut, MatRef};
+
+/// Rows and columns of one kernel tile.
+const MR: usize = 4;
+const NR: usize = 16;
+/// Rows of A packed at once, and the k block.
+const MC: usize = 64;
+const KC: usize = 256;
+/// Below this many multiply-adds a product runs on the calling thread.
+const PARALLEL_WORK: usize = 1 << 17;
+
+/// C's pointer, shared by the tasks that write its disjoint tiles.
+#[derive(Clone, Copy)]
+struct Out {
+    ptr: *mut f32,
+    rs: usize,
+    cs: usize,
+}
+// SAFETY: each task writes a distinct set of (i, j) (its row block × its column panels), and
+// `check_gemm` proved every (i, j) in range lies inside C.
+unsafe impl Send for Out {}
+unsafe impl Sync for Out {}
+
+/// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
+#[allow(clippy::too_many_arguments)]
+pub fn sgemm(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+    check_gemm(m, k, n, &a, &b, &c);
+    if m == 0 || n == 0 {
+        return;
+    }
+    let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
+    let row_blocks = m.div_ceil(MC);
+    let col_panels = n.div_ceil(NR);
+    // tasks: a row block × a group of column panels
+    let groups = if m * n * k.max(1) < PARALLEL_WORK {
+        1
+    } else {
+        (pool.threads() * 4).div_ceil(row_blocks).clamp(1, col_panels)
+    };
+    let per_group = col_panels.div_ceil(groups);
+    let task = |t: usize| {
+        let (rb, g) = (t / groups, t % groups);
+        let rows = rb * MC..(rb * MC + MC).min(m);
+        let panels = g * per_group..((g + 1) * per_group).min(col_panels);
+        block(&a, &b, out, rows, panels, k, n, accumulate);
+    };
+    let tasks = row_blocks * groups;
+    pool.run(tasks, &task);
+}
+
+/// One row block of C over some column panels.
+#[allow(clippy::too_many_arguments)]
+fn block(
+    a: &MatRef,
+    b: &MatRef,
+    out: Out,
+    rows: core::ops::Range<usize>,
+    panels: core::ops::Range<usize>,
+    k: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    let mut apack = [0.0f32; MC * KC];
+    let mut bpack = [0.0f32; KC * NR];
+    let mr_tiles = rows.len().div_ceil(MR);
+    if k == 0 {
+        if !accumulate {
+            for i in rows.clone() {
+                for p in panels.clone() {
+                    for j in p * NR..(p * NR + NR).min(n) {
+                        // SAFETY: (i, j) is inside C (see `Out`)
+                        unsafe { *out.ptr.add(i * out.rs + j * out.cs) = 0.0 };
+                    }
+                }
+            }
+        }
+        return;
+    }
+    for (kb, k0) in (0..k).step_by(KC).enumerate() {
+        let kc = KC.min(k - k0);
+        // pack A[rows, k0..k0+kc] as MR-row strips, p-major inside a strip, zero-padded
+        for t in 0..mr_tiles {
+            let strip = &mut apack[t * MR * kc..(t + 1) * MR * kc];
+            for p in 0..kc {
+                for r in 0..MR {
+                    let i = rows.start + t * MR + r;
+                    strip[p * MR + r] = if i < rows.end { a.data[a.offset + i * a.rs + (k0 + p) * a.cs] } else { 0.0 };
+                }
+            }
+        }
+        let add = accumulate || kb > 0;
+        for panel in panels.clone() {
+            let j0 = panel * NR;
+            let nr = NR.min(n - j0);
+            for p in 0..kc {
+                let row = &mut bpack[p * NR..(p + 1) * NR];
+                for (jj, v) in row.iter_mut().enumerate() {
+                    *v = if jj < nr { b.data[b.offset + (k0 + p) * b.rs + (j0 + jj) * b.cs] } else { 0.0 };
+                }
+            }
+            for t in 0..mr_tiles {
+                let acc = kernel(&apack[t * MR * kc..(t + 1) * MR * kc], &bpack[..kc * NR], kc);
+                let i0 = rows.start + t * MR;
+                for (r, acc_row) in acc.iter().enumerate().take((rows.end - i0).min(MR)) {
+                    for (jj, &v) in acc_row.iter().enumerate().take(nr) {
+                        // SAFETY: (i0 + r, j0 + jj) is inside C and belongs to this task
+                        unsafe {
+                            let dst = out.ptr.add((i0 + r) * out.rs + (j0 + jj) * out.cs);
+                            *dst = if add { *dst + v } else { v };
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One `MR × NR` tile: Σ_p a[p, r]·b[p, j] in p order, a mul then an add (no fused
+/// multiply-add, so the bits do not depend on the CPU).
+#[inline(always)]
+fn kernel(a: &[f32], b: &[f32], kc: usize) -> [[f32; NR]; MR] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX
+            return unsafe { kernel_avx(a, b, kc) };
+        }
+    }
+    kernel_portable(a, b, kc)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn kernel_avx(a: &[f32], b: &[f32], kc: usize) -> [[f32; NR]; MR] {
+    kernel_portable(a, b, kc)
+}
+
+#[inline(always)]
+fn kernel_portable(a: &[f32], b: &[f32], kc: usize) -> [[f32; NR]; MR] {
+    let mut acc = [[0.0f32; NR]; MR];
+    for (ap, bp) in a.chunks_exact(MR).zip(b.chunks_exact(NR)).take(kc) {
+        for r in 0..MR {
+            let x = ap[r];
+            for j in 0..NR {
+                acc[r][j] += x * bp[j];
+            }
+        }
+    }
+    acc
+}
