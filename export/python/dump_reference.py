@@ -5,7 +5,8 @@ every probed layer's output and the final eps_hat, computed in float64 from the 
     python export/python/dump_reference.py --sizes small --out target/reference
 
 Or, for `mofusion-export verify`, from a trained checkpoint and its config (one file, with a
-DDIM-20 generation `ddim20.motion` [frames, J, 3] made with the portable RNG's noise):
+DDIM-20 generation `ddim20.motion` [frames, J, 3] made with the portable RNG's noise, and the
+checkpoint's `stats.mean` / `stats.std`):
 
     python export/python/dump_reference.py --checkpoint model.pt --config config.json --out ref.safetensors
 
@@ -153,7 +154,8 @@ def dump_checkpoint(args):
                          mask if context.numel() else None)
         model.float()
         motion = to_positions(traj[-1], mean.double(), std.double(), cfg["joints"])
-        return {"ddim20.motion": motion.float().contiguous()}, {"seed": seed, "ddim_steps": 20}
+        return ({"ddim20.motion": motion.float().contiguous(), "stats.mean": mean.float().contiguous(),
+                 "stats.std": std.float().contiguous()}, {"seed": seed, "ddim_steps": 20})
 
     TIMESTEPS.setdefault(args.frames, 500)
     n = dump_case(model, cfg, args.frames, args.out, seed, extra=ddim20)

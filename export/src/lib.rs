@@ -8,6 +8,7 @@ pub mod pickle;
 pub mod prompt_bank;
 pub mod spec;
 pub mod text_encoder;
+pub mod tolerance;
 pub mod vectors;
 pub mod verify;
 

@@ -190,7 +190,7 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
         }
         Command::Verify { model, reference } => {
             let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;
-            let report = verify::verify(&m, &reference)?;
+            let report = verify::verify(&m, &reference).map_err(|e| e.to_string())?;
             Ok((report.table(), report.pass()))
         }
     }

@@ -1,8 +1,10 @@
 //! `verify`: a model file against reference vectors of the PyTorch reference run on the
-//! original checkpoint. Layer by layer NMSE, max-abs and cosine; then a DDIM-20 generation with
-//! the same noise, compared by mean per-joint position error.
+//! original checkpoint. Every layer and ε̂ by NMSE (judged), max-abs and cosine; the data
+//! statistics (judged: a swapped mean and std fail); then a DDIM-20 generation with the same
+//! noise, by mean per-joint position error (judged relative to the motion's spread).
 
 use crate::convert::WeightType;
+use crate::tolerance::{for_weight_type, WeightTolerance};
 use crate::vectors::Vectors;
 use mofusion_core::diffusion::{sample, Method, NoTrace, Sampling};
 use mofusion_core::motion::to_positions;
@@ -12,15 +14,6 @@ use mofusion_runtime::{Model, Threaded};
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
-
-/// The ε̂ tolerance of each weight type (NMSE = Σ(a−b)²/Σb²).
-pub fn tolerance(w: WeightType) -> f64 {
-    match w {
-        WeightType::F32 => 1e-9,
-        WeightType::F16 => 1e-5,
-        WeightType::Int8 => 5e-4,
-    }
-}
 
 /// The weight type a model file was written with (from its tensors' data types).
 pub fn weight_type_of(model: &Model) -> WeightType {
@@ -42,9 +35,40 @@ pub struct Row {
     pub cosine: f64,
 }
 
-fn compare(name: &str, got: &[f32], want: &[f32]) -> Result<Row, String> {
+/// Why a model could not be compared with its reference.
+#[derive(Debug)]
+pub enum VerifyError {
+    /// The reference file cannot be read or is not a reference vector file.
+    Reference(String),
+    /// The model and the reference disagree on a shape (`what` has `got` values, `want` expected).
+    Shape { what: String, got: usize, want: usize },
+    /// The model refused the reference's input.
+    Run(mofusion_core::Error),
+}
+
+impl std::fmt::Display for VerifyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            VerifyError::Reference(e) => write!(f, "reference: {e}"),
+            VerifyError::Shape { what, got, want } => {
+                write!(f, "{what}: the model gives {got} values, the reference has {want}")
+            }
+            VerifyError::Run(e) => write!(f, "running the model on the reference input: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for VerifyError {}
+
+impl From<mofusion_core::Error> for VerifyError {
+    fn from(e: mofusion_core::Error) -> Self {
+        VerifyError::Run(e)
+    }
+}
+
+fn compare(name: &str, got: &[f32], want: &[f32]) -> Result<Row, VerifyError> {
     if got.len() != want.len() {
-        return Err(format!("{name}: the model gives {} values, the reference has {}", got.len(), want.len()));
+        return Err(VerifyError::Shape { what: name.to_string(), got: got.len(), want: want.len() });
     }
     let (mut num, mut den, mut dot, mut gg, mut max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for (&a, &b) in got.iter().zip(want) {
@@ -60,43 +84,107 @@ fn compare(name: &str, got: &[f32], want: &[f32]) -> Result<Row, String> {
     Ok(Row { name: name.to_string(), nmse, max_abs: max, cosine })
 }
 
+/// A DDIM-20 generation against the reference's, same noise.
+#[derive(Clone, Copy, Debug)]
+pub struct MotionCheck {
+    /// Mean per-joint position error, millimetres.
+    pub mpjpe_mm: f64,
+    /// The reference motion's spread: RMS distance of its joints from their mean, millimetres.
+    pub spread_mm: f64,
+}
+
+impl MotionCheck {
+    pub fn relative(&self) -> f64 {
+        if self.spread_mm > 0.0 {
+            self.mpjpe_mm / self.spread_mm
+        } else {
+            self.mpjpe_mm
+        }
+    }
+}
+
 pub struct Report {
     pub weight_type: WeightType,
-    pub tolerance: f64,
+    pub tolerance: WeightTolerance,
     pub layers: Vec<Row>,
     pub eps: Row,
-    /// DDIM-20 motion against the reference's, millimetres (when the vectors hold one).
-    pub mpjpe_mm: Option<f64>,
+    /// The model's `stats.mean` and `stats.std` against the checkpoint's: the largest
+    /// difference of each (when the vectors hold them).
+    pub stats: Option<(f64, f64)>,
+    pub motion: Option<MotionCheck>,
 }
 
 impl Report {
+    fn layer_ok(&self, r: &Row) -> bool {
+        r.nmse <= self.tolerance.layers.nmse && r.nmse.is_finite()
+    }
+
+    /// Statistics equal to the checkpoint's (to f32 rounding of what was written).
+    fn stats_ok(&self) -> bool {
+        self.stats.is_some_and(|(m, s)| m <= 1e-6 && s <= 1e-6)
+    }
+
+    fn motion_ok(&self) -> bool {
+        self.motion.is_some_and(|m| m.relative() <= self.tolerance.motion && m.mpjpe_mm.is_finite())
+    }
+
+    /// Every layer and ε̂ within the weight type's NMSE, the statistics equal, the motion
+    /// within its bound. A reference without statistics or motion fails: it cannot prove them.
     pub fn pass(&self) -> bool {
-        self.eps.nmse <= self.tolerance && self.eps.nmse.is_finite()
+        self.layers.iter().chain(std::iter::once(&self.eps)).all(|r| self.layer_ok(r))
+            && self.stats_ok()
+            && self.motion_ok()
     }
 
     pub fn table(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "{:<18} {:>12} {:>12} {:>12}", "layer", "NMSE", "max-abs", "cosine");
         for r in self.layers.iter().chain(std::iter::once(&self.eps)) {
-            let _ = writeln!(s, "{:<18} {:>12.3e} {:>12.3e} {:>12.9}", r.name, r.nmse, r.max_abs, r.cosine);
+            let flag = if self.layer_ok(r) { "" } else { "  over the bound" };
+            let _ = writeln!(s, "{:<18} {:>12.3e} {:>12.3e} {:>12.9}{flag}", r.name, r.nmse, r.max_abs, r.cosine);
         }
-        if let Some(mm) = self.mpjpe_mm {
-            let _ = writeln!(s, "DDIM-20 motion vs PyTorch, same noise: MPJPE {mm:.4} mm");
+        let t = &self.tolerance;
+        match self.stats {
+            Some((m, sd)) => {
+                let _ =
+                    writeln!(s, "stats.mean / stats.std vs the checkpoint's: max-abs {m:.3e} / {sd:.3e} (bound 1e-6)");
+            }
+            None => {
+                let _ = writeln!(s, "stats: the reference holds none (write it with dump_reference.py --checkpoint)");
+            }
+        }
+        match self.motion {
+            Some(m) => {
+                let _ = writeln!(
+                    s,
+                    "DDIM-20 motion vs PyTorch, same noise: MPJPE {:.4} mm = {:.2e} of its spread {:.1} mm (bound {:.0e})",
+                    m.mpjpe_mm,
+                    m.relative(),
+                    m.spread_mm,
+                    t.motion
+                );
+            }
+            None => {
+                let _ = writeln!(s, "motion: the reference holds no DDIM-20 motion");
+            }
         }
         let verdict = if self.pass() { "PASS" } else { "FAIL" };
+        let worst = self.layers.iter().chain(std::iter::once(&self.eps)).map(|r| r.nmse).fold(0.0, f64::max);
         let _ = writeln!(
             s,
-            "{verdict}: ε̂ NMSE {:.3e} against the {} tolerance {:.0e}",
+            "{verdict}: worst NMSE {worst:.3e} (ε̂ {:.3e}) against the {} bound {:.0e} ({})",
             self.eps.nmse,
             self.weight_type.as_str(),
-            self.tolerance
+            t.layers.nmse,
+            t.layers.name
         );
         s
     }
 }
 
+/// A probe that keeps every layer's output by name.
 #[derive(Default)]
-struct Collect(BTreeMap<String, Vec<f32>>);
+pub struct Collect(pub BTreeMap<String, Vec<f32>>);
 
 impl Probe for Collect {
     fn layer(&mut self, name: &str, output: &[f32]) {
@@ -105,10 +193,12 @@ impl Probe for Collect {
 }
 
 /// Run `model` on the vectors at `path` and compare.
-pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
-    let v = Vectors::read(path)?;
+pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
+    let v = Vectors::read(path).map_err(VerifyError::Reference)?;
     let need = |n: &str| {
-        v.try_get(n).ok_or_else(|| format!("{}: no tensor `{n}` (not a reference vector file?)", path.display()))
+        v.try_get(n).ok_or_else(|| {
+            VerifyError::Reference(format!("{}: no tensor `{n}` (not a reference vector file?)", path.display()))
+        })
     };
     let cfg = model.core_config();
     let x_t = need("input.x_t")?;
@@ -117,24 +207,34 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
     let features = need("input.context")?;
     let tokens = v.shape("input.context").first().copied().unwrap_or(0);
     let mask: Vec<bool> = need("input.mask")?.iter().map(|&m| m != 0.0).collect();
-    let unet = model.unet().map_err(|e| e.to_string())?;
-    let plan = Plan::sampling(cfg, frames, tokens.max(1), false).map_err(|e| e.to_string())?;
+    let unet = model.unet()?;
+    let plan = Plan::sampling(cfg, frames, tokens.max(1), false)?;
     let mut buf = vec![0.0f32; plan.floats];
-    let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
+    let mut ws = Workspace::new(plan, &mut buf)?;
     let cx = Threaded::global();
     let context = (tokens > 0).then(|| Context { features, tokens, mask: Some(&mask) });
     let mut probe = Collect::default();
-    unet.set_context(cx, &mut ws, context, &mut probe).map_err(|e| e.to_string())?;
+    unet.set_context(cx, &mut ws, context, &mut probe)?;
     let mut eps = vec![0.0f32; frames * cfg.channels];
-    unet.denoise(cx, &mut ws, x_t, frames, t, &mut eps, &mut probe).map_err(|e| e.to_string())?;
+    unet.denoise(cx, &mut ws, x_t, frames, t, &mut eps, &mut probe)?;
     let mut layers = Vec::new();
     for (name, want) in v.layers() {
-        let got = probe.0.get(name).ok_or_else(|| format!("the model has no layer `{name}`"))?;
+        let got = probe.0.get(name).ok_or_else(|| {
+            VerifyError::Reference(format!("the model has no layer `{name}` that the reference probes"))
+        })?;
         layers.push(compare(name, got, want)?);
     }
+    let stats = match (v.try_get("stats.mean"), v.try_get("stats.std")) {
+        (Some(mean), Some(std)) => {
+            let m = compare("stats.mean", model.stats_mean(), mean)?;
+            let s = compare("stats.std", model.stats_std(), std)?;
+            Some((m.max_abs, s.max_abs))
+        }
+        _ => None,
+    };
     let eps_row = compare("eps", &eps, need("output.eps")?)?;
 
-    let mpjpe_mm = match (v.try_get("ddim20.motion"), v.meta::<u64>("seed")) {
+    let motion = match (v.try_get("ddim20.motion"), v.meta::<u64>("seed")) {
         (Some(want), Some(seed)) => {
             let s = Sampling {
                 method: Method::Ddim { steps: 20, eta: 0.0, spacing: Spacing::Trailing },
@@ -142,23 +242,33 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, String> {
                 known: None,
             };
             let mut x = vec![0.0f32; frames * cfg.channels];
-            sample(&unet, cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)
-                .map_err(|e| e.to_string())?;
+            sample(&unet, cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)?;
             let mut p = vec![0.0f32; x.len()];
-            to_positions(&x, model.stats_mean(), model.stats_std(), &mut p).map_err(|e| e.to_string())?;
+            to_positions(&x, model.stats_mean(), model.stats_std(), &mut p)?;
             if want.len() != p.len() {
-                return Err(format!("ddim20.motion has {} values, the model gives {}", want.len(), p.len()));
+                return Err(VerifyError::Shape { what: "ddim20.motion".into(), got: p.len(), want: want.len() });
             }
-            let joints = p.len() / 3;
-            let total: f64 = p
-                .chunks_exact(3)
-                .zip(want.chunks_exact(3))
-                .map(|(a, b)| (0..3).map(|i| (a[i] as f64 - b[i] as f64).powi(2)).sum::<f64>().sqrt())
-                .sum();
-            Some(1000.0 * total / joints as f64)
+            Some(motion_check(&p, want))
         }
         _ => None,
     };
     let weight_type = weight_type_of(model);
-    Ok(Report { weight_type, tolerance: tolerance(weight_type), layers, eps: eps_row, mpjpe_mm })
+    Ok(Report { weight_type, tolerance: for_weight_type(weight_type), layers, eps: eps_row, stats, motion })
+}
+
+/// MPJPE of `got` against `want` (`[frames·joints, 3]` metres) and `want`'s spread, in mm.
+fn motion_check(got: &[f32], want: &[f32]) -> MotionCheck {
+    let joints = (want.len() / 3).max(1) as f64;
+    let dist = |a: &[f32], b: &[f64]| (0..3).map(|i| (a[i] as f64 - b[i]).powi(2)).sum::<f64>();
+    let total: f64 = got
+        .chunks_exact(3)
+        .zip(want.chunks_exact(3))
+        .map(|(a, b)| dist(a, &[b[0] as f64, b[1] as f64, b[2] as f64]).sqrt())
+        .sum();
+    let mut mean = [0.0f64; 3];
+    for p in want.chunks_exact(3) {
+        (0..3).for_each(|i| mean[i] += p[i] as f64 / joints);
+    }
+    let spread = (want.chunks_exact(3).map(|p| dist(p, &mean)).sum::<f64>() / joints).sqrt();
+    MotionCheck { mpjpe_mm: 1000.0 * total / joints, spread_mm: 1000.0 * spread }
 }

@@ -48,7 +48,7 @@ fn convert_then_verify_passes_and_a_wrong_reference_fails() {
     assert!(out.contains("int8 weights"), "{out}");
     let (ok, out, _) = export(&["verify", m, "--reference", &fixture("verify-bf16.safetensors")]);
     assert!(ok, "{out}");
-    assert!(out.contains("layer") && out.contains("cosine") && out.contains("PASS: ε̂ NMSE"), "{out}");
+    assert!(out.contains("layer") && out.contains("cosine") && out.contains("PASS: worst NMSE"), "{out}");
     assert!(out.contains("DDIM-20 motion vs PyTorch, same noise: MPJPE"), "{out}");
     // f32 weights of the bf16 checkpoint against the f32 checkpoint's vectors: far above 1e-9
     let (ok, _, err) =
@@ -56,7 +56,8 @@ fn convert_then_verify_passes_and_a_wrong_reference_fails() {
     assert!(ok, "{err}");
     let (ok, out, _) = export(&["verify", m, "--reference", &fixture("verify-f32.safetensors")]);
     assert!(!ok, "{out}");
-    assert!(out.contains("FAIL: ε̂ NMSE") && out.contains("f32 tolerance 1e-9"), "{out}");
+    assert!(out.contains("FAIL: worst NMSE") && out.contains("f32 bound 1e-9"), "{out}");
+    assert!(out.contains("over the bound"), "{out}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -1,5 +1,5 @@
-//! Shared helpers of the end-to-end tests: reading reference vectors, named tolerances, and
-//! the comparison metrics (NMSE = Σ(a−b)²/Σb², max-abs).
+//! Shared helpers of the end-to-end tests: reading reference vectors and taking files apart;
+//! the tolerances and metrics are `mofusion_export::tolerance`'s.
 
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
@@ -11,42 +11,15 @@ pub fn reference_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/reference")
 }
 
-/// A named tolerance: the largest NMSE a comparison may show.
-#[derive(Clone, Copy, Debug)]
-pub struct Tolerance {
-    pub name: &'static str,
-    pub nmse: f64,
-}
-
-/// A whole sampler trajectory (every intermediate x_t and the final motion) against the
-/// float64 PyTorch sampler fed the same noise.
-pub const SAMPLER_VS_REFERENCE: Tolerance = Tolerance { name: "sampler vs PyTorch float64", nmse: 1e-8 };
-
 /// The committed sampler vectors (`export/python/dump_sampler.py`).
 pub fn sampler_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sampler")
 }
 
-/// f32 weights against the float64 PyTorch reference, for every layer and ε̂.
-pub const F32_VS_REFERENCE: Tolerance = Tolerance { name: "f32 vs PyTorch float64", nmse: 1e-9 };
-
-/// Σ(a−b)² / Σb² (0 when both are all zero).
-pub fn nmse(a: &[f32], b: &[f32]) -> f64 {
-    assert_eq!(a.len(), b.len(), "nmse of different lengths");
-    let num: f64 = a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum();
-    let den: f64 = b.iter().map(|&y| (y as f64).powi(2)).sum();
-    if den == 0.0 {
-        num
-    } else {
-        num / den
-    }
-}
-
-pub fn max_abs(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).fold(0.0, f64::max)
-}
-
+/// The one table of named tolerances, NMSE and max-abs, and the layer-collecting probe.
+pub use mofusion_export::tolerance::{max_abs, nmse, Tolerance, F32_VS_REFERENCE, SAMPLER_VS_REFERENCE};
 pub use mofusion_export::vectors::Vectors;
+pub use mofusion_export::verify::Collect;
 
 /// A safetensors file taken apart, to be changed and written again (for bad-input tests).
 pub struct RawFile {

@@ -4,7 +4,8 @@
 
 use mofusion_export::checkpoint::{self, CkptError};
 use mofusion_export::convert::{convert, parse_rules, ConvertError, WeightType};
-use mofusion_export::verify::{tolerance, verify};
+use mofusion_export::tolerance::for_weight_type;
+use mofusion_export::verify::verify;
 use mofusion_runtime::Model;
 use std::path::{Path, PathBuf};
 
@@ -43,12 +44,13 @@ fn four_checkpoints_convert_to_every_weight_type_and_verify() {
             let model = Model::load(&path).unwrap();
             let report = verify(&model, &fixtures().join(format!("{vectors}.safetensors"))).unwrap();
             println!(
-                "{ckpt:10} {:5} ε̂ NMSE {:.3e} (bound {:.0e}), worst layer NMSE {:.3e}, DDIM-20 MPJPE {:.3} mm, {} bytes",
+                "{ckpt:10} {:5} ε̂ NMSE {:.3e} (bound {:.0e}), worst layer NMSE {:.3e}, DDIM-20 MPJPE {:.3} mm ({:.2e} of the spread), {} bytes",
                 wt.as_str(),
                 report.eps.nmse,
-                tolerance(wt),
+                for_weight_type(wt).layers.nmse,
                 report.layers.iter().map(|r| r.nmse).fold(0.0, f64::max),
-                report.mpjpe_mm.unwrap(),
+                report.motion.unwrap().mpjpe_mm,
+                report.motion.unwrap().relative(),
                 done.bytes.len()
             );
             assert!(report.pass(), "{ckpt} as {}: {}", wt.as_str(), report.table());
@@ -153,4 +155,37 @@ fn small_checkpoint_verifies_and_int8_is_small() {
     let ratio = sizes[2] as f64 / sizes[0] as f64;
     println!("int8 / f32 size: {ratio:.4}");
     assert!(ratio <= 0.27, "int8 is {ratio:.4} of f32");
+}
+
+#[test]
+fn verify_fails_swapped_statistics_and_a_reference_without_them() {
+    let ck = checkpoint::read(&fixtures().join("plain.pt"), None).unwrap();
+    let mut cfg: serde_json::Value = serde_json::from_str(&config()).unwrap();
+    let stats = cfg["stats"].clone();
+    cfg["stats"] = serde_json::json!({"mean": stats["std"], "std": stats["mean"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap().abs() + 0.1).collect::<Vec<_>>()});
+    let done = convert(&ck, &cfg.to_string(), WeightType::F32, &[]).unwrap();
+    let path = temp("swapped-stats.safetensors");
+    std::fs::write(&path, &done.bytes).unwrap();
+    let report = verify(&Model::load(&path).unwrap(), &fixtures().join("verify-f32.safetensors")).unwrap();
+    // the denoiser itself is exact: every layer and ε̂ pass, the statistics and motion do not
+    assert!(report.eps.nmse <= 1e-9 && report.layers.iter().all(|r| r.nmse <= 1e-9));
+    assert!(report.stats.unwrap().0 > 0.1, "{}", report.table());
+    assert!(!report.pass(), "{}", report.table());
+    assert!(report.table().contains("FAIL"));
+    std::fs::remove_file(&path).unwrap();
+    // a reference without stats and motion cannot prove them: it fails too
+    let mut raw = mofusion_tests::RawFile::read(&fixtures().join("verify-f32.safetensors"));
+    for k in ["stats.mean", "stats.std", "ddim20.motion"] {
+        raw.tensors.remove(k);
+    }
+    let bare = temp("bare-reference.safetensors");
+    std::fs::write(&bare, raw.to_bytes()).unwrap();
+    let done = convert(&ck, &config(), WeightType::F32, &[]).unwrap();
+    let path = temp("plain-f32.safetensors");
+    std::fs::write(&path, &done.bytes).unwrap();
+    let report = verify(&Model::load(&path).unwrap(), &bare).unwrap();
+    assert!(report.stats.is_none() && report.motion.is_none() && !report.pass(), "{}", report.table());
+    for p in [bare, path] {
+        std::fs::remove_file(p).unwrap();
+    }
 }

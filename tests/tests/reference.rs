@@ -7,22 +7,10 @@
 //! also runs every case found there; the variable set and no case found is a failure.
 
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Context, Plan, Probe, Scalar};
+use mofusion_core::{Compute, Context, Plan, Scalar};
 use mofusion_runtime::{Model, Threaded};
-use mofusion_tests::{max_abs, nmse, reference_dir, Vectors, F32_VS_REFERENCE};
-use std::collections::BTreeMap;
+use mofusion_tests::{max_abs, nmse, reference_dir, Collect, Vectors, F32_VS_REFERENCE};
 use std::path::Path;
-
-#[derive(Default)]
-struct Collect {
-    layers: BTreeMap<String, Vec<f32>>,
-}
-
-impl Probe for Collect {
-    fn layer(&mut self, name: &str, output: &[f32]) {
-        self.layers.insert(name.to_string(), output.to_vec());
-    }
-}
 
 /// Worst NMSE over the layers and ε̂ of one case, with its layer and max-abs.
 struct Outcome {
@@ -73,13 +61,13 @@ fn run_case(model: &Model, vectors: &Vectors, cx: &dyn Compute) -> Result<Outcom
         Ok(())
     };
     for (name, want) in vectors.layers() {
-        let got = probe.layers.get(name).ok_or_else(|| format!("the runtime never reported layer {name}"))?;
+        let got = probe.0.get(name).ok_or_else(|| format!("the runtime never reported layer {name}"))?;
         check(name, got, want)?;
     }
-    if probe.layers.len() != vectors.layers().count() {
+    if probe.0.len() != vectors.layers().count() {
         return Err(format!(
             "the runtime reported {} layers, the reference {}",
-            probe.layers.len(),
+            probe.0.len(),
             vectors.layers().count()
         ));
     }
