@@ -9,7 +9,7 @@ use mofusion_runtime::{LoadError, Model, ModelConfig};
 use safetensors::tensor::{Dtype, TensorView};
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// How weight matrices and kernels are stored; biases, norms and statistics stay f32.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,7 +51,23 @@ pub enum ConvertError {
     },
     Stats(String),
     Rules(String),
-    Io(String),
+    /// A tensor the converter needs is not in the checkpoint.
+    MissingTensor(String),
+    /// A tensor has a shape the converter cannot map (name, shape, what was expected).
+    Shape {
+        name: String,
+        shape: Vec<usize>,
+        expected: String,
+    },
+    /// The tokenizer file is unreadable or does not fit the encoder.
+    Tokenizer(String),
+    /// Reading or writing a file failed.
+    Io {
+        path: PathBuf,
+        reason: String,
+    },
+    /// The model file could not be serialised.
+    Serialize(String),
 }
 
 impl fmt::Display for ConvertError {
@@ -83,7 +99,11 @@ impl fmt::Display for ConvertError {
             }
             ConvertError::Stats(e) => write!(f, "data statistics: {e}"),
             ConvertError::Rules(e) => write!(f, "mapping rules: {e}"),
-            ConvertError::Io(e) => write!(f, "{e}"),
+            ConvertError::MissingTensor(n) => write!(f, "the checkpoint has no `{n}`"),
+            ConvertError::Shape { name, shape, expected } => write!(f, "{name}: shape {shape:?}, expected {expected}"),
+            ConvertError::Tokenizer(e) => write!(f, "tokenizer: {e}"),
+            ConvertError::Io { path, reason } => write!(f, "{}: {reason}", path.display()),
+            ConvertError::Serialize(e) => write!(f, "cannot build the model file: {e}"),
         }
     }
 }
@@ -312,25 +332,14 @@ pub(crate) fn serialize(
     for (k, v) in extra {
         metadata.insert(k.to_string(), v.clone());
     }
-    safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Io(e.to_string()))
+    safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Serialize(e.to_string()))
 }
+
 /// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// failed run leaves nothing behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ConvertError> {
-    use std::io::Write;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("model");
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = std::fs::File::create(&tmp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    match result.and_then(|_| std::fs::rename(&tmp, path)) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(ConvertError::Io(format!("cannot write {}: {e}", path.display())))
-        }
-    }
+    mofusion_runtime::fsutil::write_atomic(path, bytes)
+        .map_err(|e| ConvertError::Io { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 type Tensors = BTreeMap<String, (Vec<usize>, Vec<f32>)>;
 
 fn get<'a>(t: &'a Tensors, name: &str) -> Result<&'a (Vec<usize>, Vec<f32>), ConvertError> {
-    t.get(name).ok_or_else(|| ConvertError::Io(format!("the checkpoint has no `{name}`")))
+    t.get(name).ok_or_else(|| ConvertError::MissingTensor(name.to_string()))
 }
 
 fn layers_of(t: &Tensors, prefix: &str) -> usize {
@@ -99,11 +99,11 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
         let (ws, w) = get(t, &from("attn.in_proj_weight"))?;
         let (_, b) = get(t, &from("attn.in_proj_bias"))?;
         if ws.as_slice() != [3 * d, d] {
-            return Err(ConvertError::Io(format!(
-                "{}: shape {ws:?}, expected [{}, {d}]",
-                from("attn.in_proj_weight"),
-                3 * d
-            )));
+            return Err(ConvertError::Shape {
+                name: from("attn.in_proj_weight"),
+                shape: ws.clone(),
+                expected: format!("[{}, {d}]", 3 * d),
+            });
         }
         for (j, part) in ["q", "k", "v"].iter().enumerate() {
             out.insert(
@@ -132,17 +132,18 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
 /// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text.
 pub fn read_tokenizer(path: &std::path::Path) -> Result<String, ConvertError> {
     use std::io::Read;
-    let bytes = std::fs::read(path).map_err(|e| ConvertError::Io(format!("cannot read {}: {e}", path.display())))?;
+    let io = |reason: String| ConvertError::Io { path: path.to_path_buf(), reason };
+    let bytes = std::fs::read(path).map_err(|e| io(format!("cannot read: {e}")))?;
     let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::GzDecoder::new(&bytes[..])
             .read_to_end(&mut out)
-            .map_err(|e| ConvertError::Io(format!("{}: not a readable gzip file: {e}", path.display())))?;
+            .map_err(|e| io(format!("not a readable gzip file: {e}")))?;
         out
     } else {
         bytes
     };
-    String::from_utf8(bytes).map_err(|_| ConvertError::Io(format!("{}: not UTF-8 text", path.display())))
+    String::from_utf8(bytes).map_err(|_| io("not UTF-8 text".into()))
 }
 
 /// Convert a text-encoder checkpoint; `heads` cannot be read off the shapes. `tokenizer` is
@@ -203,9 +204,9 @@ pub fn convert_text(
     let model = TextModel::from_bytes(&bytes).map_err(ConvertError::Config)?;
     if tokenizer.is_some() {
         // the tokenizer must load and give ids inside the vocabulary
-        let (ids, _) = model.tokenize("a person walks").map_err(ConvertError::Io)?;
+        let (ids, _) = model.tokenize("a person walks").map_err(|e| ConvertError::Tokenizer(e.to_string()))?;
         if ids.iter().any(|&i| i as usize >= config.vocab) {
-            return Err(ConvertError::Io("the tokenizer gives ids beyond the encoder's vocabulary".into()));
+            return Err(ConvertError::Tokenizer("it gives ids beyond the encoder's vocabulary".into()));
         }
     }
     Ok(Converted { bytes, tensors: out.len(), weight_type })

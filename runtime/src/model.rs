@@ -19,6 +19,25 @@ pub fn prompt_tensor(i: usize) -> String {
     format!("prompt_bank.{i}")
 }
 
+/// A prompt the model file's bank does not hold; `known` lists those it does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PromptError {
+    pub name: String,
+    pub known: Vec<String>,
+}
+
+impl std::fmt::Display for PromptError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.known.is_empty() {
+            write!(f, "unknown prompt `{}`: this model file has no prompt bank", self.name)
+        } else {
+            write!(f, "unknown prompt `{}`; the prompt bank holds: {}", self.name, self.known.join(", "))
+        }
+    }
+}
+
+impl std::error::Error for PromptError {}
+
 /// A loaded and validated model.
 #[derive(Debug)]
 pub struct Model {
@@ -83,19 +102,15 @@ impl Model {
 
     /// The prompt bank's entry `name`: text-encoder features `[tokens, input_dim]` and the
     /// token count; the error lists the known prompts.
-    pub fn prompt(&self, name: &str) -> Result<(&[f32], usize), String> {
-        match self.config.file.prompts.iter().position(|p| p == name) {
+    pub fn prompt(&self, name: &str) -> Result<(&[f32], usize), PromptError> {
+        let prompts = &self.config.file.prompts;
+        match prompts.iter().position(|p| p == name) {
             Some(i) => {
                 let t = prompt_tensor(i);
                 let values = self.store.f32_values(&t);
                 Ok((values, self.store.tensors[&t].shape[0]))
             }
-            None if self.config.file.prompts.is_empty() => {
-                Err(format!("unknown prompt `{name}`: this model file has no prompt bank"))
-            }
-            None => {
-                Err(format!("unknown prompt `{name}`; the prompt bank holds: {}", self.config.file.prompts.join(", ")))
-            }
+            None => Err(PromptError { name: name.to_string(), known: prompts.clone() }),
         }
     }
 

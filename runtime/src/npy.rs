@@ -1,8 +1,41 @@
 //! Float32 `.npy` files (NumPy's format, version 1.0, C order, little-endian): the motion
 //! output `[frames, joints, 3]` and conditioning inputs `[tokens, features]`.
 
-use std::io::Write;
-use std::path::Path;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum NpyError {
+    /// The file cannot be read or written.
+    Io { path: PathBuf, reason: String },
+    /// The bytes are not a float32 C-order `.npy` (the reason says what is wrong).
+    Format { reason: String },
+}
+
+impl fmt::Display for NpyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NpyError::Io { path, reason } => write!(f, "{}: {reason}", path.display()),
+            NpyError::Format { reason } => write!(f, "{reason}"),
+        }
+    }
+}
+
+impl std::error::Error for NpyError {}
+
+impl NpyError {
+    /// The format error, with the file it came from.
+    fn in_file(self, path: &Path) -> NpyError {
+        match self {
+            NpyError::Format { reason } => NpyError::Io { path: path.to_path_buf(), reason },
+            other => other,
+        }
+    }
+}
+
+fn bad<T>(reason: impl Into<String>) -> Result<T, NpyError> {
+    Err(NpyError::Format { reason: reason.into() })
+}
 
 /// Encode `values` with `shape` as `.npy` bytes.
 pub fn encode(shape: &[usize], values: &[f32]) -> Vec<u8> {
@@ -23,64 +56,54 @@ pub fn encode(shape: &[usize], values: &[f32]) -> Vec<u8> {
     out
 }
 
-/// Write atomically: a temporary file beside `path`, renamed over it once complete, so a
-/// failure leaves no half-written file.
-pub fn write(path: &Path, shape: &[usize], values: &[f32]) -> std::io::Result<()> {
-    let bytes = encode(shape, values);
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = std::fs::File::create(&tmp).and_then(|mut f| {
-        f.write_all(&bytes)?;
-        f.sync_all()
-    });
-    match result.and_then(|_| std::fs::rename(&tmp, path)) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+/// Write atomically (`fsutil::write_atomic`): a failure leaves no half-written file.
+pub fn write(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), NpyError> {
+    crate::fsutil::write_atomic(path, &encode(shape, values))
+        .map_err(|e| NpyError::Io { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
 }
 
 /// Decode a float32 C-order `.npy`; the error says what is wrong with the bytes.
-pub fn decode(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), String> {
+pub fn decode(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), NpyError> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err("not a .npy file (no \\x93NUMPY magic)".into());
+        return bad("not a .npy file (no \\x93NUMPY magic)");
     }
     let (header_len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
-        v => return Err(format!(".npy version {v} is not supported")),
+        v => return bad(format!(".npy version {v} is not supported")),
     };
-    let header = bytes.get(start..start + header_len).ok_or("the .npy header is cut short")?;
-    let header = std::str::from_utf8(header).map_err(|_| "the .npy header is not text")?;
+    let Some(header) = bytes.get(start..start + header_len) else { return bad("the .npy header is cut short") };
+    let Ok(header) = std::str::from_utf8(header) else { return bad("the .npy header is not text") };
     let field = |key: &str| -> Option<&str> {
         let at = header.find(&format!("'{key}'"))? + key.len() + 2;
         let rest = header[at..].trim_start().strip_prefix(':')?.trim_start();
         Some(rest)
     };
-    let descr = field("descr").ok_or("the .npy header has no descr")?;
+    let Some(descr) = field("descr") else { return bad("the .npy header has no descr") };
     if !(descr.starts_with("'<f4'") || descr.starts_with("'f4'")) {
-        return Err(format!("dtype {} is not little-endian float32 ('<f4')", descr.split(',').next().unwrap_or("?")));
+        return bad(format!("dtype {} is not little-endian float32 ('<f4')", descr.split(',').next().unwrap_or("?")));
     }
     if field("fortran_order").is_some_and(|v| v.starts_with("True")) {
-        return Err("Fortran-order arrays are not supported".into());
+        return bad("Fortran-order arrays are not supported");
     }
-    let shape_text = field("shape").ok_or("the .npy header has no shape")?;
-    let inner =
-        shape_text.strip_prefix('(').and_then(|s| s.split(')').next()).ok_or("the .npy shape is not a tuple")?;
+    let Some(shape_text) = field("shape") else { return bad("the .npy header has no shape") };
+    let Some(inner) = shape_text.strip_prefix('(').and_then(|s| s.split(')').next()) else {
+        return bad("the .npy shape is not a tuple");
+    };
     let shape: Vec<usize> = inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse().map_err(|_| format!("shape entry `{s}` is not a number")))
+        .map(|s| s.parse().map_err(|_| NpyError::Format { reason: format!("shape entry `{s}` is not a number") }))
         .collect::<Result<_, _>>()?;
-    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or("the .npy shape overflows")?;
+    // the byte count must not wrap: [2^62, 1] would pass a wrapped check and panic later
+    let Some(bytes_needed) = shape.iter().try_fold(4usize, |a, &d| a.checked_mul(d)) else {
+        return bad(format!("the .npy shape {shape:?} overflows"));
+    };
     let data = &bytes[start + header_len..];
-    if data.len() != count * 4 {
-        return Err(format!(
-            "shape {shape:?} needs {} data bytes, the file has {} (truncated?)",
-            count * 4,
+    if data.len() != bytes_needed {
+        return bad(format!(
+            "shape {shape:?} needs {bytes_needed} data bytes, the file has {} (truncated?)",
             data.len()
         ));
     }
@@ -89,9 +112,10 @@ pub fn decode(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), String> {
 }
 
 /// Read a float32 `.npy` file.
-pub fn read(path: &Path) -> Result<(Vec<usize>, Vec<f32>), String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+pub fn read(path: &Path) -> Result<(Vec<usize>, Vec<f32>), NpyError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| NpyError::Io { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
+    decode(&bytes).map_err(|e| e.in_file(path))
 }
 
 #[cfg(test)]
@@ -114,11 +138,19 @@ mod tests {
     #[test]
     fn bad_files_say_why() {
         let bytes = encode(&[2, 3], &[0.0; 6]);
-        assert!(decode(&bytes[..bytes.len() - 4]).unwrap_err().contains("truncated"));
-        assert!(decode(b"hello world").unwrap_err().contains("magic"));
+        assert!(decode(&bytes[..bytes.len() - 4]).unwrap_err().to_string().contains("truncated"));
+        assert!(decode(b"hello world").unwrap_err().to_string().contains("magic"));
         let mut f8 = bytes.clone();
         let at = f8.windows(3).position(|w| w == b"<f4").unwrap();
         f8[at + 2] = b'8';
-        assert!(decode(&f8).unwrap_err().contains("float32"));
+        assert!(decode(&f8).unwrap_err().to_string().contains("float32"));
+        // a shape whose byte count wraps is refused, not read
+        // (the header keeps its length: the longer shape takes 20 of the padding spaces)
+        let empty = encode(&[0], &[]);
+        let header = String::from_utf8(empty[10..].to_vec()).unwrap();
+        let header = header.replace(&format!("(0,), }}{}", " ".repeat(20)), "(4611686018427387904, 1), }");
+        let huge = [&empty[..10], header.as_bytes()].concat();
+        assert_eq!(huge.len(), empty.len());
+        assert!(decode(&huge).unwrap_err().to_string().contains("overflows"), "{header}");
     }
 }

@@ -58,6 +58,32 @@ impl TextModelConfig {
     }
 }
 
+/// Why a text could not be turned into features.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TextError {
+    /// The text-encoder file carries no tokenizer.
+    NoTokenizer,
+    /// The text has no words once tokenised.
+    Empty,
+    /// The stored tokenizer data is broken, or the text cannot be tokenised.
+    Tokenizer(mofusion_core::Error),
+    /// The encoder refused the tokens.
+    Encoder(mofusion_core::Error),
+}
+
+impl std::fmt::Display for TextError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TextError::NoTokenizer => write!(f, "this text-encoder file has no tokenizer (convert it with --vocab)"),
+            TextError::Empty => write!(f, "the text is empty (no words to encode)"),
+            TextError::Tokenizer(e) => write!(f, "tokenizer: {e}"),
+            TextError::Encoder(e) => write!(f, "text encoder: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for TextError {}
+
 #[derive(Debug)]
 pub struct TextModel {
     pub config: TextModelConfig,
@@ -92,42 +118,47 @@ impl TextModel {
     /// Token ids of `text`: `[CLS] … [SEP]` (BERT, at most `max_positions`) or
     /// `<start_of_text> … <end_of_text>` (CLIP, at most `max_positions`); and whether the text
     /// was cut at the encoder's limit.
-    pub fn tokenize(&self, text: &str) -> Result<(Vec<u32>, bool), String> {
-        let data = self.tokenizer_text().ok_or("this text-encoder file has no tokenizer (convert it with --vocab)")?;
+    pub fn tokenize(&self, text: &str) -> Result<(Vec<u32>, bool), TextError> {
+        let data = self.tokenizer_text().ok_or(TextError::NoTokenizer)?;
         let mut ids = vec![0u32; self.config.core.max_positions];
         let (len, truncated) = match self.config.core.arch {
             TextArch::Bert => {
                 let mut index = vec![0u64; Vocab::size(data)];
-                let wp = WordPiece::new(Vocab::new(data, &mut index).map_err(|e| e.to_string())?);
-                let e = wp.encode(text, &mut ids).map_err(|e| e.to_string())?;
+                let wp = WordPiece::new(Vocab::new(data, &mut index).map_err(TextError::Tokenizer)?);
+                let e = wp.encode(text, &mut ids).map_err(TextError::Tokenizer)?;
                 (e.len, e.truncated)
             }
             TextArch::Clip => {
                 let (mut a, mut b) = (vec![0u64; CLIP_MERGES], vec![0u64; CLIP_MERGES]);
-                let bpe = Bpe::new(Merges::new(data, &mut a, &mut b).map_err(|e| e.to_string())?);
-                let e = bpe.encode(text, &mut ids).map_err(|e| e.to_string())?;
+                let bpe = Bpe::new(Merges::new(data, &mut a, &mut b).map_err(TextError::Tokenizer)?);
+                let e = bpe.encode(text, &mut ids).map_err(TextError::Tokenizer)?;
                 (e.len, e.truncated)
             }
         };
         if len <= 2 {
-            return Err("the text is empty (no words to encode)".into());
+            return Err(TextError::Empty);
         }
         ids.truncate(len);
         Ok((ids, truncated))
     }
 
     /// Token features `[tokens, width]` of `text` and the token count, on `cx`.
-    pub fn encode_text(&self, cx: &dyn mofusion_core::Compute, text: &str) -> Result<(Vec<f32>, usize, bool), String> {
+    pub fn encode_text(
+        &self,
+        cx: &dyn mofusion_core::Compute,
+        text: &str,
+    ) -> Result<(Vec<f32>, usize, bool), TextError> {
         let (ids, truncated) = self.tokenize(text)?;
-        let enc = self.encoder().map_err(|e| e.to_string())?;
+        let enc = self.encoder()?;
         let mut ws = vec![0.0f32; self.config.core.workspace(ids.len())];
         let mut out = vec![0.0f32; ids.len() * self.config.core.width];
-        enc.forward(cx, &ids, ids.len(), &mut ws, &mut out).map_err(|e| e.to_string())?;
+        enc.forward(cx, &ids, ids.len(), &mut ws, &mut out).map_err(TextError::Encoder)?;
         Ok((out, ids.len(), truncated))
     }
 
-    pub fn encoder(&self) -> Result<TextEncoder<'_>, LoadError> {
-        Ok(TextEncoder::load(self.config.core, &mut self.store.source())?)
+    /// (The file was validated at load, so only a core error can come back.)
+    pub fn encoder(&self) -> Result<TextEncoder<'_>, TextError> {
+        TextEncoder::load(self.config.core, &mut self.store.source()).map_err(TextError::Encoder)
     }
 
     pub fn core_config(&self) -> &TextEncoderConfig {

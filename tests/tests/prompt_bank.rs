@@ -6,7 +6,7 @@ use mofusion_export::checkpoint;
 use mofusion_export::convert::WeightType;
 use mofusion_export::prompt_bank::{add_prompt_bank, read_prompts};
 use mofusion_export::text_encoder::convert_text;
-use mofusion_runtime::text::TextModel;
+use mofusion_runtime::text::{TextError, TextModel};
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_tests::{reference_dir, RawFile};
 use safetensors::tensor::Dtype;
@@ -59,7 +59,7 @@ fn prompts_are_encoded_stored_and_used_by_name() {
     let m = g.generate(&req).unwrap();
     assert!(m.positions.iter().all(|v| v.is_finite()));
     assert_eq!(
-        model.prompt("run").unwrap_err(),
+        model.prompt("run").unwrap_err().to_string(),
         "unknown prompt `run`; the prompt bank holds: walk happily, a person waves"
     );
 }
@@ -70,13 +70,12 @@ fn bad_text_is_refused() {
     assert_eq!(read_prompts(b"\n  \n").unwrap_err(), "the prompt file holds no prompt");
     assert_eq!(read_prompts(b"jump\njump\n").unwrap_err(), "prompt `jump` is listed twice");
     let enc = tiny_encoder();
-    assert_eq!(enc.encode_text(Threaded::global(), "").unwrap_err(), "the text is empty (no words to encode)");
-    assert_eq!(
-        enc.encode_text(Threaded::global(), " \t\u{200b} ").unwrap_err(),
-        "the text is empty (no words to encode)"
-    );
+    assert_eq!(enc.encode_text(Threaded::global(), "").unwrap_err(), TextError::Empty);
+    assert_eq!(enc.encode_text(Threaded::global(), " \t\u{200b} ").unwrap_err(), TextError::Empty);
     let bank = Model::load(reference_dir().join("tiny-text.safetensors")).unwrap();
-    assert_eq!(bank.prompt("walk").unwrap_err(), "unknown prompt `walk`: this model file has no prompt bank");
+    let e = bank.prompt("walk").unwrap_err();
+    assert!(e.known.is_empty());
+    assert_eq!(e.to_string(), "unknown prompt `walk`: this model file has no prompt bank");
     // a long text is cut at the encoder's limit (64 positions here) and says so
     let long = "dance ".repeat(100);
     let (_, n, cut) = enc.encode_text(Threaded::global(), &long).unwrap();

@@ -111,7 +111,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         };
         Method::Ddim { steps: a.steps, eta: a.eta, spacing }
     };
-    let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose()?;
+    let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
     if let Some((shape, values)) = &condition {
         if shape.len() != 2 {
             return Err(format!("--condition: shape {shape:?}, expected [tokens, features]"));
@@ -128,12 +128,13 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let text_features;
     match (&a.prompt, &a.text, &a.text_encoder) {
         (Some(name), _, _) => {
-            let (features, tokens) = model.prompt(name)?;
+            let (features, tokens) = model.prompt(name).map_err(|e| e.to_string())?;
             req.condition = Condition::Text { features, tokens, mask: None };
         }
         (None, Some(text), Some(path)) => {
             let enc = mofusion_runtime::text::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
-            let (f, tokens, cut) = enc.encode_text(mofusion_runtime::Threaded::global(), text)?;
+            let (f, tokens, cut) =
+                enc.encode_text(mofusion_runtime::Threaded::global(), text).map_err(|e| e.to_string())?;
             if cut {
                 eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
             }
@@ -143,7 +144,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         _ => {}
     }
     let joints = model.core_config().joints();
-    let known = a.known.as_ref().map(|p| npy::read(p)).transpose()?;
+    let known = a.known.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
     let mask = match &known {
         None => None,
         Some((shape, _)) => {
