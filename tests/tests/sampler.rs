@@ -56,12 +56,8 @@ fn method_of(v: &Vectors) -> Method {
         _ => Method::Ddim {
             steps: v.meta("steps").unwrap(),
             eta: v.meta("eta").unwrap(),
-            spacing: match v.metadata["spacing"].as_str() {
-                "linspace" => Spacing::Linspace,
-                "leading" => Spacing::Leading,
-                "trailing" => Spacing::Trailing,
-                other => panic!("unknown spacing `{other}` in the sampler vectors"),
-            },
+            spacing: Spacing::parse(&v.metadata["spacing"])
+                .unwrap_or_else(|| panic!("unknown spacing `{}` in the sampler vectors", v.metadata["spacing"])),
         },
     }
 }

@@ -9,6 +9,7 @@ use mofusion_core::text::TextArch;
 use mofusion_export::checkpoint;
 use mofusion_export::convert::WeightType;
 use mofusion_export::text_encoder::convert_text;
+use mofusion_export::tolerance::{for_weight_type, MINILM_INT8};
 use mofusion_runtime::text::TextModel;
 use mofusion_runtime::Threaded;
 use mofusion_tests::{max_abs, nmse, Vectors, F32_VS_REFERENCE};
@@ -45,8 +46,8 @@ fn run(checkpoint: &Path, reference: &Path, arch: TextArch, heads: usize, eps: f
 
 #[test]
 fn tiny_bert_matches_transformers() {
-    let bound = [(WeightType::F32, F32_VS_REFERENCE.nmse), (WeightType::F16, 1e-5), (WeightType::Int8, 5e-4)];
-    for (wt, b) in bound {
+    for wt in [WeightType::F32, WeightType::F16, WeightType::Int8] {
+        let b = for_weight_type(wt).layers.nmse;
         let (e, m) =
             run(&data("tiny-bert.safetensors"), &data("tiny-bert-ref.safetensors"), TextArch::Bert, 4, 1e-12, wt);
         println!("tiny BERT {:5}: worst NMSE {e:.3e}, max-abs {m:.3e}", wt.as_str());
@@ -78,8 +79,9 @@ fn real_minilm_matches_transformers() {
     let ckpt = root.join(&model).join("model.safetensors");
     assert!(ckpt.exists(), "MOFUSION_MINILM is set but {} is missing", ckpt.display());
     // int8: per-channel symmetric int8 meets the denoiser's 5e-4 but not MiniLM's outlier
-    // channels (5.0e-3 today); the bound here records that, the open work is in issue 5
-    for (wt, b) in [(WeightType::F32, F32_VS_REFERENCE.nmse), (WeightType::F16, 1e-5), (WeightType::Int8, 1e-2)] {
+    // channels (5.0e-3 today): MINILM_INT8 records that
+    for wt in [WeightType::F32, WeightType::F16, WeightType::Int8] {
+        let b = if wt == WeightType::Int8 { MINILM_INT8.nmse } else { for_weight_type(wt).layers.nmse };
         let (e, m) = run(&ckpt, &data("minilm-ref.safetensors"), TextArch::Bert, 12, 1e-12, wt);
         println!("MiniLM {:5}: worst NMSE {e:.3e}, max-abs {m:.3e}", wt.as_str());
         assert!(e <= b, "{}: {e}", wt.as_str());

@@ -14,12 +14,19 @@ pub enum Spacing {
 }
 
 impl Spacing {
+    pub const ALL: [Spacing; 3] = [Spacing::Linspace, Spacing::Leading, Spacing::Trailing];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Spacing::Linspace => "linspace",
             Spacing::Leading => "leading",
             Spacing::Trailing => "trailing",
         }
+    }
+
+    /// The spacing diffusers calls `name`, or `None`.
+    pub fn parse(name: &str) -> Option<Spacing> {
+        Spacing::ALL.into_iter().find(|s| s.as_str() == name)
     }
 }
 

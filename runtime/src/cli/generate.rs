@@ -1,16 +1,17 @@
 //! `mofusion generate`: one request from the command line to a `.npy` motion.
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use mofusion_core::{Method, Spacing};
 use mofusion_runtime::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request, Threaded};
 use std::path::PathBuf;
 use std::time::Instant;
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum SpacingArg {
-    Linspace,
-    Leading,
-    Trailing,
+/// `--spacing`: the names of [`Spacing::as_str`].
+fn spacing(name: &str) -> Result<Spacing, String> {
+    Spacing::parse(name).ok_or_else(|| {
+        let names: Vec<&str> = Spacing::ALL.iter().map(|s| s.as_str()).collect();
+        format!("`{name}` is not one of {}", names.join(", "))
+    })
 }
 
 #[derive(Args, Debug)]
@@ -35,8 +36,9 @@ pub struct GenerateArgs {
     /// DDIM η: 0 deterministic, 1 DDPM-like.
     #[arg(long, default_value_t = 0.0)]
     eta: f32,
-    #[arg(long, value_enum, default_value_t = SpacingArg::Trailing)]
-    spacing: SpacingArg,
+    /// DDIM timestep spacing: linspace, leading or trailing.
+    #[arg(long, value_parser = spacing, default_value = "trailing")]
+    spacing: Spacing,
     /// Ancestral DDPM over all T steps instead of DDIM.
     #[arg(long)]
     ddpm: bool,
@@ -101,16 +103,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let mut req = Request::new(frames);
     req.seed = a.seed;
     req.guidance = a.guidance;
-    req.method = if a.ddpm {
-        Method::Ddpm
-    } else {
-        let spacing = match a.spacing {
-            SpacingArg::Linspace => Spacing::Linspace,
-            SpacingArg::Leading => Spacing::Leading,
-            SpacingArg::Trailing => Spacing::Trailing,
-        };
-        Method::Ddim { steps: a.steps, eta: a.eta, spacing }
-    };
+    req.method = if a.ddpm { Method::Ddpm } else { Method::Ddim { steps: a.steps, eta: a.eta, spacing: a.spacing } };
     let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
     if let Some((shape, values)) = &condition {
         if shape.len() != 2 {
