@@ -1,0 +1,160 @@
+//! Every `Compute` backend against the scalar reference on the same cases: strided views,
+//! accumulate, k = 0, edge sizes, f32/f16/int8 weight matrices, chunked loops; and a whole
+//! denoiser step whose bits must not depend on the thread count (the trait's promise: a seed
+//! gives the same motion everywhere). Fast backends join `backends()`.
+
+use half::f16;
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
+use mofusion_runtime::{Model, Threaded};
+use mofusion_tests::{nmse, reference_dir, Vectors};
+
+fn backends() -> Vec<(String, Box<dyn Compute>)> {
+    [1, 2, 4].iter().map(|&t| (format!("threaded ×{t}"), Box::new(Threaded::new(t)) as Box<dyn Compute>)).collect()
+}
+
+/// Deterministic values in [−1, 1).
+fn values(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+/// One product case: A read through `(a_rs, a_cs)` at an offset, B likewise, C with row
+/// stride `c_rs` and column stride `c_cs` (the transposed layouts the layers use).
+#[derive(Clone, Copy, Debug)]
+struct Case {
+    m: usize,
+    k: usize,
+    n: usize,
+    a_t: bool,
+    b_t: bool,
+    c_t: bool,
+    accumulate: bool,
+}
+
+fn cases() -> Vec<Case> {
+    let mut v = Vec::new();
+    let sizes =
+        [(1, 1, 1), (3, 5, 2), (17, 33, 9), (65, 0, 20), (4, 7, 16), (120, 63, 8), (70, 300, 40), (304, 256, 33)];
+    for (i, &(m, k, n)) in sizes.iter().enumerate() {
+        for flags in 0..4u32 {
+            let (a_t, b_t) = (flags & 1 == 1, flags & 2 == 2);
+            v.push(Case { m, k, n, a_t, b_t, c_t: i % 3 == 1, accumulate: (i + flags as usize) % 2 == 0 });
+        }
+    }
+    v
+}
+
+/// Run `case` on `cx` with f32 B; returns C (its whole buffer, padding included).
+fn product(cx: &dyn Compute, c: Case, seed: u64) -> Vec<f32> {
+    let pad = 3;
+    let a = values(pad + c.m * c.k + 1, seed);
+    let b = values(pad + c.k * c.n + 1, seed + 1);
+    let mut out = values(pad + c.m * c.n + 1, seed + 2);
+    let (a_rs, a_cs) = if c.a_t { (1, c.m) } else { (c.k, 1) };
+    let (b_rs, b_cs) = if c.b_t { (1, c.k) } else { (c.n, 1) };
+    let (c_rs, c_cs) = if c.c_t { (1, c.m) } else { (c.n, 1) };
+    cx.gemm(
+        c.m,
+        c.k,
+        c.n,
+        MatRef { data: &a, offset: pad, rs: a_rs, cs: a_cs },
+        MatRef { data: &b, offset: pad, rs: b_rs, cs: b_cs },
+        MatMut { data: &mut out, offset: pad, rs: c_rs, cs: c_cs },
+        c.accumulate,
+    );
+    out
+}
+
+#[test]
+fn products_match_the_scalar_reference() {
+    for (name, cx) in backends() {
+        for (i, c) in cases().into_iter().enumerate() {
+            let want = product(&Scalar, c, i as u64);
+            let got = product(&*cx, c, i as u64);
+            // the first 3 and the last value lie outside C and must be untouched
+            assert_eq!(&got[..3], &want[..3], "{name} {c:?}: wrote before C");
+            assert_eq!(got.last(), want.last(), "{name} {c:?}: wrote after C");
+            if c.k <= 256 {
+                // one k block: the same sum in the same order as the scalar loop
+                assert_eq!(got, want, "{name} {c:?}: not bit-identical to the scalar loop");
+            } else {
+                let e = nmse(&got, &want);
+                assert!(e <= 1e-12, "{name} {c:?}: NMSE {e:.3e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn weight_products_of_every_type_match_the_scalar_reference() {
+    let (m, k, n) = (37, 48, 21);
+    let x = values(m * k, 7);
+    let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
+    let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+    let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
+    let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
+    let weights = [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }];
+    for (name, cx) in backends() {
+        for w in weights {
+            for accumulate in [false, true] {
+                let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
+                let run = |cx: &dyn Compute| {
+                    let mut c = values(m * n, 9);
+                    cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n), accumulate);
+                    c
+                };
+                assert_eq!(run(&*cx), run(&Scalar), "{name}, {} weights, accumulate {accumulate}", w.dtype());
+            }
+        }
+    }
+}
+
+#[test]
+fn chunked_loops_cover_every_chunk_once() {
+    for (name, cx) in backends() {
+        for (len, chunk) in [(0, 4), (1, 4), (10, 4), (1000, 7), (64, 64), (5, 0)] {
+            let mut d = vec![0.0f32; len];
+            cx.for_each_chunk(&mut d, chunk, &|i, c| c.iter_mut().for_each(|x| *x += i as f32 + 1.0));
+            let want: Vec<f32> = (0..len).map(|j| (j / chunk.max(1)) as f32 + 1.0).collect();
+            assert_eq!(d, want, "{name}: len {len}, chunk {chunk}");
+        }
+    }
+}
+
+#[test]
+fn a_denoiser_step_has_the_same_bits_on_1_2_and_4_threads() {
+    for kind in ["none", "audio", "text"] {
+        let dir = reference_dir();
+        let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
+        let v = Vectors::read(&dir.join(format!("tiny-{kind}-304.safetensors"))).unwrap();
+        let cfg = model.core_config();
+        let unet = model.unet().unwrap();
+        let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
+        let mask: Vec<bool> = v.get("input.mask").iter().map(|&m| m != 0.0).collect();
+        let step = |cx: &dyn Compute| {
+            let plan = Plan::new(cfg, frames, tokens).unwrap();
+            let mut buf = vec![0.0f32; plan.floats];
+            let mut ws = Workspace::new(plan, &mut buf).unwrap();
+            let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
+            unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
+            let mut out = vec![0.0f32; frames * cfg.channels];
+            unet.denoise(cx, &mut ws, v.get("input.x_t"), frames, 500, &mut out, &mut NoProbe).unwrap();
+            out
+        };
+        let reference = step(&Scalar);
+        let runs: Vec<(String, Vec<f32>)> = backends().into_iter().map(|(n, cx)| (n, step(&*cx))).collect();
+        for (name, out) in &runs {
+            assert_eq!(out, &runs[0].1, "tiny-{kind}: {name} differs from {} in its bits", runs[0].0);
+            let e = nmse(out, &reference);
+            assert!(e <= 1e-12, "tiny-{kind}: {name} vs scalar NMSE {e:.3e}");
+        }
+    }
+}
