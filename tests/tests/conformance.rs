@@ -46,7 +46,7 @@ fn cases() -> Vec<Case> {
     for (i, &(m, k, n)) in sizes.iter().enumerate() {
         for flags in 0..4u32 {
             let (a_t, b_t) = (flags & 1 == 1, flags & 2 == 2);
-            v.push(Case { m, k, n, a_t, b_t, c_t: i % 3 == 1, accumulate: (i + flags as usize) % 2 == 0 });
+            v.push(Case { m, k, n, a_t, b_t, c_t: i % 3 == 1, accumulate: (i + flags as usize).is_multiple_of(2) });
         }
     }
     v
