@@ -31,5 +31,5 @@ pub use diffusion::{Method, NoiseSource, Rng, Sampling, Schedule, Spacing};
 pub use error::{Error, Name};
 pub use plan::Plan;
 pub use probe::{NoProbe, Probe};
-pub use tensor::{Role, Weight, WeightSource};
+pub use tensor::{seeded_table, Role, SeededWeights, Weight, WeightSource};
 pub use unet::{Context, UNet};

@@ -106,3 +106,39 @@ impl<'w, F: FnMut(&str, &[usize], Role)> WeightSource<'w> for SpecRecorder<F> {
         Ok(Weight::F32(&[]))
     }
 }
+
+/// A table of `N` deterministic values in [−0.5, 0.5) (xorshift64 from `seed`), for
+/// [`SeededWeights`]; a `const fn`, so the table can be a `static` of a firmware image.
+pub const fn seeded_table<const N: usize>(seed: u64) -> [f32; N] {
+    let mut t = [0.0f32; N];
+    let mut s = seed | 1;
+    let mut i = 0;
+    while i < N {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        t[i] = ((s >> 40) as f32) / ((1u64 << 24) as f32) - 0.5;
+        i += 1;
+    }
+    t
+}
+
+/// Weights for a self-test on any target: every tensor is a window of one table, placed by a
+/// hash of its name, so a build that computes the denoiser differently from the host's gives
+/// a different output (`ensure_no_std/` checks its ε̂ against the host's this way).
+pub struct SeededWeights<'w> {
+    pub table: &'w [f32],
+}
+
+impl<'w> WeightSource<'w> for SeededWeights<'w> {
+    fn tensor(&mut self, tensor: &str, shape: &[usize], _role: Role) -> Result<Weight<'w>, Error> {
+        let n: usize = shape.iter().product();
+        if n > self.table.len() {
+            return Err(Error::MissingTensor { name: name(tensor) });
+        }
+        // FNV-1a of the name picks the window
+        let hash = tensor.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+        let start = (hash % (self.table.len() - n + 1) as u64) as usize;
+        Ok(Weight::F32(&self.table[start..start + n]))
+    }
+}

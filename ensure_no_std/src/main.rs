@@ -1,55 +1,42 @@
 //! A `#![no_std] #![no_main]` program over `mofusion-core`: no std, no allocator, libc's
-//! start files only to be started. Exits 0 when the denoiser ran and gave finite output.
+//! start files only to be started. It runs the self-test (`selftest.rs`: `tiny` with seeded
+//! weights, one denoiser call) from a static workspace and exits 0 only when its ε̂ matches
+//! the host's sums; 1 when the core refused, 2 when the numbers differ, 3 on a panic.
 #![no_std]
 #![no_main]
 
-use mofusion_core::plan::Workspace;
-use mofusion_core::{Conditioning, Config, Error, NoProbe, Plan, Role, Scalar, UNet, Weight, WeightSource};
+mod selftest;
 
-/// Zero weights, as long as the largest tensor of `tiny` (64 × 64 × 5).
-static ZEROS: [f32; 20480] = [0.0; 20480];
+use selftest::{CHANNELS, EPS_ABS_SUM, EPS_SUM, FRAMES, WORKSPACE};
 
-struct Zeros;
-
-impl WeightSource<'static> for Zeros {
-    fn tensor(&mut self, name: &str, shape: &[usize], _role: Role) -> Result<Weight<'static>, Error> {
-        let n: usize = shape.iter().product();
-        match ZEROS.get(..n) {
-            Some(s) => Ok(Weight::F32(s)),
-            None => Err(Error::MissingTensor { name: mofusion_core::error::name(name) }),
-        }
-    }
-}
-
-const FRAMES: usize = 16;
-const WORKSPACE: usize = 8192;
-
-fn run() -> Result<bool, Error> {
-    let cfg = Config::tiny(Conditioning::None);
-    let unet = UNet::load(&cfg, &mut Zeros)?;
-    let plan = Plan::new(&cfg, FRAMES, 0)?;
-    let mut buf = [0.0f32; WORKSPACE];
-    let mut ws = Workspace::new(plan, &mut buf)?;
-    let x_t = [0.5f32; FRAMES * 63];
-    let mut eps = [1.0f32; FRAMES * 63];
-    unet.set_context(&Scalar, &mut ws, None, &mut NoProbe)?;
-    unet.denoise(&Scalar, &mut ws, &x_t, FRAMES, 10, &mut eps, &mut NoProbe)?;
-    // zero weights and zero biases: ε̂ is exactly 0
-    Ok(eps.iter().all(|&e| e == 0.0))
+fn close(a: f64, b: f64) -> bool {
+    libm::fabs(a - b) <= 1e-6 * libm::fabs(b).max(1.0)
 }
 
 #[no_mangle]
 pub extern "C" fn main(_argc: i32, _argv: *const *const u8) -> i32 {
-    match run() {
-        Ok(true) => 0,
-        Ok(false) => 2,
-        Err(_) => 1,
+    let mut workspace = [0.0f32; WORKSPACE];
+    let mut eps = [0.0f32; FRAMES * CHANNELS];
+    if selftest::run(&mut workspace, &mut eps).is_err() {
+        return 1;
+    }
+    let (sum, abs) = selftest::sums(&eps);
+    if close(sum, EPS_SUM) && close(abs, EPS_ABS_SUM) && abs > 0.0 {
+        0
+    } else {
+        2
     }
 }
 
+extern "C" {
+    fn _exit(code: i32) -> !;
+}
+
+/// A panic ends the process with status 3 at once (no unwinding, no hang).
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
-    loop {}
+    // SAFETY: `_exit` ends the process without running anything else
+    unsafe { _exit(3) }
 }
 
 // libc provides the start files that call `main`, and `memcpy`/`memset`.
