@@ -132,12 +132,11 @@ fn statistics_are_required() {
 /// With `MOFUSION_SMALL_CHECKPOINTS` (e.g. `target/checkpoints-small`, written by
 /// `python export/python/make_fixtures.py --size small --out target/checkpoints-small`): the
 /// `small` checkpoint verifies in every weight type and its int8 file is ≤ 0.27× the f32 one.
+/// Reported as ignored (skipped) in a plain `cargo test`: run it with `-- --ignored`.
 #[test]
+#[ignore = "needs MOFUSION_SMALL_CHECKPOINTS (make_fixtures.py --size small), run with --ignored"]
 fn small_checkpoint_verifies_and_int8_is_small() {
-    let Ok(dir) = std::env::var("MOFUSION_SMALL_CHECKPOINTS") else {
-        println!("MOFUSION_SMALL_CHECKPOINTS not set: the small checkpoint was not checked");
-        return;
-    };
+    let dir = std::env::var("MOFUSION_SMALL_CHECKPOINTS").expect("MOFUSION_SMALL_CHECKPOINTS must name the fixtures");
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(dir);
     let ck = checkpoint::read(&dir.join("plain.pt"), None).unwrap();
     let config = std::fs::read_to_string(dir.join("small-audio.config.json")).unwrap();

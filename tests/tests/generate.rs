@@ -93,14 +93,25 @@ fn any_length_is_padded_and_cropped() {
     let m = model("text");
     let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let feats: Vec<f32> = (0..9 * 384).map(|i| ((i % 13) as f32 - 6.0) / 6.0).collect();
-    for frames in [1, 7, 50, 121] {
+    let run = |g: &mut Generator, frames: usize| {
         let mut req = Request::new(frames);
         req.method = DDIM10;
+        req.seed = 11;
         req.condition = Condition::Text { features: &feats, tokens: 9, mask: None };
-        let out = g.generate(&req).unwrap();
+        g.generate(&req).unwrap()
+    };
+    // a request is run padded to the U-Net's multiple (8) and cropped: its frames are the
+    // first frames of the padded request, bit for bit
+    for (frames, padded) in [(1, 8), (7, 8), (50, 56)] {
+        let out = run(&mut g, frames);
         assert_eq!((out.frames, out.positions.len()), (frames, frames * 63));
-        assert!(out.positions.iter().all(|v| v.is_finite()));
+        let full = run(&mut g, padded);
+        assert_eq!(out.positions[..], full.positions[..frames * 63], "{frames} frames vs {padded}");
     }
+    // longer than the window: overlapping windows, every frame present
+    let out = run(&mut g, 121);
+    assert_eq!((out.frames, out.positions.len()), (121, 121 * 63));
+    assert!(out.positions.iter().all(|v| v.is_finite()));
 }
 
 /// |v_f − v_{f−1}| of the root-relative pose (all joints) at frame f, v_f = p_f − p_{f−1}.

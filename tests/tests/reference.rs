@@ -3,8 +3,8 @@
 //! case: `tiny` × {none, audio, text} × {8, 64, 120, 304} frames, and `tinyskip` (the level-0
 //! skip, x₀-prediction) × text × {8, 64, 120}. With
 //! `MOFUSION_REFERENCE_DIR` set (e.g. to `target/reference`, written by
-//! `python export/python/dump_reference.py --sizes small --out target/reference`), the same test
-//! also runs every case found there; the variable set and no case found is a failure.
+//! `python export/python/dump_reference.py --sizes small --out target/reference`) and
+//! `-- --ignored`, the same check runs every case found there; no case found is a failure.
 
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, Plan, Scalar};
@@ -115,12 +115,11 @@ fn tiny_matches_pytorch_layer_by_layer_threaded() {
     assert_eq!(run_dir(&reference_dir(), Threaded::global(), "threaded"), 15);
 }
 
+/// Reported as ignored (skipped) in a plain `cargo test`: run it with `-- --ignored`.
 #[test]
+#[ignore = "needs MOFUSION_REFERENCE_DIR (dump_reference.py --sizes small), run with --ignored"]
 fn local_reference_dir_matches_pytorch() {
-    let Ok(dir) = std::env::var("MOFUSION_REFERENCE_DIR") else {
-        println!("MOFUSION_REFERENCE_DIR not set: only the committed tiny vectors were checked");
-        return;
-    };
+    let dir = std::env::var("MOFUSION_REFERENCE_DIR").expect("MOFUSION_REFERENCE_DIR must name the vectors");
     // a relative path is taken from the repository root, where the README's commands run
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&dir);
     let n = run_dir(&path, Threaded::global(), "threaded");

@@ -14,7 +14,7 @@ fn wordpiece_matches_the_minilm_tokenizer_on_60_sentences() {
     let cases: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("wordpiece.json")).unwrap()).unwrap();
     let cases = cases["cases"].as_array().unwrap();
-    assert!(cases.len() >= 50);
+    assert_eq!(cases.len(), 60);
     let mut ids = vec![0u32; 512];
     let mut failures = Vec::new();
     for case in cases {
@@ -40,6 +40,8 @@ fn clip_bpe_matches_open_clip_on_67_sentences() {
     let cases: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("clip-bpe.json")).unwrap()).unwrap();
     let cases = cases["cases"].as_array().unwrap();
+    // every case `dump_clip_tokens.py` wrote: an emptied file must not pass
+    assert_eq!(cases.len(), 67);
     let mut ids = vec![0u32; 77];
     let mut failures = Vec::new();
     for case in cases {
