@@ -17,8 +17,8 @@ fn spacing(name: &str) -> Result<Spacing, String> {
 #[derive(Args, Debug)]
 #[command(allow_negative_numbers = true)]
 pub struct GenerateArgs {
-    /// A model file.
-    model: String,
+    /// A model file (default: the shipped model, `models/bandai-text-int8.safetensors`).
+    model: Option<String>,
     /// Where to write the motion: float32 `.npy` of [frames, joints, 3], metres, y up.
     #[arg(short, long)]
     output: PathBuf,
@@ -75,10 +75,17 @@ pub struct GenerateArgs {
     /// Hold these joints of --known in every frame (include the root, joint 0).
     #[arg(long, requires = "known", value_delimiter = ',')]
     joints: Vec<usize>,
+    /// Print nothing on stderr.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 pub fn run(a: GenerateArgs) -> Result<String, String> {
-    let model = Model::load(&a.model).map_err(|e| format!("{}: {e}", a.model))?;
+    let path = match &a.model {
+        Some(m) => PathBuf::from(m),
+        None => super::default_model::find()?,
+    };
+    let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let fps = model.core_config().fps;
     let music = match &a.music {
         None => None,
@@ -133,6 +140,18 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
             }
             text_features = f;
             req.condition = Condition::Text { features: &text_features, tokens, mask: None };
+        }
+        _ if a.condition.is_none() && model.core_config().conditioning.kind == mofusion_core::Conditioning::Text => {
+            // no prompt: the null condition condition-dropout trained (zero features; every
+            // token embeds alike, so one token stands for any number)
+            if a.guidance != 1.0 {
+                return Err("--guidance needs a condition (--prompt, --text or --condition)".into());
+            }
+            text_features = vec![0.0; model.core_config().conditioning.input_dim];
+            req.condition = Condition::Text { features: &text_features, tokens: 1, mask: None };
+            if !a.quiet {
+                eprintln!("no prompt: sampling the unconditional model (the null condition)");
+            }
         }
         _ => {}
     }

@@ -1,4 +1,5 @@
 //! The `mofusion` subcommands: argument parsing and printing around the library.
 
+pub mod default_model;
 pub mod generate;
 pub mod info;
