@@ -12,6 +12,7 @@ pub mod generate;
 pub mod model;
 pub mod npy;
 pub mod pool;
+pub mod render;
 pub mod store;
 pub mod text;
 

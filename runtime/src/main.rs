@@ -3,7 +3,7 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::{generate, info};
+use cli::{generate, info, render};
 use mofusion_runtime::Model;
 use std::process::ExitCode;
 
@@ -35,6 +35,8 @@ enum Command {
     },
     /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
     Generate(Box<generate::GenerateArgs>),
+    /// Draw a motion as an animated GIF stick figure (or a still strip of frames).
+    Render(render::RenderArgs),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -70,6 +72,10 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Generate(args) => {
             print!("{}", generate::run(*args)?);
+            Ok(())
+        }
+        Command::Render(args) => {
+            print!("{}", render::run(args)?);
             Ok(())
         }
     }

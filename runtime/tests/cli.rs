@@ -156,3 +156,130 @@ fn mel_writes_the_frames_of_a_music_file() {
     assert!(!ok && err.contains("NaN or infinite sample at 100"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A standing figure (the Bandai rig's joints at fixed offsets) that walks 2 m along +x.
+fn walking_figure(frames: usize) -> Vec<f32> {
+    // joint heights (m) of the 21-joint rig, roughly; left joints at +z, right at −z
+    let pose: [[f32; 3]; 21] = [
+        [0.0, 0.9, 0.0],
+        [0.0, 1.05, 0.0],
+        [0.0, 1.2, 0.0],
+        [0.0, 1.45, 0.0],
+        [0.0, 1.6, 0.0],
+        [0.0, 1.4, 0.1],
+        [0.0, 1.4, 0.2],
+        [0.0, 1.15, 0.25],
+        [0.0, 0.9, 0.25],
+        [0.0, 1.4, -0.1],
+        [0.0, 1.4, -0.2],
+        [0.0, 1.15, -0.25],
+        [0.0, 0.9, -0.25],
+        [0.0, 0.88, 0.1],
+        [0.0, 0.48, 0.1],
+        [0.0, 0.08, 0.1],
+        [0.1, 0.0, 0.1],
+        [0.0, 0.88, -0.1],
+        [0.0, 0.48, -0.1],
+        [0.0, 0.08, -0.1],
+        [0.1, 0.0, -0.1],
+    ];
+    let mut out = Vec::new();
+    for f in 0..frames {
+        let dx = 2.0 * f as f32 / (frames - 1) as f32;
+        for p in pose {
+            out.extend_from_slice(&[p[0] + dx, p[1], p[2]]);
+        }
+    }
+    out
+}
+
+/// The frames of a GIF as palette indices, with the palette.
+fn decode_gif(path: &std::path::Path) -> (Vec<Vec<u8>>, Vec<u8>, usize) {
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::Indexed);
+    let mut d = opts.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let palette = d.global_palette().unwrap().to_vec();
+    let width = d.width() as usize;
+    let mut frames = Vec::new();
+    while let Some(f) = d.read_next_frame().unwrap() {
+        frames.push(f.buffer.to_vec());
+    }
+    (frames, palette, width)
+}
+
+#[test]
+fn render_draws_a_figure_that_moves_over_the_floor() {
+    let dir = std::env::temp_dir().join(format!("mofusion-cli-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let motion = dir.join("walk.npy");
+    mofusion_runtime::npy::write(&motion, &[30, 21, 3], &walking_figure(30)).unwrap();
+    let gif_path = dir.join("walk.gif");
+    let model = reference("tiny-none.safetensors");
+    let (ok, out, err) = mofusion(&[
+        "render",
+        motion.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        gif_path.to_str().unwrap(),
+        "--azimuth",
+        "0",
+        "--elevation",
+        "10",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("30 frames of 21 joints"), "{out}");
+    let (frames, palette, w) = decode_gif(&gif_path);
+    assert_eq!(frames.len(), 15, "30 frames at 30 fps are drawn at 15 fps");
+    // palette 2..=4 are the bones (centre, left, right), 1 the floor grid
+    let centroid = |img: &[u8]| {
+        let (mut sx, mut n) = (0usize, 0usize);
+        for (i, &p) in img.iter().enumerate() {
+            if (2..=4).contains(&p) {
+                sx += i % w;
+                n += 1;
+            }
+        }
+        assert!(n > 50, "a figure is drawn ({n} pixels)");
+        sx as f64 / n as f64
+    };
+    let (first, last) = (centroid(&frames[0]), centroid(&frames[14]));
+    // seen from the front (azimuth 0), +x is to the right: the figure walks 2 m rightwards
+    assert!(last - first > 40.0, "the figure moved from x {first:.0} to {last:.0}");
+    // the floor grid is drawn, below the figure's hips (in the lower half of the image)
+    let h = frames[0].len() / w;
+    let grid_rows: Vec<usize> = frames[0].iter().enumerate().filter(|(_, &p)| p == 1).map(|(i, _)| i / w).collect();
+    assert!(grid_rows.len() > 100, "the floor grid is drawn");
+    let mean_row = grid_rows.iter().sum::<usize>() as f64 / grid_rows.len() as f64;
+    assert!(mean_row > h as f64 / 2.0, "the floor is in the lower half (mean row {mean_row:.0} of {h})");
+    assert_eq!(&palette[..3], &[255, 255, 255]);
+    // a strip is one still frame, `strip` frames wide
+    let strip = dir.join("strip.gif");
+    let (ok, _, err) = mofusion(&[
+        "render",
+        motion.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        strip.to_str().unwrap(),
+        "--strip",
+        "4",
+        "--size",
+        "64",
+    ]);
+    assert!(ok, "{err}");
+    let (frames, _, w) = decode_gif(&strip);
+    assert_eq!((frames.len(), w), (1, 256));
+    // bad input: wrong extension, a motion of another skeleton; nothing written
+    let (ok, _, err) =
+        mofusion(&["render", motion.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", "x.png"]);
+    assert!(!ok && err.contains("must be a .gif"), "{err}");
+    let wrong = dir.join("wrong.npy");
+    mofusion_runtime::npy::write(&wrong, &[2, 5, 3], &[0.0; 30]).unwrap();
+    let bad = dir.join("bad.gif");
+    let (ok, _, err) =
+        mofusion(&["render", wrong.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", bad.to_str().unwrap()]);
+    assert!(!ok && err.contains("expected [frames, 21, 3]"), "{err}");
+    assert!(!bad.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -3,3 +3,4 @@
 pub mod default_model;
 pub mod generate;
 pub mod info;
+pub mod render;

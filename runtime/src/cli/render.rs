@@ -1,0 +1,65 @@
+//! `mofusion render`: a motion `.npy` to an animated GIF (or a still strip of frames).
+
+use clap::Args;
+use mofusion_runtime::render::{gif, Camera, Renderer};
+use mofusion_runtime::{fsutil, npy, Model};
+use std::path::PathBuf;
+
+/// Example: `mofusion render walk.npy -o walk.gif` (the default model's skeleton), or
+/// `mofusion render walk.npy -o strip.gif --strip 6` for a still strip of 6 frames.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// A motion: float32 `.npy` [frames, joints, 3], metres, y up (what `generate` writes).
+    motion: PathBuf,
+    /// The GIF to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The model whose skeleton (bones, left and right) the motion has (default: the shipped model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Degrees around the vertical axis (0: from the front).
+    #[arg(long, default_value_t = 35.0)]
+    azimuth: f64,
+    /// Degrees above the horizon.
+    #[arg(long, default_value_t = 15.0)]
+    elevation: f64,
+    /// Pixels of each frame (square).
+    #[arg(long, default_value_t = 256)]
+    size: u16,
+    /// A still image of this many evenly spaced frames side by side instead of an animation.
+    #[arg(long, default_value_t = 0)]
+    strip: usize,
+}
+
+pub fn run(a: RenderArgs) -> Result<String, String> {
+    let ext = a.output.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if !ext.eq_ignore_ascii_case("gif") {
+        return Err(format!("{}: the output must be a .gif", a.output.display()));
+    }
+    if !(16..=2048).contains(&a.size) || a.strip > 32 {
+        return Err("--size must be in 16..=2048 and --strip at most 32".into());
+    }
+    let model_path = match &a.model {
+        Some(m) => m.clone(),
+        None => super::default_model::find()?,
+    };
+    let model = Model::load(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
+    let (shape, positions) = npy::read(&a.motion).map_err(|e| e.to_string())?;
+    let skeleton = &model.config.file.skeleton;
+    let joints = skeleton.parents.len();
+    if shape.len() != 3 || shape[1] != joints || shape[2] != 3 || shape[0] == 0 {
+        return Err(format!(
+            "{}: shape {shape:?}, expected [frames, {joints}, 3] for the skeleton of {}",
+            a.motion.display(),
+            model_path.display()
+        ));
+    }
+    if let Some(i) = positions.iter().position(|v| !v.is_finite()) {
+        return Err(format!("{}: NaN or infinity at value {i}", a.motion.display()));
+    }
+    let cam = Camera { azimuth: a.azimuth, elevation: a.elevation, width: a.size, height: a.size };
+    let r = Renderer::new(&positions, joints, &skeleton.parents, &skeleton.names, cam);
+    let bytes = gif(&r, model.core_config().fps, a.strip).map_err(|e| format!("GIF encoding: {e}"))?;
+    fsutil::write_atomic(&a.output, &bytes).map_err(|e| format!("cannot write {}: {e}", a.output.display()))?;
+    Ok(format!("{}: {} frames of {} joints, {} bytes\n", a.output.display(), shape[0], joints, bytes.len()))
+}
