@@ -6,6 +6,7 @@ pub mod audio;
 pub mod compute;
 pub mod config;
 pub mod error;
+pub mod eval;
 pub mod fsutil;
 pub mod gemm;
 pub mod generate;

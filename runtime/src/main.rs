@@ -3,7 +3,7 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::{generate, info, render};
+use cli::{eval, generate, info, render};
 use mofusion_runtime::Model;
 use std::process::ExitCode;
 
@@ -37,6 +37,8 @@ enum Command {
     Generate(Box<generate::GenerateArgs>),
     /// Draw a motion as an animated GIF stick figure (or a still strip of frames).
     Render(render::RenderArgs),
+    /// Kinematic plausibility of motions: bone-length std, asymmetry, foot skating, jitter.
+    Eval(eval::EvalArgs),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -76,6 +78,10 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Render(args) => {
             print!("{}", render::run(args)?);
+            Ok(())
+        }
+        Command::Eval(args) => {
+            print!("{}", eval::run(args)?);
             Ok(())
         }
     }
