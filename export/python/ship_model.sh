@@ -17,6 +17,9 @@ $exe/mofusion-export convert "$run/best.pt" --config "$run/config.json" -o targe
 $exe/mofusion-export convert "$run/best.pt" --config "$run/config.json" -o target/ship/bandai-text-int8-nobank.safetensors --dtype int8
 $exe/mofusion-export prompt-bank target/ship/bandai-text-int8-nobank.safetensors --text-encoder target/minilm.safetensors \
   --prompts target/train/text-features-canonical.txt -o models/bandai-text-int8.safetensors
+# the f32 file with the same bank, for comparing the int8 model's motion with f32's (not shipped)
+$exe/mofusion-export prompt-bank target/ship/bandai-text-f32.safetensors --text-encoder target/minilm.safetensors \
+  --prompts target/train/text-features-canonical.txt -o target/ship/bandai-text-f32-bank.safetensors
 for frames in 64 120 304; do  # t = 17, 500, 999 (dump_reference.py TIMESTEPS)
   python3 export/python/dump_reference.py --checkpoint "$run/best.pt" --config "$run/config.json" \
     --out target/ship/ref-$frames.safetensors --verify-frames $frames
