@@ -77,7 +77,7 @@ impl<'a> Renderer<'a> {
                 vmax = vmax.max(v);
             }
         }
-        let span = (umax - umin).max(vmax - vmin).max(0.5) * 1.15;
+        let span = (umax - umin).max(vmax - vmin).max(0.5) * 1.3;
         r.scale = cam.width.min(cam.height) as f64 / span;
         r.u0 = (umin + umax) / 2.0 - cam.width as f64 / r.scale / 2.0;
         r.v1 = (vmin + vmax) / 2.0 + cam.height as f64 / r.scale / 2.0;

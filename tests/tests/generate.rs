@@ -6,6 +6,7 @@ use mofusion_runtime::{
     Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Model, Motion, Request, Threaded,
 };
 use mofusion_tests::reference_dir;
+use std::path::Path;
 
 fn model(kind: &str) -> Model {
     Model::load(reference_dir().join(format!("tiny-{kind}.safetensors"))).unwrap()
@@ -127,30 +128,38 @@ fn velocity_change(m: &Motion, f: usize) -> f32 {
     s.sqrt()
 }
 
+/// Long requests on the shipped (trained) model, whose motion is smooth: a seam between
+/// windows would show as a jump in velocity that the motion's own frames never make. (On a
+/// random-weight model every frame jumps, so the check could not fail there.)
 #[test]
-fn windows_of_three_times_the_window_have_no_seam() {
-    let m = model("audio");
+fn windows_of_the_trained_model_join_without_a_seam() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
+    let m = Model::load(&path).unwrap();
     let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let (w, o) = (g.window_frames(), g.overlap_frames());
     assert_eq!((w, o), (120, 30));
     let frames = 3 * w;
-    let tokens = (frames as f64 / 30.0 * 31.25).ceil() as usize;
-    let music = mel(tokens);
+    let (features, tokens) = m.prompt("a person walks normally").unwrap();
     let mut req = Request::new(frames);
-    req.method = DDIM10;
-    req.condition = Condition::Audio { mel: &music, tokens };
+    req.method = Method::Ddim { steps: 20, eta: 0.0, spacing: Spacing::Trailing };
+    req.condition = Condition::Text { features, tokens, mask: None };
     req.seed = 3;
     let out = g.generate(&req).unwrap();
     assert_eq!(out.frames, frames);
     let mut all: Vec<f32> = (2..frames).map(|f| velocity_change(&out, f)).collect();
     all.sort_by(f32::total_cmp);
     let p95 = all[all.len() * 95 / 100];
-    // the seams: the first generated frame after each window's held overlap
-    let seams: Vec<usize> =
-        mofusion_runtime::generate::windows(frames, w, o, 8).iter().skip(1).map(|x| x.start + x.held).collect();
-    assert_eq!(seams, vec![120, 210, 300]);
-    for s in seams {
-        for f in [s, s + 1] {
+    // each later window's overlap: its first half held by the mask, its second faded into the
+    // new frames; the seams are where the mask lets go and where the fade ends
+    let overlaps: Vec<(usize, usize)> = mofusion_runtime::generate::windows(frames, w, o, 4)
+        .iter()
+        .skip(1)
+        .map(|x| (x.start, x.start + x.held))
+        .collect();
+    assert_eq!(overlaps, vec![(90, 120), (180, 210), (270, 300)]);
+    for (a, b) in overlaps {
+        let release = a + (b - a).div_ceil(2);
+        for f in [release, release + 1, b, b + 1] {
             let jump = velocity_change(&out, f);
             println!("seam frame {f}: velocity change {jump:.4} (motion's own p95 {p95:.4})");
             assert!(jump <= p95, "frame {f}: velocity change {jump} above the motion's p95 {p95}");

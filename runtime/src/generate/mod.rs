@@ -10,7 +10,7 @@ pub use windows::{windows, Window};
 
 use crate::model::Model;
 use mofusion_core::diffusion::{sample, Known, NoTrace, Sampling};
-use mofusion_core::motion::{channel_mask, from_positions, to_positions};
+use mofusion_core::motion::{channel_mask, from_positions, to_positions, Heading};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
@@ -46,11 +46,15 @@ pub struct Generator<'m> {
     max_frames: usize,
     // reused per call
     x: Vec<f32>,
+    window_pos: Vec<f32>,
     window_x0: Vec<f32>,
     window_mask: Vec<bool>,
-    motion_x0: Vec<f32>,
+    motion_pos: Vec<f32>,
     motion_mask: Vec<bool>,
     output: Vec<f32>,
+    /// The hip joints a window's facing is measured from (the first left/right pair among
+    /// the root's children), if the skeleton has one.
+    hips: Option<(usize, usize)>,
 }
 
 impl<'m> Generator<'m> {
@@ -74,6 +78,8 @@ impl<'m> Generator<'m> {
         let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
         let plan = Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?;
         let unet = model.unet()?;
+        let sk = &model.config.file.skeleton;
+        let hips = (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j]));
         Ok(Generator {
             model,
             cx,
@@ -84,11 +90,13 @@ impl<'m> Generator<'m> {
             overlap,
             max_frames,
             x: Vec::new(),
+            window_pos: Vec::new(),
             window_x0: Vec::new(),
             window_mask: Vec::new(),
-            motion_x0: Vec::new(),
+            motion_pos: Vec::new(),
             motion_mask: Vec::new(),
             output: Vec::new(),
+            hips,
         })
     }
 
@@ -124,39 +132,73 @@ impl<'m> Generator<'m> {
         self.check_condition(req, frames)?;
         self.prepare_known(req, frames, joints)?;
 
+        // the motion in metres, absolute, filled window by window
         self.output.clear();
         self.output.resize(frames * c, 0.0);
+        let (mean, std) = (self.model.stats_mean(), self.model.stats_std());
         let mut rng = Rng::new(req.seed);
         let cx = self.cx;
         let plan = self.plan.clone();
         let mut ws = Workspace::new(plan, &mut self.buf)?;
         for w in windows(frames, self.window, self.overlap, cfg.frame_multiple()) {
-            let n = w.padded * c;
-            // known parts of this window: the request's, then the held overlap
-            self.window_x0.clear();
-            self.window_x0.resize(n, 0.0);
+            let (n, len) = (w.padded * c, w.len * c);
+            // known parts of this window in metres: the request's, then the held overlap
+            self.window_pos.clear();
+            self.window_pos.resize(n, 0.0);
             self.window_mask.clear();
             self.window_mask.resize(n, false);
-            let range = w.start * c..(w.start + w.len) * c;
-            self.window_x0[..w.len * c].copy_from_slice(&self.motion_x0[range.clone()]);
-            self.window_mask[..w.len * c].copy_from_slice(&self.motion_mask[range]);
-            if w.held > 0 {
-                let held = w.start * c..(w.start + w.held) * c;
-                self.window_x0[..w.held * c].copy_from_slice(&self.output[held]);
-                self.window_mask[..w.held * c].fill(true);
+            let range = w.start * c..w.start * c + len;
+            self.window_pos[..len].copy_from_slice(&self.motion_pos[range.clone()]);
+            self.window_mask[..len].copy_from_slice(&self.motion_mask[range.clone()]);
+            // the overlap with the previous window: its first half is held by the mask, its
+            // second half generated anew and cross-faded from the previous window's frames
+            let hold = w.held.div_ceil(2);
+            if hold > 0 {
+                let held = w.start * c..(w.start + hold) * c;
+                self.window_pos[..hold * c].copy_from_slice(&self.output[held]);
+                self.window_mask[..hold * c].fill(true);
+            }
+            // the model knows windows that start at the origin facing +z: move the known frames
+            // there (from the first frame whose root is known), and the result back
+            let heading = heading_of_window(&self.window_pos, &self.window_mask, self.hips, c, w.len);
+            if let Some(h) = &heading {
+                h.to_local(&mut self.window_pos[..len]);
             }
             let any_known = self.window_mask.iter().any(|&m| m);
+            self.window_x0.clear();
+            self.window_x0.resize(n, 0.0);
+            if any_known {
+                from_positions(&self.window_pos, mean, std, &mut self.window_x0)?;
+                for (x, &m) in self.window_x0.iter_mut().zip(&self.window_mask) {
+                    if !m {
+                        *x = 0.0;
+                    }
+                }
+            }
             set_condition(&self.unet, cx, &mut ws, req, &w, cfg)?;
             let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
             let s = Sampling { method: req.method, guidance: req.guidance, known };
             self.x.clear();
             self.x.resize(n, 0.0);
             sample(&self.unet, cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut NoTrace)?;
-            self.output[w.start * c..(w.start + w.len) * c].copy_from_slice(&self.x[..w.len * c]);
+            let new = &mut self.window_pos[..len];
+            to_positions(&self.x[..len], mean, std, new)?;
+            if let Some(h) = &heading {
+                h.to_world(new);
+            }
+            let blend = w.held - hold;
+            for (f, (o, n)) in self.output[range].chunks_exact_mut(c).zip(new.chunks_exact(c)).enumerate() {
+                if f >= hold && f < w.held {
+                    // a raised cosine: no jump in velocity where the fade starts or ends
+                    let t = (f - hold + 1) as f64 / (blend + 1) as f64;
+                    let a = (0.5 - 0.5 * (core::f64::consts::PI * t).cos()) as f32;
+                    o.iter_mut().zip(n).for_each(|(o, n)| *o += a * (n - *o));
+                } else {
+                    o.copy_from_slice(n);
+                }
+            }
         }
-        let mut positions = vec![0.0f32; frames * c];
-        to_positions(&self.output, self.model.stats_mean(), self.model.stats_std(), &mut positions)?;
-        Ok(Motion { fps: cfg.fps, frames, joints, positions })
+        Ok(Motion { fps: cfg.fps, frames, joints, positions: self.output.clone() })
     }
 
     fn check_condition(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
@@ -188,11 +230,11 @@ impl<'m> Generator<'m> {
         }
     }
 
-    /// The request's known parts in normalised channels, for the whole motion.
+    /// The request's known parts in metres (unknown entries zero), for the whole motion.
     fn prepare_known(&mut self, req: &Request, frames: usize, joints: usize) -> Result<(), GenerateError> {
         let c = 3 * joints;
-        self.motion_x0.clear();
-        self.motion_x0.resize(frames * c, 0.0);
+        self.motion_pos.clear();
+        self.motion_pos.resize(frames * c, 0.0);
         self.motion_mask.clear();
         self.motion_mask.resize(frames * c, false);
         let Some(k) = req.known else { return Ok(()) };
@@ -225,15 +267,29 @@ impl<'m> Generator<'m> {
             }
         }
         channel_mask(k.mask, joints, &mut self.motion_mask)?;
-        // unknown entries may hold anything: zero them before the conversion
-        let clean: Vec<f32> = k.positions.iter().map(|&v| if v.is_finite() { v } else { 0.0 }).collect();
-        from_positions(&clean, self.model.stats_mean(), self.model.stats_std(), &mut self.motion_x0)?;
-        for (x, &m) in self.motion_x0.iter_mut().zip(&self.motion_mask) {
-            if !m {
-                *x = 0.0;
-            }
+        // unknown entries may hold anything: keep the known ones only
+        for ((p, &v), &m) in self.motion_pos.iter_mut().zip(k.positions).zip(&self.motion_mask) {
+            *p = if m { v } else { 0.0 };
         }
         Ok(())
+    }
+}
+
+/// The heading of the window's first frame whose root is known (`window_pos`, metres):
+/// position and facing when both hips are known there too, position alone otherwise;
+/// `None` when nothing is known (the model's own frame).
+fn heading_of_window(
+    pos: &[f32],
+    mask: &[bool],
+    hips: Option<(usize, usize)>,
+    c: usize,
+    len: usize,
+) -> Option<Heading> {
+    let f = (0..len).find(|&f| mask[f * c])?;
+    let frame = &pos[f * c..(f + 1) * c];
+    match hips {
+        Some((l, r)) if mask[f * c + 3 * l] && mask[f * c + 3 * r] => Some(Heading::of(frame, l, r)),
+        _ => Some(Heading { x: frame[0] as f64, z: frame[2] as f64, angle: 0.0 }),
     }
 }
 
