@@ -283,3 +283,40 @@ fn render_draws_a_figure_that_moves_over_the_floor() {
     assert!(!bad.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn generate_without_a_model_uses_the_shipped_one_and_without_a_prompt_the_null_condition() {
+    let dir = std::env::temp_dir().join(format!("mofusion-cli-default-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let run = |args: &[&str]| {
+        let out =
+            Command::new(env!("CARGO_BIN_EXE_mofusion")).args(args).env("MOFUSION_MODELS", &models).output().unwrap();
+        (out.status.success(), String::from_utf8(out.stdout).unwrap(), String::from_utf8(out.stderr).unwrap())
+    };
+    let a = dir.join("a.npy");
+    let (ok, out, err) = run(&[
+        "generate",
+        "--prompt",
+        "a person bows sadly",
+        "--frames",
+        "16",
+        "--steps",
+        "2",
+        "-o",
+        a.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("16 frames"), "{out}");
+    let (shape, values) = mofusion_runtime::npy::decode(&std::fs::read(&a).unwrap()).unwrap();
+    assert_eq!(shape, vec![16, 21, 3]);
+    assert!(values.iter().all(|v| v.is_finite()));
+    // no prompt: the null condition, said on stderr
+    let b = dir.join("b.npy");
+    let (ok, _, err) = run(&["generate", "--frames", "16", "--steps", "2", "-o", b.to_str().unwrap()]);
+    assert!(ok && err.contains("the null condition"), "{err}");
+    // an unknown prompt names the bank
+    let (ok, _, err) = run(&["generate", "--prompt", "a person flies", "--frames", "16", "-o", b.to_str().unwrap()]);
+    assert!(!ok && err.contains("unknown prompt `a person flies`; the prompt bank holds: "), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
