@@ -307,10 +307,28 @@ fn generate_without_a_model_uses_the_shipped_one_and_without_a_prompt_the_null_c
         a.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    assert!(out.contains("16 frames"), "{out}");
+    assert!(out.contains("16 frames") && out.contains("× real time"), "{out}");
     let (shape, values) = mofusion_runtime::npy::decode(&std::fs::read(&a).unwrap()).unwrap();
     assert_eq!(shape, vec![16, 21, 3]);
     assert!(values.iter().all(|v| v.is_finite()));
+    // --json: the summary as one JSON object
+    let (ok, out, err) = run(&[
+        "generate",
+        "--prompt",
+        "a person bows sadly",
+        "--frames",
+        "16",
+        "--steps",
+        "2",
+        "--json",
+        "-o",
+        a.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!((summary["frames"].as_u64(), summary["joints"].as_u64()), (Some(16), Some(21)));
+    assert!((summary["seconds_of_motion"].as_f64().unwrap() - 16.0 / 30.0).abs() < 1e-9);
+    assert!(summary["real_time_factor"].as_f64().unwrap() > 0.0);
     // no prompt: the null condition, said on stderr
     let b = dir.join("b.npy");
     let (ok, _, err) = run(&["generate", "--frames", "16", "--steps", "2", "-o", b.to_str().unwrap()]);

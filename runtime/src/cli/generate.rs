@@ -78,6 +78,9 @@ pub struct GenerateArgs {
     /// Print nothing on stderr.
     #[arg(long, short)]
     quiet: bool,
+    /// Print the summary (frames, seconds of motion, wall time, real-time factor) as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: GenerateArgs) -> Result<String, String> {
@@ -181,13 +184,24 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let seconds = start.elapsed().as_secs_f64();
     npy::write(&a.output, &[motion.frames, motion.joints, 3], &motion.positions)
         .map_err(|e| format!("cannot write {}: {e}", a.output.display()))?;
+    let motion_seconds = motion.frames as f64 / fps;
+    let rtf = motion_seconds / seconds.max(1e-9);
+    if a.json {
+        let summary = serde_json::json!({
+            "output": a.output.display().to_string(),
+            "frames": motion.frames,
+            "joints": motion.joints,
+            "fps": fps,
+            "seconds_of_motion": motion_seconds,
+            "wall_seconds": seconds,
+            "real_time_factor": rtf,
+        });
+        return Ok(format!("{summary}\n"));
+    }
     Ok(format!(
-        "{}: {} frames ({:.2} s at {} fps), {} joints, in {:.2} s\n",
+        "{}: {} frames ({motion_seconds:.2} s at {fps} fps), {} joints, in {seconds:.2} s ({rtf:.1}× real time)\n",
         a.output.display(),
         motion.frames,
-        motion.frames as f64 / fps,
-        fps,
         motion.joints,
-        seconds
     ))
 }
