@@ -11,6 +11,7 @@ pub mod fsutil;
 pub mod gemm;
 pub mod generate;
 pub mod model;
+pub mod motion_io;
 pub mod npy;
 pub mod pool;
 pub mod render;

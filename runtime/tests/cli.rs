@@ -338,3 +338,40 @@ fn generate_without_a_model_uses_the_shipped_one_and_without_a_prompt_the_null_c
     assert!(!ok && err.contains("unknown prompt `a person flies`; the prompt bank holds: "), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
+    let dir = std::env::temp_dir().join(format!("mofusion-cli-formats-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = reference("tiny-none.safetensors");
+    let m = model.to_str().unwrap();
+    let gen = |out: &std::path::Path| {
+        mofusion(&["generate", m, "--frames", "8", "--steps", "2", "--seed", "4", "-o", out.to_str().unwrap()])
+    };
+    let (npy, json, csv) = (dir.join("m.npy"), dir.join("m.json"), dir.join("m.csv"));
+    for p in [&npy, &json, &csv] {
+        let (ok, _, err) = gen(p);
+        assert!(ok, "{}: {err}", p.display());
+    }
+    let (_, values) = mofusion_runtime::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!((j["frames"].as_u64(), j["joints"].as_u64(), j["fps"].as_f64()), (Some(8), Some(21), Some(30.0)));
+    assert_eq!(j["names"][0], "Hips");
+    // the same seed: every format holds the same numbers
+    assert_eq!(j["positions"][3][5][1].as_f64().unwrap() as f32, values[(3 * 21 + 5) * 3 + 1]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + 8 * 21);
+    assert_eq!(lines[0], "frame,joint,x,y,z");
+    let row: Vec<&str> = lines[1 + 3 * 21 + 5].split(',').collect();
+    assert_eq!((row[0], row[1]), ("3", "Shoulder_L"));
+    assert_eq!(row[3].parse::<f32>().unwrap(), values[(3 * 21 + 5) * 3 + 1]);
+    // an unknown extension or a missing folder: refused before any work, nothing written
+    for (bad, why) in [(dir.join("m.txt"), "must end in .npy, .json, .csv"), (dir.join("nope/m.npy"), "does not exist")]
+    {
+        let (ok, _, err) = gen(&bad);
+        assert!(!ok && err.contains(why), "{err}");
+        assert!(!bad.exists());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

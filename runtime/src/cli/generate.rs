@@ -19,7 +19,8 @@ fn spacing(name: &str) -> Result<Spacing, String> {
 pub struct GenerateArgs {
     /// A model file (default: the shipped model, `models/bandai-text-int8.safetensors`).
     model: Option<String>,
-    /// Where to write the motion: float32 `.npy` of [frames, joints, 3], metres, y up.
+    /// Where to write the motion, metres, y up, by extension: `.npy` (float32 [frames, joints,
+    /// 3]), `.json` or `.csv` (frame, joint, x, y, z).
     #[arg(short, long)]
     output: PathBuf,
     /// Length in seconds (at the model's fps).
@@ -88,6 +89,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         Some(m) => PathBuf::from(m),
         None => super::default_model::find()?,
     };
+    mofusion_runtime::motion_io::check_output(&a.output)?;
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let fps = model.core_config().fps;
     let music = match &a.music {
@@ -182,8 +184,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let start = Instant::now();
     let motion = generator.generate(&req).map_err(|e| e.to_string())?;
     let seconds = start.elapsed().as_secs_f64();
-    npy::write(&a.output, &[motion.frames, motion.joints, 3], &motion.positions)
-        .map_err(|e| format!("cannot write {}: {e}", a.output.display()))?;
+    mofusion_runtime::motion_io::write(&a.output, &motion, &model.config.file.skeleton.names)?;
     let motion_seconds = motion.frames as f64 / fps;
     let rtf = motion_seconds / seconds.max(1e-9);
     if a.json {
