@@ -366,6 +366,34 @@ fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
     let row: Vec<&str> = lines[1 + 3 * 21 + 5].split(',').collect();
     assert_eq!((row[0], row[1]), ("3", "Shoulder_L"));
     assert_eq!(row[3].parse::<f32>().unwrap(), values[(3 * 21 + 5) * 3 + 1]);
+    // --samples 3: one [3, 8, 21, 3] .npy whose first sample is seed 4's motion and whose
+    // others differ; NAME-i.csv for csv; 0 samples refused
+    let many = dir.join("many.npy");
+    let (ok, out, err) = mofusion(&[
+        "generate",
+        m,
+        "--frames",
+        "8",
+        "--steps",
+        "2",
+        "--seed",
+        "4",
+        "--samples",
+        "3",
+        "-o",
+        many.to_str().unwrap(),
+    ]);
+    assert!(ok && out.contains("3 samples × 8 frames"), "{out}{err}");
+    let (shape, all) = mofusion_runtime::npy::decode(&std::fs::read(&many).unwrap()).unwrap();
+    assert_eq!(shape, vec![3, 8, 21, 3]);
+    let n = 8 * 21 * 3;
+    assert_eq!(&all[..n], &values[..]);
+    assert_ne!(&all[n..2 * n], &all[..n]);
+    let (ok, _, _) =
+        mofusion(&["generate", m, "--frames", "8", "--steps", "2", "--samples", "2", "-o", csv.to_str().unwrap()]);
+    assert!(ok && dir.join("m-0.csv").exists() && dir.join("m-1.csv").exists());
+    let (ok, _, err) = mofusion(&["generate", m, "--frames", "8", "--samples", "0", "-o", many.to_str().unwrap()]);
+    assert!(!ok && err.contains("0 is not in 1..=10000"), "{err}");
     // an unknown extension or a missing folder: refused before any work, nothing written
     for (bad, why) in [(dir.join("m.txt"), "must end in .npy, .json, .csv"), (dir.join("nope/m.npy"), "does not exist")]
     {

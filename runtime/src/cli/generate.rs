@@ -82,6 +82,10 @@ pub struct GenerateArgs {
     /// Print the summary (frames, seconds of motion, wall time, real-time factor) as JSON.
     #[arg(long)]
     json: bool,
+    /// K motions from seeds seed … seed+K−1: one `.npy` of [K, frames, joints, 3], or
+    /// NAME-0.ext … NAME-(K−1).ext for .json and .csv.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    samples: u32,
 }
 
 pub fn run(a: GenerateArgs) -> Result<String, String> {
@@ -181,15 +185,38 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     }
     let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
     let mut generator = Generator::new(&model, Threaded::global(), options).map_err(|e| e.to_string())?;
+    let names = &model.config.file.skeleton.names;
     let start = Instant::now();
-    let motion = generator.generate(&req).map_err(|e| e.to_string())?;
+    // K samples from seeds seed … seed + K − 1: one `.npy` of [K, frames, joints, 3], or
+    // NAME-i.ext for the other formats
+    let mut all = Vec::new();
+    let mut motion = None;
+    let k = a.samples as usize;
+    for i in 0..k {
+        req.seed = a.seed.wrapping_add(i as u64);
+        let m = generator.generate(&req).map_err(|e| e.to_string())?;
+        if k > 1 {
+            if is_npy(&a.output) {
+                all.extend_from_slice(&m.positions);
+            } else {
+                mofusion_runtime::motion_io::write(&numbered(&a.output, i), &m, names)?;
+            }
+        }
+        motion = Some(m);
+    }
     let seconds = start.elapsed().as_secs_f64();
-    mofusion_runtime::motion_io::write(&a.output, &motion, &model.config.file.skeleton.names)?;
-    let motion_seconds = motion.frames as f64 / fps;
+    let motion = motion.expect("at least one sample");
+    if k == 1 {
+        mofusion_runtime::motion_io::write(&a.output, &motion, names)?;
+    } else if is_npy(&a.output) {
+        npy::write(&a.output, &[k, motion.frames, motion.joints, 3], &all).map_err(|e| e.to_string())?;
+    }
+    let motion_seconds = k as f64 * motion.frames as f64 / fps;
     let rtf = motion_seconds / seconds.max(1e-9);
     if a.json {
         let summary = serde_json::json!({
             "output": a.output.display().to_string(),
+            "samples": a.samples,
             "frames": motion.frames,
             "joints": motion.joints,
             "fps": fps,
@@ -199,10 +226,22 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         });
         return Ok(format!("{summary}\n"));
     }
+    let samples = if k > 1 { format!("{k} samples × ") } else { String::new() };
     Ok(format!(
-        "{}: {} frames ({motion_seconds:.2} s at {fps} fps), {} joints, in {seconds:.2} s ({rtf:.1}× real time)\n",
+        "{}: {samples}{} frames ({motion_seconds:.2} s at {fps} fps), {} joints, in {seconds:.2} s ({rtf:.1}× real time)\n",
         a.output.display(),
         motion.frames,
         motion.joints,
     ))
+}
+
+fn is_npy(p: &std::path::Path) -> bool {
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("npy"))
+}
+
+/// `walk.json` → `walk-3.json`.
+fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
+    let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("motion");
+    let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+    p.with_file_name(format!("{stem}-{i}.{ext}"))
 }
