@@ -17,6 +17,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Print a model file's config, parameter count, weight types, size and workspace.
+    #[command(after_help = "Example: mofusion info models/bandai-text-int8.safetensors --frames 300")]
     Info {
         /// A model file (.safetensors with the config in its metadata).
         model: String,
@@ -26,6 +27,7 @@ enum Command {
     },
     /// The log-mel frames the audio front end gives for a music file, as float32 `.npy`
     /// [frames, bands] (MODEL.md's settings, or a model file's with --model).
+    #[command(after_help = "Example: mofusion mel song.mp3 -o song-mel.npy")]
     Mel {
         audio: std::path::PathBuf,
         #[arg(short, long)]

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 /// Example: `mofusion eval walk.npy run.npy --json`.
 #[derive(Args, Debug)]
+#[command(after_help = "Example: mofusion eval walk.npy run.npy --json")]
 pub struct EvalArgs {
     /// Motions: float32 `.npy` [frames, joints, 3], metres, y up.
     #[arg(required = true)]

@@ -8,6 +8,9 @@ use std::path::PathBuf;
 /// Example: `mofusion render walk.npy -o walk.gif` (the default model's skeleton), or
 /// `mofusion render walk.npy -o strip.gif --strip 6` for a still strip of 6 frames.
 #[derive(Args, Debug)]
+#[command(
+    after_help = "Examples:\n  mofusion render walk.npy -o walk.gif\n  mofusion render walk.npy -o strip.gif --strip 6 --azimuth 70"
+)]
 pub struct RenderArgs {
     /// A motion: float32 `.npy` [frames, joints, 3], metres, y up (what `generate` writes).
     motion: PathBuf,
