@@ -215,18 +215,13 @@ fn render_draws_a_figure_that_moves_over_the_floor() {
     mofusion_runtime::npy::write(&motion, &[30, 21, 3], &walking_figure(30)).unwrap();
     let gif_path = dir.join("walk.gif");
     let model = reference("tiny-none.safetensors");
-    let (ok, out, err) = mofusion(&[
-        "render",
-        motion.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        gif_path.to_str().unwrap(),
-        "--azimuth",
-        "0",
-        "--elevation",
-        "10",
-    ]);
+    // `mofusion render MOTION --model tiny-none -o OUT EXTRA…`
+    let render = |motion: &std::path::Path, out: &str, extra: &[&str]| {
+        let mut args = vec!["render", motion.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", out];
+        args.extend_from_slice(extra);
+        mofusion(&args)
+    };
+    let (ok, out, err) = render(&motion, gif_path.to_str().unwrap(), &["--azimuth", "0", "--elevation", "10"]);
     assert!(ok, "{err}");
     assert!(out.contains("30 frames of 21 joints"), "{out}");
     let (frames, palette, w) = decode_gif(&gif_path);
@@ -255,30 +250,17 @@ fn render_draws_a_figure_that_moves_over_the_floor() {
     assert_eq!(&palette[..3], &[255, 255, 255]);
     // a strip is one still frame, `strip` frames wide
     let strip = dir.join("strip.gif");
-    let (ok, _, err) = mofusion(&[
-        "render",
-        motion.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        strip.to_str().unwrap(),
-        "--strip",
-        "4",
-        "--size",
-        "64",
-    ]);
+    let (ok, _, err) = render(&motion, strip.to_str().unwrap(), &["--strip", "4", "--size", "64"]);
     assert!(ok, "{err}");
     let (frames, _, w) = decode_gif(&strip);
     assert_eq!((frames.len(), w), (1, 256));
     // bad input: wrong extension, a motion of another skeleton; nothing written
-    let (ok, _, err) =
-        mofusion(&["render", motion.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", "x.png"]);
+    let (ok, _, err) = render(&motion, "x.png", &[]);
     assert!(!ok && err.contains("must be a .gif"), "{err}");
     let wrong = dir.join("wrong.npy");
     mofusion_runtime::npy::write(&wrong, &[2, 5, 3], &[0.0; 30]).unwrap();
     let bad = dir.join("bad.gif");
-    let (ok, _, err) =
-        mofusion(&["render", wrong.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", bad.to_str().unwrap()]);
+    let (ok, _, err) = render(&wrong, bad.to_str().unwrap(), &[]);
     assert!(!ok && err.contains("expected [frames, 21, 3]"), "{err}");
     assert!(!bad.exists());
     std::fs::remove_dir_all(&dir).unwrap();
@@ -295,35 +277,16 @@ fn generate_without_a_model_uses_the_shipped_one_and_without_a_prompt_the_null_c
         (out.status.success(), String::from_utf8(out.stdout).unwrap(), String::from_utf8(out.stderr).unwrap())
     };
     let a = dir.join("a.npy");
-    let (ok, out, err) = run(&[
-        "generate",
-        "--prompt",
-        "a person bows sadly",
-        "--frames",
-        "16",
-        "--steps",
-        "2",
-        "-o",
-        a.to_str().unwrap(),
-    ]);
+    let bow =
+        ["generate", "--prompt", "a person bows sadly", "--frames", "16", "--steps", "2", "-o", a.to_str().unwrap()];
+    let (ok, out, err) = run(&bow);
     assert!(ok, "{err}");
     assert!(out.contains("16 frames") && out.contains("× real time"), "{out}");
     let (shape, values) = mofusion_runtime::npy::decode(&std::fs::read(&a).unwrap()).unwrap();
     assert_eq!(shape, vec![16, 21, 3]);
     assert!(values.iter().all(|v| v.is_finite()));
     // --json: the summary as one JSON object
-    let (ok, out, err) = run(&[
-        "generate",
-        "--prompt",
-        "a person bows sadly",
-        "--frames",
-        "16",
-        "--steps",
-        "2",
-        "--json",
-        "-o",
-        a.to_str().unwrap(),
-    ]);
+    let (ok, out, err) = run(&[&bow[..], &["--json"]].concat());
     assert!(ok, "{err}");
     let summary: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!((summary["frames"].as_u64(), summary["joints"].as_u64()), (Some(16), Some(21)));
