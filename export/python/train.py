@@ -37,6 +37,7 @@ from mofusion_ref import MoFusionUNet  # noqa: E402
 from mofusion_ref.bandai_text import MIRRORED_CONTENT, sentences  # noqa: E402
 from mofusion_ref.config import BANDAI_21, named_config  # noqa: E402
 from mofusion_ref.data import canonical, load_bvh_folder, mirror, to_channels  # noqa: E402
+from mofusion_ref.rest_pose import rest_offsets  # noqa: E402
 from mofusion_ref.prediction import target, x0_and_eps  # noqa: E402
 
 # Held out from training for evaluation: one clip of each 15-style content (a style it is
@@ -233,6 +234,7 @@ def main(argv=None):
     mean = torch.tensor(flat.mean(0), dtype=torch.float32)
     std = torch.tensor(np.maximum(flat.std(0), 1e-2), dtype=torch.float32)
     cfg = make_config(a, flat.shape[-1])
+    cfg["skeleton"]["offsets"] = rest_offsets(clips, cfg["skeleton"])  # the BVH writer's rest pose
     with open(os.path.join(a.out, "config.json"), "w") as f:
         json.dump({**cfg, "stats": {"mean": mean.tolist(), "std": std.tolist()}}, f)
 

@@ -40,13 +40,19 @@ pub struct FileFields {
 const FILE_KEYS: [&str; 7] =
     ["format_version", "architecture", "name", "joints", "window_frames", "skeleton", "prompts"];
 
-/// Joint names, parent indices (−1 for the root, joint 0) and left/right mirror indices.
+/// Joint names, parent indices (−1 for the root, joint 0), left/right mirror indices and
+/// the rest pose.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Skeleton {
     pub names: Vec<String>,
     pub parents: Vec<i64>,
     pub mirror: Vec<usize>,
+    /// The rest pose, metres, y up: each joint's offset from its parent with every rotation
+    /// zero (the root's: its rest position). What a `.bvh` output is built on; empty in
+    /// models made before it (the BVH writer then takes the output's mean bone lengths).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub offsets: Vec<[f64; 3]>,
 }
 
 fn field(path: &str, reason: impl Into<String>) -> LoadError {
@@ -154,6 +160,12 @@ impl ModelConfig {
             if !ok {
                 return bad(format!("joint {i} (`{}`) has parent {p}; the root is joint 0 with parent -1 and every other parent comes earlier", s.names[i]));
             }
+        }
+        if !s.offsets.is_empty() && s.offsets.len() != j {
+            return bad(format!("{j} joints but {} offsets", s.offsets.len()));
+        }
+        if let Some(i) = s.offsets.iter().position(|o| o.iter().any(|v| !v.is_finite() || v.abs() > 100.0)) {
+            return bad(format!("offset of joint {i} is not a finite length within 100 m"));
         }
         for (i, &m) in s.mirror.iter().enumerate() {
             if m >= j || s.mirror[m] != i {

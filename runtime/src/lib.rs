@@ -3,6 +3,7 @@
 //! line lives beside it in `src/cli/` and `src/main.rs`.
 
 pub mod audio;
+pub mod bvh;
 pub mod compute;
 pub mod config;
 pub mod error;
@@ -21,5 +22,5 @@ pub mod text;
 pub use compute::Threaded;
 pub use config::ModelConfig;
 pub use error::LoadError;
-pub use generate::{Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Motion, Request};
+pub use generate::{Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Motion, Progress, Request};
 pub use model::Model;

@@ -3,7 +3,7 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::{eval, generate, info, render};
+use cli::{eval, generate, info, render, Failure};
 use mofusion_runtime::Model;
 use std::process::ExitCode;
 
@@ -43,7 +43,7 @@ enum Command {
     Eval(eval::EvalArgs),
 }
 
-fn run(cli: Cli) -> Result<(), String> {
+fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Info { model, frames } => {
             let m = Model::load(&model).map_err(|e| format!("{model}: {e}"))?;
@@ -63,7 +63,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let (mel, frames) =
                 mofusion_runtime::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
             mofusion_runtime::npy::write(&output, &[frames, cfg.n_mels], &mel)
-                .map_err(|e| format!("cannot write {}: {e}", output.display()))?;
+                .map_err(|e| Failure::Run(format!("cannot write {}: {e}", output.display())))?;
             println!(
                 "{}: {frames} frames × {} bands from {:.2} s at {} Hz ({} channels)",
                 output.display(),
@@ -93,8 +93,8 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
+            eprintln!("error: {}", e.message());
+            ExitCode::from(e.code())
         }
     }
 }

@@ -1,19 +1,26 @@
-//! Writing a generated motion by the output's extension: `.npy` (float32 [frames, joints, 3]),
-//! `.json` (`{"fps", "frames", "joints", "names", "positions": [[[x, y, z], …], …]}`) or `.csv`
-//! (`frame,joint,x,y,z` a row), metres, y up; always atomically.
+//! Motion files by extension. Written: `.npy` (float32 [frames, joints, 3]), `.json`
+//! (`{"fps", "frames", "joints", "names", "positions": [[[x, y, z], …], …]}`), `.csv`
+//! (`frame,joint,x,y,z` a row) and `.bvh` (the skeleton's rest offsets, rotations solved from
+//! the positions: [`crate::bvh::solve`]); metres, y up; always atomically. Read: `.npy` and
+//! `.bvh` (forward kinematics, cm or m, resampled to the model's frame rate).
 
+use crate::bvh::{self, Units};
+use crate::config::Skeleton;
 use crate::fsutil::write_atomic;
 use crate::generate::Motion;
 use std::fmt::Write;
 use std::path::Path;
 
 /// The formats `write` knows, by extension.
-pub const EXTENSIONS: [&str; 3] = ["npy", "json", "csv"];
+pub const EXTENSIONS: [&str; 4] = ["npy", "json", "csv", "bvh"];
+
+fn extension(path: &Path) -> String {
+    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+}
 
 /// Refuse an output path before any work: an unknown extension or a missing folder.
 pub fn check_output(path: &Path) -> Result<(), String> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    if !EXTENSIONS.contains(&ext.as_str()) {
+    if !EXTENSIONS.contains(&extension(path).as_str()) {
         return Err(format!("{}: the output must end in .{}", path.display(), EXTENSIONS.join(", .")));
     }
     match path.parent() {
@@ -24,11 +31,27 @@ pub fn check_output(path: &Path) -> Result<(), String> {
     }
 }
 
-/// Write `m` to `path` in the format its extension names; `names` are the joints'.
-pub fn write(path: &Path, m: &Motion, names: &[String]) -> Result<(), String> {
+/// How `.bvh` outputs are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BvhOptions {
+    /// Position channels on every joint, so the file gives back the positions exactly (else
+    /// only the root's, and the bones keep their rest lengths).
+    pub translations: bool,
+}
+
+impl Default for BvhOptions {
+    fn default() -> Self {
+        BvhOptions { translations: true }
+    }
+}
+
+/// Write `m` to `path` in the format its extension names, on `skeleton`. Returns warnings
+/// (a `.bvh` for a skeleton without rest offsets).
+pub fn write(path: &Path, m: &Motion, skeleton: &Skeleton, opts: BvhOptions) -> Result<Vec<String>, String> {
     check_output(path)?;
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    let bytes = match ext.as_str() {
+    let names = &skeleton.names;
+    let mut warnings = vec![];
+    let bytes = match extension(path).as_str() {
         "npy" => crate::npy::encode(&[m.frames, m.joints, 3], &m.positions),
         "json" => {
             let frames: Vec<Vec<[f32; 3]>> =
@@ -37,6 +60,27 @@ pub fn write(path: &Path, m: &Motion, names: &[String]) -> Result<(), String> {
                 "fps": m.fps, "frames": m.frames, "joints": m.joints, "names": names, "positions": frames,
             });
             v.to_string().into_bytes()
+        }
+        "bvh" => {
+            let p: Vec<f64> = m.positions.iter().map(|&v| v as f64).collect();
+            let offsets = if skeleton.offsets.len() == m.joints {
+                skeleton.offsets.clone()
+            } else {
+                warnings.push(format!(
+                    "{}: the model's skeleton has no rest offsets; the BVH's are the motion's mean bone lengths",
+                    path.display()
+                ));
+                bvh::solve::offsets_from(&p, &skeleton.parents)
+            };
+            let solved = bvh::solve(&p, names, &skeleton.parents, &offsets, m.fps, opts.translations);
+            if !opts.translations {
+                warnings.push(format!(
+                    "{}: rest bone lengths kept; joints are up to {:.1} mm from the generated positions",
+                    path.display(),
+                    solved.max_error_m * 1000.0
+                ));
+            }
+            bvh::to_text(&solved.bvh).into_bytes()
         }
         _ => {
             let mut s = String::from("frame,joint,x,y,z\n");
@@ -49,5 +93,62 @@ pub fn write(path: &Path, m: &Motion, names: &[String]) -> Result<(), String> {
             s.into_bytes()
         }
     };
-    write_atomic(path, &bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    write_atomic(path, &bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Ok(warnings)
+}
+
+/// Linear interpolation in time, `[frames, J, 3]` at `fps_in` → at `fps_out` (as
+/// `mofusion_ref.data.resample`).
+pub fn resample(p: &[f64], joints: usize, fps_in: f64, fps_out: f64) -> Vec<f64> {
+    let w = joints * 3;
+    let n = p.len() / w;
+    if (fps_in - fps_out).abs() < 1e-3 * fps_out || n == 0 {
+        return p.to_vec();
+    }
+    let m = ((n - 1) as f64 / fps_in * fps_out + 1e-9).floor() as usize + 1;
+    let mut out = Vec::with_capacity(m * w);
+    for k in 0..m {
+        let t = k as f64 * fps_in / fps_out;
+        let i0 = (t.floor() as usize).min(n - 1);
+        let i1 = (i0 + 1).min(n - 1);
+        let a = t - i0 as f64;
+        out.extend((0..w).map(|c| p[i0 * w + c] * (1.0 - a) + p[i1 * w + c] * a));
+    }
+    out
+}
+
+/// A motion for a model: `[frames, joints, 3]` float32 metres at `fps`, from `.npy` (as
+/// `generate` writes it) or `.bvh` (the skeleton's joints picked by name; `units` for its
+/// lengths). The error names the file and the problem.
+pub fn read(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<Vec<f32>, String> {
+    let joints = skeleton.names.len();
+    let p = match extension(path).as_str() {
+        "npy" => {
+            let (shape, p) = crate::npy::read(path).map_err(|e| e.to_string())?;
+            if shape.len() != 3 || shape[1] != joints || shape[2] != 3 || shape[0] == 0 {
+                return Err(format!(
+                    "{}: shape {shape:?}, expected [frames, {joints}, 3] for the model's skeleton",
+                    path.display()
+                ));
+            }
+            p
+        }
+        "bvh" => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let b = bvh::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+            if b.frames == 0 {
+                return Err(format!("{}: the BVH has no frames", path.display()));
+            }
+            let all = bvh::positions(&b);
+            let scale = bvh::to_metres(units, &all, &b.parents);
+            let picked = bvh::select(&b, &all, &skeleton.names).map_err(|e| format!("{}: {e}", path.display()))?;
+            let metres: Vec<f64> = picked.iter().map(|v| v * scale).collect();
+            resample(&metres, joints, b.fps(), fps).iter().map(|&v| v as f32).collect()
+        }
+        other => return Err(format!("{}: cannot read .{other} motions (.npy or .bvh)", path.display())),
+    };
+    if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+        return Err(format!("{}: NaN or infinity at value {i}", path.display()));
+    }
+    Ok(p)
 }

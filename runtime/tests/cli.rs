@@ -366,3 +366,104 @@ fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `mofusion ARGS` with the shipped models: (exit code, stdout, stderr).
+fn shipped(args: &[&str]) -> (i32, String, String) {
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let out = Command::new(env!("CARGO_BIN_EXE_mofusion")).args(args).env("MOFUSION_MODELS", &models).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8(out.stdout).unwrap(), String::from_utf8(out.stderr).unwrap())
+}
+
+#[test]
+fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
+    let dir = temp_dir("bvh");
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
+    let m = model.to_str().unwrap();
+    let (bvh, npy, gif) = (dir.join("a.bvh"), dir.join("a.npy"), dir.join("a.gif"));
+    for out in [&bvh, &npy] {
+        let args = ["generate", m, "--seconds", "1", "--steps", "2", "--prompt", "a person walks happily", "-o"];
+        let (code, _, err) = shipped(&[&args[..], &[out.to_str().unwrap()]].concat());
+        assert_eq!(code, 0, "{err}");
+    }
+    let text = std::fs::read_to_string(&bvh).unwrap();
+    assert!(
+        text.starts_with("HIERARCHY\nROOT Hips\n{\n  OFFSET 0.000000 0.859"),
+        "the shipped rest pose: {}",
+        &text[..60]
+    );
+    assert!(text.contains("MOTION\nFrames: 30\nFrame Time: 0.03333333\n"));
+    let (code, out, err) = shipped(&["render", bvh.to_str().unwrap(), "-o", gif.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("30 frames of 21 joints"), "{out}");
+    // eval of the .bvh and of the .npy of the same seed: the same numbers (the BVH holds the
+    // positions to a micrometre)
+    let (code, a, err) = shipped(&["eval", bvh.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let (_, b, _) = shipped(&["eval", npy.to_str().unwrap(), "--json"]);
+    let (a, b): (serde_json::Value, serde_json::Value) =
+        (serde_json::from_str(&a).unwrap(), serde_json::from_str(&b).unwrap());
+    let (x, y) = (a["mean"]["bone_std_mm"].as_f64().unwrap(), b["mean"]["bone_std_mm"].as_f64().unwrap());
+    assert!((x - y).abs() < 0.01, "bone std {x} mm from the BVH, {y} mm from the npy");
+    // --bvh-rigid: rotations only, and a warning saying how far that moves the joints
+    let rigid = dir.join("rigid.bvh");
+    let args = ["generate", m, "--seconds", "1", "--steps", "2", "--bvh-rigid", "-o", rigid.to_str().unwrap()];
+    let (code, _, err) = shipped(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("rest bone lengths kept; joints are up to"), "{err}");
+    assert!(std::fs::read_to_string(&rigid)
+        .unwrap()
+        .contains("JOINT Spine\n  {\n    OFFSET 0.001926 0.157341 0.001208\n    CHANNELS 3 Zrotation"));
+    // --known takes the BVH: forecasting from its first 10 frames keeps them
+    let cont = dir.join("cont.npy");
+    let args =
+        ["generate", m, "--frames", "30", "--steps", "2", "--known", bvh.to_str().unwrap(), "--forecast", "10", "-o"];
+    let (code, _, err) = shipped(&[&args[..], &[cont.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{err}");
+    let (_, seed) = mofusion_runtime::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    let (_, got) = mofusion_runtime::npy::decode(&std::fs::read(&cont).unwrap()).unwrap();
+    let worst = seed[..10 * 63].iter().zip(&got[..10 * 63]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(worst < 0.02, "held frames moved by {worst} m");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_input_exits_2_and_a_failed_run_1_and_neither_leaves_a_file() {
+    let dir = temp_dir("codes");
+    let out = dir.join("m.npy");
+    let o = out.to_str().unwrap();
+    let wrong = dir.join("wrong.bvh");
+    std::fs::write(&wrong, "HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.033\n0 0 0\n").unwrap();
+    let order = dir.join("order.bvh");
+    std::fs::write(&order, std::fs::read_to_string(&wrong).unwrap().replace("Zposition", "Zspin")).unwrap();
+    let (w, r) = (wrong.to_str().unwrap(), order.to_str().unwrap());
+    let missing = dir.join("nope.npy");
+    let gif = dir.join("x.gif");
+    for (args, want) in [
+        (vec!["generate", "--frames", "8", "--bogus", "-o", o], "unexpected argument '--bogus'"),
+        (vec!["generate", "missing.safetensors", "--frames", "8", "-o", o], "missing.safetensors: "),
+        (vec!["generate", "--seconds", "0", "-o", o], "--seconds 0: must be a positive number"),
+        (
+            vec!["generate", "--seconds", "700", "--steps", "1", "-o", o],
+            "21000 frames requested, the generator allows at most 18000",
+        ),
+        (vec!["generate", "--frames", "8", "--samples", "0", "-o", o], "0 is not in 1..=10000"),
+        (vec!["generate", "--frames", "8", "-o", "/nonexistent-dir/m.npy"], "does not exist"),
+        (vec!["generate", "--frames", "8", "-o", "m.mp3"], "must end in .npy, .json, .csv, .bvh"),
+        (vec!["generate", "--frames", "8", "--known", w, "--forecast", "1", "-o", o], "missing Hips, Spine, Chest"),
+        (vec!["render", w, "-o", gif.to_str().unwrap()], "do not match the model's skeleton: missing Hips"),
+        (vec!["eval", r], "joint Pelvis: channel order not readable: unknown channel \"Zspin\""),
+        (vec!["eval", missing.to_str().unwrap()], "nope.npy"),
+    ] {
+        let (code, _, err) = shipped(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "one error line: {err}");
+    }
+    assert!(!out.exists() && !gif.exists());
+    // good input, but the output cannot be written (a folder where files cannot be made): 1
+    let (code, _, err) = shipped(&["generate", "--frames", "8", "--steps", "1", "-o", "/proc/m.npy"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("cannot write /proc/m.npy"), "{err}");
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "only the two BVH inputs are there");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

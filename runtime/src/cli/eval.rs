@@ -2,7 +2,7 @@
 
 use clap::Args;
 use mofusion_runtime::eval::{kinematics, Kinematics, Rig};
-use mofusion_runtime::{npy, Model};
+use mofusion_runtime::{motion_io, Model};
 use std::fmt::Write;
 use std::path::PathBuf;
 
@@ -10,9 +10,13 @@ use std::path::PathBuf;
 #[derive(Args, Debug)]
 #[command(after_help = "Example: mofusion eval walk.npy run.npy --json")]
 pub struct EvalArgs {
-    /// Motions: float32 `.npy` [frames, joints, 3], metres, y up.
+    /// Motions: float32 `.npy` [frames, joints, 3], metres, y up, or `.bvh` files with the
+    /// model's joint names.
     #[arg(required = true)]
     motions: Vec<PathBuf>,
+    /// Units of BVH motions: auto (cm when bones are longer than 2 units), m or cm.
+    #[arg(long, value_parser = super::units, default_value = "auto")]
+    bvh_units: mofusion_runtime::bvh::Units,
     /// The model whose skeleton and frame rate the motions have (default: the shipped model).
     #[arg(long)]
     model: Option<PathBuf>,
@@ -50,12 +54,9 @@ pub fn run(a: EvalArgs) -> Result<String, String> {
     let joints = sk.parents.len();
     let mut rows = Vec::new();
     for path in &a.motions {
-        let (shape, p) = npy::read(path).map_err(|e| e.to_string())?;
-        if shape.len() != 3 || shape[1] != joints || shape[2] != 3 || shape[0] < 2 {
-            return Err(format!("{}: shape {shape:?}, expected [frames ≥ 2, {joints}, 3]", path.display()));
-        }
-        if let Some(i) = p.iter().position(|v| !v.is_finite()) {
-            return Err(format!("{}: NaN or infinity at value {i}", path.display()));
+        let p = motion_io::read(path, sk, model.core_config().fps, a.bvh_units)?;
+        if p.len() < 2 * joints * 3 {
+            return Err(format!("{}: one frame; the metrics need at least 2", path.display()));
         }
         rows.push((path.display().to_string(), kinematics(&p, joints, model.core_config().fps, &rig)));
     }

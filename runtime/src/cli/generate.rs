@@ -1,5 +1,6 @@
-//! `mofusion generate`: one request from the command line to a `.npy` motion.
+//! `mofusion generate`: one request from the command line to a motion file.
 
+use super::Failure;
 use clap::Args;
 use mofusion_core::{Method, Spacing};
 use mofusion_runtime::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request, Threaded};
@@ -23,7 +24,8 @@ pub struct GenerateArgs {
     /// A model file (default: the shipped model, `models/bandai-text-int8.safetensors`).
     model: Option<String>,
     /// Where to write the motion, metres, y up, by extension: `.npy` (float32 [frames, joints,
-    /// 3]), `.json` or `.csv` (frame, joint, x, y, z).
+    /// 3]), `.json`, `.csv` (frame, joint, x, y, z) or `.bvh` (rotations solved from the
+    /// positions on the model's rest skeleton).
     #[arg(short, long)]
     output: PathBuf,
     /// Length in seconds (at the model's fps).
@@ -66,8 +68,8 @@ pub struct GenerateArgs {
     /// into log-mel frames on the device. Without a length, the motion lasts as long as it.
     #[arg(long)]
     music: Option<PathBuf>,
-    /// Known motion, float32 `.npy` [frames, joints, 3] in metres, with --forecast,
-    /// --keyframes or --joints saying which parts are held.
+    /// Known motion, float32 `.npy` [frames, joints, 3] in metres or a `.bvh` with the model's
+    /// joint names, with --forecast, --keyframes or --joints saying which parts are held.
     #[arg(long)]
     known: Option<PathBuf>,
     /// Hold the first N frames of --known (forecasting from a seed motion).
@@ -79,6 +81,16 @@ pub struct GenerateArgs {
     /// Hold these joints of --known in every frame (include the root, joint 0).
     #[arg(long, requires = "known", value_delimiter = ',')]
     joints: Vec<usize>,
+    /// Units of a BVH --known: auto (cm when bones are longer than 2 units), m or cm.
+    #[arg(long, value_parser = super::units, default_value = "auto")]
+    bvh_units: mofusion_runtime::bvh::Units,
+    /// A `.bvh` output with rotations only (rest bone lengths; the file then gives the
+    /// positions back only to within the motion's bone-length variation).
+    #[arg(long)]
+    bvh_rigid: bool,
+    /// Threads (default: MOFUSION_THREADS, else one per core).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    threads: Option<u32>,
     /// Print nothing on stderr.
     #[arg(long, short)]
     quiet: bool,
@@ -91,7 +103,7 @@ pub struct GenerateArgs {
     samples: u32,
 }
 
-pub fn run(a: GenerateArgs) -> Result<String, String> {
+pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let path = match &a.model {
         Some(m) => PathBuf::from(m),
         None => super::default_model::find()?,
@@ -115,7 +127,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let frames = match (a.frames, a.seconds, &music) {
         (Some(f), _, _) => f,
         (None, Some(s), _) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
-        (None, Some(s), _) => return Err(format!("--seconds {s}: must be a positive number")),
+        (None, Some(s), _) => return Err(format!("--seconds {s}: must be a positive number").into()),
         (None, None, Some((_, _, seconds))) => ((seconds * fps).floor() as usize).max(1),
         (None, None, None) => return Err("give the length with --seconds or --frames".into()),
     };
@@ -126,7 +138,7 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
     let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
     if let Some((shape, values)) = &condition {
         if shape.len() != 2 {
-            return Err(format!("--condition: shape {shape:?}, expected [tokens, features]"));
+            return Err(format!("--condition: shape {shape:?}, expected [tokens, features]").into());
         }
         req.condition = match model.core_config().conditioning.kind {
             mofusion_core::Conditioning::Audio => Condition::Audio { mel: values, tokens: shape[0] },
@@ -168,12 +180,23 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
         _ => {}
     }
     let joints = model.core_config().joints();
-    let known = a.known.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
+    let skeleton = &model.config.file.skeleton;
+    let known = a
+        .known
+        .as_ref()
+        .map(|p| mofusion_runtime::motion_io::read(p, skeleton, fps, a.bvh_units))
+        .transpose()
+        .map_err(|e| format!("--known: {e}"))?;
     let mask = match &known {
         None => None,
-        Some((shape, _)) => {
-            if shape.as_slice() != [frames, joints, 3] {
-                return Err(format!("--known: shape {shape:?}, the motion is [{frames}, {joints}, 3]"));
+        Some(positions) => {
+            if positions.len() != frames * joints * 3 {
+                return Err(format!(
+                    "--known: {} frames, the motion is {frames} (give --frames {} or a matching --seconds)",
+                    positions.len() / (joints * 3),
+                    positions.len() / (joints * 3)
+                )
+                .into());
             }
             Some(match (a.forecast, a.keyframes.is_empty(), a.joints.is_empty()) {
                 (Some(k), true, true) => KnownMotion::forecast_mask(frames, joints, k),
@@ -183,36 +206,60 @@ pub fn run(a: GenerateArgs) -> Result<String, String> {
             })
         }
     };
-    if let (Some((_, positions)), Some(mask)) = (&known, &mask) {
+    if let (Some(positions), Some(mask)) = (&known, &mask) {
         req.known = Some(KnownMotion { positions, mask });
     }
     let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
-    let mut generator = Generator::new(&model, Threaded::global(), options).map_err(|e| e.to_string())?;
-    let names = &model.config.file.skeleton.names;
+    let threads;
+    let compute: &Threaded = match a.threads {
+        Some(n) => {
+            threads = Threaded::new(n as usize);
+            &threads
+        }
+        None => Threaded::global(),
+    };
+    let mut generator = Generator::new(&model, compute, options).map_err(|e| e.to_string())?;
+    let bvh = mofusion_runtime::motion_io::BvhOptions { translations: !a.bvh_rigid };
+    let write = |path: &std::path::Path, m: &mofusion_runtime::Motion| -> Result<(), Failure> {
+        for w in mofusion_runtime::motion_io::write(path, m, skeleton, bvh).map_err(Failure::Run)? {
+            if !a.quiet {
+                eprintln!("warning: {w}");
+            }
+        }
+        Ok(())
+    };
     let start = Instant::now();
     // K samples from seeds seed … seed + K − 1: one `.npy` of [K, frames, joints, 3], or
     // NAME-i.ext for the other formats
     let mut all = Vec::new();
     let mut motion = None;
     let k = a.samples as usize;
+    let mut bar = super::progress::Bar::new(!a.quiet);
     for i in 0..k {
         req.seed = a.seed.wrapping_add(i as u64);
-        let m = generator.generate(&req).map_err(|e| e.to_string())?;
+        bar.sample(i, k);
+        let m = generator.generate_with(&req, &mut |p| bar.update(p));
+        let m = m.map_err(|e| {
+            bar.finish();
+            e.to_string()
+        })?;
         if k > 1 {
             if is_npy(&a.output) {
                 all.extend_from_slice(&m.positions);
             } else {
-                mofusion_runtime::motion_io::write(&numbered(&a.output, i), &m, names)?;
+                write(&numbered(&a.output, i), &m)?;
             }
         }
         motion = Some(m);
     }
+    bar.finish();
     let seconds = start.elapsed().as_secs_f64();
     let motion = motion.expect("at least one sample");
     if k == 1 {
-        mofusion_runtime::motion_io::write(&a.output, &motion, names)?;
+        write(&a.output, &motion)?;
     } else if is_npy(&a.output) {
-        npy::write(&a.output, &[k, motion.frames, motion.joints, 3], &all).map_err(|e| e.to_string())?;
+        npy::write(&a.output, &[k, motion.frames, motion.joints, 3], &all)
+            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", a.output.display())))?;
     }
     let motion_seconds = k as f64 * motion.frames as f64 / fps;
     let rtf = motion_seconds / seconds.max(1e-9);

@@ -9,7 +9,7 @@ pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use windows::{windows, Window};
 
 use crate::model::Model;
-use mofusion_core::diffusion::{sample, Known, NoTrace, Sampling};
+use mofusion_core::diffusion::{sample, Known, Sampling, Trace};
 use mofusion_core::motion::{channel_mask, from_positions, to_positions, Heading};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
@@ -114,6 +114,15 @@ impl<'m> Generator<'m> {
     }
 
     pub fn generate(&mut self, req: &Request) -> Result<Motion, GenerateError> {
+        self.generate_with(req, &mut |_| {})
+    }
+
+    /// [`Generator::generate`], calling `progress` after every denoising step of every window.
+    pub fn generate_with(
+        &mut self,
+        req: &Request,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<Motion, GenerateError> {
         let cfg = self.model.core_config();
         let (c, joints) = (cfg.channels, cfg.joints());
         let frames = req.frames;
@@ -140,7 +149,12 @@ impl<'m> Generator<'m> {
         let cx = self.cx;
         let plan = self.plan.clone();
         let mut ws = Workspace::new(plan, &mut self.buf)?;
-        for w in windows(frames, self.window, self.overlap, cfg.frame_multiple()) {
+        let all = windows(frames, self.window, self.overlap, cfg.frame_multiple());
+        let steps = match req.method {
+            mofusion_core::Method::Ddim { steps, .. } => steps as usize,
+            mofusion_core::Method::Ddpm => cfg.diffusion.steps as usize,
+        };
+        for (wi, w) in all.iter().enumerate() {
             let (n, len) = (w.padded * c, w.len * c);
             // known parts of this window in metres: the request's, then the held overlap
             self.window_pos.clear();
@@ -175,12 +189,14 @@ impl<'m> Generator<'m> {
                     }
                 }
             }
-            set_condition(&self.unet, cx, &mut ws, req, &w, cfg)?;
+            set_condition(&self.unet, cx, &mut ws, req, w, cfg)?;
             let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
             let s = Sampling { method: req.method, guidance: req.guidance, known };
             self.x.clear();
             self.x.resize(n, 0.0);
-            sample(&self.unet, cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut NoTrace)?;
+            let windows = all.len();
+            let mut trace = Reporter(|step| progress(Progress { window: wi, windows, step, steps }));
+            sample(&self.unet, cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut trace)?;
             let new = &mut self.window_pos[..len];
             to_positions(&self.x[..len], mean, std, new)?;
             if let Some(h) = &heading {
@@ -323,4 +339,30 @@ fn set_condition(
         }
     }
     Ok(())
+}
+
+/// Where a generation is: after `step` of `steps` denoising steps of window `window` (from 0)
+/// of `windows`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Progress {
+    pub window: usize,
+    pub windows: usize,
+    pub step: usize,
+    pub steps: usize,
+}
+
+impl Progress {
+    /// The fraction done, 0..=1.
+    pub fn fraction(&self) -> f64 {
+        (self.window * self.steps + self.step) as f64 / (self.windows * self.steps).max(1) as f64
+    }
+}
+
+/// The sampler's trace as a progress callback (step 0 is the start).
+struct Reporter<F: FnMut(usize)>(F);
+
+impl<F: FnMut(usize)> Trace for Reporter<F> {
+    fn step(&mut self, index: usize, _t: Option<u32>, _x: &[f32]) {
+        (self.0)(index);
+    }
 }
