@@ -31,3 +31,53 @@ fn kinematic_metrics_match_the_python_reference() {
         }
     }
 }
+
+/// AIST++'s features and the set metrics against `export/python/metrics_reference.py`
+/// (numpy/scipy, from the published definitions) on `tests/data/eval/sets.safetensors`.
+#[test]
+fn features_fid_diversity_and_multimodality_match_the_python_reference() {
+    use mofusion_runtime::eval::{features, sets};
+    let v = Vectors::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/eval/sets.safetensors")).unwrap();
+    let model = Model::load(reference_dir().join("tiny-none.safetensors")).unwrap();
+    let roles = features::roles(&model.config.file.skeleton.names).unwrap();
+    let fps: f64 = v.meta("fps").unwrap();
+    let scalar = |name: &str, got: f64| {
+        let want: f64 = v.meta(name).unwrap();
+        let e = ((got - want) / want).powi(2);
+        println!("{name}: {got:.9} vs {want:.9} (NMSE {e:.1e})");
+        assert!(e <= 1e-9, "{name}: {got} vs {want}");
+    };
+    let rows = |name: &str, d: usize| -> Vec<Vec<f64>> {
+        v.get(name).chunks_exact(d).map(|r| r.iter().map(|&x| x as f64).collect()).collect()
+    };
+    let (mut ka, mut kb) = (vec![], vec![]);
+    for (set, n, out) in [("a", 4, &mut ka), ("b", 3, &mut kb)] {
+        let (want_k, want_g) = (rows(&format!("kinetic_{set}"), 63), rows(&format!("geometric_{set}"), 32));
+        for i in 0..n {
+            let p = v.get(&format!("{set}.{i}"));
+            let k = features::kinetic(p, 21, fps);
+            let g = features::geometric(p, 21, fps, &roles);
+            let e = mofusion_tests::nmse(
+                &k.iter().map(|&x| x as f32).collect::<Vec<_>>(),
+                &want_k[i].iter().map(|&x| x as f32).collect::<Vec<_>>(),
+            );
+            assert!(e <= 1e-9, "kinetic {set}.{i}: NMSE {e:e}");
+            let g32: Vec<f32> = g.iter().map(|&x| x as f32).collect();
+            let w32: Vec<f32> = want_g[i].iter().map(|&x| x as f32).collect();
+            assert_eq!(g32, w32, "geometric {set}.{i} (fractions of frames: exact)");
+            // the stored float32 values, as the reference computed the set metrics on them
+            out.push(k.iter().map(|&x| x as f32 as f64).collect::<Vec<f64>>());
+        }
+    }
+    // the Fréchet distance on better-conditioned sets (more rows than dimensions)
+    let (fa, fb) = (rows("fid_a", 6), rows("fid_b", 6));
+    let by = sets::moments(&fa);
+    scalar("fid", sets::fid(&sets::normalise(&fa, &by), &sets::normalise(&fb, &by)));
+    let by = sets::moments(&ka);
+    scalar("diversity", sets::diversity(&sets::normalise(&ka, &by)));
+    let kn = sets::normalise(&kb, &by);
+    scalar("multimodality", sets::multimodality(&[kn[..2].to_vec(), kn[1..].to_vec()]));
+    // a set against itself: FID 0
+    let n = sets::normalise(&fa, &sets::moments(&fa));
+    assert!(sets::fid(&n, &n).abs() < 1e-9);
+}

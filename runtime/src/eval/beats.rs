@@ -1,0 +1,1 @@
+//! Beats (placeholder replaced below).
