@@ -54,8 +54,9 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", required=True, help="folder of BVH files (Bandai-Namco layout)")
     p.add_argument("--out", required=True)
-    p.add_argument("--conditioning", choices=["none", "text"], default="text")
-    p.add_argument("--features", help="text features (text_features.py) for --conditioning text")
+    p.add_argument("--conditioning", choices=["none", "text", "audio"], default="text")
+    p.add_argument("--features", help="text features (text_features.py) for --conditioning text, "
+                   "music log-mel features (beat_music.py) for --conditioning audio")
     p.add_argument("--prediction", choices=["epsilon", "sample", "v"], default="sample")
     p.add_argument("--dim", type=int, default=64)
     p.add_argument("--mults", default="1,2,4")
@@ -104,6 +105,8 @@ class Windows:
     """Random training windows [window, C] in normalised channels, with their condition."""
 
     def __init__(self, clips, window, skeleton, rng, texts=None):
+        """`texts`: text features by sentence, or [`MusicFeatures`] (then the condition of a
+        window is its clip's music over the window's time)."""
         self.clips, self.window, self.rng, self.texts = clips, window, rng, texts
         names = skeleton["names"]
         self.lh, self.rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
@@ -129,10 +132,41 @@ class Windows:
         if mirrored:
             content = MIRRORED_CONTENT.get(content, content)
         sentence = None
-        if self.texts is not None:
+        if isinstance(self.texts, MusicFeatures):
+            arrangement = self.texts.arrangements[self.rng.integers(0, len(self.texts.arrangements))]
+            sentence = self.texts.key(clip["name"], arrangement, start, self.window)
+        elif self.texts is not None:
             options = sentences(content, clip["style"])
             sentence = options[self.rng.integers(0, len(options))]
         return self.window_of(clip, start, mirrored), sentence
+
+
+class MusicFeatures:
+    """Log-mel frames of each clip's music (beat_music.py), looked up by (CLIP#ARRANGEMENT,
+    first token, end token): the tokens of a window from frame `start`, as the runtime's
+    generator picks them (Config::token_at, tokens_covering; 31.25 tokens/s at 30 fps)."""
+
+    RATE = 31.25
+
+    def __init__(self, path):
+        from safetensors.torch import load_file
+
+        tensors = load_file(path)
+        with open(path[: -len(".safetensors")] + ".json") as f:
+            names = json.load(f)
+        self.mel = {n: tensors[f"prompt_bank.{i}"].float() for i, n in enumerate(names)}
+        self.arrangements = sorted({n.split("#")[1] for n in names})
+
+    def key(self, clip, arrangement, start, window):
+        name = f"{clip}#{arrangement}"
+        n = self.mel[name].shape[0]
+        t0 = min(math.floor(start * self.RATE / 30.0), n - 1)
+        t1 = min(max(math.ceil((start + window) * self.RATE / 30.0), t0 + 1), n)
+        return (name, t0, t1)
+
+    def __getitem__(self, key):
+        name, t0, t1 = key
+        return self.mel[name][t0:t1]
 
 
 def load_features(path):
@@ -223,7 +257,8 @@ def main(argv=None):
     train = [c for c in clips if c["name"] not in HELD_OUT]
     held = [c for c in clips if c["name"] in HELD_OUT]
     assert len(held) == len(HELD_OUT), "a held-out clip is missing from --data"
-    texts = load_features(a.features) if a.conditioning == "text" else None
+    texts = {"text": lambda: load_features(a.features), "audio": lambda: MusicFeatures(a.features),
+             "none": lambda: None}[a.conditioning]()
 
     # statistics of the training windows (both mirror images), seeded
     stat_rng = np.random.default_rng(12345)
@@ -278,7 +313,7 @@ def main(argv=None):
 
     def validate():
         g = torch.Generator().manual_seed(4242)
-        ctx, mask = (batch_context(val_sent, texts, 0.0, g) if texts else (None, None))
+        ctx, mask = (batch_context(val_sent, texts, 0.0, g) if texts is not None else (None, None))
         with torch.no_grad():
             _, parts, l_da = compute_loss(ema, kin, val_x0, val_t, abar, ctx, mask, a, g)
         bins = {f"val_t{lo}": l_da[(val_t >= lo) & (val_t < lo + 250)].mean().item() for lo in (0, 250, 500, 750)}
@@ -309,7 +344,8 @@ def main(argv=None):
         batch = [windows.draw() for _ in range(a.batch)]
         x0 = (torch.tensor(np.stack([b[0] for b in batch]), dtype=torch.float32) - mean) / std
         t = torch.randint(0, T, (a.batch,), generator=gen)
-        ctx, mask = (batch_context([b[1] for b in batch], texts, a.cond_dropout, gen) if texts else (None, None))
+        ctx, mask = (batch_context([b[1] for b in batch], texts, a.cond_dropout, gen)
+                     if texts is not None else (None, None))
         for group in opt.param_groups:
             group["lr"] = lr_at(step, a)
         loss, parts, _ = compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen)
