@@ -117,6 +117,46 @@ pub fn resample(p: &[f64], joints: usize, fps_in: f64, fps_out: f64) -> Vec<f64>
     out
 }
 
+/// The motions of a file: one, or K from a `.npy` of `[K, frames, joints, 3]` (what
+/// `generate --samples K` writes: K samples of one condition).
+pub fn read_samples(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<Vec<Vec<f32>>, String> {
+    if extension(path) == "npy" {
+        let (shape, p) = crate::npy::read(path).map_err(|e| e.to_string())?;
+        let joints = skeleton.names.len();
+        if shape.len() == 4 && shape[0] > 0 && shape[1] > 0 && shape[2] == joints && shape[3] == 3 {
+            if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+                return Err(format!("{}: NaN or infinity at value {i}", path.display()));
+            }
+            let n = shape[1] * joints * 3;
+            return Ok(p.chunks_exact(n).map(<[f32]>::to_vec).collect());
+        }
+    }
+    Ok(vec![read(path, skeleton, fps, units)?])
+}
+
+/// The motion files (`.npy`, `.bvh`) of `paths`, a folder standing for the files in it
+/// (sorted by name).
+pub fn expand(paths: &[std::path::PathBuf]) -> Result<Vec<std::path::PathBuf>, String> {
+    let mut out = vec![];
+    for p in paths {
+        if p.is_dir() {
+            let mut files: Vec<_> = std::fs::read_dir(p)
+                .map_err(|e| format!("{}: {e}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| matches!(extension(f).as_str(), "npy" | "bvh"))
+                .collect();
+            if files.is_empty() {
+                return Err(format!("{}: no .npy or .bvh motions in the folder", p.display()));
+            }
+            files.sort();
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
 /// A motion for a model: `[frames, joints, 3]` float32 metres at `fps`, from `.npy` (as
 /// `generate` writes it) or `.bvh` (the skeleton's joints picked by name; `units` for its
 /// lengths). The error names the file and the problem.

@@ -467,3 +467,71 @@ fn bad_input_exits_2_and_a_failed_run_1_and_neither_leaves_a_file() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "only the two BVH inputs are there");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A 16 kHz mono 16-bit WAV of clicks every `period` s for `seconds` s.
+fn click_wav(path: &std::path::Path, period: f64, seconds: f64) {
+    let n = (seconds * 16000.0) as usize;
+    let mut pcm = vec![0i16; n];
+    let mut t = 0.0;
+    while t < seconds {
+        let i = (t * 16000.0) as usize;
+        for k in 0..400.min(n - i) {
+            pcm[i + k] = ((k as f64 * 0.9).sin() * 20000.0 * (-(k as f64) / 80.0).exp()) as i16;
+        }
+        t += period;
+    }
+    let data: Vec<u8> = pcm.iter().flat_map(|s| s.to_le_bytes()).collect();
+    let mut b = Vec::new();
+    b.extend_from_slice(b"RIFF");
+    b.extend_from_slice(&(36 + data.len() as u32).to_le_bytes());
+    b.extend_from_slice(b"WAVEfmt ");
+    b.extend_from_slice(&16u32.to_le_bytes());
+    b.extend_from_slice(&[1, 0, 1, 0]);
+    b.extend_from_slice(&16000u32.to_le_bytes());
+    b.extend_from_slice(&32000u32.to_le_bytes());
+    b.extend_from_slice(&[2, 0, 16, 0]);
+    b.extend_from_slice(b"data");
+    b.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    b.extend_from_slice(&data);
+    std::fs::write(path, b).unwrap();
+}
+
+#[test]
+fn eval_scores_motion_against_music_and_a_reference_set() {
+    let dir = temp_dir("eval-sets");
+    let set = dir.join("set");
+    std::fs::create_dir_all(&set).unwrap();
+    for seed in ["1", "2", "3"] {
+        let out = set.join(format!("m{seed}.npy"));
+        let args = ["generate", "--frames", "60", "--steps", "2", "--seed", seed, "-q", "-o", out.to_str().unwrap()];
+        assert_eq!(shipped(&args).0, 0);
+    }
+    let s = set.to_str().unwrap();
+    // a set against itself: FID 0, and its Diversity is the reference's
+    let (code, out, err) = shipped(&["eval", s, "--reference", s, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let set_metrics = &j["set"];
+    assert_eq!((set_metrics["motions"].as_u64(), set_metrics["reference_motions"].as_u64()), (Some(3), Some(3)));
+    for k in ["fid_k", "fid_g"] {
+        // round-off of 3 samples in 63 or 32 dimensions (the features' traces are ~60)
+        assert!(set_metrics[k].as_f64().unwrap().abs() < 1e-3, "{k}: {}", set_metrics[k]);
+    }
+    assert_eq!(set_metrics["diversity_k"], set_metrics["reference_diversity_k"]);
+    assert!(set_metrics["diversity_k"].as_f64().unwrap() > 0.1);
+    // 120 BPM clicks: the tracker finds that tempo; both BAS variants are in (0, 1]
+    let wav = dir.join("clicks.wav");
+    click_wav(&wav, 0.5, 6.0);
+    let (code, out, err) = shipped(&["eval", &format!("{s}/m1.npy"), "--music", wav.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let bpm = j["music"]["bpm"].as_f64().unwrap();
+    assert!((bpm - 120.0).abs() < 3.0, "{bpm} BPM");
+    let beats = j["music"]["beats_s"].as_array().unwrap();
+    assert!((10..=12).contains(&beats.len()), "{} beats in 6 s at 120 BPM", beats.len());
+    for k in ["bas_aistpp", "bas_bailando"] {
+        let v = j["motions"][0][k].as_f64().unwrap();
+        assert!(v > 0.0 && v <= 1.0, "{k} {v}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

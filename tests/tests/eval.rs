@@ -81,3 +81,34 @@ fn features_fid_diversity_and_multimodality_match_the_python_reference() {
     let n = sets::normalise(&fa, &sets::moments(&fa));
     assert!(sets::fid(&n, &n).abs() < 1e-9);
 }
+
+/// Music beats, motion beats and both Beat Alignment Scores against
+/// `export/python/beats_reference.py` on `tests/data/eval/beats.safetensors`.
+#[test]
+fn beats_and_beat_alignment_scores_match_the_python_reference() {
+    use mofusion_runtime::eval::beats;
+    let v = Vectors::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/eval/beats.safetensors")).unwrap();
+    let list = |k: &str| -> Vec<f64> { serde_json::from_str(&v.meta::<String>(k).unwrap()).unwrap() };
+    let o = beats::onset_envelope(v.get("mel"), 80);
+    let o32: Vec<f32> = o.iter().map(|&x| x as f32).collect();
+    assert!(mofusion_tests::nmse(&o32, v.get("onset")) <= 1e-9, "onset envelope");
+    let (music, bpm) = beats::music_beats(v.get("mel"), 80);
+    let want_bpm: f64 = v.meta("bpm").unwrap();
+    assert_eq!(bpm, want_bpm);
+    let want = list("music_beats");
+    assert_eq!(music.len(), want.len(), "{music:?} vs {want:?}");
+    assert!(music.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-9), "{music:?} vs {want:?}");
+    let motion = beats::motion_beats(v.get("motion"), 21);
+    assert_eq!(motion, list("motion_beats"));
+    let frames: Vec<f64> = music.iter().map(|t| t * 30.0).collect();
+    for (name, got) in
+        [("bas_fact", beats::bas_fact(&motion, &frames)), ("bas_bailando", beats::bas_bailando(&motion, &frames))]
+    {
+        let want: f64 = v.meta(name).unwrap();
+        let e = ((got - want) / want).powi(2);
+        println!("{name}: {got:.9} vs {want:.9} (NMSE {e:.1e})");
+        assert!(e <= 1e-9, "{name}");
+    }
+    // the F-measure counts each reference beat once
+    assert_eq!(beats::f_measure(&[1.0, 1.01, 2.0], &[1.0, 2.05], 0.07), 0.8);
+}

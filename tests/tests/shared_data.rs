@@ -65,3 +65,27 @@ fn eight_bit_11khz_music_decodes_to_the_right_length() {
     let (mel, frames) = log_mel(&audio, MelConfig::MOFUSION).unwrap();
     assert!(mel.iter().all(|v| v.is_finite()) && frames > 200);
 }
+
+/// The project's beat tracker on the annotated madmom sample, through the runtime's own
+/// front end: F-measure at ±70 ms. librosa's `beat_track` scores the same 0.444 on it (both
+/// lock to ~117 BPM, the annotation says 87.5; `export/python/beats_reference.py --wav`).
+#[test]
+fn the_beat_tracker_finds_the_annotated_beats_of_real_music() {
+    use mofusion_runtime::eval::beats;
+    let Some(path) = shared("audio/madmom-sample.wav") else {
+        println!("MOFUSION_SHARED_DATA not set: real-data suite skipped");
+        return;
+    };
+    let (mel, _) = log_mel(&decode_file(&path).unwrap(), MelConfig::MOFUSION).unwrap();
+    let (found, bpm) = beats::music_beats(&mel, 80);
+    let text = std::fs::read_to_string(shared("audio/madmom-sample.beats").unwrap()).unwrap();
+    let reference: Vec<f64> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_whitespace().next()?.parse().ok())
+        .collect();
+    let f = beats::f_measure(&found, &reference, 0.07);
+    println!("tempo {bpm:.1} BPM, beats {found:?}; F-measure {f:.3} against {reference:?}");
+    assert_eq!(reference.len(), 4);
+    assert!((f - 0.444).abs() < 0.001, "F-measure {f}");
+}
