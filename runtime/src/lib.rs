@@ -18,6 +18,8 @@ pub mod pool;
 pub mod render;
 pub mod store;
 pub mod text;
+pub mod video;
+pub mod viewer;
 
 pub use compute::Threaded;
 pub use config::ModelConfig;

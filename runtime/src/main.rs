@@ -37,7 +37,7 @@ enum Command {
     },
     /// Generate a motion (DDIM or DDPM, guidance, seed motion, keyframes, any length).
     Generate(Box<generate::GenerateArgs>),
-    /// Draw a motion as an animated GIF stick figure (or a still strip of frames).
+    /// Draw a motion as a stick figure: an animated GIF (or a still strip), an mp4, an HTML viewer.
     Render(render::RenderArgs),
     /// Kinematic plausibility of motions: bone-length std, asymmetry, foot skating, jitter.
     Eval(eval::EvalArgs),

@@ -103,6 +103,15 @@ impl<'a> Renderer<'a> {
         [self.positions[i] as f64, self.positions[i + 1] as f64, self.positions[i + 2] as f64]
     }
 
+    /// Frame `f` as `width × height × 3` RGB bytes.
+    pub fn rgb(&self, f: usize) -> Vec<u8> {
+        self.draw(f).iter().flat_map(|&i| PALETTE[i as usize * 3..i as usize * 3 + 3].iter().copied()).collect()
+    }
+
+    pub fn size(&self) -> (u16, u16) {
+        (self.cam.width, self.cam.height)
+    }
+
     /// Frame `f` as `width × height` palette indices.
     pub fn draw(&self, f: usize) -> Vec<u8> {
         let (w, h) = (self.cam.width as usize, self.cam.height as usize);

@@ -535,3 +535,73 @@ fn eval_scores_motion_against_music_and_a_reference_set() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The HTML viewer in real headless Chromium (opt-in: `MOFUSION_CHROMIUM`, the browser, which
+/// `.ci/run` installs and sets): it loads with no error, plays, and a screenshot after playing
+/// differs from the first frame's.
+#[test]
+fn the_html_viewer_plays_in_headless_chromium() {
+    let Ok(browser) = std::env::var("MOFUSION_CHROMIUM") else {
+        println!("MOFUSION_CHROMIUM not set: the browser test is skipped");
+        return;
+    };
+    let dir = temp_dir("html");
+    let (npy, html) = (dir.join("w.npy"), dir.join("w.html"));
+    let args = ["generate", "--prompt", "a person walks happily", "--frames", "90", "--steps", "2", "-q", "-o"];
+    assert_eq!(shipped(&[&args[..], &[npy.to_str().unwrap()]].concat()).0, 0);
+    let (code, _, err) = shipped(&["render", npy.to_str().unwrap(), "-o", html.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(!page.contains("http://") && !page.contains("https://"), "the page fetches nothing");
+    let url = format!("file://{}", html.display());
+    let chrome = |extra: &[&str], hash: &str| {
+        let out = Command::new(&browser)
+            .args(["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--window-size=400,360"])
+            .args(["--enable-logging=stderr", "--v=0"])
+            .args(extra)
+            .arg(format!("{url}{hash}"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        (String::from_utf8_lossy(&out.stdout).to_string(), String::from_utf8_lossy(&out.stderr).to_string())
+    };
+    // after 1.5 s of (virtual) time: playing, at frame ≈ 45, with no uncaught error or console message
+    let (dom, log) = chrome(&["--virtual-time-budget=1500", "--dump-dom"], "");
+    let body = dom.lines().find(|l| l.contains("<body")).unwrap();
+    let frame: usize = body.split("data-frame=\"").nth(1).unwrap().split('"').next().unwrap().parse().unwrap();
+    assert!((30..=60).contains(&frame), "{body}");
+    assert!(body.contains("data-errors=\"0\""), "{body}");
+    assert!(!log.contains("CONSOLE"), "console output: {log}");
+    // screenshots: paused at the first frame, and after playing
+    let (first, played) = (dir.join("first.png"), dir.join("played.png"));
+    chrome(&["--virtual-time-budget=500", &format!("--screenshot={}", first.display())], "#paused&t=0");
+    chrome(&["--virtual-time-budget=1500", &format!("--screenshot={}", played.display())], "");
+    let (a, b) = (std::fs::read(&first).unwrap(), std::fs::read(&played).unwrap());
+    assert!(a.starts_with(b"\x89PNG") && b.starts_with(b"\x89PNG"));
+    assert_ne!(a, b, "the picture after playing is the first frame's");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn mp4_needs_ffmpeg_and_says_so() {
+    let dir = temp_dir("mp4");
+    let (npy, mp4) = (dir.join("w.npy"), dir.join("w.mp4"));
+    let args = ["generate", "--frames", "16", "--steps", "1", "-q", "-o", npy.to_str().unwrap()];
+    assert_eq!(shipped(&args).0, 0);
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let out = Command::new(env!("CARGO_BIN_EXE_mofusion"))
+        .args(["render", npy.to_str().unwrap(), "-o", mp4.to_str().unwrap()])
+        .env("MOFUSION_MODELS", &models)
+        .env("PATH", &dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("an .mp4 needs ffmpeg on the PATH, and there is none"));
+    assert!(!mp4.exists());
+    if mofusion_runtime::video::ffmpeg().is_some() {
+        let (code, _, err) = shipped(&["render", npy.to_str().unwrap(), "-o", mp4.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(&std::fs::read(&mp4).unwrap()[4..8], b"ftyp", "an MP4 file");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
