@@ -10,7 +10,7 @@ geometric features as Bailando computes them; FID; Diversity; Multimodality):
   FACT's `manual_new.py` holds, thresholds in the motion's mean humerus length, shoulder width
   and hip width, velocities with the motion's frame time (the code fixes 1/120 s);
 - FID with scipy.linalg.sqrtm of sigma1 @ sigma2, features normalised by the reference set's
-  mean/std (+1e-10); Diversity: mean pairwise distance; Multimodality: mean over conditions of
+  mean/std (+1e-10; a dimension constant in the reference only centred); Diversity: mean pairwise distance; Multimodality: mean over conditions of
   the diversity of its samples.
 
     python export/python/metrics_reference.py --vectors tests/data/eval
@@ -133,7 +133,9 @@ def geometric(p, fps, names=BANDAI_21["names"]):
 
 
 def normalise(rows, ref):
-    return (rows - ref.mean(0)) / (ref.std(0) + 1e-10)
+    std = ref.std(0)
+    # a dimension constant in the reference is centred, not scaled by 1e10
+    return (rows - ref.mean(0)) / np.where(std < 1e-6, 1.0, std + 1e-10)
 
 
 def fid(a, b):
@@ -179,6 +181,7 @@ def write_vectors(out):
     fa = rng.normal(0, 1, (40, 6)) @ rng.normal(0, 1, (6, 6))
     fb = rng.normal(0.3, 1.2, (50, 6)) @ rng.normal(0, 1, (6, 6))
     # stored as float32 (what the test reads): compute on exactly those values
+    fa[:, 5], fb[:, 5] = 0.0, 0.25  # a relation that never holds in the reference
     fa, fb = fa.astype(np.float32).astype(np.float64), fb.astype(np.float32).astype(np.float64)
     na, nb = normalise(fa, fa), normalise(fb, fa)
     ka, kb = ka.astype(np.float32).astype(np.float64), kb.astype(np.float32).astype(np.float64)

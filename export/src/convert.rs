@@ -2,6 +2,7 @@
 //! (all problems listed at once), the data statistics, quantisation, an atomic write.
 
 use crate::checkpoint::Checkpoint;
+use crate::quantise::{quantise_int8, Quantisation};
 use crate::spec::{tensor_specs, Spec};
 use mofusion_core::Role;
 use mofusion_runtime::model::{SCALE_SUFFIX, STATS_MEAN, STATS_STD};
@@ -171,33 +172,6 @@ fn statistics(
     Ok((mean, std))
 }
 
-/// Symmetric int8 per output channel: scale = max|w| / 127 over each output channel (axis
-/// `out_axis` of `shape`), q = round(w / scale).
-pub fn quantise_int8(values: &[f32], shape: &[usize], out_axis: usize) -> (Vec<i8>, Vec<f32>) {
-    let outputs = shape[out_axis];
-    let inner: usize = shape[out_axis + 1..].iter().product();
-    let channel = |i: usize| (i / inner) % outputs;
-    let mut max = vec![0.0f32; outputs];
-    for (i, &v) in values.iter().enumerate() {
-        let c = channel(i);
-        max[c] = max[c].max(v.abs());
-    }
-    let scale: Vec<f32> = max.iter().map(|m| m / 127.0).collect();
-    let q = values
-        .iter()
-        .enumerate()
-        .map(|(i, &v)| {
-            let s = scale[channel(i)];
-            if s == 0.0 {
-                0
-            } else {
-                (v / s).round().clamp(-127.0, 127.0) as i8
-            }
-        })
-        .collect();
-    (q, scale)
-}
-
 pub enum Out {
     F32(Vec<f32>),
     F16(Vec<half::f16>),
@@ -225,9 +199,10 @@ pub struct Converted {
 pub fn convert(
     ck: &Checkpoint,
     config_json: &str,
-    weight_type: WeightType,
+    quantisation: &Quantisation,
     rules: &[(String, String)],
 ) -> Result<Converted, ConvertError> {
+    let weight_type = quantisation.weight_type;
     let mut raw: serde_json::Value = serde_json::from_str(config_json).map_err(|e| {
         ConvertError::Config(LoadError::ConfigJson { path: "(top level)".into(), reason: e.to_string() })
     })?;
@@ -271,7 +246,7 @@ pub fn convert(
     let (mean, std) = statistics(&tensors, stats.as_ref(), config.core.channels)?;
 
     let model_specs: Vec<Spec> = specs.iter().filter(|s| !is_stat(&s.name)).cloned().collect();
-    let mut out = encode(&model_specs, &tensors, weight_type);
+    let mut out = encode(&model_specs, &tensors, quantisation);
     let channels = config.core.channels;
     out.push((STATS_MEAN.into(), vec![channels], Out::F32(mean)));
     out.push((STATS_STD.into(), vec![channels], Out::F32(std)));
@@ -286,12 +261,12 @@ pub fn convert(
 pub(crate) fn encode(
     specs: &[Spec],
     tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
-    weight_type: WeightType,
+    quantisation: &Quantisation,
 ) -> Vec<(String, Vec<usize>, Out)> {
     let mut out = Vec::new();
     for s in specs {
         let values = &tensors[&s.name].1;
-        match (s.role, weight_type) {
+        match (s.role, quantisation.type_of(&s.name)) {
             (Role::Vector, _) | (Role::Matrix { .. }, WeightType::F32) => {
                 out.push((s.name.clone(), s.shape.clone(), Out::F32(values.clone())))
             }
@@ -301,7 +276,7 @@ pub(crate) fn encode(
                 Out::F16(values.iter().map(|&v| half::f16::from_f32(v)).collect()),
             )),
             (Role::Matrix { out_axis }, WeightType::Int8) => {
-                let (q, scale) = quantise_int8(values, &s.shape, out_axis);
+                let (q, scale) = quantise_int8(values, &s.shape, out_axis, quantisation.scale);
                 let outputs = s.shape[out_axis];
                 out.push((s.name.clone(), s.shape.clone(), Out::I8(q)));
                 out.push((format!("{}{SCALE_SUFFIX}", s.name), vec![outputs], Out::F32(scale)));
@@ -345,18 +320,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ConvertError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn int8_is_per_output_channel_and_symmetric() {
-        // [out=2, in=3]: channel 0 max 1.27 → scale 0.01; channel 1 all zero → scale 0
-        let (q, s) = quantise_int8(&[1.27, -0.5, 0.004, 0.0, 0.0, 0.0], &[2, 3], 0);
-        assert_eq!(s, vec![0.01, 0.0]);
-        assert_eq!(q, vec![127, -50, 0, 0, 0, 0]);
-        // transposed-conv layout [in=2, out=2, k=1]: outputs along axis 1
-        let (q, s) = quantise_int8(&[1.0, 2.0, -1.0, 0.5], &[2, 2, 1], 1);
-        assert_eq!(s, vec![1.0 / 127.0, 2.0 / 127.0]);
-        assert_eq!(q, vec![127, 127, -127, 32]);
-    }
 
     #[test]
     fn rules_parse_and_apply_in_order() {

@@ -6,6 +6,8 @@ pub mod checkpoint;
 pub mod convert;
 pub mod pickle;
 pub mod prompt_bank;
+pub mod quantise;
+pub mod requantise;
 pub mod spec;
 pub mod text_encoder;
 pub mod tolerance;

@@ -42,11 +42,27 @@ enum Command {
         /// Weight matrices and kernels as f32, f16 or int8 (per-output-channel scales).
         #[arg(long, default_value = "f32")]
         dtype: String,
+        #[command(flatten)]
+        int8: Int8Args,
         /// Rename rules, one `FROM -> TO` a line, for checkpoints whose module names differ.
         #[arg(long)]
         map: Option<PathBuf>,
         #[arg(long)]
         key: Option<String>,
+    },
+    /// Re-store an f32 model file's matrices as f16 or int8 (scale rule, tensors kept in f16),
+    /// keeping its statistics, prompt bank and config.
+    #[command(
+        after_help = "Example: mofusion-export quantise model-f32.safetensors -o model-int8.safetensors --dtype int8 --int8-scale mse --keep-f16 init_conv.,final_conv."
+    )]
+    Quantise {
+        model: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long, default_value = "int8")]
+        dtype: String,
+        #[command(flatten)]
+        int8: Int8Args,
     },
     /// Write a text-encoder file from a BERT (Hugging Face) or CLIP (open_clip) checkpoint.
     TextEncoder {
@@ -120,9 +136,16 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
                 checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
             Ok((inspect(&ck), true))
         }
-        Command::Convert { checkpoint, config, output, dtype, map, key } => {
-            let weight_type =
-                WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
+        Command::Quantise { model, output, dtype, int8 } => {
+            let q = int8.quantisation(&dtype)?;
+            let bytes = std::fs::read(&model).map_err(|e| format!("cannot read {}: {e}", model.display()))?;
+            let out =
+                mofusion_export::requantise::requantise(&bytes, &q).map_err(|e| format!("{}: {e}", model.display()))?;
+            write_atomic(&output, &out).map_err(|e| e.to_string())?;
+            Ok((format!("{}: {} weights, {} bytes\n", output.display(), dtype, out.len()), true))
+        }
+        Command::Convert { checkpoint, config, output, dtype, int8, map, key } => {
+            let quantisation = int8.quantisation(&dtype)?;
             let json =
                 std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
             let rules = match &map {
@@ -134,7 +157,7 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
             };
             let ck =
                 checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-            let done = convert(&ck, &json, weight_type, &rules).map_err(|e| e.to_string())?;
+            let done = convert(&ck, &json, &quantisation, &rules).map_err(|e| e.to_string())?;
             write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
             Ok((
                 format!(
@@ -193,6 +216,28 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
             let report = verify::verify(&m, &reference).map_err(|e| e.to_string())?;
             Ok((report.table(), report.pass()))
         }
+    }
+}
+
+/// The int8 options of `convert` and `quantise`.
+#[derive(clap::Args, Debug)]
+struct Int8Args {
+    /// int8 scales: `max` (max-abs, nothing clipped) or `mse` (the clip minimising each
+    /// channel's squared error).
+    #[arg(long, default_value = "max")]
+    int8_scale: String,
+    /// With int8: tensors whose names start with one of these prefixes are stored in f16.
+    #[arg(long, value_delimiter = ',')]
+    keep_f16: Vec<String>,
+}
+
+impl Int8Args {
+    fn quantisation(&self, dtype: &str) -> Result<mofusion_export::quantise::Quantisation, String> {
+        let weight_type =
+            WeightType::parse(dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
+        let scale = mofusion_export::quantise::ScaleRule::parse(&self.int8_scale)
+            .ok_or_else(|| format!("--int8-scale {}: expected max or mse", self.int8_scale))?;
+        Ok(mofusion_export::quantise::Quantisation { weight_type, scale, keep_f16: self.keep_f16.clone() })
     }
 }
 

@@ -187,7 +187,7 @@ pub fn convert_text(
     if !misshaped.is_empty() {
         return Err(ConvertError::Mismatch { missing: vec![], unexpected: vec![], misshaped, not_float: vec![] });
     }
-    let out = encode(&specs, &tensors, weight_type);
+    let out = encode(&specs, &tensors, &crate::quantise::Quantisation::plain(weight_type));
     let json = TextModelConfig::new(config).to_json();
     let extra: Vec<(&str, String)> = tokenizer
         .map(|t| {

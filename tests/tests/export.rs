@@ -4,6 +4,7 @@
 
 use mofusion_export::checkpoint::{self, CkptError};
 use mofusion_export::convert::{convert, parse_rules, ConvertError, WeightType};
+use mofusion_export::quantise::Quantisation;
 use mofusion_export::tolerance::for_weight_type;
 use mofusion_export::verify::verify;
 use mofusion_runtime::Model;
@@ -37,7 +38,7 @@ fn four_checkpoints_convert_to_every_weight_type_and_verify() {
         assert_eq!(ck.stripped_module_prefix, ckpt == "nested.pt");
         let mut sizes = Vec::new();
         for wt in [WeightType::F32, WeightType::F16, WeightType::Int8] {
-            let done = convert(&ck, &config(), wt, &[]).unwrap();
+            let done = convert(&ck, &config(), &Quantisation::plain(wt), &[]).unwrap();
             sizes.push(done.bytes.len());
             let path = temp(&format!("{ckpt}-{}.safetensors", wt.as_str()));
             std::fs::write(&path, &done.bytes).unwrap();
@@ -101,7 +102,7 @@ fn every_mismatch_is_listed_at_once() {
     cfg["kernel"] = 3.into();
     let rules = parse_rules("mid_attn.ff.2 -> mid_attn.ffn.2\n").unwrap();
     let Err(ConvertError::Mismatch { missing, unexpected, misshaped, not_float }) =
-        convert(&ck, &cfg.to_string(), WeightType::F32, &rules)
+        convert(&ck, &cfg.to_string(), &Quantisation::plain(WeightType::F32), &rules)
     else {
         panic!("expected a mismatch")
     };
@@ -122,10 +123,10 @@ fn statistics_are_required() {
     let ck = checkpoint::read(&fixtures().join("plain.pt"), None).unwrap();
     let mut cfg: serde_json::Value = serde_json::from_str(&config()).unwrap();
     cfg.as_object_mut().unwrap().remove("stats");
-    let e = convert(&ck, &cfg.to_string(), WeightType::F32, &[]).err().unwrap();
+    let e = convert(&ck, &cfg.to_string(), &Quantisation::plain(WeightType::F32), &[]).err().unwrap();
     assert!(e.to_string().starts_with("data statistics: none found"), "{e}");
     cfg["stats"] = serde_json::json!({"mean": vec![0.0; 63], "std": vec![0.0; 63]});
-    let e = convert(&ck, &cfg.to_string(), WeightType::F32, &[]).err().unwrap();
+    let e = convert(&ck, &cfg.to_string(), &Quantisation::plain(WeightType::F32), &[]).err().unwrap();
     assert_eq!(e.to_string(), "data statistics: std[0] = 0 is not positive");
 }
 
@@ -142,7 +143,7 @@ fn small_checkpoint_verifies_and_int8_is_small() {
     let config = std::fs::read_to_string(dir.join("small-audio.config.json")).unwrap();
     let mut sizes = Vec::new();
     for wt in [WeightType::F32, WeightType::F16, WeightType::Int8] {
-        let done = convert(&ck, &config, wt, &[]).unwrap();
+        let done = convert(&ck, &config, &Quantisation::plain(wt), &[]).unwrap();
         let path = temp(&format!("small-{}.safetensors", wt.as_str()));
         std::fs::write(&path, &done.bytes).unwrap();
         let report = verify(&Model::load(&path).unwrap(), &dir.join("verify-f32.safetensors")).unwrap();
@@ -162,7 +163,7 @@ fn verify_fails_swapped_statistics_and_a_reference_without_them() {
     let mut cfg: serde_json::Value = serde_json::from_str(&config()).unwrap();
     let stats = cfg["stats"].clone();
     cfg["stats"] = serde_json::json!({"mean": stats["std"], "std": stats["mean"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap().abs() + 0.1).collect::<Vec<_>>()});
-    let done = convert(&ck, &cfg.to_string(), WeightType::F32, &[]).unwrap();
+    let done = convert(&ck, &cfg.to_string(), &Quantisation::plain(WeightType::F32), &[]).unwrap();
     let path = temp("swapped-stats.safetensors");
     std::fs::write(&path, &done.bytes).unwrap();
     let report = verify(&Model::load(&path).unwrap(), &fixtures().join("verify-f32.safetensors")).unwrap();
@@ -179,7 +180,7 @@ fn verify_fails_swapped_statistics_and_a_reference_without_them() {
     }
     let bare = temp("bare-reference.safetensors");
     std::fs::write(&bare, raw.to_bytes()).unwrap();
-    let done = convert(&ck, &config(), WeightType::F32, &[]).unwrap();
+    let done = convert(&ck, &config(), &Quantisation::plain(WeightType::F32), &[]).unwrap();
     let path = temp("plain-f32.safetensors");
     std::fs::write(&path, &done.bytes).unwrap();
     let report = verify(&Model::load(&path).unwrap(), &bare).unwrap();
@@ -187,4 +188,41 @@ fn verify_fails_swapped_statistics_and_a_reference_without_them() {
     for p in [bare, path] {
         std::fs::remove_file(p).unwrap();
     }
+}
+
+/// `mofusion-export quantise` of an f32 model file gives the tensors `convert --dtype int8`
+/// gives from the checkpoint, and keeps f16 where asked; MSE scales pass verify too.
+#[test]
+fn quantising_a_converted_model_matches_converting_to_int8() {
+    use mofusion_export::quantise::ScaleRule;
+    use mofusion_export::requantise::requantise;
+    let ck = checkpoint::read(&fixtures().join("plain.pt"), None).unwrap();
+    let f32_file = convert(&ck, &config(), &Quantisation::plain(WeightType::F32), &[]).unwrap().bytes;
+    let int8 = convert(&ck, &config(), &Quantisation::plain(WeightType::Int8), &[]).unwrap().bytes;
+    let again = requantise(&f32_file, &Quantisation::plain(WeightType::Int8)).unwrap();
+    let (a, b) =
+        (safetensors::SafeTensors::deserialize(&int8).unwrap(), safetensors::SafeTensors::deserialize(&again).unwrap());
+    let mut names: Vec<String> = a.names().into_iter().map(str::to_string).collect();
+    names.sort();
+    let mut other: Vec<String> = b.names().into_iter().map(str::to_string).collect();
+    other.sort();
+    assert_eq!(names, other);
+    for n in &names {
+        let (x, y) = (a.tensor(n).unwrap(), b.tensor(n).unwrap());
+        assert_eq!((x.dtype(), x.shape(), x.data()), (y.dtype(), y.shape(), y.data()), "{n}");
+    }
+    let q = Quantisation { weight_type: WeightType::Int8, scale: ScaleRule::Mse, keep_f16: vec!["final_conv.".into()] };
+    let mixed = requantise(&f32_file, &q).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&mixed).unwrap();
+    assert_eq!(st.tensor("final_conv.1.weight").unwrap().dtype(), safetensors::Dtype::F16);
+    assert_eq!(st.tensor("downs.0.0.blocks.0.block.0.weight").unwrap().dtype(), safetensors::Dtype::I8);
+    let path = temp("mixed.safetensors");
+    std::fs::write(&path, &mixed).unwrap();
+    let report = verify(&Model::load(&path).unwrap(), &fixtures().join("verify-f32.safetensors")).unwrap();
+    assert!(report.pass(), "{}", report.table());
+    std::fs::remove_file(&path).unwrap();
+    // an int8 file is not a starting point
+    assert!(requantise(&int8, &Quantisation::plain(WeightType::Int8))
+        .unwrap_err()
+        .contains("quantise starts from an f32 model file"));
 }

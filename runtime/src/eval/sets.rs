@@ -1,5 +1,6 @@
 //! Set metrics on feature vectors (rows of `dims` values): features normalised by the
-//! reference set's mean and standard deviation (+1e-10), then
+//! reference set's mean and standard deviation (+1e-10; dimensions constant in the reference
+//! only centred), then
 //!
 //! - FID: |μ₁ − μ₂|² + tr Σ₁ + tr Σ₂ − 2 tr (Σ₁Σ₂)^½ (Σ the unbiased covariances), with
 //!   tr (Σ₁Σ₂)^½ = Σ √λ of the symmetric Σ₁^½ Σ₂ Σ₁^½ (nalgebra's symmetric eigen-decomposition;
@@ -18,9 +19,15 @@ pub fn moments(rows: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
     (mean, std)
 }
 
+/// A reference deviation below this counts as constant: that dimension is centred but not
+/// scaled (Bailando's `(x − μ)/(σ + 1e-10)` would blow a geometric relation that never holds
+/// in the reference up by 1e10 and swamp every other feature).
+pub const CONSTANT_STD: f64 = 1e-6;
+
 /// `rows` normalised by `(mean, std)` of the reference.
 pub fn normalise(rows: &[Vec<f64>], by: &(Vec<f64>, Vec<f64>)) -> Vec<Vec<f64>> {
-    rows.iter().map(|r| r.iter().enumerate().map(|(k, v)| (v - by.0[k]) / (by.1[k] + 1e-10)).collect()).collect()
+    let scale: Vec<f64> = by.1.iter().map(|&s| if s < CONSTANT_STD { 1.0 } else { s + 1e-10 }).collect();
+    rows.iter().map(|r| r.iter().enumerate().map(|(k, v)| (v - by.0[k]) / scale[k]).collect()).collect()
 }
 
 fn matrix(rows: &[Vec<f64>]) -> DMatrix<f64> {
