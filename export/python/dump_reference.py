@@ -169,13 +169,23 @@ def main():
     ap.add_argument("--frames", nargs="+", type=int, default=FRAMES)
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=1234)
-    ap.add_argument("--checkpoint", help="a torch.save checkpoint: write one vector file for verify")
+    ap.add_argument("--checkpoint", help="a torch.save checkpoint: write the vector files verify checks")
     ap.add_argument("--config", help="the checkpoint's config JSON (with --checkpoint)")
-    ap.add_argument("--verify-frames", dest="frames_one", type=int, default=64, help="frames of the --checkpoint case")
+    ap.add_argument("--verify-frames", dest="frames_set", type=int, nargs="+", default=[64, 120, 304],
+                    help="frames of the --checkpoint cases (t = 17, 500, 999 for 64, 120, 304): with one, --out is "
+                         "the file; with several, a folder of verify-FRAMES.safetensors (`mofusion-export verify "
+                         "MODEL --reference FOLDER` checks them all and reports the worst)")
     args = ap.parse_args()
     if args.checkpoint:
-        args.frames = args.frames_one
-        return dump_checkpoint(args)
+        if len(args.frames_set) == 1:
+            args.frames = args.frames_set[0]
+            return dump_checkpoint(args)
+        folder = args.out
+        os.makedirs(folder, exist_ok=True)
+        for frames in args.frames_set:
+            args.frames, args.out = frames, os.path.join(folder, f"verify-{frames}.safetensors")
+            dump_checkpoint(args)
+        return None
     os.makedirs(args.out, exist_ok=True)
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     for si, size in enumerate(args.sizes):

@@ -20,11 +20,9 @@ $exe/mofusion-export prompt-bank target/ship/bandai-text-int8-nobank.safetensors
 # the f32 file with the same bank, for comparing the int8 model's motion with f32's (not shipped)
 $exe/mofusion-export prompt-bank target/ship/bandai-text-f32.safetensors --text-encoder target/minilm.safetensors \
   --prompts target/train/text-features-canonical.txt -o target/ship/bandai-text-f32-bank.safetensors
-for frames in 64 120 304; do  # t = 17, 500, 999 (dump_reference.py TIMESTEPS)
-  python3 export/python/dump_reference.py --checkpoint "$run/best.pt" --config "$run/config.json" \
-    --out target/ship/ref-$frames.safetensors --verify-frames $frames
-  $exe/mofusion-export verify target/ship/bandai-text-f32.safetensors --reference target/ship/ref-$frames.safetensors | tail -3
-  $exe/mofusion-export verify models/bandai-text-int8.safetensors --reference target/ship/ref-$frames.safetensors | tail -3
-done
+# the three cases 64, 120, 304 frames at t = 17, 500, 999 (dump_reference.py TIMESTEPS)
+python3 export/python/dump_reference.py --checkpoint "$run/best.pt" --config "$run/config.json" --out target/ship/ref
+$exe/mofusion-export verify target/ship/bandai-text-f32.safetensors --reference target/ship/ref | tail -1
+$exe/mofusion-export verify models/bandai-text-int8.safetensors --reference target/ship/ref | tail -1
 python3 export/python/plot_loss.py "$run/log.csv" models/bandai-text-loss.png
 ls -l models/

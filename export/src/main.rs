@@ -96,10 +96,13 @@ enum Command {
     },
     /// Compare a model file with reference vectors of the PyTorch reference
     /// (`export/python/dump_reference.py --checkpoint`); exits 1 above the tolerance.
+    #[command(after_help = "Example: mofusion-export verify model-int8.safetensors --reference target/ship/ref")]
     Verify {
         model: PathBuf,
-        #[arg(long)]
-        reference: PathBuf,
+        /// Reference vector files (dump_reference.py --checkpoint), or folders of them: each a
+        /// case (frames, timestep); every one is checked and the worst reported.
+        #[arg(long, num_args = 1.., required = true)]
+        reference: Vec<PathBuf>,
     },
 }
 
@@ -213,8 +216,51 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
         }
         Command::Verify { model, reference } => {
             let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;
-            let report = verify::verify(&m, &reference).map_err(|e| e.to_string())?;
-            Ok((report.table(), report.pass()))
+            let mut cases = Vec::new();
+            for r in &reference {
+                if r.is_dir() {
+                    let mut files: Vec<PathBuf> = std::fs::read_dir(r)
+                        .map_err(|e| format!("{}: {e}", r.display()))?
+                        .filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+                        .collect();
+                    files.sort();
+                    if files.is_empty() {
+                        return Err(format!("{}: no .safetensors reference files", r.display()));
+                    }
+                    cases.extend(files);
+                } else {
+                    cases.push(r.clone());
+                }
+            }
+            let mut out = String::new();
+            let mut all_pass = true;
+            let mut worst: Option<(f64, f64, String)> = None;
+            for case in &cases {
+                let report = verify::verify(&m, case).map_err(|e| format!("{}: {e}", case.display()))?;
+                if cases.len() > 1 {
+                    let _ = writeln!(out, "== {}", case.display());
+                }
+                out.push_str(&report.table());
+                all_pass &= report.pass();
+                let nmse = report.layers.iter().chain(std::iter::once(&report.eps)).map(|r| r.nmse).fold(0.0, f64::max);
+                let rel = report.motion.map_or(f64::INFINITY, |mo| mo.relative());
+                let w = worst.get_or_insert((0.0, 0.0, String::new()));
+                if nmse > w.0 {
+                    *w = (nmse, w.1.max(rel), case.display().to_string());
+                } else {
+                    w.1 = w.1.max(rel);
+                }
+            }
+            if let (true, Some((nmse, rel, at))) = (cases.len() > 1, worst) {
+                let verdict = if all_pass { "PASS" } else { "FAIL" };
+                let _ = writeln!(
+                    out,
+                    "== {verdict} over {} cases: worst NMSE {nmse:.3e} ({at}), worst DDIM-20 motion {rel:.2e} of its spread",
+                    cases.len()
+                );
+            }
+            Ok((out, all_pass))
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The `mofusion` binary as a user runs it.
 
+use mofusion_runtime::Model;
 use std::path::PathBuf;
 use std::process::Command;
 
