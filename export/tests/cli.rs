@@ -58,6 +58,16 @@ fn convert_then_verify_passes_and_a_wrong_reference_fails() {
     assert!(!ok, "{out}");
     assert!(out.contains("FAIL: worst NMSE") && out.contains("f32 bound 1e-9"), "{out}");
     assert!(out.contains("over the bound"), "{out}");
+    // several cases at once (a file and a folder of them): one fails, so the run fails and
+    // the summary names the worst
+    let refs = dir.join("refs");
+    std::fs::create_dir_all(&refs).unwrap();
+    std::fs::copy(fixture("verify-bf16.safetensors"), refs.join("a.safetensors")).unwrap();
+    let (ok, out, _) =
+        export(&["verify", m, "--reference", &fixture("verify-f32.safetensors"), refs.to_str().unwrap()]);
+    assert!(!ok, "{out}");
+    assert!(out.contains("== FAIL over 2 cases: worst NMSE"), "{out}");
+    assert!(out.contains("verify-f32.safetensors), worst DDIM-20 motion"), "{out}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
