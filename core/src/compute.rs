@@ -35,7 +35,7 @@ impl<'a> MatRef<'a> {
     }
 
     /// Index of the last element of an `m × n` view, for bounds checks.
-    fn last(&self, m: usize, n: usize) -> usize {
+    pub fn last(&self, m: usize, n: usize) -> usize {
         self.offset + (m - 1) * self.rs + (n - 1) * self.cs
     }
 }
@@ -58,8 +58,9 @@ pub struct WeightMat<'a> {
 }
 
 impl WeightMat<'_> {
+    /// Element `(p, j)` as f32 (dequantised: the same product for every backend).
     #[inline]
-    fn at(&self, p: usize, j: usize) -> f32 {
+    pub fn at(&self, p: usize, j: usize) -> f32 {
         let i = self.offset + p * self.rs + j * self.cs;
         match self.weight {
             Weight::F32(d) => d[i],

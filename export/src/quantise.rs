@@ -118,9 +118,10 @@ mod tests {
 
     #[test]
     fn mse_scales_clip_an_outlier_and_lower_the_error() {
-        // 200 small weights and one outlier: max-abs wastes the grid on the outlier
-        let mut w: Vec<f32> = (0..200).map(|i| ((i as f32) * 0.37).sin() * 0.01).collect();
-        w.push(1.0);
+        // 100,000 weights within ±0.01 and one at 0.04: max-abs spends the grid on the outlier;
+        // clipping it costs (0.04 − c)² once and saves rounding error on every other weight
+        let mut w: Vec<f32> = (0..100_000).map(|i| ((i as f32) * 0.37).sin() * 0.01).collect();
+        w.push(0.04);
         let shape = [1, w.len()];
         let err = |rule| {
             let (q, s) = quantise_int8(&w, &shape, 0, rule);
@@ -129,7 +130,7 @@ mod tests {
         let (max, mse) = (err(ScaleRule::MaxAbs), err(ScaleRule::Mse));
         assert!(mse < 0.9 * max, "mse {mse:e} vs max-abs {max:e}");
         let (_, s) = quantise_int8(&w, &shape, 0, ScaleRule::Mse);
-        assert!(s[0] < 1.0 / 127.0, "the outlier is clipped: scale {}", s[0]);
+        assert!(s[0] < 0.04 / 127.0, "the outlier is clipped: scale {}", s[0]);
     }
 
     #[test]

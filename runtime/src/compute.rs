@@ -54,6 +54,19 @@ impl Compute for Threaded {
         crate::gemm::sgemm(&self.pool, m, k, n, a, b, c, accumulate);
     }
 
+    fn gemm_weight(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: mofusion_core::compute::WeightMat,
+        c: MatMut,
+        accumulate: bool,
+    ) {
+        crate::gemm::gemm_weight(&self.pool, m, k, n, a, b, c, accumulate);
+    }
+
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         let chunk = chunk.max(1);
         let len = data.len();

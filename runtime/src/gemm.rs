@@ -8,8 +8,27 @@
 //! 1, 2 or 64 threads.
 
 use crate::pool::Pool;
-use mofusion_core::compute::check_gemm;
+use mofusion_core::compute::{check_gemm, WeightMat};
 use mofusion_core::{MatMut, MatRef};
+
+/// Where B's elements come from: an f32 view, or a stored weight (f16, int8 with per-column
+/// scales) dequantised as its panels are packed, so every weight type runs the same f32
+/// kernel and gives the scalar reference's products.
+#[derive(Clone, Copy)]
+enum B<'a> {
+    F32(MatRef<'a>),
+    Weight(WeightMat<'a>),
+}
+
+impl B<'_> {
+    #[inline(always)]
+    fn at(&self, p: usize, j: usize) -> f32 {
+        match self {
+            B::F32(b) => b.data[b.offset + p * b.rs + j * b.cs],
+            B::Weight(w) => w.at(p, j),
+        }
+    }
+}
 
 /// Rows and columns of one kernel tile.
 const MR: usize = 4;
@@ -36,6 +55,25 @@ unsafe impl Sync for Out {}
 #[allow(clippy::too_many_arguments)]
 pub fn sgemm(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
     check_gemm(m, k, n, &a, &b, &c);
+    run(pool, m, k, n, a, B::F32(b), c, accumulate);
+}
+
+/// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel).
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_weight(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
+    if k > 0 {
+        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
+        assert!(b.offset + (k - 1) * b.rs + (n - 1) * b.cs < b.weight.len(), "gemm: B out of bounds");
+    }
+    run(pool, m, k, n, a, B::Weight(b), c, accumulate);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: B, c: MatMut, accumulate: bool) {
     if m == 0 || n == 0 {
         return;
     }
@@ -63,7 +101,7 @@ pub fn sgemm(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c:
 #[allow(clippy::too_many_arguments)]
 fn block(
     a: &MatRef,
-    b: &MatRef,
+    b: &B,
     out: Out,
     rows: core::ops::Range<usize>,
     panels: core::ops::Range<usize>,
@@ -106,7 +144,7 @@ fn block(
             for p in 0..kc {
                 let row = &mut bpack[p * NR..(p + 1) * NR];
                 for (jj, v) in row.iter_mut().enumerate() {
-                    *v = if jj < nr { b.data[b.offset + (k0 + p) * b.rs + (j0 + jj) * b.cs] } else { 0.0 };
+                    *v = if jj < nr { b.at(k0 + p, j0 + jj) } else { 0.0 };
                 }
             }
             for t in 0..mr_tiles {

@@ -386,6 +386,18 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
         let (code, _, err) = shipped(&[&args[..], &[out.to_str().unwrap()]].concat());
         assert_eq!(code, 0, "{err}");
     }
+    // the BVH read back through forward kinematics is the generated motion, within 1 mm
+    let loaded = Model::load(&model).unwrap();
+    let sk = &loaded.config.file.skeleton;
+    let back = mofusion_runtime::motion_io::read(&bvh, sk, 30.0, mofusion_runtime::bvh::Units::Auto).unwrap();
+    let (_, generated) = mofusion_runtime::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    assert_eq!(back.len(), generated.len());
+    let worst = back
+        .chunks_exact(3)
+        .zip(generated.chunks_exact(3))
+        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-3, "round trip {worst} m");
     let text = std::fs::read_to_string(&bvh).unwrap();
     assert!(
         text.starts_with("HIERARCHY\nROOT Hips\n{\n  OFFSET 0.000000 0.859"),

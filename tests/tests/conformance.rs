@@ -95,23 +95,33 @@ fn products_match_the_scalar_reference() {
 
 #[test]
 fn weight_products_of_every_type_match_the_scalar_reference() {
-    let (m, k, n) = (37, 48, 21);
-    let x = values(m * k, 7);
-    let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
-    let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
-    let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
-    let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
-    let weights = [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }];
-    for (name, cx) in backends() {
-        for w in weights {
-            for accumulate in [false, true] {
-                let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
-                let run = |cx: &dyn Compute| {
-                    let mut c = values(m * n, 9);
-                    cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n), accumulate);
-                    c
-                };
-                assert_eq!(run(&*cx), run(&Scalar), "{name}, {} weights, accumulate {accumulate}", w.dtype());
+    // one k block (bit-identical) and three (k = 640: a conv of 128 channels × 5 taps, the
+    // block sums of the fast product against the scalar loop's single sum)
+    for (m, k, n) in [(37, 48, 21), (70, 640, 40)] {
+        let x = values(m * k, 7);
+        let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
+        let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+        let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
+        let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
+        let weights = [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }];
+        for (name, cx) in backends() {
+            for w in weights {
+                for accumulate in [false, true] {
+                    let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
+                    let run = |cx: &dyn Compute| {
+                        let mut c = values(m * n, 9);
+                        cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n), accumulate);
+                        c
+                    };
+                    let (got, want) = (run(&*cx), run(&Scalar));
+                    let what = format!("{name}, {} weights, k {k}, accumulate {accumulate}", w.dtype());
+                    if k <= 256 {
+                        assert_eq!(got, want, "{what}");
+                    } else {
+                        let e = nmse(&got, &want);
+                        assert!(e <= 1e-12, "{what}: NMSE {e:.3e}");
+                    }
+                }
             }
         }
     }

@@ -115,6 +115,39 @@ fn denoiser_allocates_nothing() {
     }
 }
 
+/// f16 and int8 weights (the fast backends dequantise them while packing) allocate nothing
+/// either.
+#[test]
+fn quantised_denoisers_allocate_nothing() {
+    use mofusion_export::convert::WeightType;
+    use mofusion_export::quantise::Quantisation;
+    let _alone = alone();
+    let dir = reference_dir();
+    let f32_file = std::fs::read(dir.join("tiny-text.safetensors")).unwrap();
+    let v = Vectors::read(&dir.join("tiny-text-120.safetensors")).unwrap();
+    for wt in [WeightType::F16, WeightType::Int8] {
+        let bytes = mofusion_export::requantise::requantise(&f32_file, &Quantisation::plain(wt)).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let cfg = model.core_config();
+        let unet = model.unet().unwrap();
+        let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
+        let plan = Plan::new(cfg, frames, tokens).unwrap();
+        let mut buf = vec![0.0f32; plan.floats];
+        let mut ws = Workspace::new(plan, &mut buf).unwrap();
+        let mut eps = vec![0.0f32; frames * cfg.channels];
+        let context = Some(Context { features: v.get("input.context"), tokens, mask: None });
+        for (name, cx) in backends() {
+            let cx = &*cx;
+            let n = allocations_in(|| {
+                unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
+                unet.denoise(cx, &mut ws, v.get("input.x_t"), frames, 500, &mut eps, &mut NoProbe).unwrap();
+            });
+            assert_eq!(n, 0, "tiny-text {} weights, {name}: {n} allocations", wt.as_str());
+            assert!(eps.iter().all(|e| e.is_finite()) && eps.iter().any(|&e| e != 0.0));
+        }
+    }
+}
+
 #[test]
 fn guided_editing_sampler_allocates_nothing() {
     let _alone = alone();
