@@ -3,7 +3,7 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::{eval, generate, info, render, Failure};
+use cli::{bench, eval, generate, info, render, Failure};
 use mofusion_runtime::Model;
 use std::process::ExitCode;
 
@@ -39,6 +39,8 @@ enum Command {
     Generate(Box<generate::GenerateArgs>),
     /// Draw a motion as a stick figure: an animated GIF (or a still strip), an mp4, an HTML viewer.
     Render(render::RenderArgs),
+    /// How fast a model runs here: step p50/p95, whole generations, real-time factor.
+    Bench(bench::BenchArgs),
     /// Kinematic plausibility of motions: bone-length std, asymmetry, foot skating, jitter.
     Eval(eval::EvalArgs),
 }
@@ -80,6 +82,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Render(args) => {
             print!("{}", render::run(args)?);
+            Ok(())
+        }
+        Command::Bench(args) => {
+            print!("{}", bench::run(args)?);
             Ok(())
         }
         Command::Eval(args) => {

@@ -618,3 +618,40 @@ fn mp4_needs_ffmpeg_and_says_so() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn bench_reports_steps_generations_and_the_machine() {
+    let model = reference("tiny-text.safetensors");
+    let (ok, out, err) = mofusion(&[
+        "bench",
+        model.to_str().unwrap(),
+        "--frames",
+        "40",
+        "--steps",
+        "3",
+        "--repeat",
+        "1",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(
+        (j["threads"].as_u64(), j["frames"].as_u64(), j["step_ms"]["calls"].as_u64()),
+        (Some(2), Some(40), Some(3))
+    );
+    let p50 = j["step_ms"]["p50"].as_f64().unwrap();
+    assert!(p50 > 0.0 && p50 <= j["step_ms"]["p95"].as_f64().unwrap());
+    // S = 10, 20, 50, each without and with guidance (a text model)
+    let runs = j["generations"].as_array().unwrap();
+    assert_eq!(runs.len(), 6);
+    for r in runs {
+        let rtf = r["real_time_factor"].as_f64().unwrap();
+        let fps = r["frames_per_second"].as_f64().unwrap();
+        assert!((rtf * 30.0 - fps).abs() < 1e-6 * fps, "{r}");
+    }
+    assert_eq!(j["weight_types"], serde_json::json!(["F32"]));
+    assert!(j["workspace_bytes"].as_u64().unwrap() > 0);
+    assert!(j["cpu_features"].is_array());
+}

@@ -1,5 +1,6 @@
 //! The `mofusion` subcommands: argument parsing and printing around the library.
 
+pub mod bench;
 pub mod default_model;
 pub mod eval;
 pub mod generate;

@@ -1,0 +1,191 @@
+//! `mofusion bench`: how fast a model runs here: one denoiser step (p50, p95 of repeated
+//! calls) and whole generations at DDIM S = 10, 20, 50 with and without guidance (median of
+//! `--repeat` runs), with frames per second, real-time factor, threads, weight types,
+//! workspace bytes and the CPU features the kernels can use.
+
+use super::Failure;
+use clap::Args;
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Conditioning, Context, Method, NoProbe, Plan, Spacing};
+use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
+use serde_json::json;
+use std::fmt::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:\n  mofusion bench\n  mofusion bench MODEL --threads 1 --frames 300 --json")]
+pub struct BenchArgs {
+    /// A model file (default: the shipped model).
+    model: Option<PathBuf>,
+    /// Threads (default: MOFUSION_THREADS, else one per core).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    threads: Option<u32>,
+    /// Frames of motion (default 300: 10 s at 30 fps).
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=18000))]
+    frames: u32,
+    /// Denoiser calls for the step figures.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10000))]
+    steps: u32,
+    /// Runs of each whole generation (the median is reported).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+    repeat: u32,
+    #[arg(long)]
+    json: bool,
+}
+
+/// The CPU features the kernels can use, as detected at run time.
+pub fn cpu_features() -> Vec<&'static str> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let mut v = vec![];
+        macro_rules! probe {
+            ($($f:tt),*) => {$(if std::arch::is_x86_feature_detected!($f) { v.push($f); })*};
+        }
+        probe!("sse4.2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512vnni", "avxvnni");
+        v
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        vec![]
+    }
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+pub fn run(a: BenchArgs) -> Result<String, Failure> {
+    let path = match &a.model {
+        Some(m) => m.clone(),
+        None => super::default_model::find()?,
+    };
+    let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let cfg = model.core_config();
+    let threads = a.threads.map_or_else(mofusion_runtime::compute::default_threads, |n| n as usize);
+    let cx = Threaded::new(threads);
+    let frames = a.frames as usize;
+    // a condition of the model's kind: the first prompt of the bank, or zero features
+    let zeros;
+    let condition = match cfg.conditioning.kind {
+        Conditioning::None => Condition::None,
+        Conditioning::Text => match model.config.file.prompts.first() {
+            Some(p) => {
+                let (features, tokens) = model.prompt(p).map_err(|e| e.to_string())?;
+                Condition::Text { features, tokens, mask: None }
+            }
+            None => {
+                zeros = vec![0.0; cfg.conditioning.input_dim];
+                Condition::Text { features: &zeros, tokens: 1, mask: None }
+            }
+        },
+        Conditioning::Audio => {
+            let tokens = cfg.tokens_covering(frames).max(1);
+            zeros = vec![-10.0; tokens * cfg.conditioning.input_dim];
+            Condition::Audio { mel: &zeros, tokens }
+        }
+    };
+    // one denoiser step on one window
+    let window = model.config.file.window_frames.min(frames.next_multiple_of(cfg.frame_multiple()));
+    let unet = model.unet().map_err(|e| e.to_string())?;
+    let tokens = match condition {
+        Condition::Text { tokens, .. } | Condition::Audio { tokens, .. } => tokens.min(cfg.tokens_for(window)),
+        Condition::None => 0,
+    };
+    let plan = Plan::new(cfg, window, tokens).map_err(|e| e.to_string())?;
+    let mut buf = vec![0.0f32; plan.floats];
+    let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
+    let ctx = match condition {
+        Condition::Text { features, .. } => {
+            Some(Context { features: &features[..tokens * cfg.conditioning.input_dim], tokens, mask: None })
+        }
+        Condition::Audio { mel, .. } => {
+            Some(Context { features: &mel[..tokens * cfg.conditioning.input_dim], tokens, mask: None })
+        }
+        Condition::None => None,
+    };
+    unet.set_context(&cx, &mut ws, ctx, &mut NoProbe).map_err(|e| e.to_string())?;
+    let x: Vec<f32> = (0..window * cfg.channels).map(|i| ((i as f32) * 0.618).sin()).collect();
+    let mut eps = vec![0.0f32; x.len()];
+    let mut step_ms = vec![];
+    for i in 0..=a.steps {
+        let t0 = Instant::now();
+        unet.denoise(&cx, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
+        if i > 0 {
+            step_ms.push(t0.elapsed().as_secs_f64() * 1e3); // the first call warms up
+        }
+    }
+    step_ms.sort_by(f64::total_cmp);
+    // whole generations
+    let guided = cfg.conditioning.kind != Conditioning::None;
+    let mut gen = Generator::new(&model, &cx, GeneratorOptions { guidance: guided, ..Default::default() })
+        .map_err(|e| e.to_string())?;
+    let mut runs = vec![];
+    for s in [10u32, 20, 50] {
+        for w in if guided { vec![1.0f32, 2.5] } else { vec![1.0] } {
+            let mut req = Request::new(frames);
+            req.method = Method::Ddim { steps: s, eta: 0.0, spacing: Spacing::Trailing };
+            req.guidance = w;
+            req.condition = condition;
+            let mut times = vec![];
+            for r in 0..a.repeat {
+                req.seed = r as u64;
+                let t0 = Instant::now();
+                gen.generate(&req).map_err(|e| e.to_string())?;
+                times.push(t0.elapsed().as_secs_f64());
+            }
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
+            let seconds = frames as f64 / cfg.fps;
+            runs.push(
+                json!({"steps": s, "guidance": w, "seconds": median, "frames_per_second": frames as f64 / median,
+                             "real_time_factor": seconds / median}),
+            );
+        }
+    }
+    let mut types: Vec<String> = model.tensors().values().map(|t| t.dtype.clone()).collect();
+    types.sort();
+    types.dedup();
+    let report = json!({
+        "model": path.display().to_string(), "threads": threads, "frames": frames, "window_frames": window,
+        "weight_types": types, "cpu_features": cpu_features(), "workspace_bytes": gen.workspace_bytes(),
+        "step_ms": {"p50": percentile(&step_ms, 0.5), "p95": percentile(&step_ms, 0.95), "calls": step_ms.len()},
+        "generations": runs,
+    });
+    if a.json {
+        return Ok(format!("{report}\n"));
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} on {threads} thread(s); weights {}; CPU {}",
+        path.display(),
+        types.join(", "),
+        cpu_features().join(" ")
+    );
+    let _ = writeln!(
+        s,
+        "one denoiser step, {window} frames: p50 {:.2} ms, p95 {:.2} ms ({} calls)",
+        percentile(&step_ms, 0.5),
+        percentile(&step_ms, 0.95),
+        step_ms.len()
+    );
+    let _ = writeln!(
+        s,
+        "generation of {frames} frames ({:.1} s), workspace {} bytes:",
+        frames as f64 / cfg.fps,
+        gen.workspace_bytes()
+    );
+    for r in report["generations"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "  DDIM-{:<2} guidance {:<3}: {:8.1} ms, {:8.0} frames/s, {:6.1}× real time",
+            r["steps"],
+            r["guidance"].as_f64().unwrap_or(1.0),
+            r["seconds"].as_f64().unwrap_or(0.0) * 1e3,
+            r["frames_per_second"].as_f64().unwrap_or(0.0),
+            r["real_time_factor"].as_f64().unwrap_or(0.0)
+        );
+    }
+    Ok(s)
+}
