@@ -56,6 +56,19 @@ def evaluate(model, motions, reference):
     return json.loads(out)
 
 
+def latency(a):
+    """Seconds per 4 s motion of each setting: the median of 3 runs (pause other work first)."""
+    prompt = "a person walks happily"
+    for tag, model in (("int8", a.int8), ("f32", a.f32)):
+        for name, args in [(str(s), ["--steps", str(s)]) for s in (5, 10, 20, 50)] + [("ddpm", ["--ddpm"])]:
+            times = []
+            for r in range(3):
+                cmd = [EXE, "generate", model, "--prompt", prompt, "--frames", str(FRAMES), "--seed", str(r),
+                       "--threads", str(a.threads), "--json", "-q", "-o", os.path.join(a.out, "latency.npy")] + args
+                times.append(json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)["wall_seconds"])
+            print(f"{tag} {'DDPM-1000' if name == 'ddpm' else 'DDIM-' + name}: {sorted(times)[1]:.3f} s", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--int8", required=True)
@@ -65,7 +78,12 @@ def main():
     ap.add_argument("--samples", type=int, default=5)
     ap.add_argument("--ddpm-samples", type=int, default=2)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--only", nargs="*", help="just these settings, e.g. int8:ddpm f32:20")
+    ap.add_argument("--latency", action="store_true",
+                    help="time one 4 s motion per setting (median of 3 runs, --threads threads) and stop")
     a = ap.parse_args()
+    if a.latency:
+        return latency(a)
     windows = real_windows(a.data, a.out)
     prompts = []
     for n in HELD_OUT:
@@ -79,8 +97,8 @@ def main():
     settings = [(s, ["--steps", str(s)], a.samples) for s in (5, 10, 20, 50)] + [("ddpm", ["--ddpm"], a.ddpm_samples)]
     for tag, model in (("int8", a.int8), ("f32", a.f32)):
         for name, args, k in settings:
-            if name == "ddpm" and tag == "int8":
-                continue  # ≈ 1,000 scalar int8 steps per motion: the speed issue's kernels first
+            if a.only and f"{tag}:{name}" not in a.only:
+                continue
             d = os.path.join(a.out, f"{tag}-{name}")
             os.makedirs(d, exist_ok=True)
             wall = 0.0
