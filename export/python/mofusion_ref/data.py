@@ -71,13 +71,22 @@ def load_bvh_folder(folder, skeleton_names, fps, unit=0.01):
 
 def load_humanml3d(root, fps, names=None):
     """HumanML3D: clips {name, positions [frames, 22, 3] m, texts [captions]}; `names` limits
-    the clips read (default: every file of new_joints/)."""
+    the clips read (default: every file of new_joints/, or the `new_joints_NAME.npy` files of
+    `root` itself, the layout of a single-clip sample)."""
     joint_dir = os.path.join(root, "new_joints")
+    if os.path.isdir(joint_dir):
+        path_of = lambda name: os.path.join(joint_dir, name + ".npy")  # noqa: E731
+        found = sorted(os.path.basename(p)[:-4] for p in glob.glob(os.path.join(joint_dir, "*.npy")))
+    else:
+        path_of = lambda name: os.path.join(root, f"new_joints_{name}.npy")  # noqa: E731
+        found = sorted(os.path.basename(p)[len("new_joints_"):-4] for p in glob.glob(os.path.join(root, "new_joints_*.npy")))
     if names is None:
-        names = sorted(os.path.basename(p)[:-4] for p in glob.glob(os.path.join(joint_dir, "*.npy")))
+        names = found
+    if not names:
+        raise FileNotFoundError(f"no HumanML3D joints in {root} (new_joints/*.npy or new_joints_*.npy)")
     clips = []
     for name in names:
-        pos = np.load(os.path.join(joint_dir, name + ".npy")).astype(np.float64)
+        pos = np.load(path_of(name)).astype(np.float64)
         if pos.ndim != 3 or pos.shape[1:] != (22, 3):
             raise ValueError(f"{name}: HumanML3D joints are [frames, 22, 3], got {list(pos.shape)}")
         texts = []
