@@ -655,3 +655,20 @@ fn bench_reports_steps_generations_and_the_machine() {
     assert!(j["workspace_bytes"].as_u64().unwrap() > 0);
     assert!(j["cpu_features"].is_array());
 }
+
+#[test]
+fn a_bvh_for_a_model_without_rest_offsets_takes_the_motions_bones_and_says_so() {
+    let dir = temp_dir("bvh-no-offsets");
+    let out = dir.join("m.bvh");
+    let model = reference("tiny-none.safetensors");
+    let (ok, _, err) =
+        mofusion(&["generate", model.to_str().unwrap(), "--frames", "8", "--steps", "2", "-o", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the model's skeleton has no rest offsets; the BVH's are the motion's mean bone lengths"),
+        "{err}"
+    );
+    let b = mofusion_runtime::bvh::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!((b.names.len(), b.frames), (21, 8));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
