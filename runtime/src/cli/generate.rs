@@ -18,7 +18,7 @@ fn spacing(name: &str) -> Result<Spacing, String> {
 #[derive(Args, Debug)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  mofusion generate --prompt \"a person walks happily\" --seconds 4 --steps 20 -o walk.npy\n  mofusion generate MODEL --music song.mp3 --guidance 2.5 -o dance.json\n  mofusion generate --known walk.npy --forecast 30 --seconds 4 -o continued.csv"
+    after_help = "Examples:\n  mofusion generate --prompt \"a person walks happily\" --seconds 4 --steps 20 -o walk.npy\n  mofusion generate --prompt \"a person bows sadly\" --seconds 3 -o bow.bvh\n  mofusion generate MODEL --music song.mp3 --guidance 2.5 -o dance.json\n  mofusion generate --known walk.npy --forecast 30 --seconds 4 -o continued.csv"
 )]
 pub struct GenerateArgs {
     /// A model file (default: the shipped model, `models/bandai-text-int8.safetensors`).
