@@ -2,7 +2,7 @@
 //! symphonia; any rate, channel count and sample type) to mono f32, resample to the model's
 //! rate, and take the log-mel frames of `mofusion_core::audio`.
 
-use mofusion_core::audio::{resample, resampled_len, LogMel, MelConfig};
+use mofusion_core::audio::{LogMel, MelConfig};
 use std::fmt;
 use std::path::Path;
 use symphonia::core::audio::SampleBuffer;
@@ -142,9 +142,8 @@ pub fn log_mel(audio: &Audio, cfg: MelConfig) -> Result<(Vec<f32>, usize), Audio
     let x = if audio.sample_rate == cfg.sample_rate {
         &audio.samples
     } else {
-        let mut y = vec![0.0f32; resampled_len(audio.samples.len(), audio.sample_rate, cfg.sample_rate)];
-        resample(&audio.samples, audio.sample_rate, cfg.sample_rate, &mut y).map_err(AudioError::Mel)?;
-        resampled = y;
+        resampled =
+            crate::resample::resample(&audio.samples, audio.sample_rate, cfg.sample_rate).map_err(AudioError::Mel)?;
         &resampled
     };
     let mut mel = Box::new(LogMel::new(cfg).map_err(AudioError::Mel)?);

@@ -16,6 +16,7 @@ pub mod motion_io;
 pub mod npy;
 pub mod pool;
 pub mod render;
+pub mod resample;
 pub mod store;
 pub mod text;
 pub mod video;

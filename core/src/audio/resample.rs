@@ -15,7 +15,9 @@ pub fn resampled_len(n: usize, from: u32, to: u32) -> usize {
     ((n as u128 * to as u128).div_ceil(from.max(1) as u128)) as usize
 }
 
-fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
+/// The low-pass kernel at distance `d` input samples, for cut-off `fc` (cycles per input
+/// sample) and half-width `half_width` input samples ([`kernel_shape`]).
+pub fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
     let u = d / half_width;
     if u.abs() >= 1.0 {
         return 0.0;
@@ -42,7 +44,20 @@ fn bessel_i0(x: f64) -> f64 {
     sum
 }
 
-/// Resample `x` from `from` Hz to `to` Hz into `out` (exactly [`resampled_len`] long).
+/// The kernel's cut-off `fc` and half-width (input samples) for `from` → `to` Hz.
+pub fn kernel_shape(from: u32, to: u32) -> (f64, f64) {
+    let fc = (to as f64 / from as f64).min(1.0) * ROLLOFF;
+    (fc, ZERO_CROSSINGS / fc)
+}
+
+/// Output samples that carry signal: soxr's round(n·to/from); librosa pads them with zeros to
+/// [`resampled_len`].
+pub fn valid_len(n: usize, from: u32, to: u32) -> usize {
+    ((n as u128 * to as u128 * 2 + from as u128) / (2 * from as u128)) as usize
+}
+
+/// Resample `x` from `from` Hz to `to` Hz into `out` (exactly [`resampled_len`] long). The
+/// kernel is evaluated at every tap: the reference for faster tabulated resamplers.
 pub fn resample(x: &[f32], from: u32, to: u32, out: &mut [f32]) -> Result<(), Error> {
     if from == 0 || to == 0 {
         return Err(Error::Config { field: "sample_rate", reason: "must be positive", value: 0.0 });
@@ -53,11 +68,9 @@ pub fn resample(x: &[f32], from: u32, to: u32, out: &mut [f32]) -> Result<(), Er
         return Ok(());
     }
     let ratio = from as f64 / to as f64; // input samples per output sample
-    let fc = (to as f64 / from as f64).min(1.0) * ROLLOFF;
-    let half_width = ZERO_CROSSINGS / fc;
+    let (fc, half_width) = kernel_shape(from, to);
     let n = x.len() as isize;
-    // librosa pads soxr's round(n·to/from) samples with zeros up to ⌈n·to/from⌉; so do we
-    let valid = ((x.len() as u128 * to as u128 * 2 + from as u128) / (2 * from as u128)) as usize;
+    let valid = valid_len(x.len(), from, to);
     for (j, y) in out.iter_mut().enumerate() {
         if j >= valid {
             *y = 0.0;
