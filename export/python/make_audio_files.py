@@ -29,3 +29,19 @@ open(f'{out}/corrupt.flac','wb').write(flac[:200] + bytes((b*7+3) % 256 for b in
 open(f'{out}/truncated-header.wav','wb').write(good[:30])
 sf.write(f'{out}/tone.aiff', tone(16000), 16000, format='AIFF', subtype='PCM_16')
 for f in sorted(os.listdir(out)): print(f, os.path.getsize(f'{out}/{f}'))
+# a click track for the decoders' sample counts and timing: 0.5 s at 44.1 kHz, clicks at samples
+# 4410 and 13230 over a faint tone; encoded by LAME (its Xing/LAME tag holds delay and
+# padding), oggenc (Vorbis: the last granule position ends the stream) and ffmpeg (MS-ADPCM)
+import subprocess
+y = np.zeros(22050)
+for c in (4410, 13230):
+    y[c:c + 8] = [0.9, -0.9, 0.6, -0.6, 0.3, -0.3, 0.1, -0.1]
+y += 0.05 * np.sin(2 * np.pi * 440 * np.arange(22050) / 44100)
+sf.write(f'{out}/click.wav', y, 44100, subtype='PCM_16')
+subprocess.run(['lame', '--quiet', '-b', '128', f'{out}/click.wav', f'{out}/click-lame.mp3'], check=True)
+subprocess.run(['oggenc', '-Q', f'{out}/click.wav', '-o', f'{out}/click.ogg'], check=True)
+subprocess.run(['ffmpeg', '-v', 'error', '-y', '-i', f'{out}/click.wav', '-c:a', 'adpcm_ms', f'{out}/click-adpcm.wav'], check=True)
+import librosa
+for f in ('click.wav', 'click-lame.mp3', 'click.ogg', 'click-adpcm.wav'):
+    z, _ = librosa.load(f'{out}/{f}', sr=None)
+    print(f, 'librosa:', len(z), 'samples, first click at', int(np.argmax(np.abs(z[:8000]))))

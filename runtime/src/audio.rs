@@ -77,7 +77,9 @@ pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioErr
         hint.with_extension(ext);
     }
     let probed = symphonia::default::get_probe()
-        .format(&hint, mss, &FormatOptions::default(), &MetadataOptions::default())
+        // gapless: packets say how many decoded frames are encoder delay or padding (MP3's
+        // LAME tag, Vorbis's last granule position) and the decoders cut them, as librosa does
+        .format(&hint, mss, &FormatOptions { enable_gapless: true, ..Default::default() }, &MetadataOptions::default())
         .map_err(classify)?;
     let mut format = probed.format;
     let track = format
@@ -112,11 +114,17 @@ pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioErr
         channels = spec.channels.count();
         let mut buf = SampleBuffer::<f32>::new(decoded.capacity() as u64, spec);
         buf.copy_interleaved_ref(decoded);
+        // (the decoder has already cut the packet's trim_start / trim_end frames)
         for frame in buf.samples().chunks_exact(channels.max(1)) {
             samples.push(frame.iter().sum::<f32>() / channels as f32);
         }
     }
     if let Some(n) = declared.filter(|&n| n > 0) {
+        // a stream that decodes past its declared length (Vorbis's last page past its final
+        // granule position) ends where it says
+        if samples.len() as u64 > n {
+            samples.truncate(n as usize);
+        }
         if (samples.len() as u64) < n {
             return Err(AudioError::Corrupt(format!(
                 "the file declares {n} samples per channel, only {} are there (truncated or damaged?)",

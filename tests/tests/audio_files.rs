@@ -88,3 +88,27 @@ fn silence_gives_the_floor_not_nan() {
     assert_eq!(frames, 16);
     assert!(mel.iter().all(|&v| v == (1e-10f64).ln() as f32));
 }
+
+/// Sample counts and timing as librosa reads them (`export/python/make_audio_files.py` prints
+/// librosa's): LAME's encoder delay and padding trimmed (its tag), Vorbis cut at the last
+/// granule position, MS-ADPCM decoded. The first click is at sample 4410 of the source.
+#[test]
+fn encoded_files_decode_to_librosa_s_samples_and_timing() {
+    for (name, samples, click) in [
+        ("click.wav", 22050, 4410),
+        ("click-lame.mp3", 22050, 4410),
+        ("click.ogg", 22050, 4410),
+        ("click-adpcm.wav", 22396, 4415),
+    ] {
+        let a = decode_file(&file(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!((a.sample_rate, a.channels), (44100, 1), "{name}");
+        assert_eq!(a.samples.len(), samples, "{name}: sample count");
+        let peak = a.samples[..8000]
+            .iter()
+            .enumerate()
+            .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
+            .map(|(i, _)| i)
+            .unwrap();
+        assert!(peak.abs_diff(click) <= 2, "{name}: first click at {peak}, librosa {click}");
+    }
+}
