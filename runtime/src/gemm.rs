@@ -8,6 +8,7 @@
 //! 1, 2 or 64 threads.
 
 use crate::pool::Pool;
+use core::mem::MaybeUninit;
 use mofusion_core::compute::{check_gemm, WeightMat};
 use mofusion_core::{MatMut, MatRef};
 
@@ -20,22 +21,14 @@ enum B<'a> {
     Weight(WeightMat<'a>),
 }
 
-impl B<'_> {
-    #[inline(always)]
-    fn at(&self, p: usize, j: usize) -> f32 {
-        match self {
-            B::F32(b) => b.data[b.offset + p * b.rs + j * b.cs],
-            B::Weight(w) => w.at(p, j),
-        }
-    }
-}
-
 /// Rows and columns of one kernel tile.
 const MR: usize = 4;
 const NR: usize = 16;
 /// Rows of A packed at once, and the k block.
-const MC: usize = 64;
+const MC: usize = 128;
 const KC: usize = 256;
+/// Tasks a product is cut into per thread, for balance.
+const TASKS_PER_THREAD: usize = 2;
 /// Below this many multiply-adds a product runs on the calling thread.
 const PARALLEL_WORK: usize = 1 << 17;
 
@@ -81,10 +74,11 @@ fn run(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: B, c: MatMut, ac
     let row_blocks = m.div_ceil(MC);
     let col_panels = n.div_ceil(NR);
     // tasks: a row block × a group of column panels
-    let groups = if m * n * k.max(1) < PARALLEL_WORK {
+    // (each group packs its row block of A again: one group when one thread does it all)
+    let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
         1
     } else {
-        (pool.threads() * 4).div_ceil(row_blocks).clamp(1, col_panels)
+        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
     };
     let per_group = col_panels.div_ceil(groups);
     let task = |t: usize| {
@@ -109,8 +103,10 @@ fn block(
     n: usize,
     accumulate: bool,
 ) {
-    let mut apack = [0.0f32; MC * KC];
-    let mut bpack = [0.0f32; KC * NR];
+    // not zeroed (that was a fifth of a step's instructions): every element read below is
+    // written first, A's strips and B's panel padding included
+    let mut apack = [MaybeUninit::<f32>::uninit(); MC * KC];
+    let mut bpack = [MaybeUninit::<f32>::uninit(); KC * NR];
     let mr_tiles = rows.len().div_ceil(MR);
     if k == 0 {
         if !accumulate {
@@ -133,22 +129,25 @@ fn block(
             for p in 0..kc {
                 for r in 0..MR {
                     let i = rows.start + t * MR + r;
-                    strip[p * MR + r] = if i < rows.end { a.data[a.offset + i * a.rs + (k0 + p) * a.cs] } else { 0.0 };
+                    strip[p * MR + r] = MaybeUninit::new(if i < rows.end {
+                        a.data[a.offset + i * a.rs + (k0 + p) * a.cs]
+                    } else {
+                        0.0
+                    });
                 }
             }
         }
+        // SAFETY: the loop above wrote all mr_tiles·MR·kc elements (MaybeUninit<f32> has f32's layout)
+        let a_packed: &[f32] = unsafe { &*(&apack[..mr_tiles * MR * kc] as *const [MaybeUninit<f32>] as *const [f32]) };
         let add = accumulate || kb > 0;
         for panel in panels.clone() {
             let j0 = panel * NR;
             let nr = NR.min(n - j0);
-            for p in 0..kc {
-                let row = &mut bpack[p * NR..(p + 1) * NR];
-                for (jj, v) in row.iter_mut().enumerate() {
-                    *v = if jj < nr { b.at(k0 + p, j0 + jj) } else { 0.0 };
-                }
-            }
+            pack_b(b, &mut bpack[..kc * NR], k0, kc, j0, nr);
+            // SAFETY: pack_b wrote all kc·NR elements
+            let b_packed: &[f32] = unsafe { &*(&bpack[..kc * NR] as *const [MaybeUninit<f32>] as *const [f32]) };
             for t in 0..mr_tiles {
-                let acc = kernel(&apack[t * MR * kc..(t + 1) * MR * kc], &bpack[..kc * NR], kc);
+                let acc = kernel(&a_packed[t * MR * kc..(t + 1) * MR * kc], b_packed, kc);
                 let i0 = rows.start + t * MR;
                 for (r, acc_row) in acc.iter().enumerate().take((rows.end - i0).min(MR)) {
                     for (jj, &v) in acc_row.iter().enumerate().take(nr) {
@@ -159,6 +158,33 @@ fn block(
                         }
                     }
                 }
+            }
+        }
+    }
+}
+
+/// B[k0..k0+kc, j0..j0+nr] into `out` `[kc, NR]` (p-major, zero-padded past `nr`), the
+/// weight type matched once per panel.
+#[inline(always)]
+fn pack_b(b: &B, out: &mut [MaybeUninit<f32>], k0: usize, kc: usize, j0: usize, nr: usize) {
+    use mofusion_core::tensor::Weight;
+    /// Writes every element of `out[..kc·NR]`.
+    #[inline(always)]
+    fn fill(out: &mut [MaybeUninit<f32>], kc: usize, nr: usize, get: impl Fn(usize, usize) -> f32) {
+        for (p, row) in out.chunks_exact_mut(NR).take(kc).enumerate() {
+            for (jj, v) in row.iter_mut().enumerate() {
+                *v = MaybeUninit::new(if jj < nr { get(p, jj) } else { 0.0 });
+            }
+        }
+    }
+    match b {
+        B::F32(m) => fill(out, kc, nr, |p, jj| m.data[m.offset + (k0 + p) * m.rs + (j0 + jj) * m.cs]),
+        B::Weight(w) => {
+            let at = |p: usize, jj: usize| w.offset + (k0 + p) * w.rs + (j0 + jj) * w.cs;
+            match w.weight {
+                Weight::F32(d) => fill(out, kc, nr, |p, jj| d[at(p, jj)]),
+                Weight::F16(d) => fill(out, kc, nr, |p, jj| d[at(p, jj)].to_f32()),
+                Weight::I8 { q, scale } => fill(out, kc, nr, |p, jj| q[at(p, jj)] as f32 * scale[j0 + jj]),
             }
         }
     }

@@ -7,7 +7,7 @@
 //! thread alone: the partition never changes a result, only who computes it.
 
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, TryLockError};
 use std::thread::JoinHandle;
 
@@ -44,7 +44,16 @@ struct Shared {
     wake: Condvar,
     done: Condvar,
     next: AtomicUsize,
+    /// `State::generation` and `State::busy`, readable without the lock: workers spin on the
+    /// first and the submitter on the second for [`SPIN`] rounds before sleeping on a condvar
+    /// (a product is ~100 µs; a futex wake-up costs tens of µs, which made 2 threads slower
+    /// than 1 on the shipped model).
+    published: AtomicU64,
+    active: AtomicUsize,
 }
+
+/// Spin rounds (`spin_loop` hints) before a thread sleeps: some tens of µs.
+const SPIN: usize = 4000;
 
 pub struct Pool {
     shared: Arc<Shared>,
@@ -74,6 +83,8 @@ impl Pool {
             wake: Condvar::new(),
             done: Condvar::new(),
             next: AtomicUsize::new(0),
+            published: AtomicU64::new(0),
+            active: AtomicUsize::new(0),
         });
         let workers = (1..threads)
             .map(|i| {
@@ -110,11 +121,18 @@ impl Pool {
             let f: *const (dyn Fn(usize) + Sync + 'static) = unsafe { std::mem::transmute(f) };
             st.job = Some(Job { f, tasks });
             st.generation += 1;
+            s.published.store(st.generation, Ordering::Release);
         }
         s.wake.notify_all();
         IN_JOB.with(|j| j.set(true));
         claim(s, f, tasks);
         IN_JOB.with(|j| j.set(false));
+        for _ in 0..SPIN {
+            if s.active.load(Ordering::Acquire) == 0 {
+                break;
+            }
+            std::hint::spin_loop();
+        }
         let mut st = lock(&s.state);
         while st.busy > 0 {
             st = s.done.wait(st).unwrap_or_else(|e| e.into_inner());
@@ -137,8 +155,14 @@ fn claim(s: &Shared, f: &(dyn Fn(usize) + Sync), tasks: usize) {
 fn worker(s: &Shared) {
     IN_JOB.with(|j| j.set(true));
     let mut seen = 0u64;
-    let mut st = lock(&s.state);
     loop {
+        for _ in 0..SPIN {
+            if s.published.load(Ordering::Acquire) != seen {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        let mut st = lock(&s.state);
         while st.generation == seen && !st.stop {
             st = s.wake.wait(st).unwrap_or_else(|e| e.into_inner());
         }
@@ -149,11 +173,13 @@ fn worker(s: &Shared) {
         let Some(job) = st.job.as_ref() else { continue };
         let (f, tasks) = (job.f, job.tasks);
         st.busy += 1;
+        s.active.fetch_add(1, Ordering::AcqRel);
         drop(st);
         // SAFETY: the submitter keeps the closure alive while `busy > 0`
         claim(s, unsafe { &*f }, tasks);
-        st = lock(&s.state);
+        let mut st = lock(&s.state);
         st.busy -= 1;
+        s.active.fetch_sub(1, Ordering::AcqRel);
         if st.busy == 0 {
             s.done.notify_all();
         }
