@@ -1,9 +1,18 @@
 //! Element-wise activations, in place.
 
-/// Mish(x) = x · tanh(softplus(x)), as `torch.nn.Mish`.
+/// Above this, tanh(softplus(x)) is 1 in f32 (and e^{2x} would overflow).
+const MISH_LINEAR: f32 = 20.0;
+
+/// Mish(x) = x · tanh(softplus(x)), as `torch.nn.Mish`, with one exponential: for
+/// e = eˣ, tanh(ln(1 + e)) = ((1 + e)² − 1)/((1 + e)² + 1) = n/(n + 2), n = e(e + 2)
+/// (three libm calls cost an eighth of a denoiser step).
 pub fn mish(xs: &mut [f32]) {
     for x in xs {
-        *x *= libm::tanhf(libm::log1pf(libm::expf(*x)));
+        if *x < MISH_LINEAR {
+            let e = libm::expf(*x);
+            let n = e * (e + 2.0);
+            *x *= n / (n + 2.0);
+        }
     }
 }
 
@@ -40,5 +49,18 @@ mod tests {
             assert!((m[i] - em[i]).abs() < 1e-6, "mish {i}: {} vs {}", m[i], em[i]);
             assert!((g[i] - eg[i]).abs() < 1e-6, "gelu {i}: {} vs {}", g[i], eg[i]);
         }
+    }
+
+    #[test]
+    fn mish_with_one_exponential_matches_its_definition() {
+        let xs: [f32; 12] = [-90.0, -30.0, -8.0, -1.5, -0.1, 0.0, 0.1, 1.0, 3.0, 19.9, 20.0, 60.0];
+        let mut got = xs;
+        mish(&mut got);
+        for (&x, &g) in xs.iter().zip(&got) {
+            let want = x as f64 * libm::tanh(libm::log1p(libm::exp(x as f64)));
+            let err = (g as f64 - want).abs();
+            assert!(err <= 4e-7 * want.abs() + 1e-37, "mish({x}) = {g}, want {want}");
+        }
+        assert_eq!(got[5], 0.0);
     }
 }
