@@ -76,11 +76,7 @@ pub fn gemm_weight_scalar(m: usize, k: usize, n: usize, a: MatRef, b: WeightMat,
     if m == 0 || n == 0 {
         return;
     }
-    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
-    if k > 0 {
-        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
-        assert!(b.offset + (k - 1) * b.rs + (n - 1) * b.cs < b.weight.len(), "gemm: B out of bounds");
-    }
+    check_gemm_weight(m, k, n, &a, &b, &c);
     for i in 0..m {
         for j in 0..n {
             let mut acc = 0.0f32;
@@ -90,6 +86,18 @@ pub fn gemm_weight_scalar(m: usize, k: usize, n: usize, a: MatRef, b: WeightMat,
             let dst = &mut c.data[c.offset + i * c.rs + j * c.cs];
             *dst = if accumulate { *dst + acc } else { acc };
         }
+    }
+}
+
+/// [`check_gemm`] for a weight B.
+pub fn check_gemm_weight(m: usize, k: usize, n: usize, a: &MatRef, b: &WeightMat, c: &MatMut) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
+    if k > 0 {
+        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
+        assert!(b.offset + (k - 1) * b.rs + (n - 1) * b.cs < b.weight.len(), "gemm: B out of bounds");
     }
 }
 

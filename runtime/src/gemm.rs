@@ -9,7 +9,7 @@
 
 use crate::pool::Pool;
 use core::mem::MaybeUninit;
-use mofusion_core::compute::{check_gemm, WeightMat};
+use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat};
 use mofusion_core::{MatMut, MatRef};
 
 /// Where B's elements come from: an f32 view, or a stored weight (f16, int8 with per-column
@@ -54,14 +54,7 @@ pub fn sgemm(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c:
 /// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_weight(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
-    if k > 0 {
-        assert!(a.last(m, k) < a.data.len(), "gemm: A out of bounds");
-        assert!(b.offset + (k - 1) * b.rs + (n - 1) * b.cs < b.weight.len(), "gemm: B out of bounds");
-    }
+    check_gemm_weight(m, k, n, &a, &b, &c);
     run(pool, m, k, n, a, B::Weight(b), c, accumulate);
 }
 
