@@ -3,6 +3,7 @@
     python export/python/plot_loss.py /work/train/text/log.csv models/bandai-text-loss.png
 """
 import csv
+import os
 import sys
 
 import matplotlib
@@ -25,7 +26,8 @@ def main(log, out):
     ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title(f"bandai-text: {rows[-1]['minutes']} min on 2 CPU cores")
+    name = os.path.basename(out).replace("-loss.png", "")
+    ax.set_title(f"{name}: {rows[-1]['minutes']} min of training on this machine's CPU")
     fig.tight_layout()
     fig.savefig(out)
 
