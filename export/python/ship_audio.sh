@@ -13,7 +13,10 @@ cd "$(dirname "$0")/../.."
 exe=target/release
 mkdir -p models target/ship-audio
 $exe/mofusion-export convert "$run/best.pt" --config "$run/config.json" -o target/ship-audio/bandai-audio-f32.safetensors
-$exe/mofusion-export convert "$run/best.pt" --config "$run/config.json" -o models/bandai-audio-int8.safetensors --dtype int8
+# plain per-channel int8 fails verify on this model at 304 frames, t = 999 (the final conv's
+# output: ε̂ NMSE 2.4e-3 > 5e-4); the first and final convolutions and the time MLP in f16 pass
+$exe/mofusion-export convert "$run/best.pt" --config "$run/config.json" -o models/bandai-audio-int8.safetensors --dtype int8 \
+  --keep-f16 downs.0.0.blocks.0.block.0.,final_conv.,time_mlp.
 python3 export/python/dump_reference.py --checkpoint "$run/best.pt" --config "$run/config.json" --out target/ship-audio/ref
 $exe/mofusion-export verify target/ship-audio/bandai-audio-f32.safetensors --reference target/ship-audio/ref | tail -1
 $exe/mofusion-export verify models/bandai-audio-int8.safetensors --reference target/ship-audio/ref | grep -E "^(==|PASS|FAIL|DDIM)"
