@@ -672,3 +672,38 @@ fn a_bvh_for_a_model_without_rest_offsets_takes_the_motions_bones_and_says_so() 
     assert_eq!((b.names.len(), b.frames), (21, 8));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// On a terminal `generate` draws a progress bar on stderr (windows, steps) and clears it;
+/// piped, as in every other test here, it draws none. The terminal is util-linux's `script`.
+#[test]
+fn the_progress_bar_shows_on_a_terminal_only() {
+    let dir = temp_dir("progress");
+    let out = dir.join("m.npy");
+    let model = reference("tiny-none.safetensors");
+    let cmd = format!(
+        "{} generate {} --frames 200 --steps 20 -o {}",
+        env!("CARGO_BIN_EXE_mofusion"),
+        model.display(),
+        out.display()
+    );
+    let Ok(run) = Command::new("script").args(["-qec", &cmd, "/dev/null"]).output() else {
+        println!("no `script` here: the terminal half is skipped");
+        return;
+    };
+    let tty = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{tty}");
+    assert!(tty.contains("] window 1/") && tty.contains(" step "), "no bar on the terminal: {tty:?}");
+    assert!(tty.contains("\r\x1b[K"), "the bar is cleared at the end");
+    let (ok, _, err) = mofusion(&[
+        "generate",
+        model.to_str().unwrap(),
+        "--frames",
+        "200",
+        "--steps",
+        "20",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok && !err.contains("window 1/"), "a bar on a pipe: {err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
