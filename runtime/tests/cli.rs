@@ -707,3 +707,41 @@ fn the_progress_bar_shows_on_a_terminal_only() {
     assert!(ok && !err.contains("window 1/"), "a bar on a pipe: {err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_music_model_dances_to_a_click_track() {
+    let dir = temp_dir("music-model");
+    let wav = dir.join("clicks.wav");
+    click_wav(&wav, 0.5, 3.0);
+    let out = dir.join("dance.npy");
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-audio-int8.safetensors");
+    let (code, summary, err) = shipped(&[
+        "generate",
+        model.to_str().unwrap(),
+        "--music",
+        wav.to_str().unwrap(),
+        "--steps",
+        "2",
+        "-q",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // as long as the music: 3 s at 30 fps
+    assert!(summary.contains("90 frames (3.00 s at 30 fps)"), "{summary}");
+    let (code, out_json, err) = shipped(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--music",
+        wav.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out_json).unwrap();
+    let m = &j["motions"][0];
+    assert!(m["bone_std_mm"].as_f64().unwrap() < 50.0, "{m}");
+    assert!(m["bas_aistpp"].as_f64().unwrap() >= 0.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
