@@ -1,0 +1,64 @@
+//! The products a denoiser step is made of, per backend and weight type, at the shipped
+//! model's sizes (120 frames; 64 → 128 channels, 5 taps), and whole generations of the shipped
+//! model: where the speed issue's kernels are measured.
+//!
+//!     cargo bench -p mofusion-benches --bench kernels
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use half::f16;
+use mofusion_core::compute::WeightMat;
+use mofusion_core::tensor::Weight;
+use mofusion_core::{Compute, MatMut, MatRef, Method, Scalar, Spacing};
+use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
+use std::path::Path;
+
+fn values(n: usize, seed: usize) -> Vec<f32> {
+    (0..n).map(|i| (((i * 7919 + seed * 104729) % 1000) as f32 / 500.0) - 1.0).collect()
+}
+
+fn products(c: &mut Criterion) {
+    // a convolution tap's product: frames × in → out (conv weights are [out, in, taps])
+    let (m, k, n, taps) = (120, 128, 128, 5);
+    let x = values(m * k, 1);
+    let w32 = values(n * k * taps, 2);
+    let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+    let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0) as i8).collect();
+    let scale = vec![1.0 / 127.0; n];
+    let threaded1 = Threaded::new(1);
+    let backends: [(&str, &dyn Compute); 3] =
+        [("scalar", &Scalar), ("threaded-1", &threaded1), ("threaded", Threaded::global())];
+    for (name, cx) in backends {
+        for (wt, weight) in
+            [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
+        {
+            let b = WeightMat { weight, offset: 2, rs: taps, cs: k * taps };
+            let mut out = vec![0.0f32; m * n];
+            c.bench_function(&format!("gemm/{wt}/{name}/{m}x{k}x{n}"), |bench| {
+                bench.iter(|| cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut out, n), false))
+            });
+        }
+    }
+}
+
+fn generations(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
+    let model = Model::load(&path).unwrap();
+    let (features, tokens) = model.prompt("a person walks happily").unwrap();
+    for threads in [1, 2] {
+        let cx = Threaded::new(threads);
+        let mut g = Generator::new(&model, &cx, GeneratorOptions::default()).unwrap();
+        let mut req = Request::new(300);
+        req.method = Method::Ddim { steps: 20, eta: 0.0, spacing: Spacing::Trailing };
+        req.condition = Condition::Text { features, tokens, mask: None };
+        c.bench_function(&format!("generate/bandai-text-int8/ddim20/300f/{threads}t"), |b| {
+            b.iter(|| g.generate(&req).unwrap())
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10);
+    targets = products, generations
+}
+criterion_main!(benches);
