@@ -74,6 +74,27 @@ fn run(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: B, c: MatMut, ac
         (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
     };
     let per_group = col_panels.div_ceil(groups);
+    if groups > 1 && k > 0 {
+        // several threads on one row block: A's block packed once by the caller and shared by
+        // the column-group tasks (each packing its own B panels), k block by k block; every
+        // element still adds its k blocks in order
+        let mut apack = [MaybeUninit::<f32>::uninit(); MC * KC];
+        for rb in 0..row_blocks {
+            let rows = rb * MC..(rb * MC + MC).min(m);
+            for (kb, k0) in (0..k).step_by(KC).enumerate() {
+                let kc = KC.min(k - k0);
+                let a_packed = pack_a(&a, &mut apack, rows.clone(), k0, kc);
+                let add = accumulate || kb > 0;
+                let task = |g: usize| {
+                    let panels = g * per_group..((g + 1) * per_group).min(col_panels);
+                    let mut bpack = [MaybeUninit::<f32>::uninit(); KC * NR];
+                    tiles(a_packed, &b, &mut bpack, out, rows.clone(), panels, k0, kc, n, add);
+                };
+                pool.run(groups, &task);
+            }
+        }
+        return;
+    }
     let task = |t: usize| {
         let (rb, g) = (t / groups, t % groups);
         let rows = rb * MC..(rb * MC + MC).min(m);
@@ -82,6 +103,69 @@ fn run(pool: &Pool, m: usize, k: usize, n: usize, a: MatRef, b: B, c: MatMut, ac
     };
     let tasks = row_blocks * groups;
     pool.run(tasks, &task);
+}
+
+/// A[rows, k0..k0+kc] into `apack` as MR-row strips, p-major inside a strip, zero-padded;
+/// returns the packed part.
+fn pack_a<'p>(
+    a: &MatRef,
+    apack: &'p mut [MaybeUninit<f32>],
+    rows: core::ops::Range<usize>,
+    k0: usize,
+    kc: usize,
+) -> &'p [f32] {
+    let mr_tiles = rows.len().div_ceil(MR);
+    for t in 0..mr_tiles {
+        let strip = &mut apack[t * MR * kc..(t + 1) * MR * kc];
+        for p in 0..kc {
+            for r in 0..MR {
+                let i = rows.start + t * MR + r;
+                strip[p * MR + r] =
+                    MaybeUninit::new(if i < rows.end { a.data[a.offset + i * a.rs + (k0 + p) * a.cs] } else { 0.0 });
+            }
+        }
+    }
+    // SAFETY: the loop above wrote all mr_tiles·MR·kc elements (MaybeUninit<f32> has f32's layout)
+    unsafe { &*(&apack[..mr_tiles * MR * kc] as *const [MaybeUninit<f32>] as *const [f32]) }
+}
+
+/// The tiles of `rows` × `panels` for one k block: B's panels packed into `bpack`, the
+/// kernel's sums added to C (or written, unless `add`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn tiles(
+    a_packed: &[f32],
+    b: &B,
+    bpack: &mut [MaybeUninit<f32>],
+    out: Out,
+    rows: core::ops::Range<usize>,
+    panels: core::ops::Range<usize>,
+    k0: usize,
+    kc: usize,
+    n: usize,
+    add: bool,
+) {
+    let mr_tiles = rows.len().div_ceil(MR);
+    for panel in panels {
+        let j0 = panel * NR;
+        let nr = NR.min(n - j0);
+        pack_b(b, &mut bpack[..kc * NR], k0, kc, j0, nr);
+        // SAFETY: pack_b wrote all kc·NR elements
+        let b_packed: &[f32] = unsafe { &*(&bpack[..kc * NR] as *const [MaybeUninit<f32>] as *const [f32]) };
+        for t in 0..mr_tiles {
+            let acc = kernel(&a_packed[t * MR * kc..(t + 1) * MR * kc], b_packed, kc);
+            let i0 = rows.start + t * MR;
+            for (r, acc_row) in acc.iter().enumerate().take((rows.end - i0).min(MR)) {
+                for (jj, &v) in acc_row.iter().enumerate().take(nr) {
+                    // SAFETY: (i0 + r, j0 + jj) is inside C and belongs to this task
+                    unsafe {
+                        let dst = out.ptr.add((i0 + r) * out.rs + (j0 + jj) * out.cs);
+                        *dst = if add { *dst + v } else { v };
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// One row block of C over some column panels.
@@ -100,7 +184,6 @@ fn block(
     // written first, A's strips and B's panel padding included
     let mut apack = [MaybeUninit::<f32>::uninit(); MC * KC];
     let mut bpack = [MaybeUninit::<f32>::uninit(); KC * NR];
-    let mr_tiles = rows.len().div_ceil(MR);
     if k == 0 {
         if !accumulate {
             for i in rows.clone() {
@@ -116,43 +199,8 @@ fn block(
     }
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
-        // pack A[rows, k0..k0+kc] as MR-row strips, p-major inside a strip, zero-padded
-        for t in 0..mr_tiles {
-            let strip = &mut apack[t * MR * kc..(t + 1) * MR * kc];
-            for p in 0..kc {
-                for r in 0..MR {
-                    let i = rows.start + t * MR + r;
-                    strip[p * MR + r] = MaybeUninit::new(if i < rows.end {
-                        a.data[a.offset + i * a.rs + (k0 + p) * a.cs]
-                    } else {
-                        0.0
-                    });
-                }
-            }
-        }
-        // SAFETY: the loop above wrote all mr_tiles·MR·kc elements (MaybeUninit<f32> has f32's layout)
-        let a_packed: &[f32] = unsafe { &*(&apack[..mr_tiles * MR * kc] as *const [MaybeUninit<f32>] as *const [f32]) };
-        let add = accumulate || kb > 0;
-        for panel in panels.clone() {
-            let j0 = panel * NR;
-            let nr = NR.min(n - j0);
-            pack_b(b, &mut bpack[..kc * NR], k0, kc, j0, nr);
-            // SAFETY: pack_b wrote all kc·NR elements
-            let b_packed: &[f32] = unsafe { &*(&bpack[..kc * NR] as *const [MaybeUninit<f32>] as *const [f32]) };
-            for t in 0..mr_tiles {
-                let acc = kernel(&a_packed[t * MR * kc..(t + 1) * MR * kc], b_packed, kc);
-                let i0 = rows.start + t * MR;
-                for (r, acc_row) in acc.iter().enumerate().take((rows.end - i0).min(MR)) {
-                    for (jj, &v) in acc_row.iter().enumerate().take(nr) {
-                        // SAFETY: (i0 + r, j0 + jj) is inside C and belongs to this task
-                        unsafe {
-                            let dst = out.ptr.add((i0 + r) * out.rs + (j0 + jj) * out.cs);
-                            *dst = if add { *dst + v } else { v };
-                        }
-                    }
-                }
-            }
-        }
+        let a_packed = pack_a(a, &mut apack, rows.clone(), k0, kc);
+        tiles(a_packed, b, &mut bpack, out, rows.clone(), panels.clone(), k0, kc, n, accumulate || kb > 0);
     }
 }
 
