@@ -66,9 +66,9 @@ fn reading_converts_centimetres_and_the_frame_rate() {
     assert!((metres[1] as f64 - 100.0 * npy_f64(&data("orders-30fps-m.npy"))[1]).abs() < 1e-3);
 }
 
-/// A smooth motion on a 7-joint rig whose bones vary in length by a few mm (as generated
-/// motion does), metres.
-fn wobbly_motion(frames: usize) -> (Vec<f64>, Vec<i64>, Vec<[f64; 3]>) {
+/// A smooth motion on a 7-joint rig whose bones vary in length by `stretch` (1 %: a few mm,
+/// as generated motion does; 0: rigid), built by forward kinematics of known rotations, metres.
+fn wobbly_motion(frames: usize, stretch: f64) -> (Vec<f64>, Vec<i64>, Vec<[f64; 3]>) {
     let parents = vec![-1, 0, 1, 1, 3, 0, 5];
     let offsets = vec![
         [0.0, 0.9, 0.0],
@@ -90,7 +90,7 @@ fn wobbly_motion(frames: usize) -> (Vec<f64>, Vec<i64>, Vec<[f64; 3]>) {
                 60.0 * (0.9 * t - j as f64).sin(),
             ];
             let r = rotation::from_zxy(a);
-            let stretch = 1.0 + 0.01 * (5.0 * t + j as f64).sin();
+            let stretch = 1.0 + stretch * (5.0 * t + j as f64).sin();
             if j == 0 {
                 global[0] = r;
                 p[f * 21..f * 21 + 3].copy_from_slice(&[t, 0.9 + 0.05 * t.sin(), 0.3 * t]);
@@ -109,7 +109,7 @@ fn wobbly_motion(frames: usize) -> (Vec<f64>, Vec<i64>, Vec<[f64; 3]>) {
 
 #[test]
 fn written_bvh_reads_back_to_the_positions_and_its_angles_are_continuous() {
-    let (p, parents, offsets) = wobbly_motion(90);
+    let (p, parents, offsets) = wobbly_motion(90, 0.01);
     let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
     let solved = bvh::solve(&p, &names, &parents, &offsets, 30.0, true);
     assert!(solved.max_error_m < 1e-9, "{}", solved.max_error_m);
@@ -133,27 +133,15 @@ fn written_bvh_reads_back_to_the_positions_and_its_angles_are_continuous() {
 
 #[test]
 fn rigid_motion_is_recovered_exactly_from_rotations_alone() {
-    // a rigid rig (no stretch): the solved rotations alone must reproduce it
-    let (mut p, parents, offsets) = wobbly_motion(60);
-    // rebuild without stretch through a BVH with known rotations
+    // a rigid rig moved by known rotations (every joint, the two-child hips and spine too): the
+    // solved rotations alone must reproduce it
+    let (p, parents, offsets) = wobbly_motion(60, 0.0);
     let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
-    let exact = bvh::solve(&p, &names, &parents, &offsets, 30.0, true);
-    let mut b = exact.bvh.clone();
-    let w = b.width();
-    for f in 0..b.frames {
-        let mut col = 0;
-        for j in 0..b.names.len() {
-            for c in b.channels[j].clone() {
-                if let (bvh::Channel::Position(a), true) = (c, b.parents[j] >= 0) {
-                    b.motion[f * w + col] = b.offsets[j][a];
-                }
-                col += 1;
-            }
-        }
-    }
-    p = bvh::select(&b, &bvh::positions(&b), &names).unwrap();
     let rigid = bvh::solve(&p, &names, &parents, &offsets, 30.0, false);
     assert!(rigid.max_error_m < 1e-9, "{:.6} mm", rigid.max_error_m * 1e3);
+    let back = bvh::parse(&bvh::to_text(&rigid.bvh)).unwrap();
+    let q = bvh::select(&back, &bvh::positions(&back), &names).unwrap();
+    assert!(max_dist(&q, &p) < 1e-5, "through the text: {} m", max_dist(&q, &p));
 }
 
 fn parse_err(text: &str) -> BvhError {
