@@ -2,6 +2,7 @@
 //! loops, both over the threads of a [`Pool`]. No product is split along k, so results do not
 //! depend on the thread count.
 
+use crate::gemm::Isa;
 use crate::pool::Pool;
 use mofusion_core::{Compute, MatMut, MatRef};
 use std::sync::OnceLock;
@@ -9,6 +10,7 @@ use std::sync::OnceLock;
 #[derive(Debug)]
 pub struct Threaded {
     pool: Pool,
+    isa: Isa,
 }
 
 /// `data`'s pointer, shared by tasks that each take a disjoint chunk.
@@ -27,7 +29,21 @@ impl Chunks {
 impl Threaded {
     /// A backend on `threads` threads (the caller's included), 1 to `pool::MAX_THREADS`.
     pub fn new(threads: usize) -> Threaded {
-        Threaded { pool: Pool::new(threads) }
+        Threaded { pool: Pool::new(threads), isa: Isa::detect() }
+    }
+
+    /// A backend whose products run `isa`'s kernels (`None` when this CPU lacks it).
+    pub fn with_isa(threads: usize, isa: Isa) -> Option<Threaded> {
+        isa.supported().then(|| Threaded { pool: Pool::new(threads), isa })
+    }
+
+    /// The instruction set of the products' kernels.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    pub(crate) fn pool(&self) -> &Pool {
+        &self.pool
     }
 
     /// The process-wide backend: `MOFUSION_THREADS` threads, or one per core.
@@ -51,7 +67,7 @@ pub fn default_threads() -> usize {
 
 impl Compute for Threaded {
     fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        crate::gemm::sgemm(&self.pool, m, k, n, a, b, c, accumulate);
+        crate::gemm::sgemm(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
     }
 
     fn gemm_weight(
@@ -64,7 +80,7 @@ impl Compute for Threaded {
         c: MatMut,
         accumulate: bool,
     ) {
-        crate::gemm::gemm_weight(&self.pool, m, k, n, a, b, c, accumulate);
+        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {

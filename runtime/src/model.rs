@@ -3,12 +3,15 @@
 
 use crate::config::ModelConfig;
 use crate::error::LoadError;
+use crate::gemm::Isa;
+use crate::prepack::Packs;
 use crate::store::TensorStore;
 pub use crate::store::{TensorEntry, SCALE_SUFFIX};
 use mofusion_core::tensor::f32_tensor;
 use mofusion_core::{Config, Error, UNet};
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::OnceLock;
 
 /// Tensors outside the denoiser: the data statistics used to de-normalise the motion.
 pub const STATS_MEAN: &str = "stats.mean";
@@ -43,6 +46,8 @@ impl std::error::Error for PromptError {}
 pub struct Model {
     pub config: ModelConfig,
     store: TensorStore,
+    /// The denoiser's weight matrices packed for this CPU's kernels, made at first use.
+    packs: OnceLock<Packs>,
 }
 
 impl Model {
@@ -58,7 +63,7 @@ impl Model {
         let store = TensorStore::from_bytes(bytes)?;
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
-        let model = Model { config, store };
+        let model = Model { config, store, packs: OnceLock::new() };
         model.validate()?;
         Ok(model)
     }
@@ -146,6 +151,17 @@ impl Model {
             .filter(|(n, _)| !n.starts_with("stats.") && !n.starts_with("prompt_bank.") && !n.ends_with(SCALE_SUFFIX))
             .map(|(_, t)| t.shape.iter().product::<usize>())
             .sum()
+    }
+
+    /// The denoiser's weight matrices packed for this CPU's fastest kernels ([`Isa::detect`]),
+    /// packed at the first call.
+    pub fn packs(&self) -> &Packs {
+        self.packs.get_or_init(|| Packs::new(self, Isa::detect()))
+    }
+
+    /// Whether `ptr` points into this model's tensors.
+    pub(crate) fn holds(&self, ptr: usize) -> bool {
+        self.store.holds(ptr)
     }
 
     pub fn file_bytes(&self) -> usize {

@@ -53,6 +53,14 @@ fn describe(e: &safetensors::SafeTensorError, len: usize) -> String {
 }
 
 impl TensorStore {
+    /// Whether `ptr` points inside one of the store's buffers (a view of its tensors).
+    pub fn holds(&self, ptr: usize) -> bool {
+        let inside = |start: usize, bytes: usize| ptr >= start && ptr < start + bytes;
+        inside(self.f32s.as_ptr() as usize, 4 * self.f32s.len())
+            || inside(self.f16s.as_ptr() as usize, 2 * self.f16s.len())
+            || inside(self.i8s.as_ptr() as usize, self.i8s.len())
+    }
+
     /// Parse a safetensors file's bytes; F32, F16 and I8 tensors are taken, others refused.
     pub fn from_bytes(bytes: &[u8]) -> Result<TensorStore, LoadError> {
         let st =

@@ -1,16 +1,65 @@
 //! Every `Compute` backend against the scalar reference on the same cases: strided views,
 //! accumulate, k = 0, edge sizes, f32/f16/int8 weight matrices, chunked loops; and a whole
-//! denoiser step whose bits must not depend on the thread count (the trait's promise: a seed
-//! gives the same motion everywhere). Fast backends join `backends()`.
+//! denoiser step whose bits must not depend on the thread count or the instruction set (the
+//! trait's promise: a seed gives the same motion everywhere). Fast backends join `backends()`.
+//!
+//! The fast kernels fuse each multiply-add (one rounding, where the scalar loop rounds twice),
+//! so against `Scalar` they agree within [`FUSED_NMSE`]; against [`fused`], this file's loop
+//! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`, int8 scales applied
+//! to each block's sum), they agree bit for bit.
 
 use half::f16;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
-use mofusion_runtime::{Model, Threaded};
+use mofusion_runtime::gemm::{Isa, KC};
+use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{nmse, reference_dir, Vectors};
 
-fn backends() -> Vec<(String, Box<dyn Compute>)> {
-    [1, 2, 4].iter().map(|&t| (format!("threaded ×{t}"), Box::new(Threaded::new(t)) as Box<dyn Compute>)).collect()
+/// Fused against separate roundings (measured: at most 3e-14 on these cases).
+const FUSED_NMSE: f64 = 1e-12;
+
+/// Every instruction set this CPU has, on 1, 2 and 4 threads.
+fn backends() -> Vec<(String, Threaded)> {
+    let mut v = Vec::new();
+    for isa in Isa::available() {
+        for t in [1, 2, 4] {
+            v.push((format!("{} ×{t}", isa.name()), Threaded::with_isa(t, isa).unwrap()));
+        }
+    }
+    v
+}
+
+/// `C ← (C +) A·B` in the fast product's documented order: per element, for each k block
+/// of `KC` a chain of `mul_add` from 0, times `scale[j]` when given, added to C in block
+/// order (written, for the first block, unless `accumulate`).
+#[allow(clippy::too_many_arguments)]
+fn fused(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: impl Fn(usize, usize) -> f32,
+    b: impl Fn(usize, usize) -> f32,
+    scale: Option<&[f32]>,
+    c: &mut [f32],
+    at: impl Fn(usize, usize) -> usize,
+    accumulate: bool,
+) {
+    for i in 0..m {
+        for j in 0..n {
+            let dst = &mut c[at(i, j)];
+            if k == 0 && !accumulate {
+                *dst = 0.0;
+            }
+            for (kb, k0) in (0..k).step_by(KC).enumerate() {
+                let mut s = 0.0f32;
+                for p in k0..(k0 + KC).min(k) {
+                    s = a(i, p).mul_add(b(p, j), s);
+                }
+                let v = scale.map_or(s, |sc| s * sc[j]);
+                *dst = if accumulate || kb > 0 { *dst + v } else { v };
+            }
+        }
+    }
 }
 
 /// Deterministic values in [−1, 1).
@@ -73,30 +122,48 @@ fn product(cx: &dyn Compute, c: Case, seed: u64) -> Vec<f32> {
     out
 }
 
+/// `case` by [`fused`], on the same buffers as [`product`].
+fn fused_product(c: Case, seed: u64) -> Vec<f32> {
+    let pad = 3;
+    let a = values(pad + c.m * c.k + 1, seed);
+    let b = values(pad + c.k * c.n + 1, seed + 1);
+    let mut out = values(pad + c.m * c.n + 1, seed + 2);
+    let (a_rs, a_cs) = if c.a_t { (1, c.m) } else { (c.k, 1) };
+    let (b_rs, b_cs) = if c.b_t { (1, c.k) } else { (c.n, 1) };
+    let (c_rs, c_cs) = if c.c_t { (1, c.m) } else { (c.n, 1) };
+    fused(
+        c.m,
+        c.k,
+        c.n,
+        |i, p| a[pad + i * a_rs + p * a_cs],
+        |p, j| b[pad + p * b_rs + j * b_cs],
+        None,
+        &mut out,
+        |i, j| pad + i * c_rs + j * c_cs,
+        c.accumulate,
+    );
+    out
+}
+
 #[test]
 fn products_match_the_scalar_reference() {
     for (name, cx) in backends() {
         for (i, c) in cases().into_iter().enumerate() {
             let want = product(&Scalar, c, i as u64);
-            let got = product(&*cx, c, i as u64);
+            let got = product(&cx, c, i as u64);
             // the first 3 and the last value lie outside C and must be untouched
             assert_eq!(&got[..3], &want[..3], "{name} {c:?}: wrote before C");
             assert_eq!(got.last(), want.last(), "{name} {c:?}: wrote after C");
-            if c.k <= 256 {
-                // one k block: the same sum in the same order as the scalar loop
-                assert_eq!(got, want, "{name} {c:?}: not bit-identical to the scalar loop");
-            } else {
-                let e = nmse(&got, &want);
-                assert!(e <= 1e-12, "{name} {c:?}: NMSE {e:.3e}");
-            }
+            assert_eq!(got, fused_product(c, i as u64), "{name} {c:?}: not the documented order's bits");
+            let e = nmse(&got, &want);
+            assert!(e <= FUSED_NMSE, "{name} {c:?}: NMSE {e:.3e} against the scalar loop");
         }
     }
 }
 
 #[test]
 fn weight_products_of_every_type_match_the_scalar_reference() {
-    // one k block (bit-identical) and three (k = 640: a conv of 128 channels × 5 taps, the
-    // block sums of the fast product against the scalar loop's single sum)
+    // one k block and three (k = 640: a conv of 128 channels × 5 taps)
     for (m, k, n) in [(37, 48, 21), (70, 640, 40)] {
         let x = values(m * k, 7);
         let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
@@ -113,14 +180,19 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
                         cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n), accumulate);
                         c
                     };
-                    let (got, want) = (run(&*cx), run(&Scalar));
+                    let (got, want) = (run(&cx), run(&Scalar));
                     let what = format!("{name}, {} weights, k {k}, accumulate {accumulate}", w.dtype());
-                    if k <= 256 {
-                        assert_eq!(got, want, "{what}");
-                    } else {
-                        let e = nmse(&got, &want);
-                        assert!(e <= 1e-12, "{what}: NMSE {e:.3e}");
-                    }
+                    let mut oracle = values(m * n, 9);
+                    let stored = |p: usize, j: usize| match w {
+                        Weight::F32(d) => d[j * k + p],
+                        Weight::F16(d) => d[j * k + p].to_f32(),
+                        Weight::I8 { q, .. } => q[j * k + p] as f32,
+                    };
+                    let sc = matches!(w, Weight::I8 { .. }).then_some(&scale[..]);
+                    fused(m, k, n, |i, p| x[i * k + p], stored, sc, &mut oracle, |i, j| i * n + j, accumulate);
+                    assert_eq!(got, oracle, "{what}: not the documented order's bits");
+                    let e = nmse(&got, &want);
+                    assert!(e <= FUSED_NMSE, "{what}: NMSE {e:.3e} against the scalar loop");
                 }
             }
         }
@@ -140,7 +212,7 @@ fn chunked_loops_cover_every_chunk_once() {
 }
 
 #[test]
-fn a_denoiser_step_has_the_same_bits_on_1_2_and_4_threads() {
+fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set() {
     for kind in ["none", "audio", "text"] {
         let dir = reference_dir();
         let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
@@ -160,11 +232,18 @@ fn a_denoiser_step_has_the_same_bits_on_1_2_and_4_threads() {
             out
         };
         let reference = step(&Scalar);
-        let runs: Vec<(String, Vec<f32>)> = backends().into_iter().map(|(n, cx)| (n, step(&*cx))).collect();
+        let mut runs: Vec<(String, Vec<f32>)> = Vec::new();
+        for (name, cx) in backends() {
+            runs.push((name.clone(), step(&cx)));
+            // with the model's weights packed at load (for the detected instruction set only;
+            // other sets fall back to packing per product)
+            runs.push((format!("{name}, packed"), step(&*cx.for_model(&model))));
+        }
+        assert!(model.packs().len() > 10, "tiny-{kind}: only {} matrices packed", model.packs().len());
         for (name, out) in &runs {
             assert_eq!(out, &runs[0].1, "tiny-{kind}: {name} differs from {} in its bits", runs[0].0);
             let e = nmse(out, &reference);
-            assert!(e <= 1e-12, "tiny-{kind}: {name} vs scalar NMSE {e:.3e}");
+            assert!(e <= FUSED_NMSE, "tiny-{kind}: {name} vs scalar NMSE {e:.3e}");
         }
     }
 }

@@ -6,7 +6,8 @@
 
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
-use mofusion_runtime::{Model, Threaded};
+use mofusion_runtime::gemm::Isa;
+use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{reference_dir, Vectors};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -57,11 +58,17 @@ fn allocations_in(mut f: impl FnMut()) -> usize {
     ALLOCATIONS.load(Ordering::SeqCst)
 }
 
-/// The scalar reference, and `Threaded` on 1, 2 and 4 threads.
-fn backends() -> Vec<(String, Box<dyn Compute>)> {
+/// The scalar reference, and `Threaded` on 1, 2 and 4 threads with each instruction set's
+/// kernels, plain and with `model`'s weights packed at load.
+fn backends(model: &Model) -> Vec<(String, Box<dyn Compute + '_>)> {
     let mut v: Vec<(String, Box<dyn Compute>)> = vec![("scalar".into(), Box::new(Scalar))];
-    for threads in [1, 2, 4] {
-        v.push((format!("threaded ×{threads}"), Box::new(Threaded::new(threads))));
+    for isa in Isa::available() {
+        for threads in [1, 2, 4] {
+            // leaked: the packed backend borrows it for the rest of the test
+            let t: &'static Threaded = Box::leak(Box::new(Threaded::with_isa(threads, isa).unwrap()));
+            v.push((format!("{} ×{threads}", isa.name()), Box::new(Threaded::with_isa(threads, isa).unwrap())));
+            v.push((format!("{} ×{threads}, packed", isa.name()), t.for_model(model)));
+        }
     }
     v
 }
@@ -101,7 +108,7 @@ fn denoiser_allocates_nothing() {
         let mut ws = Workspace::new(plan, &mut buf).unwrap();
         let mut eps = vec![0.0f32; frames * cfg.channels];
         let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
-        for (name, cx) in backends() {
+        for (name, cx) in backends(&model) {
             let cx = &*cx;
             let n = allocations_in(|| {
                 unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
@@ -136,7 +143,7 @@ fn quantised_denoisers_allocate_nothing() {
         let mut ws = Workspace::new(plan, &mut buf).unwrap();
         let mut eps = vec![0.0f32; frames * cfg.channels];
         let context = Some(Context { features: v.get("input.context"), tokens, mask: None });
-        for (name, cx) in backends() {
+        for (name, cx) in backends(&model) {
             let cx = &*cx;
             let n = allocations_in(|| {
                 unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
@@ -170,7 +177,7 @@ fn guided_editing_sampler_allocates_nothing() {
         guidance: 2.5,
         known: Some(Known { x0: &x0, mask: &mask }),
     };
-    for (name, cx) in backends() {
+    for (name, cx) in backends(&model) {
         let cx = &*cx;
         let n = allocations_in(|| {
             let mut rng = Rng::new(5);

@@ -5,11 +5,12 @@ const MISH_LINEAR: f32 = 20.0;
 
 /// Mish(x) = x · tanh(softplus(x)), as `torch.nn.Mish`, with one exponential: for
 /// e = eˣ, tanh(ln(1 + e)) = ((1 + e)² − 1)/((1 + e)² + 1) = n/(n + 2), n = e(e + 2)
-/// (three libm calls cost an eighth of a denoiser step).
+/// (three libm calls cost an eighth of a denoiser step); the exponential is
+/// [`super::fastmath::exp`].
 pub fn mish(xs: &mut [f32]) {
     for x in xs {
         if *x < MISH_LINEAR {
-            let e = libm::expf(*x);
+            let e = super::fastmath::exp(*x);
             let n = e * (e + 2.0);
             *x *= n / (n + 2.0);
         }
@@ -19,14 +20,14 @@ pub fn mish(xs: &mut [f32]) {
 /// The exact GELU, x · ½(1 + erf(x/√2)), as `torch.nn.GELU()` (not the tanh approximation).
 pub fn gelu(xs: &mut [f32]) {
     for x in xs {
-        *x = 0.5 * *x * (1.0 + libm::erff(*x * core::f32::consts::FRAC_1_SQRT_2));
+        *x = 0.5 * *x * (1.0 + super::fastmath::erf(*x * core::f32::consts::FRAC_1_SQRT_2));
     }
 }
 
 /// QuickGELU, x · σ(1.702 x), as CLIP's text tower.
 pub fn quick_gelu(xs: &mut [f32]) {
     for x in xs {
-        *x /= 1.0 + libm::expf(-1.702 * *x);
+        *x /= 1.0 + super::fastmath::exp(-1.702 * *x);
     }
 }
 

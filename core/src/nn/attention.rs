@@ -51,7 +51,7 @@ pub fn attend(
             }
             let mut sum = 0.0f32;
             for s in row.iter_mut() {
-                *s = libm::expf(*s - max);
+                *s = super::fastmath::exp(*s - max);
                 sum += *s;
             }
             let inv = 1.0 / sum;

@@ -4,12 +4,13 @@ pub mod activation;
 pub mod attention;
 pub mod conv;
 pub mod embedding;
+pub mod fastmath;
 pub mod linear;
 pub mod norm;
 
 pub use activation::{gelu, mish, quick_gelu};
 pub use attention::{attend, attention_scratch};
 pub use conv::{Conv1d, ConvTranspose1d};
-pub use embedding::{add_sinusoidal, sinusoidal};
+pub use embedding::{add_sinusoidal, add_sinusoidal_rows, sinusoidal};
 pub use linear::Linear;
 pub use norm::{GroupNorm, LayerNorm};

@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{add_sinusoidal, attend, attention_scratch, gelu, LayerNorm, Linear};
+use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, gelu, LayerNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// `x ← x + W_o·Attn(Q = W_q·LN₁(x) + PE(frame time), K, V)`, then `x ← x + FFN(LN₂(x))` with
@@ -105,21 +105,20 @@ impl<'w> CrossModalBlock<'w> {
         {
             let (q, rest) = rest.split_at_mut(nd);
             self.to_q.forward(cx, ln, frames, q, false);
-            for (i, row) in q.chunks_exact_mut(d).enumerate() {
-                add_sinusoidal((i * time.stride) as f64, time.base, row);
-            }
             let (k, v, nk, bias, rest) = match keys {
                 Keys::SelfAttention => {
                     let (k, rest) = rest.split_at_mut(nd);
                     let (v, rest) = rest.split_at_mut(nd);
                     self.to_k.forward(cx, ln, frames, k, false);
-                    for (i, row) in k.chunks_exact_mut(d).enumerate() {
-                        add_sinusoidal((i * time.stride) as f64, time.base, row);
-                    }
+                    // the frame times of queries and keys: one table for both
+                    add_sinusoidal_rows(time.stride, time.base, d, q, Some(&mut *k));
                     self.to_v.forward(cx, ln, frames, v, false);
                     (&*k, &*v, frames, None, rest)
                 }
-                Keys::Context { k, v, tokens, bias } => (k, v, tokens, Some(bias), rest),
+                Keys::Context { k, v, tokens, bias } => {
+                    add_sinusoidal_rows(time.stride, time.base, d, q, None);
+                    (k, v, tokens, Some(bias), rest)
+                }
             };
             let (att, rest) = rest.split_at_mut(attention_scratch(frames, nk, d, self.heads));
             let gathered = &mut rest[..nd];

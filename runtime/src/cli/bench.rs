@@ -7,7 +7,7 @@ use super::Failure;
 use clap::Args;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Conditioning, Context, Method, NoProbe, Plan, Spacing};
-use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
+use mofusion_runtime::{Backend, Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use serde_json::json;
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -63,7 +63,9 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let cfg = model.core_config();
     let threads = a.threads.map_or_else(mofusion_runtime::compute::default_threads, |n| n as usize);
-    let cx = Threaded::new(threads);
+    let threaded = Threaded::new(threads);
+    let cx = threaded.for_model(&model);
+    let cx = &*cx;
     let frames = a.frames as usize;
     // a condition of the model's kind: the first prompt of the bank, or zero features
     let zeros;
@@ -104,13 +106,13 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         }
         Condition::None => None,
     };
-    unet.set_context(&cx, &mut ws, ctx, &mut NoProbe).map_err(|e| e.to_string())?;
+    unet.set_context(cx, &mut ws, ctx, &mut NoProbe).map_err(|e| e.to_string())?;
     let x: Vec<f32> = (0..window * cfg.channels).map(|i| ((i as f32) * 0.618).sin()).collect();
     let mut eps = vec![0.0f32; x.len()];
     let mut step_ms = vec![];
     for i in 0..=a.steps {
         let t0 = Instant::now();
-        unet.denoise(&cx, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
+        unet.denoise(cx, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
         if i > 0 {
             step_ms.push(t0.elapsed().as_secs_f64() * 1e3); // the first call warms up
         }
@@ -118,7 +120,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     step_ms.sort_by(f64::total_cmp);
     // whole generations
     let guided = cfg.conditioning.kind != Conditioning::None;
-    let mut gen = Generator::new(&model, &cx, GeneratorOptions { guidance: guided, ..Default::default() })
+    let mut gen = Generator::new(&model, &threaded, GeneratorOptions { guidance: guided, ..Default::default() })
         .map_err(|e| e.to_string())?;
     let mut runs = vec![];
     for s in [10u32, 20, 50] {

@@ -9,6 +9,7 @@ pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use windows::{windows, Window};
 
 use crate::model::Model;
+use crate::prepack::Backend;
 use mofusion_core::diffusion::{sample, Known, Sampling, Trace};
 use mofusion_core::motion::{channel_mask, from_positions, to_positions, Heading};
 use mofusion_core::plan::Workspace;
@@ -37,7 +38,7 @@ impl Default for GeneratorOptions {
 /// across calls.
 pub struct Generator<'m> {
     model: &'m Model,
-    cx: &'m dyn Compute,
+    cx: Box<dyn Compute + 'm>,
     unet: UNet<'m>,
     plan: Plan,
     buf: Vec<f32>,
@@ -58,10 +59,11 @@ pub struct Generator<'m> {
 }
 
 impl<'m> Generator<'m> {
-    /// A generator of `model` on the backend `cx` (`Threaded::global()`, `&Scalar`, …).
+    /// A generator of `model` on the backend `cx` (`Threaded::global()`, `&Scalar`, …), with
+    /// the model's weights packed for it when it reads packed weights.
     pub fn new(
         model: &'m Model,
-        cx: &'m dyn Compute,
+        cx: &'m dyn Backend,
         options: GeneratorOptions,
     ) -> Result<Generator<'m>, GenerateError> {
         let cfg = model.core_config();
@@ -82,7 +84,7 @@ impl<'m> Generator<'m> {
         let hips = (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j]));
         Ok(Generator {
             model,
-            cx,
+            cx: cx.for_model(model),
             unet,
             buf: vec![0.0; plan.floats],
             plan,
@@ -146,7 +148,7 @@ impl<'m> Generator<'m> {
         self.output.resize(frames * c, 0.0);
         let (mean, std) = (self.model.stats_mean(), self.model.stats_std());
         let mut rng = Rng::new(req.seed);
-        let cx = self.cx;
+        let cx = &*self.cx;
         let plan = self.plan.clone();
         let mut ws = Workspace::new(plan, &mut self.buf)?;
         let all = windows(frames, self.window, self.overlap, cfg.frame_multiple());

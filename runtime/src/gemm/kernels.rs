@@ -1,0 +1,248 @@
+//! The micro-kernels: one `MR × NR` tile of C from `MR` rows of A (a packed strip or the rows
+//! themselves) and one packed panel of B (`[kc, NR]`, f32, f16 or int8), per instruction set.
+//!
+//! Every kernel computes each element the same way: `acc ← fma(a[p], b[p], acc)` for p in
+//! order from 0, f16 and int8 converted to f32 exactly, then `v = acc · scale[j]` (int8 only)
+//! and `C ← C + v` (or `C ← v`), each rounded once. AVX-512, AVX2 and the portable loop
+//! (`f32::mul_add`, a fused multiply-add on every target) therefore give the same bits: a seed
+//! gives the same motion on every CPU.
+
+use half::f16;
+
+/// A stored weight element, converted exactly to f32.
+pub trait Elem: Copy + Send + Sync + 'static {
+    fn to_f32(self) -> f32;
+    const ZERO: Self;
+}
+
+impl Elem for f32 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+    const ZERO: f32 = 0.0;
+}
+
+impl Elem for f16 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        f16::to_f32(self)
+    }
+    const ZERO: f16 = f16::ZERO;
+}
+
+impl Elem for i8 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+    const ZERO: i8 = 0;
+}
+
+/// `MR` rows of A for one k block: element (r, p) at `a[r·rs + p·ps]` (a packed strip has
+/// `rs = 1, ps = MR`; rows read in place have `rs` = A's row stride, `ps = 1`).
+pub struct Strip {
+    pub a: *const f32,
+    pub rs: usize,
+    pub ps: usize,
+}
+
+/// Where a tile's sums go: `rows × cols` of C from `c` (at most `MR × NR`), added when `add`,
+/// each column scaled by `scale[j]` first unless `scale` is null.
+pub struct Tile {
+    pub c: *mut f32,
+    pub rs: usize,
+    pub cs: usize,
+    pub rows: usize,
+    pub cols: usize,
+    pub add: bool,
+    pub scale: *const f32,
+}
+
+/// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
+/// floats, the panel `kc · NR` elements, the tile's `rows × cols` writable floats of C (and
+/// `cols` scales).
+pub type Kernel<T> = unsafe fn(&Strip, *const T, usize, &Tile);
+
+/// The tile's sums into C, element by element.
+///
+/// # Safety
+/// As for [`Kernel`]; `acc` holds at least `tile.rows` rows of `tile.cols` sums.
+#[inline(always)]
+unsafe fn write_out<const NR: usize>(acc: &[[f32; NR]], t: &Tile) {
+    for (r, row) in acc.iter().enumerate().take(t.rows) {
+        for (j, &sum) in row.iter().enumerate().take(t.cols) {
+            let v = if t.scale.is_null() { sum } else { sum * *t.scale.add(j) };
+            let d = t.c.add(r * t.rs + j * t.cs);
+            *d = if t.add { *d + v } else { v };
+        }
+    }
+}
+
+/// Rows and columns of the portable kernel's tile.
+pub const PORTABLE_MR: usize = 4;
+pub const PORTABLE_NR: usize = 16;
+
+/// The portable kernel: plain loops and `mul_add`.
+///
+/// # Safety
+/// See [`Kernel`].
+pub unsafe fn portable<T: Elem>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
+    const MR: usize = PORTABLE_MR;
+    const NR: usize = PORTABLE_NR;
+    let mut acc = [[0.0f32; NR]; MR];
+    for p in 0..kc {
+        let bp = b.add(p * NR);
+        for (r, acc_r) in acc.iter_mut().enumerate() {
+            let x = *s.a.add(r * s.rs + p * s.ps);
+            for (j, v) in acc_r.iter_mut().enumerate() {
+                *v = x.mul_add((*bp.add(j)).to_f32(), *v);
+            }
+        }
+    }
+    write_out(&acc, t);
+}
+
+#[cfg(target_arch = "x86_64")]
+pub mod x86 {
+    //! AVX-512 (12 × 32 tile, 24 zmm accumulators) and AVX2 + FMA (6 × 16, 12 ymm).
+
+    use super::{write_out, Strip, Tile};
+    use core::arch::x86_64::*;
+    use half::f16;
+
+    pub const AVX512_MR: usize = 12;
+    pub const AVX512_NR: usize = 32;
+    pub const AVX2_MR: usize = 6;
+    pub const AVX2_NR: usize = 16;
+
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn load512_f32(p: *const f32) -> __m512 {
+        _mm512_loadu_ps(p)
+    }
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn load512_f16(p: *const f16) -> __m512 {
+        _mm512_cvtph_ps(_mm256_loadu_si256(p as *const __m256i))
+    }
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn load512_i8(p: *const i8) -> __m512 {
+        _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_loadu_si128(p as *const __m128i)))
+    }
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    unsafe fn load256_f32(p: *const f32) -> __m256 {
+        _mm256_loadu_ps(p)
+    }
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    unsafe fn load256_f16(p: *const f16) -> __m256 {
+        _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i))
+    }
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    unsafe fn load256_i8(p: *const i8) -> __m256 {
+        _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(p as *const __m128i)))
+    }
+
+    /// One kernel body per (instruction set, element type): the register tile, the k loop,
+    /// and the write-out (vector when the tile is whole and C's rows are contiguous).
+    macro_rules! kernel {
+        ($name:ident, $feat:literal, $t:ty, $load:ident, $vec:ty, $lanes:expr, $mr:expr, $nr:expr,
+         $zero:ident, $set1:ident, $fma:ident, $mul:ident, $add:ident, $loadu:ident, $storeu:ident) => {
+            /// # Safety
+            /// See [`super::Kernel`]; the CPU has the named features.
+            #[target_feature(enable = $feat)]
+            pub unsafe fn $name(s: &Strip, b: *const $t, kc: usize, t: &Tile) {
+                const MR: usize = $mr;
+                const NR: usize = $nr;
+                const H: usize = NR / $lanes;
+                let mut acc: [[$vec; H]; MR] = [[$zero(); H]; MR];
+                let mut a = s.a;
+                for p in 0..kc {
+                    let bp = b.add(p * NR);
+                    let mut bv: [$vec; H] = [$zero(); H];
+                    for (h, v) in bv.iter_mut().enumerate() {
+                        *v = $load(bp.add(h * $lanes));
+                    }
+                    for (r, acc_r) in acc.iter_mut().enumerate() {
+                        let x = $set1(*a.add(r * s.rs));
+                        for h in 0..H {
+                            acc_r[h] = $fma(x, bv[h], acc_r[h]);
+                        }
+                    }
+                    a = a.add(s.ps);
+                }
+                if t.rows == MR && t.cols == NR && t.cs == 1 {
+                    for (r, acc_r) in acc.iter().enumerate() {
+                        for (h, &sum) in acc_r.iter().enumerate() {
+                            let v = if t.scale.is_null() { sum } else { $mul(sum, $loadu(t.scale.add(h * $lanes))) };
+                            let d = t.c.add(r * t.rs + h * $lanes);
+                            $storeu(d, if t.add { $add($loadu(d), v) } else { v });
+                        }
+                    }
+                } else {
+                    let mut spill = [[0.0f32; NR]; MR];
+                    for (row, acc_r) in spill.iter_mut().zip(&acc) {
+                        for (h, &sum) in acc_r.iter().enumerate() {
+                            $storeu(row.as_mut_ptr().add(h * $lanes), sum);
+                        }
+                    }
+                    write_out(&spill, t);
+                }
+            }
+        };
+    }
+
+    macro_rules! avx512 {
+        ($name:ident, $t:ty, $load:ident) => {
+            kernel!(
+                $name,
+                "avx512f",
+                $t,
+                $load,
+                __m512,
+                16,
+                AVX512_MR,
+                AVX512_NR,
+                _mm512_setzero_ps,
+                _mm512_set1_ps,
+                _mm512_fmadd_ps,
+                _mm512_mul_ps,
+                _mm512_add_ps,
+                _mm512_loadu_ps,
+                _mm512_storeu_ps
+            );
+        };
+    }
+    macro_rules! avx2 {
+        ($name:ident, $t:ty, $load:ident) => {
+            kernel!(
+                $name,
+                "avx2,fma,f16c",
+                $t,
+                $load,
+                __m256,
+                8,
+                AVX2_MR,
+                AVX2_NR,
+                _mm256_setzero_ps,
+                _mm256_set1_ps,
+                _mm256_fmadd_ps,
+                _mm256_mul_ps,
+                _mm256_add_ps,
+                _mm256_loadu_ps,
+                _mm256_storeu_ps
+            );
+        };
+    }
+
+    avx512!(avx512_f32, f32, load512_f32);
+    avx512!(avx512_f16, f16, load512_f16);
+    avx512!(avx512_i8, i8, load512_i8);
+    avx2!(avx2_f32, f32, load256_f32);
+    avx2!(avx2_f16, f16, load256_f16);
+    avx2!(avx2_i8, i8, load256_i8);
+}

@@ -1,0 +1,215 @@
+//! An f32 matrix product that allocates nothing: B in packed panels (packed per use into a
+//! stack buffer, or once at load: [`Packed`]), A's rows read in place (or packed when they are
+//! strided), an `MR × NR` SIMD kernel per instruction set ([`Isa`]), and the pool's threads
+//! splitting the output (never the k axis).
+//!
+//! Element (i, j) is Σ over k blocks of [`KC`], each block a chain of fused multiply-adds in p
+//! order from zero, added to C in block order: `c = ((c₀ + s₀) + s₁) + …`. The same bits for
+//! 1, 2 or 64 threads and for every instruction set; within `KC` of its own rounding of the
+//! scalar reference, which multiplies and adds in separate roundings (the conformance suite
+//! bounds the difference).
+
+pub mod isa;
+mod kernels;
+pub mod panels;
+
+pub use isa::Isa;
+pub use panels::Packed;
+
+use crate::pool::Pool;
+use core::mem::MaybeUninit;
+use isa::KernelFor;
+use kernels::{Strip, Tile};
+use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat};
+use mofusion_core::tensor::Weight;
+use mofusion_core::{MatMut, MatRef};
+use panels::{pack_strip, InPlace, PackedData, Panels, Strided};
+
+/// The k block: every element's sum restarts at each multiple of `KC`.
+pub const KC: usize = 256;
+/// Strips of A per row block (a row block is `MR · MC_STRIPS` rows).
+const MC_STRIPS: usize = 10;
+/// The largest tile of any kernel.
+const MR_MAX: usize = 12;
+const NR_MAX: usize = 32;
+/// Tasks a product is cut into per thread, for balance.
+const TASKS_PER_THREAD: usize = 2;
+/// Below this many multiply-adds a product runs on the calling thread.
+const PARALLEL_WORK: usize = 1 << 17;
+
+/// C's pointer, shared by the tasks that write its disjoint tiles.
+#[derive(Clone, Copy)]
+struct Out {
+    ptr: *mut f32,
+    rs: usize,
+    cs: usize,
+}
+// SAFETY: each task writes a distinct set of (i, j) (its row block × its column panels), and
+// the caller's bounds check proved every (i, j) in range lies inside C.
+unsafe impl Send for Out {}
+unsafe impl Sync for Out {}
+
+/// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
+#[allow(clippy::too_many_arguments)]
+pub fn sgemm(pool: &Pool, isa: Isa, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+    check_gemm(m, k, n, &a, &b, &c);
+    run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate);
+}
+
+/// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel),
+/// packed as it is used.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_weight(
+    pool: &Pool,
+    isa: Isa,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef,
+    b: WeightMat,
+    c: MatMut,
+    accumulate: bool,
+) {
+    check_gemm_weight(m, k, n, &a, &b, &c);
+    let nr = isa.nr();
+    let (offset, rs, cs) = (b.offset, b.rs, b.cs);
+    match b.weight {
+        Weight::F32(data) => {
+            run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr, scale: None }, c, accumulate)
+        }
+        Weight::F16(data) => {
+            run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr, scale: None }, c, accumulate)
+        }
+        Weight::I8 { q, scale } => {
+            run(pool, isa, m, k, n, a, &Strided { data: q, offset, rs, cs, n, nr, scale: Some(scale) }, c, accumulate)
+        }
+    }
+}
+
+/// [`sgemm`] with B packed at load (`b.k × b.n`): the same bits as [`gemm_weight`] on the
+/// matrix it was packed from.
+pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accumulate: bool) {
+    let (k, n, isa) = (b.k, b.n, b.isa);
+    if m > 0 && n > 0 {
+        assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
+        assert!(k == 0 || a.last(m, k) < a.data.len(), "gemm: A out of bounds");
+    }
+    let nr = isa.nr();
+    match &b.data {
+        PackedData::F32(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr, scale: None }, c, accumulate),
+        PackedData::F16(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr, scale: None }, c, accumulate),
+        PackedData::I8 { q, scale } => {
+            run(pool, isa, m, k, n, a, &InPlace { data: q, k, nr, scale: Some(scale) }, c, accumulate)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run<T: KernelFor>(
+    pool: &Pool,
+    isa: Isa,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef,
+    b: &dyn Panels<T>,
+    c: MatMut,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
+    let mc = isa.mr() * MC_STRIPS;
+    let row_blocks = m.div_ceil(mc);
+    let col_panels = n.div_ceil(isa.nr());
+    // tasks: a row block × a group of column panels
+    let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
+        1
+    } else {
+        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
+    };
+    let per_group = col_panels.div_ceil(groups);
+    let task = |t: usize| {
+        let (rb, g) = (t / groups, t % groups);
+        let rows = rb * mc..(rb * mc + mc).min(m);
+        let panels = g * per_group..((g + 1) * per_group).min(col_panels);
+        block(isa, &a, b, out, rows, panels, k, n, accumulate);
+    };
+    pool.run(row_blocks * groups, &task);
+}
+
+/// One row block of C over some column panels, k block by k block.
+#[allow(clippy::too_many_arguments)]
+fn block<T: KernelFor>(
+    isa: Isa,
+    a: &MatRef,
+    b: &dyn Panels<T>,
+    out: Out,
+    rows: core::ops::Range<usize>,
+    panels: core::ops::Range<usize>,
+    k: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    let (mr, nr) = (isa.mr(), isa.nr());
+    if k == 0 {
+        if !accumulate {
+            for i in rows.clone() {
+                for j in panels.start * nr..(panels.end * nr).min(n) {
+                    // SAFETY: (i, j) is inside C (see `Out`)
+                    unsafe { *out.ptr.add(i * out.rs + j * out.cs) = 0.0 };
+                }
+            }
+        }
+        return;
+    }
+    let kernel = T::kernel(isa);
+    // not zeroed: every element read is written first (panels and strips are padded)
+    let mut bbuf = [MaybeUninit::<T>::uninit(); KC * NR_MAX];
+    let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * MC_STRIPS * KC];
+    // rows read in place when contiguous; strided rows, and a last strip short of MR, packed
+    let in_place = a.cs == 1;
+    let strips = rows.len().div_ceil(mr);
+    for (kb, k0) in (0..k).step_by(KC).enumerate() {
+        let kc = KC.min(k - k0);
+        let add = accumulate || kb > 0;
+        let packed_from = if in_place { rows.len() / mr } else { 0 };
+        for s in packed_from..strips {
+            let r0 = rows.start + s * mr;
+            pack_strip(a, &mut abuf[s * mr * kc..(s + 1) * mr * kc], r0..(r0 + mr).min(rows.end), k0, kc, mr);
+        }
+        for panel in panels.clone() {
+            let j0 = panel * nr;
+            let bp = b.panel(panel, k0, kc, &mut bbuf);
+            let scale = b.scale(j0);
+            for s in 0..strips {
+                let i0 = rows.start + s * mr;
+                let strip = if s < packed_from {
+                    Strip { a: a.data[a.offset + i0 * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 }
+                } else {
+                    Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }
+                };
+                let tile = Tile {
+                    // SAFETY (of the pointer arithmetic): (i0, j0) is inside C
+                    c: unsafe { out.ptr.add(i0 * out.rs + j0 * out.cs) },
+                    rs: out.rs,
+                    cs: out.cs,
+                    rows: mr.min(rows.end - i0),
+                    cols: nr.min(n - j0),
+                    add,
+                    scale,
+                };
+                // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
+                // inside it by the bounds check; packed: written above), the panel kc × nr
+                // elements, and the tile lies inside C and belongs to this task alone
+                unsafe { kernel(&strip, bp, kc, &tile) };
+            }
+        }
+    }
+}
+
+/// The bytes a [`Packed`] copy of every listed weight takes (for reporting).
+pub fn packed_bytes<'a>(packs: impl IntoIterator<Item = &'a Packed>) -> usize {
+    packs.into_iter().map(Packed::bytes).sum()
+}

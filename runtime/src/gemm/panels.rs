@@ -1,0 +1,150 @@
+//! B's panels: `NR` columns × a k block, p-major (`[kc, NR]`), zero past the last column;
+//! packed per use from a strided view, or once at load ([`Packed`]) in the stored type.
+
+use super::isa::Isa;
+use super::kernels::Elem;
+use core::mem::MaybeUninit;
+use half::f16;
+use mofusion_core::compute::WeightMat;
+use mofusion_core::tensor::Weight;
+use mofusion_core::MatRef;
+
+/// Where a product's B panels come from.
+pub trait Panels<T: Elem>: Sync {
+    /// Rows `k0..k0 + kc` of panel `panel` (columns `panel·nr ..`): `kc · nr` elements, in
+    /// place or packed into `buf` (at least `kc · nr` long).
+    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<T>]) -> *const T;
+    /// The column scales from column `j0` (null: none).
+    fn scale(&self, j0: usize) -> *const f32;
+}
+
+/// B read through strides: element (p, j) at `data[offset + p·rs + j·cs]`, times `scale[j]`
+/// for int8 (applied by the kernel to each tile's sums).
+pub struct Strided<'a, T> {
+    pub data: &'a [T],
+    pub offset: usize,
+    pub rs: usize,
+    pub cs: usize,
+    pub n: usize,
+    pub nr: usize,
+    pub scale: Option<&'a [f32]>,
+}
+
+impl<'a> Strided<'a, f32> {
+    pub fn f32(b: MatRef<'a>, n: usize, nr: usize) -> Self {
+        Strided { data: b.data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr, scale: None }
+    }
+}
+
+impl<T: Elem> Panels<T> for Strided<'_, T> {
+    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<T>]) -> *const T {
+        let (nr, j0) = (self.nr, panel * self.nr);
+        let cols = nr.min(self.n - j0);
+        for (p, row) in buf[..kc * nr].chunks_exact_mut(nr).enumerate() {
+            let base = self.offset + (k0 + p) * self.rs + j0 * self.cs;
+            for (jj, v) in row.iter_mut().enumerate() {
+                *v = MaybeUninit::new(if jj < cols { self.data[base + jj * self.cs] } else { T::ZERO });
+            }
+        }
+        buf.as_ptr() as *const T
+    }
+
+    fn scale(&self, j0: usize) -> *const f32 {
+        self.scale.map_or(core::ptr::null(), |s| s[j0..].as_ptr())
+    }
+}
+
+/// A weight matrix packed once for one instruction set's panel width, in its stored type:
+/// every panel's full k rows in turn (`[panels, k, nr]`).
+#[derive(Debug)]
+pub struct Packed {
+    pub isa: Isa,
+    pub k: usize,
+    pub n: usize,
+    pub data: PackedData,
+}
+
+#[derive(Debug)]
+pub enum PackedData {
+    F32(Vec<f32>),
+    F16(Vec<f16>),
+    I8 { q: Vec<i8>, scale: Vec<f32> },
+}
+
+fn pack_all<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize) -> Vec<T> {
+    let panels = n.div_ceil(nr);
+    let src = Strided { data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr, scale: None };
+    let mut out = vec![T::ZERO; panels * k * nr];
+    for (panel, dst) in out.chunks_exact_mut((k * nr).max(1)).enumerate().take(panels) {
+        // SAFETY: MaybeUninit<T> has T's layout and every element is initialised already
+        let buf = unsafe { &mut *(dst as *mut [T] as *mut [MaybeUninit<T>]) };
+        src.panel(panel, 0, k, buf);
+    }
+    out
+}
+
+impl Packed {
+    /// `b` (`k × n`) packed for `isa`'s kernels.
+    pub fn new(isa: Isa, b: &WeightMat, k: usize, n: usize) -> Packed {
+        let nr = isa.nr();
+        let data = match b.weight {
+            Weight::F32(d) => PackedData::F32(pack_all(d, b, k, n, nr)),
+            Weight::F16(d) => PackedData::F16(pack_all(d, b, k, n, nr)),
+            Weight::I8 { q, scale } => {
+                let mut s = scale[..n].to_vec();
+                s.resize(n.div_ceil(nr) * nr, 0.0);
+                PackedData::I8 { q: pack_all(q, b, k, n, nr), scale: s }
+            }
+        };
+        Packed { isa, k, n, data }
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        match &self.data {
+            PackedData::F32(d) => 4 * d.len(),
+            PackedData::F16(d) => 2 * d.len(),
+            PackedData::I8 { q, scale } => q.len() + 4 * scale.len(),
+        }
+    }
+}
+
+/// A [`Packed`] matrix's panels, in place.
+pub struct InPlace<'a, T> {
+    pub data: &'a [T],
+    pub k: usize,
+    pub nr: usize,
+    pub scale: Option<&'a [f32]>,
+}
+
+impl<T: Elem> Panels<T> for InPlace<'_, T> {
+    fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<T>]) -> *const T {
+        let start = panel * self.k * self.nr + k0 * self.nr;
+        self.data[start..start + kc * self.nr].as_ptr()
+    }
+
+    fn scale(&self, j0: usize) -> *const f32 {
+        self.scale.map_or(core::ptr::null(), |s| s[j0..].as_ptr())
+    }
+}
+
+/// Rows `rows` (at most `mr`) of A's columns `k0..k0 + kc` as one `mr`-row strip, p-major,
+/// zero past the last row; returns the packed `mr · kc` floats.
+pub fn pack_strip<'p>(
+    a: &MatRef,
+    buf: &'p mut [MaybeUninit<f32>],
+    rows: core::ops::Range<usize>,
+    k0: usize,
+    kc: usize,
+    mr: usize,
+) -> &'p [f32] {
+    for p in 0..kc {
+        for r in 0..mr {
+            let i = rows.start + r;
+            buf[p * mr + r] =
+                MaybeUninit::new(if i < rows.end { a.data[a.offset + i * a.rs + (k0 + p) * a.cs] } else { 0.0 });
+        }
+    }
+    // SAFETY: the loop wrote all mr·kc elements (MaybeUninit<f32> has f32's layout)
+    unsafe { &*(&buf[..mr * kc] as *const [MaybeUninit<f32>] as *const [f32]) }
+}

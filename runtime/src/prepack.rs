@@ -1,0 +1,167 @@
+//! Weights packed once per model into the panels of the CPU's kernels ([`Packs`]), and the
+//! backend that uses them ([`Prepared`]): the denoiser's products then read B in place
+//! instead of gathering it from PyTorch's layout at every call.
+//!
+//! Which matrices a model multiplies by (every Linear, every tap of every convolution) is
+//! learnt by one forward pass through a [`Compute`] that records them and computes nothing.
+
+use crate::compute::Threaded;
+use crate::gemm::{self, Isa, Packed};
+use crate::model::Model;
+use mofusion_core::compute::WeightMat;
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Compute, Conditioning, Context, MatMut, MatRef, NoProbe, Plan, Scalar};
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+/// A weight matrix as the layers address it: the stored tensor's first element, the view's
+/// offset and strides, and its `k × n`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct Key {
+    ptr: usize,
+    offset: usize,
+    rs: usize,
+    cs: usize,
+    k: usize,
+    n: usize,
+}
+
+impl Key {
+    fn of(b: &WeightMat, k: usize, n: usize) -> Key {
+        let ptr = match b.weight {
+            mofusion_core::Weight::F32(d) => d.as_ptr() as usize,
+            mofusion_core::Weight::F16(d) => d.as_ptr() as usize,
+            mofusion_core::Weight::I8 { q, .. } => q.as_ptr() as usize,
+        };
+        Key { ptr, offset: b.offset, rs: b.rs, cs: b.cs, k, n }
+    }
+}
+
+/// Every weight matrix of one model, packed for one instruction set.
+#[derive(Debug, Default)]
+pub struct Packs {
+    isa: Option<Isa>,
+    map: HashMap<Key, Packed>,
+}
+
+impl Packs {
+    /// The matrices `model`'s denoiser multiplies by, packed for `isa`.
+    pub fn new(model: &Model, isa: Isa) -> Packs {
+        let mut map = HashMap::new();
+        for (b, k, n) in used_weights(model) {
+            map.entry(Key::of(&b, k, n)).or_insert_with(|| Packed::new(isa, &b, k, n));
+        }
+        Packs { isa: Some(isa), map }
+    }
+
+    /// Matrices packed.
+    pub fn len(&self) -> usize {
+        self.map.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.map.is_empty()
+    }
+
+    /// Bytes the packed copies take.
+    pub fn bytes(&self) -> usize {
+        gemm::packed_bytes(self.map.values())
+    }
+
+    fn get(&self, isa: Isa, b: &WeightMat, k: usize, n: usize) -> Option<&Packed> {
+        if self.isa != Some(isa) {
+            return None;
+        }
+        self.map.get(&Key::of(b, k, n))
+    }
+}
+
+/// Records the weight products of a forward pass and computes nothing (its outputs are
+/// whatever the buffers held: only the list is used).
+struct Recorder<'w> {
+    seen: Mutex<Vec<(WeightMat<'w>, usize, usize)>>,
+}
+
+impl Compute for Recorder<'_> {
+    fn gemm(&self, _m: usize, _k: usize, _n: usize, _a: MatRef, _b: MatRef, _c: MatMut, _accumulate: bool) {}
+
+    fn gemm_weight(&self, _m: usize, k: usize, n: usize, _a: MatRef, b: WeightMat, _c: MatMut, _acc: bool) {
+        // SAFETY: only the lifetime changes: every B a layer of this model passes is a view of
+        // the model's own tensors, which outlive the recorder (`used_weights` borrows `model`)
+        let b: WeightMat<'static> = unsafe { core::mem::transmute::<WeightMat<'_>, WeightMat<'static>>(b) };
+        self.seen.lock().unwrap_or_else(|e| e.into_inner()).push((b, k, n));
+    }
+
+    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
+        Scalar.for_each_chunk(data, chunk, f);
+    }
+}
+
+/// The weight matrices of one window-long denoiser call (with its context and, for a
+/// conditioned model, the null context), each with its `k × n`.
+fn used_weights(model: &Model) -> Vec<(WeightMat<'_>, usize, usize)> {
+    let cfg = model.core_config();
+    let m = cfg.frame_multiple();
+    let frames = (model.config.file.window_frames / m * m).max(m);
+    let tokens = cfg.tokens_for(frames).max(1);
+    let Ok(unet) = model.unet() else { return Vec::new() };
+    let Ok(plan) = Plan::sampling(cfg, frames, tokens, true) else { return Vec::new() };
+    let mut buf = vec![0.0f32; plan.floats];
+    let Ok(mut ws) = Workspace::new(plan, &mut buf) else { return Vec::new() };
+    let rec = Recorder { seen: Mutex::new(Vec::new()) };
+    if cfg.conditioning.kind != Conditioning::None {
+        let features = vec![0.0f32; tokens * cfg.conditioning.input_dim];
+        let ctx = Context { features: &features, tokens, mask: None };
+        let _ = unet.set_context(&rec, &mut ws, Some(ctx), &mut NoProbe);
+        let _ = unet.set_null_context(&rec, &mut ws, tokens, None);
+    }
+    let x = vec![0.0f32; frames * cfg.channels];
+    let mut out = vec![0.0f32; frames * cfg.channels];
+    let _ = unet.denoise(&rec, &mut ws, &x, frames, 0, &mut out, &mut NoProbe);
+    let seen = rec.seen.into_inner().unwrap_or_else(|e| e.into_inner());
+    // the model's own tensors only (a product by an activation, were a layer to make one,
+    // is not a weight and would dangle once `buf` is gone)
+    seen.into_iter().filter(|(b, _, _)| model.holds(Key::of(b, 0, 0).ptr)).collect()
+}
+
+/// [`Threaded`] with one model's packed weights: products by a packed matrix read it in
+/// place, everything else runs as on the plain backend (the same bits either way).
+pub struct Prepared<'a> {
+    pub threaded: &'a Threaded,
+    pub packs: &'a Packs,
+}
+
+impl Compute for Prepared<'_> {
+    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+        self.threaded.gemm(m, k, n, a, b, c, accumulate);
+    }
+
+    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+        match self.packs.get(self.threaded.isa(), &b, k, n) {
+            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate),
+            None => self.threaded.gemm_weight(m, k, n, a, b, c, accumulate),
+        }
+    }
+
+    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
+        self.threaded.for_each_chunk(data, chunk, f);
+    }
+}
+
+/// A backend a [`crate::Generator`] runs on: given the model, the backend it should use
+/// (with the model's packed weights when it has kernels that read them).
+pub trait Backend: Compute {
+    fn for_model<'a>(&'a self, model: &'a Model) -> Box<dyn Compute + 'a>;
+}
+
+impl Backend for Threaded {
+    fn for_model<'a>(&'a self, model: &'a Model) -> Box<dyn Compute + 'a> {
+        Box::new(Prepared { threaded: self, packs: model.packs() })
+    }
+}
+
+impl Backend for Scalar {
+    fn for_model<'a>(&'a self, _model: &'a Model) -> Box<dyn Compute + 'a> {
+        Box::new(Scalar)
+    }
+}
