@@ -287,6 +287,9 @@ impl Config {
         if self.groups == 0 {
             return Err(bad("groups", "must be at least 1", 0.0));
         }
+        if self.groups > crate::nn::MAX_GROUPS {
+            return Err(bad("groups", "must be at most 128", self.groups as f64));
+        }
         if self.heads == 0 {
             return Err(bad("heads", "must be at least 1", 0.0));
         }

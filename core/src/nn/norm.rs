@@ -1,5 +1,6 @@
 //! GroupNorm and LayerNorm, with f64 statistics (biased variance, as PyTorch).
 
+use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, WeightSource};
@@ -29,28 +30,59 @@ impl<'w> GroupNorm<'w> {
 
     /// Normalise `x` `[frames, channels]` in place.
     pub fn forward(&self, x: &mut [f32], frames: usize) {
+        let stats = self.stats(x, frames);
+        for row in x.chunks_exact_mut(self.weight.len()).take(frames) {
+            self.apply(row, &stats);
+        }
+    }
+
+    /// Each group's mean and 1/√(var + eps) over `x` `[frames, channels]`: per group, the
+    /// rows' partial sums added in row order (two passes: the mean, then the squared
+    /// deviations).
+    pub fn stats(&self, x: &[f32], frames: usize) -> GroupStats {
         let c = self.weight.len();
         let per = c / self.groups;
         let count = (frames * per) as f64;
-        for g in 0..self.groups {
-            let cols = g * per..(g + 1) * per;
-            let mut sum = 0.0f64;
-            for row in x.chunks_exact(c).take(frames) {
-                sum += row[cols.clone()].iter().map(|&v| v as f64).sum::<f64>();
+        let mut st = GroupStats { mean: [0.0; MAX_GROUPS], inv: [0.0; MAX_GROUPS], per };
+        let groups = self.groups.min(MAX_GROUPS);
+        for row in x.chunks_exact(c).take(frames) {
+            for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
+                st.mean[g] += cols.iter().map(|&v| v as f64).sum::<f64>();
             }
-            let mean = sum / count;
-            let mut sq = 0.0f64;
-            for row in x.chunks_exact(c).take(frames) {
-                sq += row[cols.clone()].iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>();
+        }
+        st.mean[..groups].iter_mut().for_each(|m| *m /= count);
+        for row in x.chunks_exact(c).take(frames) {
+            for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
+                let mean = st.mean[g];
+                st.inv[g] += cols.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>();
             }
-            let inv = 1.0 / libm::sqrt(sq / count + self.eps);
-            for row in x.chunks_exact_mut(c).take(frames) {
-                for ch in cols.clone() {
-                    row[ch] = ((row[ch] as f64 - mean) * inv) as f32 * self.weight[ch] + self.bias[ch];
-                }
+        }
+        st.inv[..groups].iter_mut().for_each(|v| *v = 1.0 / libm::sqrt(*v / count + self.eps));
+        st
+    }
+
+    /// Normalise one row `[channels]` with `stats`, then scale and shift.
+    #[inline]
+    pub fn apply(&self, row: &mut [f32], stats: &GroupStats) {
+        for (g, cols) in row.chunks_exact_mut(stats.per).enumerate() {
+            let (mean, inv) = (stats.mean[g], stats.inv[g]);
+            let range = g * stats.per..(g + 1) * stats.per;
+            for ((v, &w), &b) in cols.iter_mut().zip(&self.weight[range.clone()]).zip(&self.bias[range]) {
+                *v = ((*v as f64 - mean) * inv) as f32 * w + b;
             }
         }
     }
+}
+
+/// The most GroupNorm groups (the config refuses more).
+pub const MAX_GROUPS: usize = 128;
+
+/// A GroupNorm's statistics over one input: per group the mean and 1/√(var + eps).
+#[derive(Clone, Copy, Debug)]
+pub struct GroupStats {
+    pub mean: [f64; MAX_GROUPS],
+    pub inv: [f64; MAX_GROUPS],
+    per: usize,
 }
 
 /// `torch.nn.LayerNorm(width)` over each row of `[rows, width]`.
@@ -68,8 +100,16 @@ impl<'w> LayerNorm<'w> {
         Ok(LayerNorm { weight, bias, eps })
     }
 
-    /// `x` `[rows, width]` → `y` `[rows, width]`.
-    pub fn forward(&self, x: &[f32], rows: usize, y: &mut [f32]) {
+    /// `x` `[rows, width]` → `y` `[rows, width]`, rows in parallel on `cx`.
+    pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32]) {
+        let w = self.weight.len();
+        let per = super::rows_per_chunk(w);
+        cx.for_each_chunk(&mut y[..rows * w], per * w, &|i, yc| {
+            self.forward_rows(&x[i * per * w..], yc.len() / w, yc);
+        });
+    }
+
+    fn forward_rows(&self, x: &[f32], rows: usize, y: &mut [f32]) {
         let w = self.weight.len();
         for (xr, yr) in x.chunks_exact(w).zip(y.chunks_exact_mut(w)).take(rows) {
             let mean = xr.iter().map(|&v| v as f64).sum::<f64>() / w as f64;

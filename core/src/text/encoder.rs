@@ -173,7 +173,7 @@ impl<'w> TextEncoder<'w> {
             }
         }
         if let Some(norm) = &self.embed_norm {
-            norm.forward(x, n, h);
+            norm.forward(cx, x, n, h);
             x.copy_from_slice(h);
         }
         let bert = c.arch == TextArch::Bert;
@@ -182,7 +182,7 @@ impl<'w> TextEncoder<'w> {
             let input: &[f32] = if bert {
                 x
             } else {
-                layer.norm1.forward(x, n, h);
+                layer.norm1.forward(cx, x, n, h);
                 h
             };
             layer.q.forward(cx, input, n, q, false);
@@ -198,24 +198,24 @@ impl<'w> TextEncoder<'w> {
             if bert {
                 // x ← LN₁(x + O·attn)
                 layer.o.forward(cx, gathered, n, x, true);
-                layer.norm1.forward(x, n, h);
+                layer.norm1.forward(cx, x, n, h);
                 x.copy_from_slice(h);
                 // x ← LN₂(x + FFN(x))
                 layer.ff0.forward(cx, x, n, hidden, false);
                 gelu(hidden);
                 layer.ff2.forward(cx, hidden, n, x, true);
-                layer.norm2.forward(x, n, h);
+                layer.norm2.forward(cx, x, n, h);
                 x.copy_from_slice(h);
             } else {
                 layer.o.forward(cx, gathered, n, x, true);
-                layer.norm2.forward(x, n, h);
+                layer.norm2.forward(cx, x, n, h);
                 layer.ff0.forward(cx, h, n, hidden, false);
                 quick_gelu(hidden);
                 layer.ff2.forward(cx, hidden, n, x, true);
             }
         }
         match &self.final_norm {
-            Some(norm) => norm.forward(x, n, out),
+            Some(norm) => norm.forward(cx, x, n, out),
             None => out.copy_from_slice(x),
         }
         Ok(())

@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{mish, Conv1d, GroupNorm, Linear};
+use crate::nn::{for_rows, mish, Conv1d, GroupNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// Conv1d(i, o, k, padding k/2) → GroupNorm → Mish; tensors `{prefix}.block.0` and `.block.1`.
@@ -28,12 +28,23 @@ impl<'w> Conv1dBlock<'w> {
         Ok(Conv1dBlock { conv, norm })
     }
 
-    /// `x` `[frames, input]` → `y` `[frames, output]`.
-    pub fn forward(&self, cx: &dyn Compute, x: &[f32], frames: usize, y: &mut [f32]) {
-        let y = &mut y[..frames * self.conv.output];
+    /// `x` `[frames, input]` → `y` `[frames, output]`, plus `add` `[output]` on every row
+    /// after the Mish when given. The norm's statistics on this thread, then one pass of
+    /// norm, Mish and the addition over the rows in parallel.
+    pub fn forward(&self, cx: &dyn Compute, x: &[f32], frames: usize, y: &mut [f32], add: Option<&[f32]>) {
+        let o = self.conv.output;
+        let y = &mut y[..frames * o];
         self.conv.forward(cx, x, frames, y, false);
-        self.norm.forward(y, frames);
-        mish(y);
+        let stats = self.norm.stats(y, frames);
+        for_rows(cx, y, o, &|rows| {
+            for row in rows.chunks_exact_mut(o) {
+                self.norm.apply(row, &stats);
+                mish(row);
+                if let Some(add) = add {
+                    row.iter_mut().zip(add).for_each(|(v, t)| *v += t);
+                }
+            }
+        });
     }
 }
 
@@ -96,13 +107,10 @@ impl<'w> ResBlock<'w> {
     ) {
         let o = self.output;
         let h = &mut h[..frames * o];
-        self.block0.forward(cx, x, frames, h);
         let tproj = &mut tproj[..o];
         self.time.forward(cx, mish_temb, 1, tproj, false);
-        for row in h.chunks_exact_mut(o) {
-            row.iter_mut().zip(tproj.iter()).for_each(|(v, t)| *v += t);
-        }
-        self.block1.forward(cx, h, frames, out);
+        self.block0.forward(cx, x, frames, h, Some(tproj));
+        self.block1.forward(cx, h, frames, out, None);
         let out = &mut out[..frames * o];
         match &self.residual {
             Some(conv) => conv.forward(cx, x, frames, out, true),

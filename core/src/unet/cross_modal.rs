@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, gelu, LayerNorm, Linear};
+use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, for_rows, gelu, LayerNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// `x ← x + W_o·Attn(Q = W_q·LN₁(x) + PE(frame time), K, V)`, then `x ← x + FFN(LN₂(x))` with
@@ -101,7 +101,7 @@ impl<'w> CrossModalBlock<'w> {
         let nd = frames * d;
         let x = &mut x[..nd];
         let (ln, rest) = scratch.split_at_mut(nd);
-        self.norm1.forward(x, frames, ln);
+        self.norm1.forward(cx, x, frames, ln);
         {
             let (q, rest) = rest.split_at_mut(nd);
             self.to_q.forward(cx, ln, frames, q, false);
@@ -125,10 +125,10 @@ impl<'w> CrossModalBlock<'w> {
             attend(cx, q, k, v, frames, nk, d, self.heads, bias, false, att, gathered);
             self.to_out.forward(cx, gathered, frames, x, true);
         }
-        self.norm2.forward(x, frames, ln);
+        self.norm2.forward(cx, x, frames, ln);
         let hidden = &mut rest[..frames * self.ff0.output];
         self.ff0.forward(cx, ln, frames, hidden, false);
-        gelu(hidden);
+        for_rows(cx, hidden, self.ff0.output, &gelu);
         self.ff2.forward(cx, hidden, frames, x, true);
     }
 }

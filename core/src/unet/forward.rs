@@ -365,7 +365,7 @@ impl<'w> UNet<'w> {
             core::mem::swap(&mut cur, &mut nxt);
             width += dim;
         }
-        run.per_item(&*cur, &mut *nxt, n * width, n * dim, |_, x, y| self.final_block.forward(cx, x, n, y));
+        run.per_item(&*cur, &mut *nxt, n * width, n * dim, |_, x, y| self.final_block.forward(cx, x, n, y, None));
         probe.layer("final_conv.0", &nxt[..b * n * dim]);
         let c = cfg.channels;
         run.per_item(&*nxt, &mut *out, n * dim, n * c, |_, x, y| self.final_conv.forward(cx, x, n, y, false));
