@@ -148,7 +148,7 @@ mod tests {
         let b = [1.0f32, 1.0, 1.0];
         let ln = LayerNorm { weight: &w, bias: &b, eps: 0.0 };
         let mut y = [0.0f32; 3];
-        ln.forward(&[1.0, 2.0, 3.0], 1, &mut y);
+        ln.forward(&crate::compute::Scalar, &[1.0, 2.0, 3.0], 1, &mut y);
         let k = 2.0 / libm::sqrtf(2.0 / 3.0);
         assert!((y[0] - (1.0 - k)).abs() < 1e-6 && (y[1] - 1.0).abs() < 1e-6 && (y[2] - (1.0 + k)).abs() < 1e-6);
     }
