@@ -8,6 +8,7 @@ pub mod compute;
 pub mod config;
 pub mod error;
 pub mod eval;
+pub mod flops;
 pub mod fsutil;
 pub mod gemm;
 pub mod generate;

@@ -118,6 +118,10 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         }
     }
     step_ms.sort_by(f64::total_cmp);
+    // the step's operations, counted once
+    let counter = mofusion_runtime::flops::CountFlops::new(cx);
+    unet.denoise(&counter, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
+    let step_gflop = counter.flops() as f64 * 1e-9;
     // whole generations
     let guided = cfg.conditioning.kind != Conditioning::None;
     let mut gen = Generator::new(&model, &threaded, GeneratorOptions { guidance: guided, ..Default::default() })
@@ -150,8 +154,9 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     types.dedup();
     let report = json!({
         "model": path.display().to_string(), "threads": threads, "frames": frames, "window_frames": window,
-        "weight_types": types, "cpu_features": cpu_features(), "workspace_bytes": gen.workspace_bytes(),
+        "weight_types": types, "cpu_features": cpu_features(), "kernels": threaded.isa().name(), "workspace_bytes": gen.workspace_bytes(),
         "step_ms": {"p50": percentile(&step_ms, 0.5), "p95": percentile(&step_ms, 0.95), "calls": step_ms.len()},
+        "step_gflop": step_gflop, "step_gflops_at_p50": step_gflop / (percentile(&step_ms, 0.5) * 1e-3),
         "generations": runs,
     });
     if a.json {
@@ -160,17 +165,20 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} on {threads} thread(s); weights {}; CPU {}",
+        "{} on {threads} thread(s); weights {}; CPU {}; kernels {}",
         path.display(),
         types.join(", "),
-        cpu_features().join(" ")
+        cpu_features().join(" "),
+        threaded.isa().name()
     );
     let _ = writeln!(
         s,
-        "one denoiser step, {window} frames: p50 {:.2} ms, p95 {:.2} ms ({} calls)",
+        "one denoiser step, {window} frames: p50 {:.2} ms, p95 {:.2} ms ({} calls); {:.3} GFLOP, {:.1} GFLOP/s",
         percentile(&step_ms, 0.5),
         percentile(&step_ms, 0.95),
-        step_ms.len()
+        step_ms.len(),
+        step_gflop,
+        step_gflop / (percentile(&step_ms, 0.5) * 1e-3)
     );
     let _ = writeln!(
         s,

@@ -1,0 +1,58 @@
+//! A backend wrapper that counts the floating-point operations of the products it passes on
+//! (2·m·k·n each: a multiply and an add), for `mofusion bench`'s GFLOP/s figure.
+
+use mofusion_core::compute::WeightMat;
+use mofusion_core::{Compute, MatMut, MatRef};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+pub struct CountFlops<'a> {
+    pub inner: &'a dyn Compute,
+    flops: AtomicU64,
+}
+
+impl<'a> CountFlops<'a> {
+    pub fn new(inner: &'a dyn Compute) -> Self {
+        CountFlops { inner, flops: AtomicU64::new(0) }
+    }
+
+    /// Operations counted so far.
+    pub fn flops(&self) -> u64 {
+        self.flops.load(Ordering::Relaxed)
+    }
+
+    fn add(&self, m: usize, k: usize, n: usize) {
+        self.flops.fetch_add(2 * (m * k * n) as u64, Ordering::Relaxed);
+    }
+}
+
+impl Compute for CountFlops<'_> {
+    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+        self.add(m, k, n);
+        self.inner.gemm(m, k, n, a, b, c, accumulate);
+    }
+
+    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+        self.add(m, k, n);
+        self.inner.gemm_weight(m, k, n, a, b, c, accumulate);
+    }
+
+    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
+        self.inner.for_each_chunk(data, chunk, f);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mofusion_core::Scalar;
+
+    #[test]
+    fn counts_two_operations_per_multiply_add() {
+        let (a, b) = ([1.0f32; 6], [1.0f32; 12]);
+        let mut c = [0.0f32; 8];
+        let cx = CountFlops::new(&Scalar);
+        cx.gemm(2, 3, 4, MatRef::rows(&a, 3), MatRef::rows(&b, 4), MatMut::rows(&mut c, 4), false);
+        assert_eq!(cx.flops(), 48);
+        assert_eq!(c, [3.0; 8]);
+    }
+}
