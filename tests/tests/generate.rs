@@ -254,3 +254,36 @@ fn bad_requests_are_refused() {
     r.guidance = 2.0;
     assert!(matches!(refused(&mut gn, &r), GenerateError::Request { field: "guidance", .. }));
 }
+
+#[test]
+fn a_stream_hands_out_the_generated_motion_chunk_by_chunk_bit_for_bit() {
+    let m = model("audio");
+    let options = GeneratorOptions { window_frames: Some(32), overlap_frames: Some(8), ..Default::default() };
+    let mut g = Generator::new(&m, Threaded::global(), options).unwrap();
+    let music = mel(200);
+    let mut req = Request::new(100);
+    req.method = DDIM10;
+    req.guidance = 2.5;
+    req.condition = Condition::Audio { mel: &music, tokens: 200 };
+    req.seed = 3;
+    let whole = g.generate(&req).unwrap();
+    let c = 21 * 3;
+    let mut chunk = vec![0.0f32; g.max_chunk_frames() * c];
+    let mut joined = Vec::new();
+    let mut ranges = Vec::new();
+    let mut stream = g.stream(req).unwrap();
+    while let Some(r) = stream.next_chunk(&mut chunk).unwrap() {
+        joined.extend_from_slice(&chunk[..r.len() * c]);
+        ranges.push(r);
+    }
+    // windows of 32 frames overlapping by 8: each new window adds 24 frames, the held half of
+    // its overlap (4 frames) already final
+    assert_eq!(ranges, vec![0..28, 28..52, 52..76, 76..100]);
+    assert_eq!(joined.len(), whole.positions.len());
+    assert!(joined.iter().zip(&whole.positions).all(|(a, b)| a.to_bits() == b.to_bits()));
+    // a chunk buffer too small for the next chunk is refused, naming the size
+    let mut stream = g.stream(req).unwrap();
+    let mut small = vec![0.0f32; 10 * c];
+    let e = stream.next_chunk(&mut small).unwrap_err();
+    assert_eq!(e.to_string(), "request `out`: 630 values; this chunk of 28 frames needs 1764");
+}

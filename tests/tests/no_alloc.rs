@@ -47,6 +47,15 @@ fn alone() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Allocations made on any thread while `f` runs, once, with no warm-up run.
+fn allocations_in_once(f: impl FnOnce()) -> usize {
+    ALLOCATIONS.store(0, Ordering::SeqCst);
+    MEASURING.store(true, Ordering::SeqCst);
+    f();
+    MEASURING.store(false, Ordering::SeqCst);
+    ALLOCATIONS.load(Ordering::SeqCst)
+}
+
 /// Allocations made on any thread while `f` runs (after `f` ran once unmeasured, so that
 /// one-time set-up — thread-locals, the pool's threads — is not counted).
 fn allocations_in(mut f: impl FnMut()) -> usize {
@@ -189,4 +198,42 @@ fn guided_editing_sampler_allocates_nothing() {
         assert_eq!(n, 0, "{name}: {n} allocations inside a guided, masked DDIM-10 run");
         assert_eq!(&x[..8 * 63], &x0[..8 * 63]);
     }
+}
+
+/// The generator's own loop (windows, known parts, heading, cross-fade) allocates nothing
+/// once `reserve` has made room: a whole guided generation into a caller's buffer, and every
+/// chunk of a stream.
+#[test]
+fn generation_into_a_buffer_and_stream_chunks_allocate_nothing() {
+    use mofusion_core::{Method, Spacing};
+    use mofusion_runtime::{Condition, Generator, GeneratorOptions, Request};
+    let _alone = alone();
+    let model = Model::load(reference_dir().join("tiny-audio.safetensors")).unwrap();
+    let threaded = Threaded::new(2);
+    let options = GeneratorOptions { window_frames: Some(32), overlap_frames: Some(8), ..Default::default() };
+    let mut g = Generator::new(&model, &threaded, options).unwrap();
+    g.reserve(100);
+    let music: Vec<f32> = (0..200 * 80).map(|i| -4.0 + ((i * 7919) % 101) as f32 / 25.0).collect();
+    let mut req = Request::new(100);
+    req.method = Method::Ddim { steps: 10, eta: 0.5, spacing: Spacing::Trailing };
+    req.guidance = 2.5;
+    req.condition = Condition::Audio { mel: &music, tokens: 200 };
+    let mut out = vec![0.0f32; 100 * 63];
+    let n = allocations_in(|| g.generate_into(&req, &mut out, &mut |_| {}).unwrap());
+    assert_eq!(n, 0, "{n} allocations inside generate_into");
+    assert!(out.iter().all(|v| v.is_finite()) && out.iter().any(|&v| v != 0.0));
+    let mut chunk = vec![0.0f32; g.max_chunk_frames() * 63];
+    let mut stream = g.stream(req).unwrap();
+    let mut chunks = 0;
+    loop {
+        let mut got = None;
+        // (the generation above warmed everything up)
+        let n = allocations_in_once(|| got = stream.next_chunk(&mut chunk).unwrap());
+        assert_eq!(n, 0, "{n} allocations inside stream chunk {chunks}");
+        if got.is_none() {
+            break;
+        }
+        chunks += 1;
+    }
+    assert_eq!(chunks, 4);
 }

@@ -6,7 +6,7 @@ mod request;
 mod windows;
 
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
-pub use windows::{windows, Window};
+pub use windows::{windows, Window, Windows};
 
 use crate::model::Model;
 use crate::prepack::Backend;
@@ -126,6 +126,64 @@ impl<'m> Generator<'m> {
         progress: &mut dyn FnMut(Progress),
     ) -> Result<Motion, GenerateError> {
         let cfg = self.model.core_config();
+        let mut positions = vec![0.0f32; req.frames.saturating_mul(cfg.channels).min(self.max_frames * cfg.channels)];
+        self.generate_into(req, &mut positions, progress)?;
+        Ok(Motion { fps: cfg.fps, frames: req.frames, joints: cfg.joints(), positions })
+    }
+
+    /// [`Generator::generate_with`] into `out` (`[frames, joints, 3]`, metres, exactly that
+    /// long). Allocates nothing once [`Generator::reserve`] has made room for the request.
+    pub fn generate_into(
+        &mut self,
+        req: &Request,
+        out: &mut [f32],
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(), GenerateError> {
+        let mut st = self.begin(req)?;
+        let c = self.model.core_config().channels;
+        if out.len() != req.frames * c {
+            return refuse(
+                "out",
+                format!("{} values; {} frames of {} joints need {}", out.len(), req.frames, c / 3, req.frames * c),
+            );
+        }
+        while st.next < st.windows.count() {
+            self.run_window(&mut st, req, progress)?;
+        }
+        out.copy_from_slice(&self.output);
+        Ok(())
+    }
+
+    /// Room for requests of up to `frames` frames, so that later calls allocate nothing.
+    pub fn reserve(&mut self, frames: usize) {
+        let c = self.model.core_config().channels;
+        let n = self.window * c;
+        for v in [&mut self.x, &mut self.window_pos, &mut self.window_x0] {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        self.window_mask.reserve(n.saturating_sub(self.window_mask.len()));
+        for v in [&mut self.motion_pos, &mut self.output] {
+            v.reserve((frames * c).saturating_sub(v.len()));
+        }
+        self.motion_mask.reserve((frames * c).saturating_sub(self.motion_mask.len()));
+    }
+
+    /// The most frames one chunk of a [`Stream`] can hold (the window).
+    pub fn max_chunk_frames(&self) -> usize {
+        self.window
+    }
+
+    /// Start generating `req` window by window: each [`Stream::next_chunk`] runs one window
+    /// and hands out the frames that became final, each chunk continuing the last through
+    /// the overlap mask (the same frames, bit for bit, as [`Generator::generate`]).
+    pub fn stream<'g, 'a>(&'g mut self, req: Request<'a>) -> Result<Stream<'g, 'm, 'a>, GenerateError> {
+        let state = self.begin(&req)?;
+        Ok(Stream { generator: self, req, state })
+    }
+
+    /// Check `req` and prepare its known parts and the output.
+    pub(crate) fn begin(&mut self, req: &Request) -> Result<StreamState, GenerateError> {
+        let cfg = self.model.core_config();
         let (c, joints) = (cfg.channels, cfg.joints());
         let frames = req.frames;
         if frames == 0 {
@@ -142,81 +200,97 @@ impl<'m> Generator<'m> {
         }
         self.check_condition(req, frames)?;
         self.prepare_known(req, frames, joints)?;
-
         // the motion in metres, absolute, filled window by window
         self.output.clear();
         self.output.resize(frames * c, 0.0);
+        let windows = Windows { frames, window: self.window, overlap: self.overlap, multiple: cfg.frame_multiple() };
+        Ok(StreamState { rng: Rng::new(req.seed), next: 0, emitted: 0, windows })
+    }
+
+    /// Run window `st.next` of the request `st` was begun for.
+    pub(crate) fn run_window(
+        &mut self,
+        st: &mut StreamState,
+        req: &Request,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(), GenerateError> {
+        let cfg = self.model.core_config();
+        let c = cfg.channels;
         let (mean, std) = (self.model.stats_mean(), self.model.stats_std());
-        let mut rng = Rng::new(req.seed);
         let cx = &*self.cx;
         let plan = self.plan.clone();
         let mut ws = Workspace::new(plan, &mut self.buf)?;
-        let all = windows(frames, self.window, self.overlap, cfg.frame_multiple());
         let steps = match req.method {
             mofusion_core::Method::Ddim { steps, .. } => steps as usize,
             mofusion_core::Method::Ddpm => cfg.diffusion.steps as usize,
         };
-        for (wi, w) in all.iter().enumerate() {
-            let (n, len) = (w.padded * c, w.len * c);
-            // known parts of this window in metres: the request's, then the held overlap
-            self.window_pos.clear();
-            self.window_pos.resize(n, 0.0);
-            self.window_mask.clear();
-            self.window_mask.resize(n, false);
-            let range = w.start * c..w.start * c + len;
-            self.window_pos[..len].copy_from_slice(&self.motion_pos[range.clone()]);
-            self.window_mask[..len].copy_from_slice(&self.motion_mask[range.clone()]);
-            // the overlap with the previous window: its first half is held by the mask, its
-            // second half generated anew and cross-faded from the previous window's frames
-            let hold = w.held.div_ceil(2);
-            if hold > 0 {
-                let held = w.start * c..(w.start + hold) * c;
-                self.window_pos[..hold * c].copy_from_slice(&self.output[held]);
-                self.window_mask[..hold * c].fill(true);
-            }
-            // the model knows windows that start at the origin facing +z: move the known frames
-            // there (from the first frame whose root is known), and the result back
-            let heading = heading_of_window(&self.window_pos, &self.window_mask, self.hips, c, w.len);
-            if let Some(h) = &heading {
-                h.to_local(&mut self.window_pos[..len]);
-            }
-            let any_known = self.window_mask.iter().any(|&m| m);
-            self.window_x0.clear();
-            self.window_x0.resize(n, 0.0);
-            if any_known {
-                from_positions(&self.window_pos, mean, std, &mut self.window_x0)?;
-                for (x, &m) in self.window_x0.iter_mut().zip(&self.window_mask) {
-                    if !m {
-                        *x = 0.0;
-                    }
-                }
-            }
-            set_condition(&self.unet, cx, &mut ws, req, w, cfg)?;
-            let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
-            let s = Sampling { method: req.method, guidance: req.guidance, known };
-            self.x.clear();
-            self.x.resize(n, 0.0);
-            let windows = all.len();
-            let mut trace = Reporter(|step| progress(Progress { window: wi, windows, step, steps }));
-            sample(&self.unet, cx, &mut ws, w.padded, &s, &mut rng, &mut self.x, &mut trace)?;
-            let new = &mut self.window_pos[..len];
-            to_positions(&self.x[..len], mean, std, new)?;
-            if let Some(h) = &heading {
-                h.to_world(new);
-            }
-            let blend = w.held - hold;
-            for (f, (o, n)) in self.output[range].chunks_exact_mut(c).zip(new.chunks_exact(c)).enumerate() {
-                if f >= hold && f < w.held {
-                    // a raised cosine: no jump in velocity where the fade starts or ends
-                    let t = (f - hold + 1) as f64 / (blend + 1) as f64;
-                    let a = (0.5 - 0.5 * (core::f64::consts::PI * t).cos()) as f32;
-                    o.iter_mut().zip(n).for_each(|(o, n)| *o += a * (n - *o));
-                } else {
-                    o.copy_from_slice(n);
+        let wi = st.next;
+        let w = st.windows.get(wi);
+        let (n, len) = (w.padded * c, w.len * c);
+        // known parts of this window in metres: the request's, then the held overlap
+        self.window_pos.clear();
+        self.window_pos.resize(n, 0.0);
+        self.window_mask.clear();
+        self.window_mask.resize(n, false);
+        let range = w.start * c..w.start * c + len;
+        self.window_pos[..len].copy_from_slice(&self.motion_pos[range.clone()]);
+        self.window_mask[..len].copy_from_slice(&self.motion_mask[range.clone()]);
+        // the overlap with the previous window: its first half is held by the mask (and kept
+        // as the previous window made it), its second half generated anew and cross-faded from
+        // the previous window's frames
+        let hold = w.held.div_ceil(2);
+        if hold > 0 {
+            let held = w.start * c..(w.start + hold) * c;
+            self.window_pos[..hold * c].copy_from_slice(&self.output[held]);
+            self.window_mask[..hold * c].fill(true);
+        }
+        // the model knows windows that start at the origin facing +z: move the known frames
+        // there (from the first frame whose root is known), and the result back
+        let heading = heading_of_window(&self.window_pos, &self.window_mask, self.hips, c, w.len);
+        if let Some(h) = &heading {
+            h.to_local(&mut self.window_pos[..len]);
+        }
+        let any_known = self.window_mask.iter().any(|&m| m);
+        self.window_x0.clear();
+        self.window_x0.resize(n, 0.0);
+        if any_known {
+            from_positions(&self.window_pos, mean, std, &mut self.window_x0)?;
+            for (x, &m) in self.window_x0.iter_mut().zip(&self.window_mask) {
+                if !m {
+                    *x = 0.0;
                 }
             }
         }
-        Ok(Motion { fps: cfg.fps, frames, joints, positions: self.output.clone() })
+        set_condition(&self.unet, cx, &mut ws, req, &w, cfg)?;
+        let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
+        let s = Sampling { method: req.method, guidance: req.guidance, known };
+        self.x.clear();
+        self.x.resize(n, 0.0);
+        let windows = st.windows.count();
+        let mut trace = Reporter(|step| progress(Progress { window: wi, windows, step, steps }));
+        sample(&self.unet, cx, &mut ws, w.padded, &s, &mut st.rng, &mut self.x, &mut trace)?;
+        let new = &mut self.window_pos[..len];
+        to_positions(&self.x[..len], mean, std, new)?;
+        if let Some(h) = &heading {
+            h.to_world(new);
+        }
+        let blend = w.held - hold;
+        for (f, (o, n)) in self.output[range].chunks_exact_mut(c).zip(new.chunks_exact(c)).enumerate() {
+            if f < hold {
+                // held: already handed out by a stream, kept as it was
+                continue;
+            }
+            if f < w.held {
+                // a raised cosine: no jump in velocity where the fade starts or ends
+                let t = (f - hold + 1) as f64 / (blend + 1) as f64;
+                let a = (0.5 - 0.5 * (core::f64::consts::PI * t).cos()) as f32;
+                o.iter_mut().zip(n).for_each(|(o, n)| *o += a * (n - *o));
+            } else {
+                o.copy_from_slice(n);
+            }
+        }
+        st.next += 1;
+        Ok(())
     }
 
     fn check_condition(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
@@ -341,6 +415,61 @@ fn set_condition(
         }
     }
     Ok(())
+}
+
+/// A generation under way, window by window (see [`Generator::stream`]).
+pub struct Stream<'g, 'm, 'a> {
+    generator: &'g mut Generator<'m>,
+    req: Request<'a>,
+    state: StreamState,
+}
+
+impl Stream<'_, '_, '_> {
+    /// Run the next window and write the frames that became final into `out` (`[frames,
+    /// joints, 3]`, at least [`Generator::max_chunk_frames`] frames long); returns their range
+    /// in the whole motion, `None` once every frame has been handed out.
+    pub fn next_chunk(&mut self, out: &mut [f32]) -> Result<Option<core::ops::Range<usize>>, GenerateError> {
+        self.generator.next_chunk(&mut self.state, &self.req, out, &mut |_| {})
+    }
+}
+
+/// Where a generation is: its RNG, the next window to run, the frames handed out so far.
+#[derive(Clone, Debug)]
+pub(crate) struct StreamState {
+    rng: Rng,
+    next: usize,
+    emitted: usize,
+    windows: Windows,
+}
+
+impl Generator<'_> {
+    /// Run the next window of `st` (begun for `req`) and copy the frames that became final
+    /// into `out`; `None` once every frame has been handed out.
+    pub(crate) fn next_chunk(
+        &mut self,
+        st: &mut StreamState,
+        req: &Request,
+        out: &mut [f32],
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<Option<core::ops::Range<usize>>, GenerateError> {
+        if st.next >= st.windows.count() {
+            return Ok(None);
+        }
+        let c = self.model.core_config().channels;
+        let end = st.windows.final_after(st.next);
+        let need = (end - st.emitted) * c;
+        if out.len() < need {
+            return refuse(
+                "out",
+                format!("{} values; this chunk of {} frames needs {need}", out.len(), end - st.emitted),
+            );
+        }
+        self.run_window(st, req, progress)?;
+        out[..need].copy_from_slice(&self.output[st.emitted * c..end * c]);
+        let range = st.emitted..end;
+        st.emitted = end;
+        Ok(Some(range))
+    }
 }
 
 /// Where a generation is: after `step` of `steps` denoising steps of window `window` (from 0)

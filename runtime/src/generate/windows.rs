@@ -11,24 +11,62 @@ pub struct Window {
 }
 
 /// Windows of at most `window` frames covering `frames`, each overlapping the previous one by
-/// `overlap` frames; lengths padded up to a multiple of `multiple`.
-pub fn windows(frames: usize, window: usize, overlap: usize, multiple: usize) -> Vec<Window> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    loop {
-        let len = window.min(frames - start);
-        let held = if start == 0 { 0 } else { overlap };
-        out.push(Window { start, len, padded: len.div_ceil(multiple) * multiple, held });
-        if start + len >= frames {
-            return out;
+/// `overlap` frames; lengths padded up to a multiple of `multiple` (computed, not stored, so
+/// a generation allocates nothing for them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Windows {
+    pub frames: usize,
+    pub window: usize,
+    pub overlap: usize,
+    pub multiple: usize,
+}
+
+impl Windows {
+    /// How many windows cover the frames (at least one).
+    pub fn count(&self) -> usize {
+        if self.frames <= self.window {
+            1
+        } else {
+            1 + (self.frames - self.overlap - 1) / (self.window - self.overlap)
         }
-        start += window - overlap;
     }
+
+    /// Window `i` (below [`Windows::count`]).
+    pub fn get(&self, i: usize) -> Window {
+        let start = i * (self.window - self.overlap);
+        let len = self.window.min(self.frames - start);
+        let held = if i == 0 { 0 } else { self.overlap };
+        Window { start, len, padded: len.div_ceil(self.multiple) * self.multiple, held }
+    }
+
+    /// The frames final once window `i` has run: up to the held half of the next window's
+    /// overlap (the next window keeps them and cross-fades only the half after), or all.
+    pub fn final_after(&self, i: usize) -> usize {
+        if i + 1 < self.count() {
+            let next = self.get(i + 1);
+            next.start + next.held.div_ceil(2)
+        } else {
+            self.frames
+        }
+    }
+}
+
+/// Every window of [`Windows`], in order.
+pub fn windows(frames: usize, window: usize, overlap: usize, multiple: usize) -> Vec<Window> {
+    let w = Windows { frames, window, overlap, multiple };
+    (0..w.count()).map(|i| w.get(i)).collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn chunks_end_where_the_next_window_s_cross_fade_starts() {
+        let w = Windows { frames: 360, window: 120, overlap: 30, multiple: 8 };
+        let ends: Vec<usize> = (0..w.count()).map(|i| w.final_after(i)).collect();
+        assert_eq!(ends, vec![105, 195, 285, 360]);
+    }
 
     #[test]
     fn short_requests_are_one_padded_window() {
@@ -51,6 +89,10 @@ mod tests {
             let w = windows(f, 120, 30, 8);
             assert_eq!(w.last().map(|l| l.start + l.len), Some(f));
             assert!(w.iter().all(|x| x.len > x.held && x.padded <= 120));
+            // each window starts inside the previous one and reaches past it
+            assert!(w
+                .windows(2)
+                .all(|p| p[1].start == p[0].start + 90 && p[1].start + p[1].len > p[0].start + p[0].len));
         }
     }
 }
