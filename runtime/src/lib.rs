@@ -4,6 +4,7 @@
 
 pub mod audio;
 pub mod bvh;
+pub mod capi;
 pub mod compute;
 pub mod config;
 pub mod error;

@@ -4,7 +4,7 @@ mod cli;
 
 use clap::{Parser, Subcommand};
 use cli::{bench, eval, generate, info, render, Failure};
-use mofusion_runtime::Model;
+use mofusion::Model;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -61,10 +61,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 }
                 None => mofusion_core::audio::MelConfig::MOFUSION,
             };
-            let a = mofusion_runtime::audio::decode_file(&audio).map_err(|e| format!("{}: {e}", audio.display()))?;
-            let (mel, frames) =
-                mofusion_runtime::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
-            mofusion_runtime::npy::write(&output, &[frames, cfg.n_mels], &mel)
+            let a = mofusion::audio::decode_file(&audio).map_err(|e| format!("{}: {e}", audio.display()))?;
+            let (mel, frames) = mofusion::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
+            mofusion::npy::write(&output, &[frames, cfg.n_mels], &mel)
                 .map_err(|e| Failure::Run(format!("cannot write {}: {e}", output.display())))?;
             println!(
                 "{}: {frames} frames × {} bands from {:.2} s at {} Hz ({} channels)",

@@ -54,6 +54,11 @@ impl Polyphase {
         Some(Polyphase { from, to, up, down, k0, taps, table })
     }
 
+    /// Bytes of the table.
+    pub fn bytes(&self) -> usize {
+        4 * self.table.len()
+    }
+
     /// Resample `x` into `out` (exactly `resampled_len(x.len(), from, to)` long).
     pub fn run(&self, x: &[f32], out: &mut [f32]) {
         assert_eq!(out.len(), resampled_len(x.len(), self.from, self.to), "resampled output length");

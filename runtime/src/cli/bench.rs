@@ -5,9 +5,9 @@
 
 use super::Failure;
 use clap::Args;
+use mofusion::{Backend, Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Conditioning, Context, Method, NoProbe, Plan, Spacing};
-use mofusion_runtime::{Backend, Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use serde_json::json;
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -62,7 +62,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     };
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let cfg = model.core_config();
-    let threads = a.threads.map_or_else(mofusion_runtime::compute::default_threads, |n| n as usize);
+    let threads = a.threads.map_or_else(mofusion::compute::default_threads, |n| n as usize);
     let threaded = Threaded::new(threads);
     let cx = threaded.for_model(&model);
     let cx = &*cx;
@@ -119,7 +119,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     }
     step_ms.sort_by(f64::total_cmp);
     // the step's operations, counted once
-    let counter = mofusion_runtime::flops::CountFlops::new(cx);
+    let counter = mofusion::flops::CountFlops::new(cx);
     unet.denoise(&counter, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
     let step_gflop = counter.flops() as f64 * 1e-9;
     // whole generations

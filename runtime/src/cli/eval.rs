@@ -4,8 +4,8 @@
 
 use super::Failure;
 use clap::Args;
-use mofusion_runtime::eval::{beats, features, kinematics, sets, Kinematics, Rig};
-use mofusion_runtime::{audio, motion_io, Model};
+use mofusion::eval::{beats, features, kinematics, sets, Kinematics, Rig};
+use mofusion::{audio, motion_io, Model};
 use serde_json::{json, Value};
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -32,7 +32,7 @@ pub struct EvalArgs {
     model: Option<PathBuf>,
     /// Units of BVH motions: auto (cm when bones are longer than 2 units), m or cm.
     #[arg(long, value_parser = super::units, default_value = "auto")]
-    bvh_units: mofusion_runtime::bvh::Units,
+    bvh_units: mofusion::bvh::Units,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -57,12 +57,7 @@ struct Set {
     group: Vec<usize>,
 }
 
-fn load(
-    paths: &[PathBuf],
-    model: &Model,
-    units: mofusion_runtime::bvh::Units,
-    min_frames: usize,
-) -> Result<Set, Failure> {
+fn load(paths: &[PathBuf], model: &Model, units: mofusion::bvh::Units, min_frames: usize) -> Result<Set, Failure> {
     let sk = &model.config.file.skeleton;
     let joints = sk.names.len();
     let mut s = Set { names: vec![], motions: vec![], group: vec![] };

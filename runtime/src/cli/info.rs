@@ -1,7 +1,7 @@
 //! `mofusion info`: what a model file holds, in a few lines a person can read.
 
+use mofusion::Model;
 use mofusion_core::{Conditioning, Plan};
-use mofusion_runtime::Model;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 

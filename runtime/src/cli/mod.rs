@@ -9,8 +9,8 @@ pub mod progress;
 pub mod render;
 
 /// `--bvh-units`: auto, m or cm.
-pub fn units(name: &str) -> Result<mofusion_runtime::bvh::Units, String> {
-    use mofusion_runtime::bvh::Units;
+pub fn units(name: &str) -> Result<mofusion::bvh::Units, String> {
+    use mofusion::bvh::Units;
     match name {
         "auto" => Ok(Units::Auto),
         "m" => Ok(Units::Metres),

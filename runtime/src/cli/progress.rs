@@ -1,7 +1,7 @@
 //! The progress bar `generate` draws on stderr when stderr is a terminal: windows and steps,
 //! redrawn in place at most every 50 ms, cleared at the end.
 
-use mofusion_runtime::Progress;
+use mofusion::Progress;
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 

@@ -107,6 +107,14 @@ impl<'m> Generator<'m> {
         self.plan.bytes()
     }
 
+    /// Bytes held: the workspace and the motion buffers' reserved room.
+    pub fn memory_bytes(&self) -> usize {
+        let floats = [&self.buf, &self.x, &self.window_pos, &self.window_x0, &self.motion_pos, &self.output];
+        4 * floats.iter().map(|v| v.capacity()).sum::<usize>()
+            + self.window_mask.capacity()
+            + self.motion_mask.capacity()
+    }
+
     pub fn window_frames(&self) -> usize {
         self.window
     }

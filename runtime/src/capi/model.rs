@@ -1,0 +1,247 @@
+//! Models (and text encoders) from a file or from memory.
+
+use super::mofusion_status::{self, *};
+use super::{fail, guard, non_null, non_null_mut, Failure};
+use crate::error::LoadError;
+use crate::text::TextModel;
+use crate::Model;
+use mofusion_core::Conditioning;
+use std::ffi::{c_char, CStr, CString};
+use std::sync::Arc;
+
+/// A loaded, validated model file (opaque). Read only: share it between threads freely.
+pub struct mofusion_model {
+    pub(crate) model: Arc<Model>,
+    prompts: Vec<CString>,
+}
+
+/// How to load a model.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct mofusion_model_params {
+    /// Pack the weights for this CPU's kernels at load (true), or at the first context.
+    pub pack_at_load: bool,
+}
+
+/// The defaults: pack at load.
+#[no_mangle]
+pub extern "C" fn mofusion_model_default_params() -> mofusion_model_params {
+    mofusion_model_params { pack_at_load: true }
+}
+
+/// The conditioning a model takes (`mofusion_model_info::conditioning`).
+pub type mofusion_conditioning = u32;
+/// An unconditioned model.
+pub const MOFUSION_CONDITIONING_NONE: mofusion_conditioning = 0;
+/// Music: PCM samples or log-mel features.
+pub const MOFUSION_CONDITIONING_AUDIO: mofusion_conditioning = 1;
+/// Text: a prompt of the bank, text (with a text encoder) or token features.
+pub const MOFUSION_CONDITIONING_TEXT: mofusion_conditioning = 2;
+
+/// What a model is.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct mofusion_model_info {
+    /// Joints of the skeleton; a motion is `[frames, joints, 3]` floats, metres, y up.
+    pub joints: u32,
+    /// Frames per second of the motion.
+    pub fps: f64,
+    /// `MOFUSION_CONDITIONING_*`.
+    pub conditioning: mofusion_conditioning,
+    /// Floats per token of the conditioning features (mel bands, text-encoder width).
+    pub feature_dim: u32,
+    /// Sample rate the music front end works at (audio models), Hz; 0 otherwise.
+    pub sample_rate: u32,
+    /// Frames of one denoising window.
+    pub window_frames: u32,
+    /// Entries of the prompt bank (`mofusion_model_prompt`).
+    pub prompts: u32,
+    /// Parameters of the denoiser.
+    pub parameters: u64,
+    /// Bytes of the model file.
+    pub file_bytes: u64,
+}
+
+fn load_status(e: &LoadError) -> mofusion_status {
+    match e {
+        LoadError::Io { .. } => MOFUSION_ERROR_IO,
+        _ => MOFUSION_ERROR_MODEL,
+    }
+}
+
+fn finish_load(
+    loaded: Result<Model, LoadError>,
+    what: &str,
+    params: *const mofusion_model_params,
+    out: &mut *mut mofusion_model,
+) -> Result<(), Failure> {
+    // SAFETY: the caller passes NULL or a valid params struct
+    let params = unsafe { params.as_ref() }.copied().unwrap_or_else(|| mofusion_model_default_params());
+    let model = match loaded {
+        Ok(m) => m,
+        Err(e) => return fail(load_status(&e), format!("{what}: {e}")),
+    };
+    if params.pack_at_load {
+        model.packs();
+    }
+    let prompts = model.config.file.prompts.iter().map(|p| CString::new(p.as_str()).unwrap_or_default()).collect();
+    *out = Box::into_raw(Box::new(mofusion_model { model: Arc::new(model), prompts }));
+    Ok(())
+}
+
+/// Load the model file at `path` (UTF-8) into `*out`. `params` may be NULL (the defaults).
+/// On failure `*out` is left NULL and `mofusion_last_error()` says why.
+///
+/// # Safety
+/// `path` is NULL or a NUL-terminated string; `params` NULL or valid; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_load(
+    path: *const c_char,
+    params: *const mofusion_model_params,
+    out: *mut *mut mofusion_model,
+) -> mofusion_status {
+    guard(|| {
+        let out = non_null_mut(out, "out")?;
+        *out = std::ptr::null_mut();
+        let path = non_null(path, "path")?;
+        let Ok(path) = CStr::from_ptr(path).to_str() else {
+            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "`path` is not UTF-8");
+        };
+        finish_load(Model::load(path), path, params, out)
+    })
+}
+
+/// Load a model from the `len` bytes at `data` (a model image in memory or flash) into
+/// `*out`. The tensors are copied into aligned buffers, so `data` may be freed once this
+/// returns. `params` may be NULL.
+///
+/// # Safety
+/// `data` is NULL or points to `len` readable bytes; `params` NULL or valid; `out` NULL or
+/// writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_load_from_memory(
+    data: *const u8,
+    len: usize,
+    params: *const mofusion_model_params,
+    out: *mut *mut mofusion_model,
+) -> mofusion_status {
+    guard(|| {
+        let out = non_null_mut(out, "out")?;
+        *out = std::ptr::null_mut();
+        non_null(data, "data")?;
+        let bytes = std::slice::from_raw_parts(data, len);
+        finish_load(Model::from_bytes(bytes), "model image", params, out)
+    })
+}
+
+/// Free a model (NULL is fine). Contexts made from it keep it alive until they are freed.
+///
+/// # Safety
+/// `model` is NULL or came from `mofusion_model_load*` and is not used after this call.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_free(model: *mut mofusion_model) {
+    if !model.is_null() {
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| drop(Box::from_raw(model))));
+    }
+}
+
+/// Fill `*out` with what `model` is.
+///
+/// # Safety
+/// `model` NULL or valid; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_get_info(
+    model: *const mofusion_model,
+    out: *mut mofusion_model_info,
+) -> mofusion_status {
+    guard(|| {
+        let m = &non_null(model, "model")?.model;
+        let out = non_null_mut(out, "out")?;
+        let cfg = m.core_config();
+        let conditioning = match cfg.conditioning.kind {
+            Conditioning::None => MOFUSION_CONDITIONING_NONE,
+            Conditioning::Audio => MOFUSION_CONDITIONING_AUDIO,
+            Conditioning::Text => MOFUSION_CONDITIONING_TEXT,
+        };
+        *out = mofusion_model_info {
+            joints: cfg.joints() as u32,
+            fps: cfg.fps,
+            conditioning,
+            feature_dim: cfg.conditioning.input_dim as u32,
+            sample_rate: if conditioning == MOFUSION_CONDITIONING_AUDIO { cfg.audio.sample_rate } else { 0 },
+            window_frames: m.config.file.window_frames as u32,
+            prompts: m.config.file.prompts.len() as u32,
+            parameters: m.parameters() as u64,
+            file_bytes: m.file_bytes() as u64,
+        };
+        Ok(())
+    })
+}
+
+/// The name of prompt-bank entry `index` into `*out` (a string owned by the model).
+///
+/// # Safety
+/// `model` NULL or valid; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_prompt(
+    model: *const mofusion_model,
+    index: usize,
+    out: *mut *const c_char,
+) -> mofusion_status {
+    guard(|| {
+        let m = non_null(model, "model")?;
+        let out = non_null_mut(out, "out")?;
+        match m.prompts.get(index) {
+            Some(p) => {
+                *out = p.as_ptr();
+                Ok(())
+            }
+            None => fail(
+                MOFUSION_ERROR_INVALID_ARGUMENT,
+                format!("prompt {index}: the bank holds {} prompts", m.prompts.len()),
+            ),
+        }
+    })
+}
+
+/// A text encoder (opaque), for requests with `MOFUSION_CONDITION_TEXT`. Read only.
+pub struct mofusion_text_encoder {
+    pub(crate) encoder: Arc<TextModel>,
+}
+
+/// Load a text-encoder file (`mofusion-export text-encoder`) into `*out`.
+///
+/// # Safety
+/// `path` NULL or a NUL-terminated string; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_text_encoder_load(
+    path: *const c_char,
+    out: *mut *mut mofusion_text_encoder,
+) -> mofusion_status {
+    guard(|| {
+        let out = non_null_mut(out, "out")?;
+        *out = std::ptr::null_mut();
+        let path = non_null(path, "path")?;
+        let Ok(path) = CStr::from_ptr(path).to_str() else {
+            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "`path` is not UTF-8");
+        };
+        match TextModel::load(path) {
+            Ok(e) => {
+                *out = Box::into_raw(Box::new(mofusion_text_encoder { encoder: Arc::new(e) }));
+                Ok(())
+            }
+            Err(e) => fail(load_status(&e), format!("{path}: {e}")),
+        }
+    })
+}
+
+/// Free a text encoder (NULL is fine); contexts using it keep it alive.
+///
+/// # Safety
+/// `encoder` is NULL or came from `mofusion_text_encoder_load` and is not used afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_text_encoder_free(encoder: *mut mofusion_text_encoder) {
+    if !encoder.is_null() {
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| drop(Box::from_raw(encoder))));
+    }
+}
