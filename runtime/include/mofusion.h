@@ -84,8 +84,9 @@ typedef struct mofusion_context_params {
   uint32_t threads;
   // Reserve classifier-free guidance's second pass (ignored for unconditioned models).
   bool guidance;
-  // Frames of one denoising window (0: the model's). A stream hands out about
-  // `window_frames − overlap_frames` frames per chunk.
+  // Frames of one denoising window (0: the model's). A stream hands out
+  // `window_frames − overlap_frames` frames per chunk (the first: half the overlap more);
+  // 48 and 18 give 1 s chunks at 30 fps that join without a seam.
   uint32_t window_frames;
   // Frames consecutive windows share (0: a quarter of the window).
   uint32_t overlap_frames;
@@ -277,7 +278,8 @@ void mofusion_model_free(struct mofusion_model *model);
 // `model` NULL or valid; `out` NULL or writable.
 enum mofusion_status mofusion_model_get_info(const struct mofusion_model *model, struct mofusion_model_info *out);
 
-// The name of prompt-bank entry `index` into `*out` (a string owned by the model).
+// The name of prompt-bank entry `index` into `*out`: a string owned by `model`, valid until
+// `mofusion_model_free(model)`.
 //
 // # Safety
 // `model` NULL or valid; `out` NULL or writable.

@@ -48,6 +48,8 @@ pub struct Model {
     store: TensorStore,
     /// The denoiser's weight matrices packed for this CPU's kernels, made at first use.
     packs: OnceLock<Packs>,
+    /// `prompt_tensor(i)` of every bank entry (so that a lookup allocates nothing).
+    prompt_tensors: Vec<String>,
 }
 
 impl Model {
@@ -63,7 +65,8 @@ impl Model {
         let store = TensorStore::from_bytes(bytes)?;
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
-        let model = Model { config, store, packs: OnceLock::new() };
+        let prompt_tensors = (0..config.file.prompts.len()).map(prompt_tensor).collect();
+        let model = Model { config, store, packs: OnceLock::new(), prompt_tensors };
         model.validate()?;
         Ok(model)
     }
@@ -111,9 +114,9 @@ impl Model {
         let prompts = &self.config.file.prompts;
         match prompts.iter().position(|p| p == name) {
             Some(i) => {
-                let t = prompt_tensor(i);
-                let values = self.store.f32_values(&t);
-                Ok((values, self.store.tensors[&t].shape[0]))
+                let t = &self.prompt_tensors[i];
+                let values = self.store.f32_values(t);
+                Ok((values, self.store.tensors[t].shape[0]))
             }
             None => Err(PromptError { name: name.to_string(), known: prompts.clone() }),
         }

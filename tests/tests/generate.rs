@@ -287,3 +287,40 @@ fn a_stream_hands_out_the_generated_motion_chunk_by_chunk_bit_for_bit() {
     let e = stream.next_chunk(&mut small).unwrap_err();
     assert_eq!(e.to_string(), "request `out`: 630 values; this chunk of 28 frames needs 1764");
 }
+
+/// Streaming on the trained model: 48-frame windows overlapping by 18 (1 s chunks at 30 fps), DDIM-10, five chunks; every chunk boundary and every fade end
+/// within the motion's own 95th percentile of frame-to-frame velocity change.
+#[test]
+fn stream_chunks_of_the_trained_model_join_without_a_seam() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
+    let m = Model::load(&path).unwrap();
+    let options = GeneratorOptions { window_frames: Some(48), overlap_frames: Some(18), ..Default::default() };
+    let mut g = Generator::new(&m, Threaded::global(), options).unwrap();
+    let (features, tokens) = m.prompt("a person walks normally").unwrap();
+    let mut req = Request::new(159);
+    req.method = Method::Ddim { steps: 10, eta: 0.0, spacing: Spacing::Trailing };
+    req.condition = Condition::Text { features, tokens, mask: None };
+    req.seed = 3;
+    let c = m.core_config().channels;
+    let mut chunk = vec![0.0f32; g.max_chunk_frames() * c];
+    let mut positions = Vec::new();
+    let mut starts = Vec::new();
+    let mut stream = g.stream(req).unwrap();
+    while let Some(r) = stream.next_chunk(&mut chunk).unwrap() {
+        starts.push(r.start);
+        positions.extend_from_slice(&chunk[..r.len() * c]);
+    }
+    assert_eq!(starts, vec![0, 39, 69, 99, 129]);
+    let out = Motion { fps: 30.0, frames: 159, joints: c / 3, positions };
+    let mut all: Vec<f32> = (2..159).map(|f| velocity_change(&out, f)).collect();
+    all.sort_by(f32::total_cmp);
+    let p95 = all[all.len() * 95 / 100];
+    for &s in &starts[1..] {
+        // the boundary, and where the next window's fade ends (9 frames on)
+        for f in [s, s + 1, s + 9, s + 10] {
+            let jump = velocity_change(&out, f);
+            println!("chunk seam frame {f}: velocity change {jump:.4} (motion's own p95 {p95:.4})");
+            assert!(jump <= p95, "frame {f}: velocity change {jump} above the motion's p95 {p95}");
+        }
+    }
+}

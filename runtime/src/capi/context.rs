@@ -21,8 +21,9 @@ pub struct mofusion_context_params {
     pub threads: u32,
     /// Reserve classifier-free guidance's second pass (ignored for unconditioned models).
     pub guidance: bool,
-    /// Frames of one denoising window (0: the model's). A stream hands out about
-    /// `window_frames − overlap_frames` frames per chunk.
+    /// Frames of one denoising window (0: the model's). A stream hands out
+    /// `window_frames − overlap_frames` frames per chunk (the first: half the overlap more);
+    /// 48 and 18 give 1 s chunks at 30 fps that join without a seam.
     pub window_frames: u32,
     /// Frames consecutive windows share (0: a quarter of the window).
     pub overlap_frames: u32,

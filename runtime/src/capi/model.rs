@@ -178,7 +178,8 @@ pub unsafe extern "C" fn mofusion_model_get_info(
     })
 }
 
-/// The name of prompt-bank entry `index` into `*out` (a string owned by the model).
+/// The name of prompt-bank entry `index` into `*out`: a string owned by `model`, valid until
+/// `mofusion_model_free(model)`.
 ///
 /// # Safety
 /// `model` NULL or valid; `out` NULL or writable.

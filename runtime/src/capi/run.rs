@@ -21,13 +21,23 @@ fn failure(e: GenerateError) -> Failure {
     Failure(status, e.to_string())
 }
 
-/// `out_len` floats at `out`, checked against the `need` of a motion of `frames` frames.
-unsafe fn out_buffer<'a>(out: *mut f32, out_len: usize, need: usize, what: &str) -> Result<&'a mut [f32], Failure> {
+/// `out_len` floats at `out`, checked against the `need` of a motion of `frames` frames
+/// of `joints` joints.
+unsafe fn out_buffer<'a>(
+    out: *mut f32,
+    out_len: usize,
+    frames: usize,
+    joints: usize,
+) -> Result<&'a mut [f32], Failure> {
+    let need = frames * joints * 3;
     if out.is_null() {
         return fail(MOFUSION_ERROR_NULL_POINTER, "`out` is NULL");
     }
     if out_len < need {
-        return fail(MOFUSION_ERROR_BUFFER_TOO_SMALL, format!("`out` holds {out_len} floats; {what} needs {need}"));
+        return fail(
+            MOFUSION_ERROR_BUFFER_TOO_SMALL,
+            format!("`out` holds {out_len} floats; {frames} frames × {joints} joints × 3 needs {need}"),
+        );
     }
     Ok(std::slice::from_raw_parts_mut(out, out_len))
 }
@@ -56,7 +66,7 @@ pub unsafe extern "C" fn mofusion_generate(
         let frames = ctx.inputs.frames(r)?;
         let joints = ctx.inputs.model.core_config().joints();
         let need = frames * joints * 3;
-        let out = out_buffer(out, out_len, need, &format!("{frames} frames × {joints} joints × 3"))?;
+        let out = out_buffer(out, out_len, frames, joints)?;
         let req = ctx.inputs.request(r)?;
         ctx.generator.generate_into(&req, &mut out[..need], &mut |_| {}).map_err(failure)?;
         if let Some(f) = frames_out.as_mut() {
