@@ -62,6 +62,10 @@ pub enum Error {
     Context { reason: &'static str },
     /// A sampling request field is out of range (steps, η, guidance, …).
     Request { field: &'static str, reason: &'static str },
+    /// A model file's bytes are not a well-formed safetensors file (`offset`: where).
+    File { reason: &'static str, offset: usize },
+    /// A tensor cannot be viewed in place.
+    Misaligned { name: Name, reason: &'static str },
 }
 
 impl fmt::Display for Error {
@@ -96,6 +100,8 @@ impl fmt::Display for Error {
             }
             Error::Context { reason } => write!(f, "context: {reason}"),
             Error::Request { field, reason } => write!(f, "request `{field}`: {reason}"),
+            Error::File { reason, offset } => write!(f, "not a valid model file: {reason} (at byte {offset})"),
+            Error::Misaligned { name, reason } => write!(f, "tensor `{name}` cannot be read in place: {reason}"),
         }
     }
 }

@@ -17,6 +17,7 @@ pub mod compute;
 pub mod config;
 pub mod diffusion;
 pub mod error;
+pub mod file;
 pub mod motion;
 pub mod nn;
 pub mod plan;
