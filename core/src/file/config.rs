@@ -288,3 +288,19 @@ pub fn from_json(json: &[u8]) -> Result<Config, Error> {
     c.validate()?;
     Ok(c)
 }
+
+/// The index of prompt `name` in the config's prompt bank (`prompts`), if it is there: entry
+/// i is the tensor `prompt_bank.{i}`.
+pub fn prompt_index(json: &[u8], name: &str) -> Result<Option<usize>, Error> {
+    let v = Value::parse(json)?;
+    let Some(prompts) = v.get("prompts")? else { return Ok(None) };
+    let (mut i, mut found) = (0, None);
+    prompts.items(|p| {
+        if found.is_none() && p.str()?.is(name) {
+            found = Some(i);
+        }
+        i += 1;
+        Ok::<(), Error>(())
+    })?;
+    Ok(found)
+}
