@@ -6,8 +6,6 @@ use crate::error::LoadError;
 use half::f16;
 use mofusion_core::error::{name, shape};
 use mofusion_core::{Error, Role, Weight, WeightSource};
-use safetensors::tensor::Dtype;
-use safetensors::SafeTensors;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ops::Range;
 
@@ -40,16 +38,9 @@ pub struct TensorStore {
     pub file_bytes: usize,
 }
 
-fn describe(e: &safetensors::SafeTensorError, len: usize) -> String {
-    use safetensors::SafeTensorError as E;
-    match e {
-        E::HeaderTooSmall => format!("{len} bytes is too short for a safetensors header (truncated?)"),
-        E::InvalidHeaderLength => format!("the header length runs past the end of the {len}-byte file (truncated?)"),
-        E::MetadataIncompleteBuffer => {
-            format!("the tensor data does not end where the file ends ({len} bytes): truncated or padded")
-        }
-        other => other.to_string(),
-    }
+/// A [`mofusion_core::file::json::Str`] as a `String` (a malformed escape as U+FFFD).
+fn string(s: mofusion_core::file::json::Str) -> String {
+    s.chars().map(|c| c.unwrap_or('\u{fffd}')).collect()
 }
 
 impl TensorStore {
@@ -61,40 +52,45 @@ impl TensorStore {
             || inside(self.i8s.as_ptr() as usize, self.i8s.len())
     }
 
-    /// Parse a safetensors file's bytes; F32, F16 and I8 tensors are taken, others refused.
+    /// Parse a safetensors file's bytes with the core's reader (`mofusion_core::file`, the
+    /// one parser of model files) and copy its F32, F16 and I8 tensors into aligned,
+    /// native-endian buffers (so any file loads, aligned or not); other types are refused.
     pub fn from_bytes(bytes: &[u8]) -> Result<TensorStore, LoadError> {
-        let st =
-            SafeTensors::deserialize(bytes).map_err(|e| LoadError::Format { reason: describe(&e, bytes.len()) })?;
-        let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| LoadError::Format { reason: e.to_string() })?;
-        let mut store = TensorStore {
-            metadata: meta.metadata().clone().unwrap_or_default(),
-            file_bytes: bytes.len(),
-            ..Default::default()
-        };
-        let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
+        use mofusion_core::file::{Dtype as D, SafeTensors};
+        let format = |e: Error| LoadError::Format { reason: e.to_string() };
+        let st = SafeTensors::parse(bytes).map_err(format)?;
+        let mut store = TensorStore { file_bytes: bytes.len(), ..Default::default() };
+        st.metadata_entries(|k, v| {
+            store.metadata.insert(string(k), string(v));
+        })
+        .map_err(format)?;
+        let mut names = Vec::new();
+        st.names(|n| names.push(string(n))).map_err(format)?;
         names.sort();
         for n in names {
-            let view = st.tensor(&n).map_err(|e| LoadError::Format { reason: e.to_string() })?;
-            let data = view.data();
-            let storage = match view.dtype() {
-                Dtype::F32 => {
+            let view = st.tensor(&n).map_err(format)?.ok_or_else(|| LoadError::Format {
+                reason: format!("tensor `{n}`: its name does not read back (a bad escape)"),
+            })?;
+            let data = view.bytes;
+            let storage = match view.dtype {
+                D::F32 => {
                     let start = store.f32s.len();
                     store.f32s.extend(data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
                     Storage::F32(start..store.f32s.len())
                 }
-                Dtype::F16 => {
+                D::F16 => {
                     let start = store.f16s.len();
                     store.f16s.extend(data.chunks_exact(2).map(|b| f16::from_bits(u16::from_le_bytes([b[0], b[1]]))));
                     Storage::F16(start..store.f16s.len())
                 }
-                Dtype::I8 => {
+                D::I8 => {
                     let start = store.i8s.len();
                     store.i8s.extend(data.iter().map(|&b| b as i8));
                     Storage::I8(start..store.i8s.len())
                 }
-                other => return Err(LoadError::Dtype { name: n, dtype: format!("{other:?}") }),
+                other => return Err(LoadError::Dtype { name: n, dtype: other.as_str().to_string() }),
             };
-            let entry = TensorEntry { dtype: format!("{:?}", view.dtype()), shape: view.shape().to_vec(), storage };
+            let entry = TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage };
             store.tensors.insert(n, entry);
         }
         Ok(store)

@@ -99,8 +99,10 @@ fn structural_faults_are_named() {
     let mut past = tiny_file(&pad(good), &data);
     past[..8].copy_from_slice(&1000u64.to_le_bytes());
     assert!(reason(&past).contains("runs past the end"));
-    let bf16 = good.replace("\"F32\"", "\"BF16\"");
-    assert!(reason(&tiny_file(&pad(&bf16), &data)).contains("not F32, F16 or I8"));
+    let bf16 = good.replace(r#""dtype":"F32","shape":[2]"#, r#""dtype":"BF16","shape":[4]"#);
+    assert!(reason(&tiny_file(&pad(&bf16), &data)).contains("has data type BF16"));
+    let unknown = good.replace("\"F32\"", "\"Q4\"");
+    assert!(reason(&tiny_file(&pad(&unknown), &data)).contains("not a safetensors type"));
     let wrong_shape = good.replace("[2]", "[3]");
     assert!(reason(&tiny_file(&pad(&wrong_shape), &data)).contains("does not match its shape"));
     let outside = good.replace("[8,11]", "[8,40]");

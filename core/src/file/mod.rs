@@ -58,7 +58,7 @@ impl<'a> WeightSource<'a> for FileWeights<'a> {
                 let s = self.file.tensor(&scale_name)?.ok_or(Error::MissingTensor { name: scale_name.clone() })?;
                 Weight::I8 { q: t.i8s(tensor)?, scale: s.f32s(&scale_name)? }
             }
-            (d, Role::Vector) => return Err(Error::TensorDtype { name: name(tensor), found: d.as_str() }),
+            (d, _) => return Err(Error::TensorDtype { name: name(tensor), found: d.as_str() }),
         })
     }
 }

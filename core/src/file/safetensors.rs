@@ -12,13 +12,31 @@ pub const MAX_HEADER: usize = 100 << 20;
 /// The most dimensions a tensor may have here.
 pub const MAX_DIMS: usize = 8;
 
-/// A tensor's stored type.
+/// A tensor's stored type: the three a model holds, or another safetensors type (its name
+/// and element size), which the header may list but no weight view accepts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dtype {
     F32,
     F16,
     I8,
+    Other { name: &'static str, size: usize },
 }
+
+/// The other types of the safetensors format, with their element sizes.
+const OTHER_DTYPES: [(&str, usize); 12] = [
+    ("BF16", 2),
+    ("F64", 8),
+    ("I64", 8),
+    ("I32", 4),
+    ("I16", 2),
+    ("U8", 1),
+    ("U16", 2),
+    ("U32", 4),
+    ("U64", 8),
+    ("BOOL", 1),
+    ("F8_E4M3", 1),
+    ("F8_E5M2", 1),
+];
 
 impl Dtype {
     pub fn size(self) -> usize {
@@ -26,6 +44,7 @@ impl Dtype {
             Dtype::F32 => 4,
             Dtype::F16 => 2,
             Dtype::I8 => 1,
+            Dtype::Other { size, .. } => size,
         }
     }
 
@@ -34,6 +53,7 @@ impl Dtype {
             Dtype::F32 => "F32",
             Dtype::F16 => "F16",
             Dtype::I8 => "I8",
+            Dtype::Other { name, .. } => name,
         }
     }
 }
@@ -68,7 +88,7 @@ impl<'a> SafeTensors<'a> {
     /// range) and keep it for lookups.
     pub fn parse(bytes: &'a [u8]) -> Result<SafeTensors<'a>, Error> {
         if bytes.len() < 8 {
-            return file_err("shorter than a safetensors header length (8 bytes)", 0);
+            return file_err("shorter than a safetensors header length (8 bytes): truncated?", 0);
         }
         let mut len8 = [0u8; 8];
         len8.copy_from_slice(&bytes[..8]);
@@ -110,7 +130,10 @@ impl<'a> SafeTensors<'a> {
                 } else if d.is("I8") {
                     Dtype::I8
                 } else {
-                    return file_err("a tensor's dtype is not F32, F16 or I8", at);
+                    match OTHER_DTYPES.iter().find(|(n, _)| d.is(n)) {
+                        Some(&(name, size)) => Dtype::Other { name, size },
+                        None => return file_err("a tensor's dtype is not a safetensors type", at),
+                    }
                 }
             }
             None => return file_err("a tensor entry has no dtype", at),
@@ -140,7 +163,7 @@ impl<'a> SafeTensors<'a> {
         let nbytes = elements.and_then(|e| e.checked_mul(dtype.size()));
         let (a, b) = (offsets[0], offsets[1]);
         if k != 2 || a > b || b > self.data.len() {
-            return file_err("a tensor's data_offsets lie outside the data", at);
+            return file_err("a tensor's data_offsets lie outside the data (truncated?)", at);
         }
         if nbytes != Some(b - a) {
             return file_err("a tensor's byte range does not match its shape and dtype", at);
@@ -169,6 +192,18 @@ impl<'a> SafeTensors<'a> {
                 None => Ok(None),
             },
             None => Ok(None),
+        }
+    }
+
+    /// Each `__metadata__` entry (key, value), escapes unresolved; a value that is not a
+    /// string is an error.
+    pub fn metadata_entries(&self, mut f: impl FnMut(Str<'a>, Str<'a>)) -> Result<(), Error> {
+        match self.header.get("__metadata__")? {
+            Some(m) => m.members(|k, v| {
+                f(k, v.str()?);
+                Ok::<(), Error>(())
+            }),
+            None => Ok(()),
         }
     }
 
