@@ -17,13 +17,21 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Print a model file's config, parameter count, weight types, size and workspace.
-    #[command(after_help = "Example: mofusion info models/bandai-text-int8.safetensors --frames 300")]
+    #[command(after_help = "Examples:\n  mofusion info models/bandai-text-int8.safetensors --frames 300\n  \
+                      mofusion info models/bandai-text-int8.safetensors --plan --frames 120   # a firmware's workspace")]
     Info {
         /// A model file (.safetensors with the config in its metadata).
         model: String,
         /// Frames to plan the workspace for (default: 10 s at 30 fps, rounded up to 304).
         #[arg(long, default_value_t = 304)]
         frames: usize,
+        /// Print only the sampling workspace for --frames, as numbers and a Rust constant a
+        /// firmware build can paste (`static mut WORKSPACE: [f32; N]`).
+        #[arg(long)]
+        plan: bool,
+        /// With --plan: reserve classifier-free guidance's second pass.
+        #[arg(long, requires = "plan")]
+        guidance: bool,
     },
     /// The log-mel frames the audio front end gives for a music file, as float32 `.npy`
     /// [frames, bands] (MODEL.md's settings, or a model file's with --model).
@@ -47,9 +55,10 @@ enum Command {
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Info { model, frames } => {
+        Command::Info { model, frames, plan, guidance } => {
             let m = Model::load(&model).map_err(|e| format!("{model}: {e}"))?;
-            let report = info::report(&m, &model, frames).map_err(|e| e.to_string())?;
+            let report = if plan { info::plan(&m, &model, frames, guidance) } else { info::report(&m, &model, frames) }
+                .map_err(|e| e.to_string())?;
             print!("{report}");
             Ok(())
         }

@@ -49,6 +49,26 @@ fn info_refuses_a_plan_below_one_window() {
     assert!(err.contains("4 frames: the denoiser takes a positive multiple of 8"), "{err}");
 }
 
+#[test]
+fn info_plan_prints_the_sampling_workspace_a_firmware_declares() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/bandai-text-int8.safetensors");
+    let model = mofusion::Model::load(path).unwrap();
+    let c = model.core_config();
+    for (frames, guidance, planned) in [("120", false, 120), ("101", true, 104)] {
+        let mut args = vec!["info", path, "--plan", "--frames", frames];
+        if guidance {
+            args.push("--guidance");
+        }
+        let (ok, out, err) = mofusion(&args);
+        assert!(ok, "{err}");
+        let plan = mofusion_core::Plan::sampling(c, planned, c.tokens_for(planned), guidance).unwrap();
+        assert!(out.contains(&format!("workspace floats {}\n", plan.floats)), "{out}");
+        assert!(out.contains(&format!("workspace bytes  {}\n", plan.bytes())), "{out}");
+        assert!(out.contains(&format!("pub const WORKSPACE_FLOATS: usize = {};", plan.floats)), "{out}");
+        assert!(out.starts_with(&format!("frames           {planned}\n")), "{out}");
+    }
+}
+
 fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mofusion-cli-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

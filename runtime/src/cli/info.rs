@@ -76,6 +76,25 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
     Ok(s)
 }
 
+/// `mofusion info --plan`: the sampling workspace for `frames` frames (rounded up to the
+/// U-Net's multiple) and the context tokens the model takes, in floats and bytes, and as a
+/// Rust constant.
+pub fn plan(model: &Model, path: &str, frames: usize, guidance: bool) -> Result<String, mofusion_core::Error> {
+    let c = model.core_config();
+    let frames = frames.max(1).next_multiple_of(c.frame_multiple());
+    let plan = Plan::sampling(c, frames, c.tokens_for(frames), guidance)?;
+    let mut s = String::new();
+    let _ = writeln!(s, "frames           {}", plan.max_frames);
+    let _ = writeln!(s, "context tokens   {}", plan.max_tokens);
+    let _ = writeln!(s, "items per call   {}", plan.batch);
+    let _ = writeln!(s, "workspace floats {}", plan.floats);
+    let _ = writeln!(s, "workspace bytes  {}", plan.bytes());
+    let g = if guidance { " --guidance" } else { "" };
+    let _ = writeln!(s, "// mofusion info {path} --plan --frames {frames}{g}");
+    let _ = writeln!(s, "pub const WORKSPACE_FLOATS: usize = {};", plan.floats);
+    Ok(s)
+}
+
 /// 1234567 → "1,234,567".
 fn group(n: usize) -> String {
     let digits = n.to_string();
