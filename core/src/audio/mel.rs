@@ -191,6 +191,24 @@ pub struct LogMel {
     re: [f64; MAX_FFT],
     im: [f64; MAX_FFT],
     out: [f32; MAX_MELS],
+    /// The f32 path ([`LogMel::new_f32`]): the window, each bin's first band (or
+    /// [`NO_BAND`]) and its weights in that band and the next, a frame buffer, the power.
+    #[cfg(feature = "f32-fft")]
+    f32: Option<F32Tables>,
+}
+
+/// A bin in no band.
+#[cfg(feature = "f32-fft")]
+const NO_BAND: u8 = u8::MAX;
+
+#[cfg(feature = "f32-fft")]
+struct F32Tables {
+    window: [f32; MAX_FFT],
+    band: [u8; MAX_FFT / 2 + 1],
+    weights: [[f32; 2]; MAX_FFT / 2 + 1],
+    frame: [f32; MAX_FFT],
+    power: [f32; MAX_FFT / 2 + 1],
+    energy: [f32; MAX_MELS],
 }
 
 impl LogMel {
@@ -208,6 +226,8 @@ impl LogMel {
             re: [0.0; MAX_FFT],
             im: [0.0; MAX_FFT],
             out: [0.0; MAX_MELS],
+            #[cfg(feature = "f32-fft")]
+            f32: None,
         };
         for (i, w) in s.window[..n].iter_mut().enumerate() {
             // periodic Hann (scipy.signal.get_window('hann', n, fftbins=True))
@@ -219,6 +239,45 @@ impl LogMel {
         for (i, e) in s.edges[..points].iter_mut().enumerate() {
             *e = mel_to_hz(lo + (hi - lo) * i as f64 / (points - 1) as f64);
         }
+        Ok(s)
+    }
+
+    /// [`LogMel::new`] computing each frame in f32 only (the window, `microfft`'s STFT, the
+    /// power, the mel bands and the log): for targets without f64 hardware. The tables are
+    /// made once here (in f64), so the frames need no f64 arithmetic.
+    #[cfg(feature = "f32-fft")]
+    pub fn new_f32(cfg: MelConfig) -> Result<LogMel, Error> {
+        let mut s = LogMel::new(cfg)?;
+        let n = cfg.n_fft;
+        let mut t = F32Tables {
+            window: [0.0; MAX_FFT],
+            band: [NO_BAND; MAX_FFT / 2 + 1],
+            weights: [[0.0; 2]; MAX_FFT / 2 + 1],
+            frame: [0.0; MAX_FFT],
+            power: [0.0; MAX_FFT / 2 + 1],
+            energy: [0.0; MAX_MELS],
+        };
+        for (w, &v) in t.window[..n].iter_mut().zip(&s.window[..n]) {
+            *w = v as f32;
+        }
+        let bin_hz = cfg.sample_rate as f64 / n as f64;
+        for k in 0..=n / 2 {
+            let f = k as f64 * bin_hz;
+            for m in 0..cfg.n_mels {
+                let (f0, f1, f2) = (s.edges[m], s.edges[m + 1], s.edges[m + 2]);
+                let w = ((f - f0) / (f1 - f0)).min((f2 - f) / (f2 - f1));
+                if w > 0.0 {
+                    let w = (w * 2.0 / (f2 - f0)) as f32;
+                    if t.band[k] == NO_BAND {
+                        t.band[k] = m as u8;
+                        t.weights[k][0] = w;
+                    } else {
+                        t.weights[k][1] = w;
+                    }
+                }
+            }
+        }
+        s.f32 = Some(t);
         Ok(s)
     }
 
@@ -261,7 +320,40 @@ impl LogMel {
         }
     }
 
+    #[cfg(feature = "f32-fft")]
+    fn frame_f32(&mut self, t: usize, emit: &mut dyn FnMut(&[f32])) -> bool {
+        let cfg = self.cfg;
+        let (n, pad) = (cfg.n_fft, cfg.n_fft / 2);
+        let Some(tb) = self.f32.as_mut() else { return false };
+        for k in 0..n {
+            let i = (t * cfg.hop + k) as isize - pad as isize;
+            let x = if i >= 0 && (i as usize) < self.received { self.ring[i as usize % n] } else { 0.0 };
+            tb.frame[k] = x * tb.window[k];
+        }
+        super::fft32::power_spectrum(&mut tb.frame[..n], &mut tb.power);
+        tb.energy[..cfg.n_mels].fill(0.0);
+        for k in 0..=n / 2 {
+            let m = tb.band[k] as usize;
+            if tb.band[k] != NO_BAND {
+                tb.energy[m] += tb.weights[k][0] * tb.power[k];
+                if m + 1 < cfg.n_mels {
+                    tb.energy[m + 1] += tb.weights[k][1] * tb.power[k];
+                }
+            }
+        }
+        let floor = cfg.floor() as f32;
+        for (o, &e) in self.out.iter_mut().zip(&tb.energy[..cfg.n_mels]) {
+            *o = libm::logf(e.max(floor));
+        }
+        emit(&self.out[..cfg.n_mels]);
+        true
+    }
+
     fn frame(&mut self, t: usize, emit: &mut dyn FnMut(&[f32])) {
+        #[cfg(feature = "f32-fft")]
+        if self.frame_f32(t, emit) {
+            return;
+        }
         let cfg = self.cfg;
         let (n, pad) = (cfg.n_fft, cfg.n_fft / 2);
         for k in 0..n {

@@ -2,6 +2,8 @@
 //! spectrogram matching `librosa.feature.melspectrogram` (Slaney mel scale and norm).
 
 pub mod fft;
+#[cfg(feature = "f32-fft")]
+pub mod fft32;
 pub mod mel;
 pub mod resample;
 
