@@ -307,7 +307,32 @@ pub(crate) fn serialize(
     for (k, v) in extra {
         metadata.insert(k.to_string(), v.clone());
     }
-    safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Serialize(e.to_string()))
+    let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| ConvertError::Serialize(e.to_string()))?;
+    check_aligned(&bytes)?;
+    Ok(bytes)
+}
+
+/// Every tensor of `bytes` starts at a multiple of its element size from the file's start
+/// (safetensors pads the header to 8 bytes and orders tensors by alignment), so a file loaded
+/// at an 8-byte aligned address (`include_bytes!` in an aligned static, flash, `mmap`) is read
+/// in place by `mofusion_core::file`.
+fn check_aligned(bytes: &[u8]) -> Result<(), ConvertError> {
+    let st = mofusion_core::file::SafeTensors::parse(bytes).map_err(|e| ConvertError::Serialize(e.to_string()))?;
+    let mut bad = None;
+    st.names(|n| {
+        let name: String = n.chars().map(|c| c.unwrap_or('?')).collect();
+        if let Ok(Some(t)) = st.tensor(&name) {
+            let at = t.bytes.as_ptr() as usize - bytes.as_ptr() as usize;
+            if !at.is_multiple_of(t.dtype.size()) && bad.is_none() {
+                bad = Some(name);
+            }
+        }
+    })
+    .map_err(|e| ConvertError::Serialize(e.to_string()))?;
+    match bad {
+        Some(name) => Err(ConvertError::Serialize(format!("tensor `{name}` would not be aligned in the file"))),
+        None => Ok(()),
+    }
 }
 
 /// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a

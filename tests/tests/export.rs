@@ -40,6 +40,14 @@ fn four_checkpoints_convert_to_every_weight_type_and_verify() {
         for wt in [WeightType::F32, WeightType::F16, WeightType::Int8] {
             let done = convert(&ck, &config(), &Quantisation::plain(wt), &[]).unwrap();
             sizes.push(done.bytes.len());
+            // aligned in the file: the core reads every weight in place from an aligned copy
+            let mut words = vec![0u64; done.bytes.len().div_ceil(8)];
+            bytemuck::cast_slice_mut::<u64, u8>(&mut words)[..done.bytes.len()].copy_from_slice(&done.bytes);
+            let image = &bytemuck::cast_slice::<u64, u8>(&words)[..done.bytes.len()];
+            let file = mofusion_core::file::SafeTensors::parse(image).unwrap();
+            let in_place = Model::from_bytes(image).unwrap();
+            let mut src = mofusion_core::file::FileWeights { file };
+            mofusion_core::UNet::load(in_place.core_config(), &mut src).unwrap();
             let path = temp(&format!("{ckpt}-{}.safetensors", wt.as_str()));
             std::fs::write(&path, &done.bytes).unwrap();
             let model = Model::load(&path).unwrap();
