@@ -101,6 +101,9 @@ typedef struct mofusion_context_params {
 typedef struct mofusion_model_params {
   // Pack the weights for this CPU's kernels at load (true), or at the first context.
   bool pack_at_load;
+  // `mofusion_model_load_from_memory`: copy the tensors (true), or read them in place
+  // (false, the default: nothing copied when the image and its tensors are aligned).
+  bool copy_memory;
 } mofusion_model_params;
 
 // The conditioning a model takes (`mofusion_model_info::conditioning`).
@@ -126,6 +129,8 @@ typedef struct mofusion_model_info {
   uint64_t parameters;
   // Bytes of the model file.
   uint64_t file_bytes;
+  // Whether the weights are read in place from the caller's memory (not copied).
+  bool weights_in_place;
 } mofusion_model_info;
 
 // What a request is conditioned on (`mofusion_request::condition`).
@@ -247,7 +252,7 @@ size_t mofusion_context_memory_bytes(const struct mofusion_context *ctx);
 // `ctx` NULL or valid.
 size_t mofusion_context_max_chunk_frames(const struct mofusion_context *ctx);
 
-// The defaults: pack at load.
+// The defaults: pack at load, read a memory image in place.
 struct mofusion_model_params mofusion_model_default_params(void);
 
 // Load the model file at `path` (UTF-8) into `*out`. `params` may be NULL (the defaults).
@@ -257,13 +262,16 @@ struct mofusion_model_params mofusion_model_default_params(void);
 // `path` is NULL or a NUL-terminated string; `params` NULL or valid; `out` NULL or writable.
 enum mofusion_status mofusion_model_load(const char *path, const struct mofusion_model_params *params, struct mofusion_model **out);
 
-// Load a model from the `len` bytes at `data` (a model image in memory or flash) into
-// `*out`. The tensors are copied into aligned buffers, so `data` may be freed once this
-// returns. `params` may be NULL.
+// Load a model from the `len` bytes at `data` (a model image in memory, flash or a
+// memory-mapped file) into `*out`. By default the weights are read in place, not copied
+// (when `data` is 8-byte aligned and its tensors aligned, as `mofusion-export convert` writes
+// them; otherwise, or with `params->copy_memory`, they are copied): then `data` must stay
+// valid and unchanged until the model and every context made from it are freed. `params`
+// may be NULL.
 //
 // # Safety
-// `data` is NULL or points to `len` readable bytes; `params` NULL or valid; `out` NULL or
-// writable.
+// `data` is NULL or points to `len` readable bytes that outlive the model and its contexts
+// (unless copied); `params` NULL or valid; `out` NULL or writable.
 enum mofusion_status mofusion_model_load_from_memory(const uint8_t *data, size_t len, const struct mofusion_model_params *params, struct mofusion_model **out);
 
 // Free a model (NULL is fine). Contexts made from it keep it alive until they are freed.

@@ -60,9 +60,24 @@ impl Model {
         Model::from_bytes(&bytes)
     }
 
-    /// Parse and validate a model file's bytes.
+    /// Parse and validate a model file's bytes (copied into the model).
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, LoadError> {
-        let store = TensorStore::from_bytes(bytes)?;
+        Model::from_store(TensorStore::from_bytes(bytes)?)
+    }
+
+    /// Parse and validate a model image that stays where it is (`include_bytes!`, a
+    /// memory-mapped file, flash): the weights are views of `image`, not copies, when it and
+    /// its tensors are aligned (see [`Model::in_place`]).
+    pub fn from_static(image: &'static [u8]) -> Result<Model, LoadError> {
+        Model::from_store(TensorStore::from_image(image)?)
+    }
+
+    /// Whether the weights are views of a borrowed image ([`Model::from_static`]).
+    pub fn in_place(&self) -> bool {
+        self.store.in_place
+    }
+
+    fn from_store(store: TensorStore) -> Result<Model, LoadError> {
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
         let prompt_tensors = (0..config.file.prompts.len()).map(prompt_tensor).collect();

@@ -5,6 +5,7 @@
 use crate::error::LoadError;
 use half::f16;
 use mofusion_core::error::{name, shape};
+use mofusion_core::file::Dtype as D;
 use mofusion_core::{Error, Role, Weight, WeightSource};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ops::Range;
@@ -28,11 +29,49 @@ pub struct TensorEntry {
     storage: Storage,
 }
 
+/// The values of one stored type: copied into the store, or a view of a borrowed file image.
+#[derive(Debug)]
+enum Buf<T: 'static> {
+    Owned(Vec<T>),
+    Image(&'static [T]),
+}
+
+impl<T> Default for Buf<T> {
+    fn default() -> Self {
+        Buf::Owned(Vec::new())
+    }
+}
+
+impl<T> std::ops::Deref for Buf<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        match self {
+            Buf::Owned(v) => v,
+            Buf::Image(s) => s,
+        }
+    }
+}
+
+impl<T> Buf<T> {
+    fn owned(&mut self) -> &mut Vec<T> {
+        if let Buf::Image(s) = self {
+            debug_assert!(s.is_empty(), "a store is built owned or borrowed, not both");
+            *self = Buf::Owned(Vec::new());
+        }
+        match self {
+            Buf::Owned(v) => v,
+            Buf::Image(_) => unreachable!("replaced above"),
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 pub struct TensorStore {
-    f32s: Vec<f32>,
-    f16s: Vec<f16>,
-    i8s: Vec<i8>,
+    f32s: Buf<f32>,
+    f16s: Buf<f16>,
+    i8s: Buf<i8>,
+    /// Whether the tensors are views of a borrowed file image (not copies).
+    pub in_place: bool,
     pub tensors: BTreeMap<String, TensorEntry>,
     pub metadata: HashMap<String, String>,
     pub file_bytes: usize,
@@ -41,6 +80,39 @@ pub struct TensorStore {
 /// A [`mofusion_core::file::json::Str`] as a `String` (a malformed escape as U+FFFD).
 fn string(s: mofusion_core::file::json::Str) -> String {
     s.chars().map(|c| c.unwrap_or('\u{fffd}')).collect()
+}
+
+type Entries = (BTreeMap<String, TensorEntry>, HashMap<String, String>);
+
+/// The tensor table and metadata of `bytes`, each tensor's storage from `place` (`None` from
+/// it: give up, `Ok(None)`); a tensor of another type than F32, F16 and I8 is refused by name.
+fn read_entries(
+    bytes: &[u8],
+    place: &mut dyn FnMut(&mofusion_core::file::TensorView) -> Option<Storage>,
+) -> Result<Option<Entries>, LoadError> {
+    use mofusion_core::file::SafeTensors;
+    let format = |e: Error| LoadError::Format { reason: e.to_string() };
+    let st = SafeTensors::parse(bytes).map_err(format)?;
+    let mut metadata = HashMap::new();
+    st.metadata_entries(|k, v| {
+        metadata.insert(string(k), string(v));
+    })
+    .map_err(format)?;
+    let mut names = Vec::new();
+    st.names(|n| names.push(string(n))).map_err(format)?;
+    names.sort();
+    let mut tensors = BTreeMap::new();
+    for n in names {
+        let view = st.tensor(&n).map_err(format)?.ok_or_else(|| LoadError::Format {
+            reason: format!("tensor `{n}`: its name does not read back (a bad escape)"),
+        })?;
+        if let D::Other { name, .. } = view.dtype {
+            return Err(LoadError::Dtype { name: n, dtype: name.to_string() });
+        }
+        let Some(storage) = place(&view) else { return Ok(None) };
+        tensors.insert(n, TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage });
+    }
+    Ok(Some((tensors, metadata)))
 }
 
 impl TensorStore {
@@ -56,44 +128,75 @@ impl TensorStore {
     /// one parser of model files) and copy its F32, F16 and I8 tensors into aligned,
     /// native-endian buffers (so any file loads, aligned or not); other types are refused.
     pub fn from_bytes(bytes: &[u8]) -> Result<TensorStore, LoadError> {
-        use mofusion_core::file::{Dtype as D, SafeTensors};
-        let format = |e: Error| LoadError::Format { reason: e.to_string() };
-        let st = SafeTensors::parse(bytes).map_err(format)?;
         let mut store = TensorStore { file_bytes: bytes.len(), ..Default::default() };
-        st.metadata_entries(|k, v| {
-            store.metadata.insert(string(k), string(v));
-        })
-        .map_err(format)?;
-        let mut names = Vec::new();
-        st.names(|n| names.push(string(n))).map_err(format)?;
-        names.sort();
-        for n in names {
-            let view = st.tensor(&n).map_err(format)?.ok_or_else(|| LoadError::Format {
-                reason: format!("tensor `{n}`: its name does not read back (a bad escape)"),
-            })?;
+        let (f32s, f16s, i8s) = (store.f32s.owned(), store.f16s.owned(), store.i8s.owned());
+        let mut place = |view: &mofusion_core::file::TensorView| -> Option<Storage> {
             let data = view.bytes;
-            let storage = match view.dtype {
+            Some(match view.dtype {
                 D::F32 => {
-                    let start = store.f32s.len();
-                    store.f32s.extend(data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
-                    Storage::F32(start..store.f32s.len())
+                    let start = f32s.len();
+                    f32s.extend(data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+                    Storage::F32(start..f32s.len())
                 }
                 D::F16 => {
-                    let start = store.f16s.len();
-                    store.f16s.extend(data.chunks_exact(2).map(|b| f16::from_bits(u16::from_le_bytes([b[0], b[1]]))));
-                    Storage::F16(start..store.f16s.len())
+                    let start = f16s.len();
+                    f16s.extend(data.chunks_exact(2).map(|b| f16::from_bits(u16::from_le_bytes([b[0], b[1]]))));
+                    Storage::F16(start..f16s.len())
                 }
                 D::I8 => {
-                    let start = store.i8s.len();
-                    store.i8s.extend(data.iter().map(|&b| b as i8));
-                    Storage::I8(start..store.i8s.len())
+                    let start = i8s.len();
+                    i8s.extend(data.iter().map(|&b| b as i8));
+                    Storage::I8(start..i8s.len())
                 }
-                other => return Err(LoadError::Dtype { name: n, dtype: other.as_str().to_string() }),
-            };
-            let entry = TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage };
-            store.tensors.insert(n, entry);
-        }
+                D::Other { .. } => return None,
+            })
+        };
+        let (tensors, metadata) = read_entries(bytes, &mut place)?.expect("copying places every tensor");
+        store.tensors = tensors;
+        store.metadata = metadata;
         Ok(store)
+    }
+
+    /// [`TensorStore::from_bytes`] over a file image that stays where it is: every tensor a
+    /// view of `image`, nothing copied, when the image is 8-byte aligned, the target little
+    /// endian and every tensor aligned in the file (as `mofusion-export convert` writes them);
+    /// otherwise the tensors are copied as `from_bytes` does (`in_place` says which).
+    pub fn from_image(image: &'static [u8]) -> Result<TensorStore, LoadError> {
+        let base = image.as_ptr() as usize;
+        let views = (
+            bytemuck::try_cast_slice::<u8, f32>(&image[..image.len() / 4 * 4]),
+            bytemuck::try_cast_slice::<u8, f16>(&image[..image.len() / 2 * 2]),
+        );
+        let (Ok(f32s), Ok(f16s)) = views else { return TensorStore::from_bytes(image) };
+        if cfg!(target_endian = "big") || !base.is_multiple_of(8) {
+            return TensorStore::from_bytes(image);
+        }
+        let mut place = |view: &mofusion_core::file::TensorView| -> Option<Storage> {
+            let at = view.bytes.as_ptr() as usize - base;
+            let size = view.dtype.size();
+            let n = view.bytes.len() / size;
+            if !at.is_multiple_of(size) {
+                return None;
+            }
+            Some(match view.dtype {
+                D::F32 => Storage::F32(at / 4..at / 4 + n),
+                D::F16 => Storage::F16(at / 2..at / 2 + n),
+                D::I8 => Storage::I8(at..at + n),
+                D::Other { .. } => return None,
+            })
+        };
+        match read_entries(image, &mut place)? {
+            Some((tensors, metadata)) => Ok(TensorStore {
+                f32s: Buf::Image(f32s),
+                f16s: Buf::Image(f16s),
+                i8s: Buf::Image(bytemuck::cast_slice::<u8, i8>(image)),
+                in_place: true,
+                tensors,
+                metadata,
+                file_bytes: image.len(),
+            }),
+            None => TensorStore::from_bytes(image),
+        }
     }
 
     /// An F32 tensor's values (empty for another type or a missing name).

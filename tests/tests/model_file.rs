@@ -116,3 +116,29 @@ fn structural_faults_are_named() {
         "tensor `a` cannot be read in place: its bytes are not aligned to its type"
     );
 }
+
+/// `Model::from_static` (the C API's `mofusion_model_load_from_memory`): the weights are
+/// views of the image when it is aligned, copies otherwise; the same model either way.
+#[test]
+fn a_static_image_is_read_in_place_when_aligned() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
+    let bytes = std::fs::read(&path).unwrap();
+    let words: &'static mut [u64] = Box::leak(vec![0u64; bytes.len().div_ceil(8) + 1].into_boxed_slice());
+    bytemuck::cast_slice_mut::<u64, u8>(words)[..bytes.len()].copy_from_slice(&bytes);
+    let image: &'static [u8] = &bytemuck::cast_slice::<u64, u8>(words)[..bytes.len()];
+    let model = Model::from_static(image).unwrap();
+    assert!(model.in_place());
+    let inside = image.as_ptr_range();
+    assert!(inside.contains(&(model.stats_mean().as_ptr() as *const u8)), "stats.mean is a copy");
+    let copied = Model::from_bytes(&bytes).unwrap();
+    assert!(!copied.in_place());
+    assert_eq!(model.stats_mean(), copied.stats_mean());
+    assert_eq!(model.config, copied.config);
+    // one byte off its alignment: copied, still the same model
+    let words: &'static mut [u64] = Box::leak(vec![0u64; bytes.len().div_ceil(8) + 1].into_boxed_slice());
+    bytemuck::cast_slice_mut::<u64, u8>(words)[1..bytes.len() + 1].copy_from_slice(&bytes);
+    let odd: &'static [u8] = &bytemuck::cast_slice::<u64, u8>(words)[1..bytes.len() + 1];
+    let model = Model::from_static(odd).unwrap();
+    assert!(!model.in_place());
+    assert_eq!(model.stats_mean(), copied.stats_mean());
+}

@@ -125,13 +125,15 @@ int main(int argc, char **argv) {
     EXPECT_STATUS(mofusion_model_load_from_memory(bytes, 1000, NULL, &m), MOFUSION_ERROR_MODEL, "safetensors");
     EXPECT_STATUS(mofusion_model_load_from_memory(NULL, 10, NULL, &m), MOFUSION_ERROR_NULL_POINTER, "`data` is NULL");
     mofusion_model *text = NULL, *music = NULL;
+    /* read in place: `bytes` stays until the model and its contexts are freed (the end) */
     OK(mofusion_model_load_from_memory(bytes, size, NULL, &text));
-    free(bytes); /* copied: the model does not need the image any more */
     OK(mofusion_model_load(argv[2], NULL, &music));
     EXPECT(mofusion_last_error() == NULL, "a successful call leaves no error");
     mofusion_model_info info, minfo;
     OK(mofusion_model_get_info(text, &info));
     OK(mofusion_model_get_info(music, &minfo));
+    EXPECT(info.weights_in_place, "a malloc'd image is read in place, not copied");
+    EXPECT(!minfo.weights_in_place, "a model loaded from a file owns its weights");
     EXPECT(info.conditioning == MOFUSION_CONDITIONING_TEXT && minfo.conditioning == MOFUSION_CONDITIONING_AUDIO,
            "conditioning %u %u", info.conditioning, minfo.conditioning);
     EXPECT_STATUS(mofusion_model_get_info(NULL, &info), MOFUSION_ERROR_NULL_POINTER, "`model` is NULL");
@@ -282,7 +284,7 @@ int main(int argc, char **argv) {
     mofusion_model_free(NULL);
     mofusion_context_free(NULL);
     mofusion_text_encoder_free(NULL);
-    free(copy); free(pcm); free(known); free(mask); free(a); free(b);
+    free(bytes); free(copy); free(pcm); free(known); free(mask); free(a); free(b);
     if (failures) {
         fprintf(stderr, "%d failures\n", failures);
         return 1;

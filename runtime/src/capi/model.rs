@@ -21,12 +21,15 @@ pub struct mofusion_model {
 pub struct mofusion_model_params {
     /// Pack the weights for this CPU's kernels at load (true), or at the first context.
     pub pack_at_load: bool,
+    /// `mofusion_model_load_from_memory`: copy the tensors (true), or read them in place
+    /// (false, the default: nothing copied when the image and its tensors are aligned).
+    pub copy_memory: bool,
 }
 
-/// The defaults: pack at load.
+/// The defaults: pack at load, read a memory image in place.
 #[no_mangle]
 pub extern "C" fn mofusion_model_default_params() -> mofusion_model_params {
-    mofusion_model_params { pack_at_load: true }
+    mofusion_model_params { pack_at_load: true, copy_memory: false }
 }
 
 /// The conditioning a model takes (`mofusion_model_info::conditioning`).
@@ -60,6 +63,8 @@ pub struct mofusion_model_info {
     pub parameters: u64,
     /// Bytes of the model file.
     pub file_bytes: u64,
+    /// Whether the weights are read in place from the caller's memory (not copied).
+    pub weights_in_place: bool,
 }
 
 fn load_status(e: &LoadError) -> mofusion_status {
@@ -111,13 +116,16 @@ pub unsafe extern "C" fn mofusion_model_load(
     })
 }
 
-/// Load a model from the `len` bytes at `data` (a model image in memory or flash) into
-/// `*out`. The tensors are copied into aligned buffers, so `data` may be freed once this
-/// returns. `params` may be NULL.
+/// Load a model from the `len` bytes at `data` (a model image in memory, flash or a
+/// memory-mapped file) into `*out`. By default the weights are read in place, not copied
+/// (when `data` is 8-byte aligned and its tensors aligned, as `mofusion-export convert` writes
+/// them; otherwise, or with `params->copy_memory`, they are copied): then `data` must stay
+/// valid and unchanged until the model and every context made from it are freed. `params`
+/// may be NULL.
 ///
 /// # Safety
-/// `data` is NULL or points to `len` readable bytes; `params` NULL or valid; `out` NULL or
-/// writable.
+/// `data` is NULL or points to `len` readable bytes that outlive the model and its contexts
+/// (unless copied); `params` NULL or valid; `out` NULL or writable.
 #[no_mangle]
 pub unsafe extern "C" fn mofusion_model_load_from_memory(
     data: *const u8,
@@ -129,8 +137,15 @@ pub unsafe extern "C" fn mofusion_model_load_from_memory(
         let out = non_null_mut(out, "out")?;
         *out = std::ptr::null_mut();
         non_null(data, "data")?;
-        let bytes = std::slice::from_raw_parts(data, len);
-        finish_load(Model::from_bytes(bytes), "model image", params, out)
+        let copy = params.as_ref().is_some_and(|p| p.copy_memory);
+        let loaded = if copy {
+            Model::from_bytes(std::slice::from_raw_parts(data, len))
+        } else {
+            // SAFETY: the caller keeps the image valid and unchanged for the model's life
+            // (the function's contract)
+            Model::from_static(std::slice::from_raw_parts(data, len))
+        };
+        finish_load(loaded, "model image", params, out)
     })
 }
 
@@ -173,6 +188,7 @@ pub unsafe extern "C" fn mofusion_model_get_info(
             prompts: m.config.file.prompts.len() as u32,
             parameters: m.parameters() as u64,
             file_bytes: m.file_bytes() as u64,
+            weights_in_place: m.in_place(),
         };
         Ok(())
     })
