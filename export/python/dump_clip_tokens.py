@@ -23,6 +23,9 @@ EXTRA = [
     "the ﬁnal ﬂip",
     "numbers 12345 and 3.5",
     "!'s and ?'t",
+    # the issue-14 panic: an entity window ending inside a character
+    "dance to rock & roll, café style",
+    "&é; à&amp;",
 ]
 
 

@@ -30,7 +30,7 @@ fn wordpiece_matches_the_minilm_tokenizer_on_60_sentences() {
 }
 
 #[test]
-fn clip_bpe_matches_open_clip_on_67_sentences() {
+fn clip_bpe_matches_open_clip_on_69_sentences() {
     use mofusion_core::text::bpe::CLIP_MERGES;
     use mofusion_core::text::{Bpe, Merges};
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/text");
@@ -41,7 +41,7 @@ fn clip_bpe_matches_open_clip_on_67_sentences() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("clip-bpe.json")).unwrap()).unwrap();
     let cases = cases["cases"].as_array().unwrap();
     // every case `dump_clip_tokens.py` wrote: an emptied file must not pass
-    assert_eq!(cases.len(), 67);
+    assert_eq!(cases.len(), 69);
     let mut ids = vec![0u32; 77];
     let mut failures = Vec::new();
     for case in cases {

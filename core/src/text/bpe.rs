@@ -162,7 +162,9 @@ fn ligature(c: char) -> Option<&'static str> {
 
 /// `&name;` and `&#N;` / `&#xH;` at the start of `s`: the character and the length consumed.
 fn html_entity(s: &str) -> Option<(char, usize)> {
-    let end = s[..s.len().min(12)].find(';')?;
+    // a byte search: `;` is ASCII, so its index is a character boundary even when the 12
+    // bytes looked at end inside a character (`& roll, café`)
+    let end = s.bytes().take(12).position(|b| b == b';')?;
     let body = &s[1..end];
     let c = match body {
         "amp" => '&',
@@ -391,6 +393,16 @@ impl<'t> CleanChars<'t> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn entities_next_to_non_ascii_text_do_not_split_a_character() {
+        // an ordinary prompt once panicked here: the 12-byte window ended inside `é`
+        assert_eq!(html_entity("& roll, café style"), None);
+        assert_eq!(html_entity("&é;"), None);
+        assert_eq!(html_entity("&amp; more"), Some(('&', 5)));
+        assert_eq!(html_entity("&#xe9;"), Some(('é', 6)));
+        assert_eq!(html_entity("&#233;x"), Some(('é', 6)));
+    }
 
     #[test]
     fn byte_table_is_gpt2s() {
