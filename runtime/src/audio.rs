@@ -34,6 +34,10 @@ pub enum AudioError {
     NonFinite {
         index: usize,
     },
+    /// Longer than [`MAX_SECONDS`].
+    TooLong {
+        seconds: f64,
+    },
     Mel(mofusion_core::Error),
 }
 
@@ -45,6 +49,9 @@ impl fmt::Display for AudioError {
             AudioError::Corrupt(e) => write!(f, "corrupted audio: {e}"),
             AudioError::Empty => write!(f, "the audio has no samples"),
             AudioError::NonFinite { index } => write!(f, "the audio holds a NaN or infinite sample at {index}"),
+            AudioError::TooLong { seconds } => {
+                write!(f, "the audio lasts {seconds:.0} s or more; at most {MAX_SECONDS:.0} s are decoded")
+            }
             AudioError::Mel(e) => write!(f, "{e}"),
         }
     }
@@ -66,11 +73,55 @@ pub fn decode_file(path: &Path) -> Result<Audio, AudioError> {
     decode(bytes, path.extension().and_then(|e| e.to_str()))
 }
 
-/// Decode the bytes of an audio file.
+/// The sample rates decoded, Hz: anything else is refused before decoding (a file declaring
+/// 1 Hz once made the resampler ask for 32 GB).
+pub const MIN_SAMPLE_RATE: u32 = 4_000;
+pub const MAX_SAMPLE_RATE: u32 = 192_000;
+/// The longest audio decoded, seconds (the generator's longest motion), checked against the
+/// declared length before decoding and against the samples while decoding.
+pub const MAX_SECONDS: f64 = 600.0;
+
+fn check_rate(rate: u32) -> Result<(), AudioError> {
+    if (MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&rate) {
+        Ok(())
+    } else {
+        Err(AudioError::Unsupported(format!(
+            "sample rate {rate} Hz: this build decodes {MIN_SAMPLE_RATE} to {MAX_SAMPLE_RATE} Hz"
+        )))
+    }
+}
+
+/// A WAV file's declared sample rate, read before the decoder sees it (symphonia panics on 0).
+fn wav_rate(bytes: &[u8]) -> Option<u32> {
+    if bytes.len() < 12 || &bytes[..4] != b"RIFF" || &bytes[8..12] != b"WAVE" {
+        return None;
+    }
+    let mut at = 12usize;
+    while at + 8 <= bytes.len() {
+        let size = u32::from_le_bytes([bytes[at + 4], bytes[at + 5], bytes[at + 6], bytes[at + 7]]) as usize;
+        if &bytes[at..at + 4] == b"fmt " && at + 16 <= bytes.len() {
+            return Some(u32::from_le_bytes([bytes[at + 12], bytes[at + 13], bytes[at + 14], bytes[at + 15]]));
+        }
+        at = at.checked_add(8 + size + (size & 1))?;
+    }
+    None
+}
+
+/// Decode the bytes of an audio file: at most [`MAX_SECONDS`], sample rates in
+/// [`MIN_SAMPLE_RATE`]..=[`MAX_SAMPLE_RATE`]; a decoder that fails on a hostile file is an
+/// error, not a crash.
 pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioError> {
     if bytes.is_empty() {
         return Err(AudioError::Empty);
     }
+    if let Some(rate) = wav_rate(&bytes) {
+        check_rate(rate)?;
+    }
+    std::panic::catch_unwind(move || decode_checked(bytes, extension))
+        .unwrap_or_else(|_| Err(AudioError::Corrupt("the decoder failed on this file (damaged or malformed)".into())))
+}
+
+fn decode_checked(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioError> {
     let mss = MediaSourceStream::new(Box::new(std::io::Cursor::new(bytes)), Default::default());
     let mut hint = Hint::new();
     if let Some(ext) = extension {
@@ -90,6 +141,15 @@ pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioErr
     let track_id = track.id;
     let declared = track.codec_params.n_frames;
     let mut sample_rate = track.codec_params.sample_rate.unwrap_or(0);
+    if sample_rate != 0 {
+        check_rate(sample_rate)?;
+        if let Some(n) = declared {
+            let seconds = n as f64 / sample_rate as f64;
+            if seconds > MAX_SECONDS {
+                return Err(AudioError::TooLong { seconds });
+            }
+        }
+    }
     let mut decoder =
         symphonia::default::get_codecs().make(&track.codec_params, &DecoderOptions::default()).map_err(classify)?;
     let mut samples = Vec::new();
@@ -111,7 +171,11 @@ pub fn decode(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, AudioErr
         };
         let spec = *decoded.spec();
         sample_rate = spec.rate;
+        check_rate(sample_rate)?;
         channels = spec.channels.count();
+        if samples.len() as f64 > MAX_SECONDS * sample_rate as f64 {
+            return Err(AudioError::TooLong { seconds: samples.len() as f64 / sample_rate as f64 });
+        }
         let mut buf = SampleBuffer::<f32>::new(decoded.capacity() as u64, spec);
         buf.copy_interleaved_ref(decoded);
         // (the decoder has already cut the packet's trim_start / trim_end frames)

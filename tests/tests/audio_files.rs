@@ -112,3 +112,47 @@ fn encoded_files_decode_to_librosa_s_samples_and_timing() {
         assert!(peak.abs_diff(click) <= 2, "{name}: first click at {peak}, librosa {click}");
     }
 }
+
+/// A 16-bit mono PCM WAV declaring `rate` Hz with `samples` samples.
+fn wav(rate: u32, samples: usize) -> Vec<u8> {
+    let data = 2 * samples as u32;
+    let mut w = b"RIFF".to_vec();
+    w.extend_from_slice(&(36 + data).to_le_bytes());
+    w.extend_from_slice(b"WAVEfmt ");
+    w.extend_from_slice(&16u32.to_le_bytes()); // fmt chunk size
+    w.extend_from_slice(&1u16.to_le_bytes()); // PCM
+    w.extend_from_slice(&1u16.to_le_bytes()); // mono
+    w.extend_from_slice(&rate.to_le_bytes());
+    w.extend_from_slice(&rate.saturating_mul(2).to_le_bytes());
+    w.extend_from_slice(&2u16.to_le_bytes());
+    w.extend_from_slice(&16u16.to_le_bytes());
+    w.extend_from_slice(b"data");
+    w.extend_from_slice(&data.to_le_bytes());
+    w.resize(w.len() + 2 * samples, 0);
+    w
+}
+
+/// Hostile rates and lengths are refused before any decoding or resampling (a 0 Hz WAV
+/// panicked inside symphonia; 1 Hz made the resampler ask for 32 GB; a 20-minute file was
+/// decoded, resampled and turned into mel before the 10-minute cap).
+#[test]
+fn rates_and_lengths_are_bounded_before_decoding() {
+    use mofusion_runtime::audio::decode;
+    let started = std::time::Instant::now();
+    for (rate, want) in [
+        (0, "sample rate 0 Hz"),
+        (1, "sample rate 1 Hz"),
+        (3_999, "sample rate 3999 Hz"),
+        (400_000, "sample rate 400000 Hz"),
+    ] {
+        let e = decode(wav(rate, 500_000), Some("wav")).unwrap_err();
+        assert!(matches!(e, AudioError::Unsupported(_)), "{rate} Hz: {e}");
+        assert!(e.to_string().contains(want), "{rate} Hz: {e}");
+    }
+    let e = decode(wav(4_000, 20 * 60 * 4_000), Some("wav")).unwrap_err();
+    assert!(matches!(e, AudioError::TooLong { .. }), "{e}");
+    assert_eq!(e.to_string(), "the audio lasts 1200 s or more; at most 600 s are decoded");
+    assert!(started.elapsed().as_secs_f64() < 5.0, "refusing took {:?}", started.elapsed());
+    // the bounds themselves decode
+    assert_eq!(decode(wav(4_000, 4_000), Some("wav")).unwrap().samples.len(), 4_000);
+}
