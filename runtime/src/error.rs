@@ -22,6 +22,8 @@ pub enum LoadError {
     Dtype { name: String, dtype: String },
     /// The skeleton tables disagree with each other or with the channel count.
     Skeleton { reason: String },
+    /// A tensor holds a NaN or an infinity (at flat `index`).
+    NonFinite { name: String, index: usize, shape: Vec<usize> },
 }
 
 impl fmt::Display for LoadError {
@@ -39,6 +41,9 @@ impl fmt::Display for LoadError {
                 write!(f, "tensor `{name}` has data type {dtype}; model files hold F32, F16 and I8 (with scales)")
             }
             LoadError::Skeleton { reason } => write!(f, "skeleton: {reason}"),
+            LoadError::NonFinite { name, index, shape } => {
+                write!(f, "tensor `{name}` {shape:?} holds a NaN or infinite value at flat index {index}")
+            }
         }
     }
 }

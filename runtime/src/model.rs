@@ -114,6 +114,12 @@ impl Model {
         if let Some(extra) = self.store.first_unused(&src.used) {
             return Err(LoadError::UnexpectedTensor { name: extra.to_string() });
         }
+        // a NaN or infinite weight, statistic or scale makes every output NaN: refused here
+        for (name, entry) in self.tensors() {
+            if let Some(index) = self.store.first_non_finite(name) {
+                return Err(LoadError::NonFinite { name: name.clone(), index, shape: entry.shape.clone() });
+            }
+        }
         if let Some(i) = self.stats_std().iter().position(|&s| !(s > 0.0 && s.is_finite())) {
             return Err(LoadError::Model(Error::NonFinite {
                 what: "stats.std (must be positive and finite)",

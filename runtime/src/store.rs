@@ -199,6 +199,15 @@ impl TensorStore {
         }
     }
 
+    /// The index of the first NaN or infinite value of tensor `name` (F32 or F16), if any.
+    pub fn first_non_finite(&self, name: &str) -> Option<usize> {
+        match self.tensors.get(name).map(|t| &t.storage) {
+            Some(Storage::F32(r)) => self.f32s[r.clone()].iter().position(|v| !v.is_finite()),
+            Some(Storage::F16(r)) => self.f16s[r.clone()].iter().position(|v| !v.is_finite()),
+            _ => None,
+        }
+    }
+
     /// An F32 tensor's values (empty for another type or a missing name).
     pub fn f32_values(&self, tensor: &str) -> &[f32] {
         match self.tensors.get(tensor).map(|t| &t.storage) {

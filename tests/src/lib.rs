@@ -30,8 +30,12 @@ pub struct RawFile {
 impl RawFile {
     pub fn read(path: &Path) -> RawFile {
         let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
-        let st = SafeTensors::deserialize(&bytes).unwrap();
+        RawFile::from_bytes(&bytes)
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> RawFile {
+        let (_, meta) = SafeTensors::read_metadata(bytes).unwrap();
+        let st = SafeTensors::deserialize(bytes).unwrap();
         let tensors =
             st.tensors().into_iter().map(|(n, v)| (n, (v.dtype(), v.shape().to_vec(), v.data().to_vec()))).collect();
         RawFile { tensors, metadata: meta.metadata().clone().unwrap_or_default() }

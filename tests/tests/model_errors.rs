@@ -206,3 +206,38 @@ fn unknown_config_fields_are_named() {
     let (_, m) = message(load(&raw));
     assert!(m.starts_with("config field `dropout`: unknown field `dropout`"), "{m}");
 }
+
+/// NaN or infinity anywhere (a statistic, a bias, an f16 weight, an int8 scale) is refused at
+/// load, naming the tensor: once, `stats.mean` NaN or a NaN weight loaded and every output
+/// was NaN.
+#[test]
+fn non_finite_tensors_are_refused_by_name() {
+    for (tensor, at, value) in [
+        ("stats.mean", 4, f32::NAN),
+        ("time_mlp.1.bias", 8, f32::INFINITY),
+        ("downs.0.0.blocks.0.block.0.weight", 0, f32::NEG_INFINITY),
+    ] {
+        let mut raw = tiny_audio();
+        raw.tensors.get_mut(tensor).unwrap().2[at..at + 4].copy_from_slice(&value.to_le_bytes());
+        let (e, m) = message(load(&raw));
+        assert!(matches!(e, LoadError::NonFinite { .. }), "{tensor}: {m}");
+        assert!(m.starts_with(&format!("tensor `{tensor}` ")), "{m}");
+        assert!(m.ends_with(&format!("holds a NaN or infinite value at flat index {}", at / 4)), "{m}");
+    }
+    // an f16 weight and an int8 scale, in converted files
+    use mofusion_export::quantise::Quantisation;
+    let bytes = tiny_audio().to_bytes();
+    for wt in [mofusion_export::convert::WeightType::F16, mofusion_export::convert::WeightType::Int8] {
+        let q = mofusion_export::requantise::requantise(&bytes, &Quantisation::plain(wt)).unwrap();
+        let mut raw = mofusion_tests::RawFile::from_bytes(&q);
+        let (name, len) = match wt {
+            mofusion_export::convert::WeightType::F16 => ("time_mlp.1.weight", 2),
+            _ => ("time_mlp.1.weight.scale", 4),
+        };
+        let nan: Vec<u8> =
+            if len == 2 { half::f16::NAN.to_le_bytes().to_vec() } else { f32::NAN.to_le_bytes().to_vec() };
+        raw.tensors.get_mut(name).unwrap().2[..len].copy_from_slice(&nan);
+        let (_, m) = message(load(&raw));
+        assert!(m.starts_with(&format!("tensor `{name}` ")) && m.contains("NaN"), "{wt:?}: {m}");
+    }
+}
