@@ -79,14 +79,28 @@ pub const NESTING_KEYS: [&str; 4] = ["ema", "model_state_dict", "state_dict", "m
 /// Read a checkpoint file; `key` forces the nesting key to descend into.
 pub fn read(path: &Path, key: Option<&str>) -> Result<Checkpoint, CkptError> {
     let bytes = std::fs::read(path).map_err(|e| CkptError::Io(format!("cannot read {}: {e}", path.display())))?;
+    // the extension, then the header's shape, before the legacy-pickle sniff: a safetensors
+    // header length whose low byte is 0x80 (1 file in 32) once read as a legacy torch file
+    let safetensors_ext = path.extension().is_some_and(|e| e == "safetensors");
     if bytes.starts_with(b"PK") {
         read_zip(&bytes, key)
+    } else if safetensors_ext || looks_like_safetensors(&bytes) {
+        read_safetensors(&bytes)
     } else if bytes.first() == Some(&0x80) {
         Err(CkptError::Legacy)
-    } else if path.extension().is_some_and(|e| e == "safetensors") || bytes.len() >= 8 {
+    } else if bytes.len() >= 8 {
         read_safetensors(&bytes)
     } else {
         Err(CkptError::Layout(format!("{}: neither a torch.save zip nor safetensors", path.display())))
+    }
+}
+
+/// An 8-byte little-endian length that fits the file, then `{`: a safetensors header.
+fn looks_like_safetensors(bytes: &[u8]) -> bool {
+    bytes.len() > 8 && bytes[8] == b'{' && {
+        let mut n = [0u8; 8];
+        n.copy_from_slice(&bytes[..8]);
+        u64::from_le_bytes(n) <= (bytes.len() - 8) as u64
     }
 }
 
@@ -312,5 +326,35 @@ mod hostile {
         assert!(matches!(materialise("w", &t, &storage), Err(CkptError::Storage { .. })));
         let t = TensorRef { shape: vec![2, 2], stride: vec![usize::MAX, 1], ..t };
         assert!(matches!(materialise("w", &t, &storage), Err(CkptError::Storage { .. })));
+    }
+}
+
+#[cfg(test)]
+mod sniff_tests {
+    use super::*;
+
+    #[test]
+    fn a_safetensors_header_length_starting_with_0x80_is_not_a_legacy_pickle() {
+        let mut header = r#"{"w":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}}"#.to_string();
+        while header.len() < 0x180 {
+            header.push(' ');
+        }
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        assert_eq!(bytes[0], 0x80);
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.extend_from_slice(&1.5f32.to_le_bytes());
+        let dir = std::env::temp_dir().join(format!("mofusion-sniff-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in ["w.safetensors", "w.bin"] {
+            let path = dir.join(name);
+            std::fs::write(&path, &bytes).unwrap();
+            let ck = read(&path, None).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(ck.format, "safetensors", "{name}");
+        }
+        // a real legacy pickle still gets the legacy message
+        let path = dir.join("old.pt");
+        std::fs::write(&path, [0x80, 0x02, 0x8a, 0x0a, 0x6c, 0xfc, 0x9c, 0x46, 0xf9, 0x20]).unwrap();
+        assert!(matches!(read(&path, None), Err(CkptError::Legacy)));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
