@@ -20,11 +20,25 @@ fn layers_of(t: &Tensors, prefix: &str) -> usize {
     t.keys().filter_map(|k| k.strip_prefix(prefix)?.split('.').next()?.parse::<usize>().ok()).max().map_or(0, |m| m + 1)
 }
 
+/// The `[rows, cols]` of 2-D tensor `name` (an embedding or a weight), or an error naming it
+/// (1-D or scalar embeddings once indexed out of bounds).
+fn dims2(t: &Tensors, name: &str) -> Result<[usize; 2], ConvertError> {
+    let (shape, _) = get(t, name)?;
+    match shape.as_slice() {
+        &[r, c] if r > 0 && c > 0 => Ok([r, c]),
+        _ => Err(ConvertError::Shape {
+            name: name.into(),
+            shape: shape.clone(),
+            expected: "[rows, columns], both > 0".into(),
+        }),
+    }
+}
+
 /// The sizes read off the shapes (`token` is the token embedding's `[vocab, width]`); the
 /// heads are set by the caller.
 fn config_of(
     arch: TextArch,
-    token: &[usize],
+    token: [usize; 2],
     positions: usize,
     layers: usize,
     ffn: usize,
@@ -76,11 +90,11 @@ fn bert(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
         }
     }
     let (vs, ps, ts) = (
-        &get(t, "embeddings.word_embeddings.weight")?.0,
-        &get(t, "embeddings.position_embeddings.weight")?.0,
-        &get(t, "embeddings.token_type_embeddings.weight")?.0,
+        dims2(t, "embeddings.word_embeddings.weight")?,
+        dims2(t, "embeddings.position_embeddings.weight")?,
+        dims2(t, "embeddings.token_type_embeddings.weight")?,
     );
-    let ffn = get(t, "encoder.layer.0.intermediate.dense.weight")?.0[0];
+    let ffn = dims2(t, "encoder.layer.0.intermediate.dense.weight")?[0];
     Ok((out, config_of(TextArch::Bert, vs, ps[0], layers, ffn, ts[0], 1e-12)))
 }
 
@@ -92,12 +106,19 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
     for p in ["weight", "bias"] {
         out.insert(format!("text.final_norm.{p}"), get(t, &format!("ln_final.{p}"))?.clone());
     }
-    let d = get(t, "token_embedding.weight")?.0[1];
+    let d = dims2(t, "token_embedding.weight")?[1];
     let layers = layers_of(t, "transformer.resblocks.");
     for i in 0..layers {
         let from = |s: &str| format!("transformer.resblocks.{i}.{s}");
         let (ws, w) = get(t, &from("attn.in_proj_weight"))?;
-        let (_, b) = get(t, &from("attn.in_proj_bias"))?;
+        let (bs, b) = get(t, &from("attn.in_proj_bias"))?;
+        if bs.as_slice() != [3 * d] {
+            return Err(ConvertError::Shape {
+                name: from("attn.in_proj_bias"),
+                shape: bs.clone(),
+                expected: format!("[{}]", 3 * d),
+            });
+        }
         if ws.as_slice() != [3 * d, d] {
             return Err(ConvertError::Shape {
                 name: from("attn.in_proj_weight"),
@@ -124,8 +145,8 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
             }
         }
     }
-    let (vs, ps) = (&get(t, "token_embedding.weight")?.0, &get(t, "positional_embedding")?.0);
-    let ffn = get(t, "transformer.resblocks.0.mlp.c_fc.weight")?.0[0];
+    let (vs, ps) = (dims2(t, "token_embedding.weight")?, dims2(t, "positional_embedding")?);
+    let ffn = dims2(t, "transformer.resblocks.0.mlp.c_fc.weight")?[0];
     Ok((out, config_of(TextArch::Clip, vs, ps[0], layers, ffn, 0, 1e-5)))
 }
 
@@ -210,4 +231,57 @@ pub fn convert_text(
         }
     }
     Ok(Converted { bytes, tensors: out.len(), weight_type })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(entries: &[(&str, Vec<usize>)]) -> Tensors {
+        entries
+            .iter()
+            .map(|(n, s)| (n.to_string(), (s.clone(), vec![0.0; s.iter().product::<usize>().max(1)])))
+            .collect()
+    }
+
+    /// 1-D or scalar embeddings and a short packed bias are errors naming the tensor (they
+    /// once indexed out of bounds).
+    #[test]
+    fn malformed_shapes_are_errors_not_panics() {
+        for shape in [vec![8], vec![]] {
+            let e = clip(&t(&[
+                ("token_embedding.weight", shape.clone()),
+                ("positional_embedding", vec![4, 8]),
+                ("ln_final.weight", vec![8]),
+                ("ln_final.bias", vec![8]),
+            ]))
+            .err()
+            .expect("refused");
+            assert!(e.to_string().contains("token_embedding.weight"), "{shape:?}: {e}");
+            let e = bert(&t(&[
+                ("embeddings.word_embeddings.weight", vec![10, 8]),
+                ("embeddings.position_embeddings.weight", shape.clone()),
+                ("embeddings.token_type_embeddings.weight", vec![2, 8]),
+                ("embeddings.LayerNorm.weight", vec![8]),
+                ("embeddings.LayerNorm.bias", vec![8]),
+            ]))
+            .err()
+            .expect("refused");
+            assert!(e.to_string().contains("embeddings.position_embeddings.weight"), "{shape:?}: {e}");
+        }
+        let mut tensors = t(&[
+            ("token_embedding.weight", vec![10, 4]),
+            ("positional_embedding", vec![6, 4]),
+            ("ln_final.weight", vec![4]),
+            ("ln_final.bias", vec![4]),
+            ("transformer.resblocks.0.attn.in_proj_weight", vec![12, 4]),
+            ("transformer.resblocks.0.attn.in_proj_bias", vec![5]),
+        ]);
+        let e = clip(&tensors).err().expect("refused");
+        assert!(e.to_string().contains("in_proj_bias"), "{e}");
+        tensors.insert("transformer.resblocks.0.attn.in_proj_bias".into(), (vec![12], vec![0.0; 12]));
+        // the next problem is a missing tensor, reported as such
+        let e = clip(&tensors).err().expect("refused");
+        assert!(matches!(e, ConvertError::MissingTensor(_)), "{e}");
+    }
 }
