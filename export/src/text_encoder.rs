@@ -255,8 +255,7 @@ mod tests {
                 ("ln_final.weight", vec![8]),
                 ("ln_final.bias", vec![8]),
             ]))
-            .err()
-            .expect("refused");
+            .expect_err("refused");
             assert!(e.to_string().contains("token_embedding.weight"), "{shape:?}: {e}");
             let e = bert(&t(&[
                 ("embeddings.word_embeddings.weight", vec![10, 8]),
@@ -265,8 +264,7 @@ mod tests {
                 ("embeddings.LayerNorm.weight", vec![8]),
                 ("embeddings.LayerNorm.bias", vec![8]),
             ]))
-            .err()
-            .expect("refused");
+            .expect_err("refused");
             assert!(e.to_string().contains("embeddings.position_embeddings.weight"), "{shape:?}: {e}");
         }
         let mut tensors = t(&[
@@ -277,11 +275,11 @@ mod tests {
             ("transformer.resblocks.0.attn.in_proj_weight", vec![12, 4]),
             ("transformer.resblocks.0.attn.in_proj_bias", vec![5]),
         ]);
-        let e = clip(&tensors).err().expect("refused");
+        let e = clip(&tensors).expect_err("refused");
         assert!(e.to_string().contains("in_proj_bias"), "{e}");
         tensors.insert("transformer.resblocks.0.attn.in_proj_bias".into(), (vec![12], vec![0.0; 12]));
         // the next problem is a missing tensor, reported as such
-        let e = clip(&tensors).err().expect("refused");
+        let e = clip(&tensors).expect_err("refused");
         assert!(matches!(e, ConvertError::MissingTensor(_)), "{e}");
     }
 }
