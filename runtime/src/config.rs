@@ -9,6 +9,17 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 pub const FORMAT_VERSION: u32 = 1;
+
+/// The most memory one window's workspace may plan (with guidance), bytes: 4 GiB unless
+/// `MOFUSION_MEMORY_BUDGET_MB` says otherwise. A config that validates but would need more
+/// (`window_frames` 100000 planned 80 GB) is refused at load and at convert, before any
+/// memory is committed.
+pub fn memory_budget() -> usize {
+    std::env::var("MOFUSION_MEMORY_BUDGET_MB")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .map_or(4 << 30, |mb| mb.saturating_mul(1 << 20))
+}
 pub const ARCHITECTURE: &str = "mofusion-unet1d";
 
 /// A model file's config: the file's own fields and the core config.
@@ -135,6 +146,21 @@ impl ModelConfig {
             return Err(field(
                 "window_frames",
                 format!("{} is not a positive multiple of {multiple} (at most 100000)", f.window_frames),
+            ));
+        }
+        let c = &self.core;
+        let plan = mofusion_core::Plan::sampling(c, f.window_frames, c.tokens_for(f.window_frames), true)?;
+        let budget = memory_budget();
+        if plan.bytes() > budget {
+            return Err(field(
+                "window_frames",
+                format!(
+                    "a {}-frame window plans {:.1} GB of workspace, above the {:.1} GB budget \
+                     (MOFUSION_MEMORY_BUDGET_MB raises it)",
+                    f.window_frames,
+                    plan.bytes() as f64 / 1e9,
+                    budget as f64 / 1e9
+                ),
             ));
         }
         Ok(())

@@ -241,3 +241,20 @@ fn non_finite_tensors_are_refused_by_name() {
         assert!(m.starts_with(&format!("tensor `{name}` ")) && m.contains("NaN"), "{wt:?}: {m}");
     }
 }
+
+/// A config that validates but cannot run: a window whose workspace would exceed the memory
+/// budget (4 GiB by default) is refused at load, naming the field and the sizes, before any
+/// memory is committed (`window_frames` 100000 once planned 80 GB).
+#[test]
+fn a_window_beyond_the_memory_budget_is_refused_at_load() {
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["window_frames"] = serde_json::json!(99_984);
+    raw.set_config(&cfg);
+    let started = std::time::Instant::now();
+    let (e, m) = message(load(&raw));
+    assert!(matches!(e, LoadError::ConfigJson { .. }), "{m}");
+    assert!(m.starts_with("config field `window_frames`: a 99984-frame window plans"), "{m}");
+    assert!(m.contains("above the 4.3 GB budget"), "{m}");
+    assert!(started.elapsed().as_secs_f64() < 2.0, "{:?}", started.elapsed());
+}
