@@ -154,14 +154,30 @@ fn allowed(module: &str, name: &str) -> Option<Global> {
 
 enum Item {
     Mark,
-    V(Value),
+    V(Value, Meta),
 }
+
+/// The nesting depth and node count of a value on the stack or in the memo, kept beside it
+/// so that the limits below cost nothing to check.
+#[derive(Clone, Copy, Debug, Default)]
+struct Meta {
+    depth: u32,
+    nodes: u64,
+}
+
+/// The deepest nesting of tuples, lists and dicts accepted (a state_dict needs about 5): a
+/// 1 MB pickle of nested tuples once overflowed the stack when the value was dropped.
+pub const MAX_DEPTH: u32 = 64;
+/// The most values the memo may copy out in all (`BINGET`): a few hundred bytes that copy a
+/// list into itself over and over once asked for gigabytes.
+pub const MAX_COPIED: u64 = 10_000_000;
 
 struct Machine<'a> {
     data: &'a [u8],
     pos: usize,
     stack: Vec<Item>,
-    memo: HashMap<u32, Value>,
+    memo: HashMap<u32, (Value, Meta)>,
+    copied: u64,
 }
 
 impl<'a> Machine<'a> {
@@ -207,38 +223,82 @@ impl<'a> Machine<'a> {
         PickleError::Malformed { at: self.pos, reason: reason.to_string() }
     }
 
+    /// A value with no children (a number, a string, an empty container).
     fn push(&mut self, v: Value) {
-        self.stack.push(Item::V(v));
+        self.stack.push(Item::V(v, Meta { depth: 0, nodes: 1 }));
     }
 
-    fn pop(&mut self) -> Result<Value, PickleError> {
+    fn push_with(&mut self, v: Value, m: Meta) {
+        self.stack.push(Item::V(v, m));
+    }
+
+    /// A container made of values whose metas are `children`: one level deeper than the
+    /// deepest, refused beyond [`MAX_DEPTH`].
+    fn container(&self, children: impl IntoIterator<Item = Meta>) -> Result<Meta, PickleError> {
+        let mut m = Meta { depth: 1, nodes: 1 };
+        for c in children {
+            m.depth = m.depth.max(c.depth + 1);
+            m.nodes = m.nodes.saturating_add(c.nodes);
+        }
+        if m.depth > MAX_DEPTH {
+            return Err(self.bad(&format!("containers nested deeper than {MAX_DEPTH} levels")));
+        }
+        Ok(m)
+    }
+
+    fn pop_m(&mut self) -> Result<(Value, Meta), PickleError> {
         match self.stack.pop() {
-            Some(Item::V(v)) => Ok(v),
+            Some(Item::V(v, m)) => Ok((v, m)),
             Some(Item::Mark) => Err(self.bad("a value was expected, found a MARK")),
             None => Err(self.bad("the stack is empty")),
         }
     }
 
-    fn top(&mut self) -> Result<&mut Value, PickleError> {
+    fn pop(&mut self) -> Result<Value, PickleError> {
+        Ok(self.pop_m()?.0)
+    }
+
+    fn top_m(&mut self) -> Result<(&mut Value, &mut Meta), PickleError> {
         let at = self.pos;
         match self.stack.last_mut() {
-            Some(Item::V(v)) => Ok(v),
+            Some(Item::V(v, m)) => Ok((v, m)),
             _ => Err(PickleError::Malformed { at, reason: "a value was expected on the stack".into() }),
         }
     }
 
-    /// Everything above the topmost MARK, which is removed.
-    fn pop_mark(&mut self) -> Result<Vec<Value>, PickleError> {
+    fn top(&mut self) -> Result<&mut Value, PickleError> {
+        Ok(self.top_m()?.0)
+    }
+
+    /// Everything above the topmost MARK, which is removed, and their metas' container meta.
+    fn pop_mark(&mut self) -> Result<(Vec<Value>, Meta), PickleError> {
         let mut items = Vec::new();
+        let mut metas = Vec::new();
         loop {
             match self.stack.pop() {
                 Some(Item::Mark) => break,
-                Some(Item::V(v)) => items.push(v),
+                Some(Item::V(v, m)) => {
+                    items.push(v);
+                    metas.push(m);
+                }
                 None => return Err(self.bad("no MARK on the stack")),
             }
         }
         items.reverse();
-        Ok(items)
+        let m = self.container(metas)?;
+        Ok((items, m))
+    }
+
+    /// Add `children` (their container meta `m`) into the container on top of the stack.
+    fn grow_top(&mut self, m: Meta) -> Result<(), PickleError> {
+        let bad = self.bad(&format!("containers nested deeper than {MAX_DEPTH} levels"));
+        let (_, top) = self.top_m()?;
+        top.depth = top.depth.max(m.depth);
+        top.nodes = top.nodes.saturating_add(m.nodes - 1);
+        if top.depth > MAX_DEPTH {
+            return Err(bad);
+        }
+        Ok(())
     }
 
     fn str(&mut self, n: usize) -> Result<Value, PickleError> {
@@ -253,10 +313,11 @@ impl<'a> Machine<'a> {
         Ok(())
     }
 
-    fn set_items(&mut self, pairs: Vec<Value>) -> Result<(), PickleError> {
+    fn set_items(&mut self, pairs: Vec<Value>, m: Meta) -> Result<(), PickleError> {
         if !pairs.len().is_multiple_of(2) {
             return Err(self.bad("SETITEMS with an odd number of values"));
         }
+        self.grow_top(m)?;
         let at = self.pos;
         match self.top()? {
             Value::Dict(d) => {
@@ -414,56 +475,61 @@ impl<'a> Machine<'a> {
                     };
                     self.global(&module, &name)?
                 }
-                b'q' => {
-                    let k = self.u8()? as u32;
-                    let v = self.top()?.clone();
-                    self.memo.insert(k, v);
-                }
-                b'r' => {
-                    let k = self.u32()?;
-                    let v = self.top()?.clone();
-                    self.memo.insert(k, v);
-                }
-                0x94 => {
-                    let k = self.memo.len() as u32;
-                    let v = self.top()?.clone();
-                    self.memo.insert(k, v);
+                b'q' | b'r' | 0x94 => {
+                    let k = match op {
+                        b'q' => self.u8()? as u32,
+                        b'r' => self.u32()?,
+                        _ => self.memo.len() as u32,
+                    };
+                    let (v, m) = self.top_m()?;
+                    let entry = (v.clone(), *m);
+                    self.memo.insert(k, entry);
                 }
                 b'h' | b'j' => {
                     let k = if op == b'h' { self.u8()? as u32 } else { self.u32()? };
-                    let v = self.memo.get(&k).cloned().ok_or_else(|| self.bad("BINGET of an unset memo entry"))?;
-                    self.push(v)
+                    let m = self.memo.get(&k).map(|e| e.1).ok_or_else(|| self.bad("BINGET of an unset memo entry"))?;
+                    self.copied = self.copied.saturating_add(m.nodes);
+                    if self.copied > MAX_COPIED {
+                        return Err(self.bad(&format!("the memo is copied out more than {MAX_COPIED} values")));
+                    }
+                    let v = self.memo[&k].0.clone();
+                    self.push_with(v, m)
                 }
                 b't' => {
-                    let items = self.pop_mark()?;
-                    self.push(Value::Tuple(items))
+                    let (items, m) = self.pop_mark()?;
+                    self.push_with(Value::Tuple(items), m)
                 }
-                0x85 => {
-                    let a = self.pop()?;
-                    self.push(Value::Tuple(vec![a]))
-                }
-                0x86 => {
-                    let b = self.pop()?;
-                    let a = self.pop()?;
-                    self.push(Value::Tuple(vec![a, b]))
-                }
-                0x87 => {
-                    let c = self.pop()?;
-                    let b = self.pop()?;
-                    let a = self.pop()?;
-                    self.push(Value::Tuple(vec![a, b, c]))
+                0x85..=0x87 => {
+                    let n = (op - 0x84) as usize;
+                    let mut items = Vec::with_capacity(n);
+                    let mut metas = Vec::with_capacity(n);
+                    for _ in 0..n {
+                        let (v, m) = self.pop_m()?;
+                        items.push(v);
+                        metas.push(m);
+                    }
+                    items.reverse();
+                    let m = self.container(metas)?;
+                    self.push_with(Value::Tuple(items), m)
                 }
                 b's' => {
-                    let v = self.pop()?;
-                    let k = self.pop()?;
-                    self.set_items(vec![k, v])?
+                    let (v, mv) = self.pop_m()?;
+                    let (k, mk) = self.pop_m()?;
+                    let m = self.container([mk, mv])?;
+                    self.set_items(vec![k, v], m)?
                 }
                 b'u' => {
-                    let items = self.pop_mark()?;
-                    self.set_items(items)?
+                    let (items, m) = self.pop_mark()?;
+                    self.set_items(items, m)?
                 }
                 b'a' | b'e' => {
-                    let items = if op == b'a' { vec![self.pop()?] } else { self.pop_mark()? };
+                    let (items, m) = if op == b'a' {
+                        let (v, mv) = self.pop_m()?;
+                        (vec![v], self.container([mv])?)
+                    } else {
+                        self.pop_mark()?
+                    };
+                    self.grow_top(m)?;
                     match self.top()? {
                         Value::List(l) => l.extend(items),
                         _ => {
@@ -498,12 +564,63 @@ impl<'a> Machine<'a> {
 
 /// Run the pickle in `data` and return the object it builds.
 pub fn load(data: &[u8]) -> Result<Value, PickleError> {
-    Machine { data, pos: 0, stack: Vec::new(), memo: HashMap::new() }.run()
+    Machine { data, pos: 0, stack: Vec::new(), memo: HashMap::new(), copied: 0 }.run()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn malformed(data: &[u8]) -> String {
+        match load(data) {
+            Err(PickleError::Malformed { reason, .. }) => reason,
+            other => panic!("expected a malformed-pickle error, got {other:?}"),
+        }
+    }
+
+    /// A 1 MB pickle of nested tuples once overflowed the stack (dropping the value recursed);
+    /// nested dicts and lists likewise: refused at 64 levels, at once.
+    #[test]
+    fn deep_nesting_is_refused_not_overflowed() {
+        let mut tuples = b"\x80\x02)".to_vec();
+        tuples.extend(std::iter::repeat_n(0x85u8, 1_000_000));
+        tuples.push(b'.');
+        assert_eq!(malformed(&tuples), "containers nested deeper than 64 levels");
+        let mut dicts = b"\x80\x02".to_vec();
+        for _ in 0..100 {
+            dicts.extend_from_slice(b"}K\x01");
+        }
+        dicts.push(b'}');
+        dicts.extend(std::iter::repeat_n(b's', 100));
+        dicts.push(b'.');
+        assert_eq!(malformed(&dicts), "containers nested deeper than 64 levels");
+        let mut lists = b"\x80\x02".to_vec();
+        lists.extend(std::iter::repeat_n(b']', 100));
+        lists.extend(std::iter::repeat_n(b'a', 99));
+        lists.push(b'.');
+        assert_eq!(malformed(&lists), "containers nested deeper than 64 levels");
+        // 64 levels are fine
+        let mut ok = b"\x80\x02)".to_vec();
+        ok.extend(std::iter::repeat_n(0x85u8, 63));
+        ok.push(b'.');
+        assert!(load(&ok).is_ok());
+    }
+
+    /// A few hundred bytes that double a memo entry each round (a tuple of two copies of
+    /// itself) once asked for gigabytes: refused past 10 million copied values.
+    #[test]
+    fn memo_copy_bombs_are_refused() {
+        let mut bomb = b"\x80\x02]q\x00".to_vec();
+        for _ in 0..40 {
+            // BINGET 0 twice, TUPLE2, BINPUT 0: memo 0 becomes (m, m)
+            bomb.extend_from_slice(b"h\x00h\x00\x86q\x00");
+        }
+        bomb.push(b'.');
+        assert!(bomb.len() < 400);
+        let started = std::time::Instant::now();
+        assert_eq!(malformed(&bomb), "the memo is copied out more than 10000000 values");
+        assert!(started.elapsed().as_secs_f64() < 5.0, "{:?}", started.elapsed());
+    }
 
     // pickle.dumps({'a': 1, 'b': [2.5, 'x'], 'c': (-3, 70000)}, protocol=2)
     const PLAIN: &[u8] = b"\x80\x02}q\x00(X\x01\x00\x00\x00aq\x01K\x01X\x01\x00\x00\x00bq\x02]q\x03(G@\x04\x00\x00\x00\x00\x00\x00X\x01\x00\x00\x00xq\x04eX\x01\x00\x00\x00cq\x05J\xfd\xff\xff\xffJp\x11\x01\x00\x86q\x06u.";
