@@ -765,3 +765,42 @@ fn the_music_model_dances_to_a_click_track() {
     assert!(m["bas_aistpp"].as_f64().unwrap() >= 0.0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Killed at any moment, `generate -o` leaves the old file or the complete new one at the
+/// output path, never a part of either (the write goes to a temporary file renamed over it).
+#[test]
+fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
+    let dir = temp_dir("killed");
+    let out = dir.join("motion.npy");
+    let old = mofusion::npy::encode(&[1, 1, 3], &[1.0, 2.0, 3.0]);
+    let (mut old_seen, mut new_seen) = (0, 0);
+    // how long a whole run takes, then kills spread over it (and past its end)
+    let t0 = std::time::Instant::now();
+    let (ok, _, err) =
+        mofusion(&["generate", "--seconds", "60", "--steps", "2", "--quiet", "-o", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let whole = t0.elapsed().as_millis() as u64;
+    for delay_ms in (1..=12).map(|i| whole * i / 10).chain([2 * whole, 3 * whole]) {
+        std::fs::write(&out, &old).unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_mofusion"))
+            .args(["generate", "--seconds", "60", "--steps", "2", "--quiet", "-o"])
+            .arg(&out)
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill();
+        let _ = child.wait();
+        let now = std::fs::read(&out).unwrap();
+        if now == old {
+            old_seen += 1;
+        } else {
+            let (shape, values) = mofusion::npy::decode(&now).expect("a complete .npy");
+            assert_eq!(shape, vec![1800, 21, 3], "killed after {delay_ms} ms");
+            assert!(values.iter().all(|v| v.is_finite()));
+            new_seen += 1;
+        }
+    }
+    println!("a run takes {whole} ms; killed 14 times: the old file {old_seen} times, the complete new one {new_seen}");
+    assert!(old_seen > 0 && new_seen > 0, "the kills missed one side of the write: old {old_seen}, new {new_seen}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Fuzz every target for SECONDS each (default 120), seeded from the test data; a crash lands
+# in fuzz/artifacts/<target>/ (commit it under tests/data/ as a regression input).
+#     cargo install cargo-fuzz && bash fuzz/run.sh 300
+set -euo pipefail
+cd "$(dirname "$0")"
+seconds="${1:-120}"
+seed() { mkdir -p "corpus/$1"; shift_target="$1"; shift; cp "$@" "corpus/$shift_target/"; }
+seed model_file ../tests/data/reference/tiny-text.safetensors ../tests/data/reference/tiny-none.safetensors
+seed bvh ../tests/data/bvh/orders.bvh
+seed npy ../tests/data/bvh/orders-positions.npy ../tests/data/bvh/orders-30fps-m.npy
+seed audio ../tests/data/audio-files/click.wav ../tests/data/audio-files/click-adpcm.wav \
+  ../tests/data/audio-files/tone-44k.mp3 ../tests/data/audio-files/tone-44k.ogg ../tests/data/audio-files/tone-44k.flac
+mkdir -p corpus/tokenizers && echo "dance to rock & roll, café style" > corpus/tokenizers/a.txt
+mkdir -p corpus/pickle && python3 -c "
+import zipfile
+z = zipfile.ZipFile('../tests/data/checkpoints/plain.pt')
+n = [x for x in z.namelist() if x.endswith('data.pkl')][0]
+open('corpus/pickle/plain.pkl', 'wb').write(z.read(n))"
+for t in model_file pickle bvh npy audio tokenizers; do
+  echo "== $t for $seconds s"
+  cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 2>&1 \
+    | grep -E "^#[0-9]+ *DONE|^Done|SUMMARY|ERROR|crash-|timeout-|oom-" || true
+done
