@@ -156,3 +156,13 @@ fn rates_and_lengths_are_bounded_before_decoding() {
     // the bounds themselves decode
     assert_eq!(decode(wav(4_000, 4_000), Some("wav")).unwrap().samples.len(), 4_000);
 }
+
+/// Found by `fuzz/` (the `audio` target): an MS-ADPCM WAV whose nibble expansion overflows an
+/// integer inside symphonia (a panic where overflow checks are on, as in tests and the fuzz
+/// build; a wrap in release). Either way: an error, not a crash.
+#[test]
+fn the_fuzzer_s_adpcm_overflow_is_an_error() {
+    let e = decode_file(&file("fuzz-adpcm-overflow.wav")).unwrap_err();
+    let m = e.to_string();
+    assert!(m.contains("adpcm") || m.contains("the decoder failed on this file"), "{m}");
+}
