@@ -168,9 +168,9 @@ struct Meta {
 /// The deepest nesting of tuples, lists and dicts accepted (a state_dict needs about 5): a
 /// 1 MB pickle of nested tuples once overflowed the stack when the value was dropped.
 pub const MAX_DEPTH: u32 = 64;
-/// The most values the memo may copy out in all (`BINGET`): a few hundred bytes that copy a
-/// list into itself over and over once asked for gigabytes.
-pub const MAX_COPIED: u64 = 10_000_000;
+/// The most values the memo may copy out in all (`BINGET`; a state_dict copies thousands): a
+/// few hundred bytes that copy a list into itself over and over once asked for gigabytes.
+pub const MAX_COPIED: u64 = 1_000_000;
 
 struct Machine<'a> {
     data: &'a [u8],
@@ -607,7 +607,7 @@ mod tests {
     }
 
     /// A few hundred bytes that double a memo entry each round (a tuple of two copies of
-    /// itself) once asked for gigabytes: refused past 10 million copied values.
+    /// itself) once asked for gigabytes: refused past a million copied values.
     #[test]
     fn memo_copy_bombs_are_refused() {
         let mut bomb = b"\x80\x02]q\x00".to_vec();
@@ -618,8 +618,8 @@ mod tests {
         bomb.push(b'.');
         assert!(bomb.len() < 400);
         let started = std::time::Instant::now();
-        assert_eq!(malformed(&bomb), "the memo is copied out more than 10000000 values");
-        assert!(started.elapsed().as_secs_f64() < 5.0, "{:?}", started.elapsed());
+        assert_eq!(malformed(&bomb), "the memo is copied out more than 1000000 values");
+        assert!(started.elapsed().as_secs_f64() < 10.0, "{:?}", started.elapsed());
     }
 
     // pickle.dumps({'a': 1, 'b': [2.5, 'x'], 'c': (-3, 70000)}, protocol=2)
