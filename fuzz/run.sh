@@ -17,7 +17,8 @@ import zipfile
 z = zipfile.ZipFile('../tests/data/checkpoints/plain.pt')
 n = [x for x in z.namelist() if x.endswith('data.pkl')][0]
 open('corpus/pickle/plain.pkl', 'wb').write(z.read(n))"
-for t in model_file pickle bvh npy audio tokenizers; do
+mkdir -p corpus/c_request && printf "\x07\0\0\0\x40\0\0\0" > corpus/c_request/a
+for t in model_file pickle bvh npy audio tokenizers c_request; do
   echo "== $t for $seconds s"
   cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 2>&1 \
     | grep -E "^#[0-9]+ *DONE|^Done|SUMMARY|ERROR|crash-|timeout-|oom-" || true

@@ -162,8 +162,9 @@ typedef struct mofusion_request {
   // `MOFUSION_CONDITION_FEATURES`: `feature_tokens × feature_dim` floats.
   const float *features;
   size_t feature_tokens;
-  // Known joint positions `[frames, joints, 3]`, metres (NULL: nothing known); entries
-  // the mask leaves unknown are ignored.
+  // Known joint positions `[frames, joints, 3]`, metres (NULL: nothing known; needs
+  // `frames` set, which gives the arrays' length); entries the mask leaves unknown are
+  // ignored.
   const float *known_positions;
   // Which joints of which frames `known_positions` fixes, `[frames, joints]`, nonzero =
   // known (with `known_positions`).

@@ -91,3 +91,42 @@ fn ten_thousand_generations_keep_the_resident_memory_flat() {
     assert!(after <= before + 256 * 1024, "resident memory grew from {before} to {after} bytes");
     assert!(out.iter().all(|v| v.is_finite()));
 }
+
+/// The same soak through the C API's entry points (what a C controller calls).
+#[test]
+fn ten_thousand_generations_through_the_c_api_keep_the_resident_memory_flat() {
+    use mofusion_runtime::capi::*;
+    let _alone = alone();
+    let path = std::ffi::CString::new(reference_dir().join("tiny-none.safetensors").to_str().unwrap()).unwrap();
+    let (mut model, mut ctx) = (std::ptr::null_mut(), std::ptr::null_mut());
+    let mut params = mofusion_context_default_params();
+    params.max_seconds = 1.0;
+    params.threads = 1;
+    // SAFETY: valid pointers throughout; the handles are freed at the end
+    unsafe {
+        assert_eq!(mofusion_model_load(path.as_ptr(), std::ptr::null(), &mut model), mofusion_status::MOFUSION_OK);
+        assert_eq!(mofusion_context_new(model, &params, &mut ctx), mofusion_status::MOFUSION_OK);
+        let mut req = mofusion_default_request();
+        req.frames = 16;
+        req.steps = 1;
+        let mut out = vec![0.0f32; 16 * 21 * 3];
+        let mut run = |seed: u64| {
+            req.seed = seed;
+            let s = mofusion_generate(ctx, &req, out.as_mut_ptr(), out.len(), std::ptr::null_mut());
+            assert_eq!(s, mofusion_status::MOFUSION_OK);
+        };
+        (0..100).for_each(&mut run);
+        let before = rss();
+        (0..10_000).for_each(&mut run);
+        let after = rss();
+        println!(
+            "C API: 10,000 generations: resident {} KB before, {} KB after ({:+} KB)",
+            before / 1024,
+            after / 1024,
+            (after as i64 - before as i64) / 1024
+        );
+        assert!(after <= before + 256 * 1024, "resident memory grew from {before} to {after} bytes");
+        mofusion_context_free(ctx);
+        mofusion_model_free(model);
+    }
+}

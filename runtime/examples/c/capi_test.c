@@ -198,10 +198,13 @@ int main(int argc, char **argv) {
     known[3 * 3 + 1] = NAN;
     r.known_positions = known;
     r.known_mask = mask;
+    EXPECT_STATUS(mofusion_generate(ctx, &r, a, cap, NULL), MOFUSION_ERROR_INVALID_ARGUMENT, "set `frames`");
+    r.frames = 150;
     EXPECT_STATUS(mofusion_generate(ctx, &r, a, cap, NULL), MOFUSION_ERROR_INVALID_ARGUMENT, "NaN or infinity at frame 0");
     r.known_mask = NULL;
     EXPECT_STATUS(mofusion_generate(ctx, &r, a, cap, NULL), MOFUSION_ERROR_NULL_POINTER, "`known_mask` is NULL");
     r.known_positions = NULL;
+    r.frames = 0;
 
     /* results: a warm-up, then the same bits again with no allocation */
     OK(mofusion_generate(ctx, &r, a, cap, &frames));

@@ -53,8 +53,9 @@ pub struct mofusion_request {
     /// `MOFUSION_CONDITION_FEATURES`: `feature_tokens × feature_dim` floats.
     pub features: *const f32,
     pub feature_tokens: usize,
-    /// Known joint positions `[frames, joints, 3]`, metres (NULL: nothing known); entries
-    /// the mask leaves unknown are ignored.
+    /// Known joint positions `[frames, joints, 3]`, metres (NULL: nothing known; needs
+    /// `frames` set, which gives the arrays' length); entries the mask leaves unknown are
+    /// ignored.
     pub known_positions: *const f32,
     /// Which joints of which frames `known_positions` fixes, `[frames, joints]`, nonzero =
     /// known (with `known_positions`).
@@ -253,6 +254,13 @@ impl Inputs {
             }
         };
         if !r.known_positions.is_null() || !r.known_mask.is_null() {
+            if r.frames == 0 {
+                // the arrays' length follows from `frames`; from seconds it would be a guess
+                return fail(
+                    MOFUSION_ERROR_INVALID_ARGUMENT,
+                    "known_positions: set `frames` (the arrays are [frames, joints, 3] and [frames, joints])",
+                );
+            }
             let joints = cfg.joints();
             let positions = floats(r.known_positions, frames * joints * 3, "known_positions")?;
             if r.known_mask.is_null() {
