@@ -101,22 +101,31 @@ fn cases() -> Vec<Case> {
     v
 }
 
+/// The buffers of `case` (A, B, C, each with 3 values before and 1 after the view) and the
+/// strides the case reads them through: `(a, b, c, (a_rs, a_cs), (b_rs, b_cs), (c_rs, c_cs))`.
+#[allow(clippy::type_complexity)]
+fn buffers(c: Case, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<f32>, (usize, usize), (usize, usize), (usize, usize)) {
+    let a = values(PAD + c.m * c.k + 1, seed);
+    let b = values(PAD + c.k * c.n + 1, seed + 1);
+    let out = values(PAD + c.m * c.n + 1, seed + 2);
+    let a_s = if c.a_t { (1, c.m) } else { (c.k, 1) };
+    let b_s = if c.b_t { (1, c.k) } else { (c.n, 1) };
+    let c_s = if c.c_t { (1, c.m) } else { (c.n, 1) };
+    (a, b, out, a_s, b_s, c_s)
+}
+
+const PAD: usize = 3;
+
 /// Run `case` on `cx` with f32 B; returns C (its whole buffer, padding included).
 fn product(cx: &dyn Compute, c: Case, seed: u64) -> Vec<f32> {
-    let pad = 3;
-    let a = values(pad + c.m * c.k + 1, seed);
-    let b = values(pad + c.k * c.n + 1, seed + 1);
-    let mut out = values(pad + c.m * c.n + 1, seed + 2);
-    let (a_rs, a_cs) = if c.a_t { (1, c.m) } else { (c.k, 1) };
-    let (b_rs, b_cs) = if c.b_t { (1, c.k) } else { (c.n, 1) };
-    let (c_rs, c_cs) = if c.c_t { (1, c.m) } else { (c.n, 1) };
+    let (a, b, mut out, (a_rs, a_cs), (b_rs, b_cs), (c_rs, c_cs)) = buffers(c, seed);
     cx.gemm(
         c.m,
         c.k,
         c.n,
-        MatRef { data: &a, offset: pad, rs: a_rs, cs: a_cs },
-        MatRef { data: &b, offset: pad, rs: b_rs, cs: b_cs },
-        MatMut { data: &mut out, offset: pad, rs: c_rs, cs: c_cs },
+        MatRef { data: &a, offset: PAD, rs: a_rs, cs: a_cs },
+        MatRef { data: &b, offset: PAD, rs: b_rs, cs: b_cs },
+        MatMut { data: &mut out, offset: PAD, rs: c_rs, cs: c_cs },
         c.accumulate,
     );
     out
@@ -124,22 +133,16 @@ fn product(cx: &dyn Compute, c: Case, seed: u64) -> Vec<f32> {
 
 /// `case` by [`fused`], on the same buffers as [`product`].
 fn fused_product(c: Case, seed: u64) -> Vec<f32> {
-    let pad = 3;
-    let a = values(pad + c.m * c.k + 1, seed);
-    let b = values(pad + c.k * c.n + 1, seed + 1);
-    let mut out = values(pad + c.m * c.n + 1, seed + 2);
-    let (a_rs, a_cs) = if c.a_t { (1, c.m) } else { (c.k, 1) };
-    let (b_rs, b_cs) = if c.b_t { (1, c.k) } else { (c.n, 1) };
-    let (c_rs, c_cs) = if c.c_t { (1, c.m) } else { (c.n, 1) };
+    let (a, b, mut out, (a_rs, a_cs), (b_rs, b_cs), (c_rs, c_cs)) = buffers(c, seed);
     fused(
         c.m,
         c.k,
         c.n,
-        |i, p| a[pad + i * a_rs + p * a_cs],
-        |p, j| b[pad + p * b_rs + j * b_cs],
+        |i, p| a[PAD + i * a_rs + p * a_cs],
+        |p, j| b[PAD + p * b_rs + j * b_cs],
         None,
         &mut out,
-        |i, j| pad + i * c_rs + j * c_cs,
+        |i, j| PAD + i * c_rs + j * c_cs,
         c.accumulate,
     );
     out

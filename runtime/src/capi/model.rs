@@ -67,6 +67,18 @@ pub struct mofusion_model_info {
     pub weights_in_place: bool,
 }
 
+/// A `path` argument: a NUL-terminated UTF-8 string.
+///
+/// # Safety
+/// `path` is NULL or a NUL-terminated string.
+unsafe fn path_arg<'a>(path: *const c_char) -> Result<&'a str, Failure> {
+    let path = non_null(path, "path")?;
+    match CStr::from_ptr(path).to_str() {
+        Ok(p) => Ok(p),
+        Err(_) => fail(MOFUSION_ERROR_INVALID_ARGUMENT, "`path` is not UTF-8"),
+    }
+}
+
 fn load_status(e: &LoadError) -> mofusion_status {
     match e {
         LoadError::Io { .. } => MOFUSION_ERROR_IO,
@@ -108,10 +120,7 @@ pub unsafe extern "C" fn mofusion_model_load(
     guard(|| {
         let out = non_null_mut(out, "out")?;
         *out = std::ptr::null_mut();
-        let path = non_null(path, "path")?;
-        let Ok(path) = CStr::from_ptr(path).to_str() else {
-            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "`path` is not UTF-8");
-        };
+        let path = path_arg(path)?;
         finish_load(Model::load(path), path, params, out)
     })
 }
@@ -238,10 +247,7 @@ pub unsafe extern "C" fn mofusion_text_encoder_load(
     guard(|| {
         let out = non_null_mut(out, "out")?;
         *out = std::ptr::null_mut();
-        let path = non_null(path, "path")?;
-        let Ok(path) = CStr::from_ptr(path).to_str() else {
-            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "`path` is not UTF-8");
-        };
+        let path = path_arg(path)?;
         match TextModel::load(path) {
             Ok(e) => {
                 *out = Box::into_raw(Box::new(mofusion_text_encoder { encoder: Arc::new(e) }));
