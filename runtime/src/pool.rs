@@ -86,15 +86,24 @@ impl Pool {
             published: AtomicU64::new(0),
             active: AtomicUsize::new(0),
         });
+        // every worker is running when `new` returns, so a thread's start-up (std allocates
+        // for it on the new thread) never lands inside a caller's first generation
+        let started = Arc::new(std::sync::Barrier::new(threads));
         let workers = (1..threads)
             .map(|i| {
                 let s = Arc::clone(&shared);
+                let started = Arc::clone(&started);
                 std::thread::Builder::new()
                     .name(format!("mofusion-{i}"))
-                    .spawn(move || worker(&s))
+                    .spawn(move || {
+                        started.wait();
+                        drop(started);
+                        worker(&s)
+                    })
                     .expect("spawning a worker thread")
             })
             .collect();
+        started.wait();
         Pool { shared, submit: Mutex::new(()), workers, threads }
     }
 

@@ -2,7 +2,9 @@
 //! allocator counts every allocation on every thread (the pool's workers included) while
 //! `set_context`, `denoise` and `sample` run on the committed `tiny` models, for the scalar
 //! backend and for `Threaded`, the one the `Generator` and the CLI use. The measuring tests
-//! take one lock, so no other test of this binary allocates inside a window.
+//! take one lock, so no other test of this binary allocates inside a window; the harness's
+//! own thread can (it spawns the next test's thread when one ends), so each figure is the
+//! fewest over [`TRIES`] windows: an allocation the code makes shows in every window.
 
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
@@ -47,6 +49,9 @@ fn alone() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Windows each figure is the fewest of.
+const TRIES: usize = 3;
+
 /// Allocations made on any thread while `f` runs, once, with no warm-up run.
 fn allocations_in_once(f: impl FnOnce()) -> usize {
     ALLOCATIONS.store(0, Ordering::SeqCst);
@@ -56,15 +61,12 @@ fn allocations_in_once(f: impl FnOnce()) -> usize {
     ALLOCATIONS.load(Ordering::SeqCst)
 }
 
-/// Allocations made on any thread while `f` runs (after `f` ran once unmeasured, so that
-/// one-time set-up — thread-locals, the pool's threads — is not counted).
+/// Allocations made on any thread while `f` runs: the fewest over [`TRIES`] runs, after `f`
+/// ran once unmeasured, so that one-time set-up — thread-locals, the pool's threads — is not
+/// counted.
 fn allocations_in(mut f: impl FnMut()) -> usize {
     f();
-    ALLOCATIONS.store(0, Ordering::SeqCst);
-    MEASURING.store(true, Ordering::SeqCst);
-    f();
-    MEASURING.store(false, Ordering::SeqCst);
-    ALLOCATIONS.load(Ordering::SeqCst)
+    (0..TRIES).map(|_| allocations_in_once(&mut f)).min().unwrap()
 }
 
 /// The scalar reference, and `Threaded` on 1, 2 and 4 threads with each instruction set's
@@ -223,17 +225,22 @@ fn generation_into_a_buffer_and_stream_chunks_allocate_nothing() {
     assert_eq!(n, 0, "{n} allocations inside generate_into");
     assert!(out.iter().all(|v| v.is_finite()) && out.iter().any(|&v| v != 0.0));
     let mut chunk = vec![0.0f32; g.max_chunk_frames() * 63];
-    let mut stream = g.stream(req).unwrap();
-    let mut chunks = 0;
-    loop {
-        let mut got = None;
-        // (the generation above warmed everything up)
-        let n = allocations_in_once(|| got = stream.next_chunk(&mut chunk).unwrap());
-        assert_eq!(n, 0, "{n} allocations inside stream chunk {chunks}");
-        if got.is_none() {
-            break;
+    // per chunk, the fewest allocations over TRIES streams of the same request (the
+    // generation above warmed everything up)
+    let mut fewest: Vec<usize> = Vec::new();
+    for _ in 0..TRIES {
+        let mut stream = g.stream(req).unwrap();
+        for c in 0.. {
+            let mut got = None;
+            let n = allocations_in_once(|| got = stream.next_chunk(&mut chunk).unwrap());
+            match fewest.get_mut(c) {
+                Some(f) => *f = (*f).min(n),
+                None => fewest.push(n),
+            }
+            if got.is_none() {
+                break;
+            }
         }
-        chunks += 1;
     }
-    assert_eq!(chunks, 4);
+    assert_eq!(fewest, vec![0; 5], "allocations inside each stream chunk (4 chunks, then the end)");
 }
