@@ -1,12 +1,14 @@
 //! The products a denoiser step is made of, per backend and weight type, at the shipped
-//! model's sizes (120 frames; 64 → 128 channels, 5 taps), and whole generations of the shipped
-//! model: where the speed issue's kernels are measured.
+//! model's sizes (120 frames; 128 → 128 channels, 5 taps), a whole Conv1d and a whole
+//! attention of those sizes, and whole generations of the shipped model: where the speed
+//! issue's kernels are measured.
 //!
 //!     cargo bench -p mofusion-benches --bench kernels
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use half::f16;
 use mofusion_core::compute::WeightMat;
+use mofusion_core::nn::{attend, attention_scratch, Conv1d};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{Compute, MatMut, MatRef, Method, Scalar, Spacing};
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
@@ -40,6 +42,38 @@ fn products(c: &mut Criterion) {
     }
 }
 
+/// One Conv1d (120 frames, 128 → 128 channels, 5 taps, padding 2: the U-Net's convolutions)
+/// per weight type, and one attention (120 queries × 120 keys, width 128, 4 heads).
+fn layers(c: &mut Criterion) {
+    let (frames, ch, taps) = (120, 128, 5);
+    let x = values(frames * ch, 3);
+    let w32 = values(ch * ch * taps, 4);
+    let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+    let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0) as i8).collect();
+    let scale = vec![1.0 / 127.0; ch];
+    let bias = values(ch, 5);
+    let threaded1 = Threaded::new(1);
+    let backends: [(&str, &dyn Compute); 2] = [("threaded-1", &threaded1), ("threaded", Threaded::global())];
+    for (name, cx) in backends {
+        for (wt, weight) in
+            [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
+        {
+            let conv = Conv1d { weight, bias: &bias, input: ch, output: ch, kernel: taps, stride: 1, pad: 2 };
+            let mut y = vec![0.0f32; frames * ch];
+            c.bench_function(&format!("conv1d/{wt}/{name}/{frames}x{ch}x{ch}x{taps}"), |b| {
+                b.iter(|| conv.forward(cx, &x, frames, &mut y, false))
+            });
+        }
+        let (width, heads) = (128, 4);
+        let (qm, km, vm) = (values(frames * width, 6), values(frames * width, 7), values(frames * width, 8));
+        let mut scratch = vec![0.0f32; attention_scratch(frames, frames, width, heads)];
+        let mut out = vec![0.0f32; frames * width];
+        c.bench_function(&format!("attention/{name}/{frames}x{frames}x{width}/{heads}h"), |b| {
+            b.iter(|| attend(cx, &qm, &km, &vm, frames, frames, width, heads, None, false, &mut scratch, &mut out))
+        });
+    }
+}
+
 fn generations(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/bandai-text-int8.safetensors");
     let model = Model::load(&path).unwrap();
@@ -59,6 +93,6 @@ fn generations(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = products, generations
+    targets = products, layers, generations
 }
 criterion_main!(benches);

@@ -5,18 +5,28 @@
 //!
 //! The fast kernels fuse each multiply-add (one rounding, where the scalar loop rounds twice),
 //! so against `Scalar` they agree within [`FUSED_NMSE`]; against [`fused`], this file's loop
-//! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`, int8 scales applied
-//! to each block's sum), they agree bit for bit.
+//! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`), they agree bit for
+//! bit. int8 weights multiply activations quantised to 16 bits per row and k block
+//! (`runtime/src/gemm/q16.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
+//! documented integer order, bit for bit.
 
 use half::f16;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
+use mofusion_runtime::gemm::q16::QMAX;
 use mofusion_runtime::gemm::{Isa, KC};
 use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{nmse, reference_dir, Vectors};
 
 /// Fused against separate roundings (measured: at most 3e-14 on these cases).
 const FUSED_NMSE: f64 = 1e-12;
+
+/// 16-bit activations against f32 ones, int8 weights, one product (measured: at most 2.3e-10
+/// on these cases).
+const Q16_NMSE: f64 = 1e-9;
+/// The same over a whole denoiser step of the random int8 `tiny-text` (measured 9.5e-9; on
+/// the shipped model ε̂'s NMSE against PyTorch moves from 4.575e-4 to 4.576e-4).
+const Q16_STEP_NMSE: f64 = 1e-7;
 
 /// Every instruction set this CPU has, on 1, 2 and 4 threads.
 fn backends() -> Vec<(String, Threaded)> {
@@ -56,6 +66,40 @@ fn fused(
                     s = a(i, p).mul_add(b(p, j), s);
                 }
                 let v = scale.map_or(s, |sc| s * sc[j]);
+                *dst = if accumulate || kb > 0 { *dst + v } else { v };
+            }
+        }
+    }
+}
+
+/// `C ← (C +) A·B` for int8 B in the q16 product's documented order: per element and k block
+/// of `KC`, row i's block of A quantised (`round_ties_even(x · QMAX / max|x|)`), the exact
+/// integer sum with B's int8 values, `v = (f32(sum) · scale[j]) · (max|x| / QMAX)`, added to
+/// C in block order (written, for the first block, unless `accumulate`).
+#[allow(clippy::too_many_arguments)]
+fn q16(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: impl Fn(usize, usize) -> f32,
+    q: impl Fn(usize, usize) -> i8,
+    scale: &[f32],
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    for i in 0..m {
+        for j in 0..n {
+            let dst = &mut c[i * n + j];
+            if k == 0 && !accumulate {
+                *dst = 0.0;
+            }
+            for (kb, k0) in (0..k).step_by(KC).enumerate() {
+                let block = k0..(k0 + KC).min(k);
+                let amax = block.clone().fold(0.0f32, |s, p| s.max(a(i, p).abs()));
+                let (inv, sa) = if amax > 0.0 { (QMAX / amax, amax / QMAX) } else { (0.0, 0.0) };
+                let sum: i64 =
+                    block.map(|p| ((a(i, p) * inv).round_ties_even().clamp(-QMAX, QMAX) as i64) * q(p, j) as i64).sum();
+                let v = (sum as f32 * scale[j]) * sa;
                 *dst = if accumulate || kb > 0 { *dst + v } else { v };
             }
         }
@@ -166,8 +210,9 @@ fn products_match_the_scalar_reference() {
 
 #[test]
 fn weight_products_of_every_type_match_the_scalar_reference() {
-    // one k block and three (k = 640: a conv of 128 channels × 5 taps)
-    for (m, k, n) in [(37, 48, 21), (70, 640, 40)] {
+    // one odd k block and three (k = 640: a conv of 128 channels × 5 taps)
+    let mut worst_q16 = 0.0f64;
+    for (m, k, n) in [(37, 33, 21), (70, 640, 40)] {
         let x = values(m * k, 7);
         let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
         let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
@@ -186,20 +231,32 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
                     let (got, want) = (run(&cx), run(&Scalar));
                     let what = format!("{name}, {} weights, k {k}, accumulate {accumulate}", w.dtype());
                     let mut oracle = values(m * n, 9);
-                    let stored = |p: usize, j: usize| match w {
-                        Weight::F32(d) => d[j * k + p],
-                        Weight::F16(d) => d[j * k + p].to_f32(),
-                        Weight::I8 { q, .. } => q[j * k + p] as f32,
+                    let (xa, at) = (|i: usize, p: usize| x[i * k + p], |i: usize, j: usize| i * n + j);
+                    let bound = match w {
+                        Weight::F32(d) => {
+                            fused(m, k, n, xa, |p, j| d[j * k + p], None, &mut oracle, at, accumulate);
+                            FUSED_NMSE
+                        }
+                        Weight::F16(d) => {
+                            fused(m, k, n, xa, |p, j| d[j * k + p].to_f32(), None, &mut oracle, at, accumulate);
+                            FUSED_NMSE
+                        }
+                        Weight::I8 { q, scale } => {
+                            q16(m, k, n, xa, |p, j| q[j * k + p], scale, &mut oracle, accumulate);
+                            Q16_NMSE
+                        }
                     };
-                    let sc = matches!(w, Weight::I8 { .. }).then_some(&scale[..]);
-                    fused(m, k, n, |i, p| x[i * k + p], stored, sc, &mut oracle, |i, j| i * n + j, accumulate);
                     assert_eq!(got, oracle, "{what}: not the documented order's bits");
                     let e = nmse(&got, &want);
-                    assert!(e <= FUSED_NMSE, "{what}: NMSE {e:.3e} against the scalar loop");
+                    assert!(e <= bound, "{what}: NMSE {e:.3e} against the scalar loop");
+                    if bound == Q16_NMSE {
+                        worst_q16 = worst_q16.max(e);
+                    }
                 }
             }
         }
     }
+    println!("int8 weights × 16-bit activations against the scalar loop: worst NMSE {worst_q16:.2e}");
 }
 
 #[test]
@@ -216,9 +273,20 @@ fn chunked_loops_cover_every_chunk_once() {
 
 #[test]
 fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set() {
-    for kind in ["none", "audio", "text"] {
-        let dir = reference_dir();
-        let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
+    use mofusion_export::convert::WeightType;
+    use mofusion_export::quantise::Quantisation;
+    let dir = reference_dir();
+    let text = std::fs::read(dir.join("tiny-text.safetensors")).unwrap();
+    let mut models: Vec<(String, Model, f64)> = ["none", "audio", "text"]
+        .into_iter()
+        .map(|kind| (kind.to_string(), Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap(), FUSED_NMSE))
+        .collect();
+    for (wt, bound) in [(WeightType::F16, FUSED_NMSE), (WeightType::Int8, Q16_STEP_NMSE)] {
+        let bytes = mofusion_export::requantise::requantise(&text, &Quantisation::plain(wt)).unwrap();
+        models.push((format!("text, {}", wt.as_str()), Model::from_bytes(&bytes).unwrap(), bound));
+    }
+    for (label, model, bound) in models {
+        let kind = label.split(',').next().unwrap();
         let v = Vectors::read(&dir.join(format!("tiny-{kind}-304.safetensors"))).unwrap();
         let cfg = model.core_config();
         let unet = model.unet().unwrap();
@@ -242,11 +310,12 @@ fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set()
             // other sets fall back to packing per product)
             runs.push((format!("{name}, packed"), step(&*cx.for_model(&model))));
         }
-        assert!(model.packs().len() > 10, "tiny-{kind}: only {} matrices packed", model.packs().len());
+        assert!(model.packs().len() > 10, "tiny-{label}: only {} matrices packed", model.packs().len());
         for (name, out) in &runs {
-            assert_eq!(out, &runs[0].1, "tiny-{kind}: {name} differs from {} in its bits", runs[0].0);
+            assert_eq!(out, &runs[0].1, "tiny-{label}: {name} differs from {} in its bits", runs[0].0);
             let e = nmse(out, &reference);
-            assert!(e <= FUSED_NMSE, "tiny-{kind}: {name} vs scalar NMSE {e:.3e}");
+            assert!(e <= bound, "tiny-{label}: {name} vs scalar NMSE {e:.3e}");
         }
+        println!("tiny-{label}: a step vs scalar, NMSE {:.2e}", nmse(&runs[0].1, &reference));
     }
 }

@@ -7,7 +7,7 @@ use half::f16;
 /// [`kernels`]); they differ in speed only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {
-    /// AVX-512F: a 12 × 32 tile.
+    /// AVX-512F + BW: a 12 × 32 tile.
     Avx512,
     /// AVX2 + FMA + F16C: a 6 × 16 tile.
     Avx2,
@@ -53,7 +53,9 @@ impl Isa {
         match self {
             Isa::Portable => true,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            Isa::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw")
+            }
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => {
                 std::arch::is_x86_feature_detected!("avx2")
@@ -73,6 +75,20 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_MR,
             _ => kernels::PORTABLE_MR,
+        }
+    }
+
+    /// The int8 × 16-bit kernel (AVX-512 takes `vpdpwssd` when the CPU has VNNI: the same
+    /// integers).
+    pub fn kernel_q16(self) -> super::q16::KernelQ {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => super::q16::x86::avx512_vnni,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => super::q16::x86::avx512,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => super::q16::x86::avx2,
+            _ => super::q16::portable,
         }
     }
 
@@ -111,4 +127,3 @@ macro_rules! kernel_for {
 
 kernel_for!(f32, avx512_f32, avx2_f32);
 kernel_for!(f16, avx512_f16, avx2_f16);
-kernel_for!(i8, avx512_i8, avx2_i8);

@@ -1,9 +1,10 @@
-//! The micro-kernels: one `MR × NR` tile of C from `MR` rows of A (a packed strip or the rows
-//! themselves) and one packed panel of B (`[kc, NR]`, f32, f16 or int8), per instruction set.
+//! The f32 micro-kernels: one `MR × NR` tile of C from `MR` rows of A (a packed strip or the
+//! rows themselves) and one packed panel of B (`[kc, NR]`, f32 or f16), per instruction set
+//! (int8 weights have their own: [`super::q16`]).
 //!
 //! Every kernel computes each element the same way: `acc ← fma(a[p], b[p], acc)` for p in
-//! order from 0, f16 and int8 converted to f32 exactly, then `v = acc · scale[j]` (int8 only)
-//! and `C ← C + v` (or `C ← v`), each rounded once. AVX-512, AVX2 and the portable loop
+//! order from 0, f16 converted to f32 exactly, then `C ← C + acc` (or `C ← acc`), each rounded
+//! once. AVX-512, AVX2 and the portable loop
 //! (`f32::mul_add`, a fused multiply-add on every target) therefore give the same bits: a seed
 //! gives the same motion on every CPU.
 
@@ -31,14 +32,6 @@ impl Elem for f16 {
     const ZERO: f16 = f16::ZERO;
 }
 
-impl Elem for i8 {
-    #[inline(always)]
-    fn to_f32(self) -> f32 {
-        self as f32
-    }
-    const ZERO: i8 = 0;
-}
-
 /// `MR` rows of A for one k block: element (r, p) at `a[r·rs + p·ps]` (a packed strip has
 /// `rs = 1, ps = MR`; rows read in place have `rs` = A's row stride, `ps = 1`).
 pub struct Strip {
@@ -47,8 +40,9 @@ pub struct Strip {
     pub ps: usize,
 }
 
-/// Where a tile's sums go: `rows × cols` of C from `c` (at most `MR × NR`), added when `add`,
-/// each column scaled by `scale[j]` first unless `scale` is null.
+/// Where a tile's sums go: `rows × cols` of C from `c` (at most `MR × NR`), added when `add`;
+/// `scale` holds int8 B's column scales for the [`super::q16`] kernels (null, and unread, for
+/// the f32 ones).
 pub struct Tile {
     pub c: *mut f32,
     pub rs: usize,
@@ -61,7 +55,7 @@ pub struct Tile {
 
 /// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
 /// floats, the panel `kc · NR` elements, the tile's `rows × cols` writable floats of C (and
-/// `cols` scales).
+/// for the q16 kernels `cols` scales).
 pub type Kernel<T> = unsafe fn(&Strip, *const T, usize, &Tile);
 
 /// The tile's sums into C, element by element.
@@ -72,9 +66,8 @@ pub type Kernel<T> = unsafe fn(&Strip, *const T, usize, &Tile);
 unsafe fn write_out<const NR: usize>(acc: &[[f32; NR]], t: &Tile) {
     for (r, row) in acc.iter().enumerate().take(t.rows) {
         for (j, &sum) in row.iter().enumerate().take(t.cols) {
-            let v = if t.scale.is_null() { sum } else { sum * *t.scale.add(j) };
             let d = t.c.add(r * t.rs + j * t.cs);
-            *d = if t.add { *d + v } else { v };
+            *d = if t.add { *d + sum } else { sum };
         }
     }
 }
@@ -126,11 +119,6 @@ pub mod x86 {
     unsafe fn load512_f16(p: *const f16) -> __m512 {
         _mm512_cvtph_ps(_mm256_loadu_si256(p as *const __m256i))
     }
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn load512_i8(p: *const i8) -> __m512 {
-        _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_loadu_si128(p as *const __m128i)))
-    }
     #[target_feature(enable = "avx2,fma,f16c")]
     #[inline]
     unsafe fn load256_f32(p: *const f32) -> __m256 {
@@ -141,17 +129,12 @@ pub mod x86 {
     unsafe fn load256_f16(p: *const f16) -> __m256 {
         _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i))
     }
-    #[target_feature(enable = "avx2,fma,f16c")]
-    #[inline]
-    unsafe fn load256_i8(p: *const i8) -> __m256 {
-        _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(p as *const __m128i)))
-    }
 
     /// One kernel body per (instruction set, element type): the register tile, the k loop,
     /// and the write-out (vector when the tile is whole and C's rows are contiguous).
     macro_rules! kernel {
         ($name:ident, $feat:literal, $t:ty, $load:ident, $vec:ty, $lanes:expr, $mr:expr, $nr:expr,
-         $zero:ident, $set1:ident, $fma:ident, $mul:ident, $add:ident, $loadu:ident, $storeu:ident) => {
+         $zero:ident, $set1:ident, $fma:ident, $add:ident, $loadu:ident, $storeu:ident) => {
             /// # Safety
             /// See [`super::Kernel`]; the CPU has the named features.
             #[target_feature(enable = $feat)]
@@ -178,9 +161,8 @@ pub mod x86 {
                 if t.rows == MR && t.cols == NR && t.cs == 1 {
                     for (r, acc_r) in acc.iter().enumerate() {
                         for (h, &sum) in acc_r.iter().enumerate() {
-                            let v = if t.scale.is_null() { sum } else { $mul(sum, $loadu(t.scale.add(h * $lanes))) };
                             let d = t.c.add(r * t.rs + h * $lanes);
-                            $storeu(d, if t.add { $add($loadu(d), v) } else { v });
+                            $storeu(d, if t.add { $add($loadu(d), sum) } else { sum });
                         }
                     }
                 } else {
@@ -210,7 +192,6 @@ pub mod x86 {
                 _mm512_setzero_ps,
                 _mm512_set1_ps,
                 _mm512_fmadd_ps,
-                _mm512_mul_ps,
                 _mm512_add_ps,
                 _mm512_loadu_ps,
                 _mm512_storeu_ps
@@ -231,7 +212,6 @@ pub mod x86 {
                 _mm256_setzero_ps,
                 _mm256_set1_ps,
                 _mm256_fmadd_ps,
-                _mm256_mul_ps,
                 _mm256_add_ps,
                 _mm256_loadu_ps,
                 _mm256_storeu_ps
@@ -241,8 +221,6 @@ pub mod x86 {
 
     avx512!(avx512_f32, f32, load512_f32);
     avx512!(avx512_f16, f16, load512_f16);
-    avx512!(avx512_i8, i8, load512_i8);
     avx2!(avx2_f32, f32, load256_f32);
     avx2!(avx2_f16, f16, load256_f16);
-    avx2!(avx2_i8, i8, load256_i8);
 }

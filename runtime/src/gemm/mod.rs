@@ -7,11 +7,13 @@
 //! order from zero, added to C in block order: `c = ((c₀ + s₀) + s₁) + …`. The same bits for
 //! 1, 2 or 64 threads and for every instruction set; within `KC` of its own rounding of the
 //! scalar reference, which multiplies and adds in separate roundings (the conformance suite
-//! bounds the difference).
+//! bounds the difference). int8 weights take the [`q16`] product instead (activations
+//! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
 pub mod isa;
 mod kernels;
 pub mod panels;
+pub mod q16;
 
 pub use isa::Isa;
 pub use panels::Packed;
@@ -74,14 +76,10 @@ pub fn gemm_weight(
     let nr = isa.nr();
     let (offset, rs, cs) = (b.offset, b.rs, b.cs);
     match b.weight {
-        Weight::F32(data) => {
-            run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr, scale: None }, c, accumulate)
-        }
-        Weight::F16(data) => {
-            run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr, scale: None }, c, accumulate)
-        }
+        Weight::F32(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate),
+        Weight::F16(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate),
         Weight::I8 { q, scale } => {
-            run(pool, isa, m, k, n, a, &Strided { data: q, offset, rs, cs, n, nr, scale: Some(scale) }, c, accumulate)
+            run_q16(pool, isa, m, k, n, a, &q16::Strided { q, scale, offset, rs, cs, k, n, nr }, c, accumulate)
         }
     }
 }
@@ -96,10 +94,55 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
     }
     let nr = isa.nr();
     match &b.data {
-        PackedData::F32(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr, scale: None }, c, accumulate),
-        PackedData::F16(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr, scale: None }, c, accumulate),
-        PackedData::I8 { q, scale } => {
-            run(pool, isa, m, k, n, a, &InPlace { data: q, k, nr, scale: Some(scale) }, c, accumulate)
+        PackedData::F32(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr }, c, accumulate),
+        PackedData::F16(data) => run(pool, isa, m, k, n, a, &InPlace { data, k, nr }, c, accumulate),
+        PackedData::Q16 { q, scale } => {
+            let b = q16::InPlace { data: q, scale, kpad: 2 * k.div_ceil(2), nr };
+            run_q16(pool, isa, m, k, n, a, &b, c, accumulate)
+        }
+    }
+}
+
+/// Cuts C into tasks (a row block × a group of column panels) and runs `block(rows, panels)`
+/// for each on the pool; one task when the product is small or the pool has one thread.
+fn split(
+    pool: &Pool,
+    isa: Isa,
+    m: usize,
+    k: usize,
+    n: usize,
+    block: &(dyn Fn(core::ops::Range<usize>, core::ops::Range<usize>) + Sync),
+) {
+    let mc = isa.mr() * MC_STRIPS;
+    let row_blocks = m.div_ceil(mc);
+    let col_panels = n.div_ceil(isa.nr());
+    let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
+        1
+    } else {
+        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
+    };
+    let per_group = col_panels.div_ceil(groups);
+    pool.run(row_blocks * groups, &|t: usize| {
+        let (rb, g) = (t / groups, t % groups);
+        block(rb * mc..(rb * mc + mc).min(m), g * per_group..((g + 1) * per_group).min(col_panels));
+    });
+}
+
+/// C's elements of `rows × panels` set to zero (a product with k = 0), unless `accumulate`.
+fn zero(
+    out: Out,
+    rows: core::ops::Range<usize>,
+    panels: core::ops::Range<usize>,
+    nr: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    if !accumulate {
+        for i in rows {
+            for j in panels.start * nr..(panels.end * nr).min(n) {
+                // SAFETY: (i, j) is inside C (see `Out`)
+                unsafe { *out.ptr.add(i * out.rs + j * out.cs) = 0.0 };
+            }
         }
     }
 }
@@ -120,23 +163,84 @@ fn run<T: KernelFor>(
         return;
     }
     let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
-    let mc = isa.mr() * MC_STRIPS;
-    let row_blocks = m.div_ceil(mc);
-    let col_panels = n.div_ceil(isa.nr());
-    // tasks: a row block × a group of column panels
-    let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
-        1
-    } else {
-        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
-    };
-    let per_group = col_panels.div_ceil(groups);
-    let task = |t: usize| {
-        let (rb, g) = (t / groups, t % groups);
-        let rows = rb * mc..(rb * mc + mc).min(m);
-        let panels = g * per_group..((g + 1) * per_group).min(col_panels);
-        block(isa, &a, b, out, rows, panels, k, n, accumulate);
-    };
-    pool.run(row_blocks * groups, &task);
+    split(pool, isa, m, k, n, &|rows, panels| block(isa, &a, b, out, rows, panels, k, n, accumulate));
+}
+
+/// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`q16`]).
+#[allow(clippy::too_many_arguments)]
+fn run_q16(
+    pool: &Pool,
+    isa: Isa,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: MatRef,
+    b: &dyn q16::PairPanels,
+    c: MatMut,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
+    split(pool, isa, m, k, n, &|rows, panels| block_q16(isa, &a, b, out, rows, panels, k, n, accumulate));
+}
+
+/// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.
+#[allow(clippy::too_many_arguments)]
+fn block_q16(
+    isa: Isa,
+    a: &MatRef,
+    b: &dyn q16::PairPanels,
+    out: Out,
+    rows: core::ops::Range<usize>,
+    panels: core::ops::Range<usize>,
+    k: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    let (mr, nr) = (isa.mr(), isa.nr());
+    if k == 0 {
+        return zero(out, rows, panels, nr, n, accumulate);
+    }
+    let kernel = isa.kernel_q16();
+    let mut bbuf = [MaybeUninit::<i16>::uninit(); KC * NR_MAX];
+    let mut abuf = [MaybeUninit::<i16>::uninit(); MR_MAX * MC_STRIPS * KC];
+    let mut ascale = [0.0f32; MR_MAX * MC_STRIPS];
+    let strips = rows.len().div_ceil(mr);
+    for (kb, k0) in (0..k).step_by(KC).enumerate() {
+        let kc = KC.min(k - k0);
+        let len = 2 * kc.div_ceil(2) * mr;
+        let add = accumulate || kb > 0;
+        for s in 0..strips {
+            let r0 = rows.start + s * mr;
+            let r = r0..(r0 + mr).min(rows.end);
+            q16::quantise_strip(a, &mut abuf[s * len..(s + 1) * len], &mut ascale[s * mr..(s + 1) * mr], r, k0, kc, mr);
+        }
+        for panel in panels.clone() {
+            let j0 = panel * nr;
+            let bp = b.panel(panel, k0, kc, &mut bbuf);
+            for s in 0..strips {
+                let i0 = rows.start + s * mr;
+                let tile = Tile {
+                    // SAFETY (of the pointer arithmetic): (i0, j0) is inside C
+                    c: unsafe { out.ptr.add(i0 * out.rs + j0 * out.cs) },
+                    rs: out.rs,
+                    cs: out.cs,
+                    rows: mr.min(rows.end - i0),
+                    cols: nr.min(n - j0),
+                    add,
+                    scale: b.scale(j0),
+                };
+                // SAFETY: the strip (quantised above) holds mr × 2·⌈kc/2⌉ i16, the panel as
+                // many per column, the scales cover the strip's rows and the panel's columns,
+                // and the tile lies inside C and belongs to this task alone
+                unsafe {
+                    kernel(abuf[s * len..].as_ptr() as *const i16, bp, kc.div_ceil(2), &tile, ascale[s * mr..].as_ptr())
+                };
+            }
+        }
+    }
 }
 
 /// One row block of C over some column panels, k block by k block.
@@ -154,15 +258,7 @@ fn block<T: KernelFor>(
 ) {
     let (mr, nr) = (isa.mr(), isa.nr());
     if k == 0 {
-        if !accumulate {
-            for i in rows.clone() {
-                for j in panels.start * nr..(panels.end * nr).min(n) {
-                    // SAFETY: (i, j) is inside C (see `Out`)
-                    unsafe { *out.ptr.add(i * out.rs + j * out.cs) = 0.0 };
-                }
-            }
-        }
-        return;
+        return zero(out, rows, panels, nr, n, accumulate);
     }
     let kernel = T::kernel(isa);
     // not zeroed: every element read is written first (panels and strips are padded)
@@ -182,7 +278,6 @@ fn block<T: KernelFor>(
         for panel in panels.clone() {
             let j0 = panel * nr;
             let bp = b.panel(panel, k0, kc, &mut bbuf);
-            let scale = b.scale(j0);
             for s in 0..strips {
                 let i0 = rows.start + s * mr;
                 let strip = if s < packed_from {
@@ -198,7 +293,7 @@ fn block<T: KernelFor>(
                     rows: mr.min(rows.end - i0),
                     cols: nr.min(n - j0),
                     add,
-                    scale,
+                    scale: core::ptr::null(),
                 };
                 // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
                 // inside it by the bounds check; packed: written above), the panel kc × nr

@@ -14,12 +14,9 @@ pub trait Panels<T: Elem>: Sync {
     /// Rows `k0..k0 + kc` of panel `panel` (columns `panel·nr ..`): `kc · nr` elements, in
     /// place or packed into `buf` (at least `kc · nr` long).
     fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<T>]) -> *const T;
-    /// The column scales from column `j0` (null: none).
-    fn scale(&self, j0: usize) -> *const f32;
 }
 
-/// B read through strides: element (p, j) at `data[offset + p·rs + j·cs]`, times `scale[j]`
-/// for int8 (applied by the kernel to each tile's sums).
+/// B read through strides: element (p, j) at `data[offset + p·rs + j·cs]`.
 pub struct Strided<'a, T> {
     pub data: &'a [T],
     pub offset: usize,
@@ -27,12 +24,11 @@ pub struct Strided<'a, T> {
     pub cs: usize,
     pub n: usize,
     pub nr: usize,
-    pub scale: Option<&'a [f32]>,
 }
 
 impl<'a> Strided<'a, f32> {
     pub fn f32(b: MatRef<'a>, n: usize, nr: usize) -> Self {
-        Strided { data: b.data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr, scale: None }
+        Strided { data: b.data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr }
     }
 }
 
@@ -48,14 +44,11 @@ impl<T: Elem> Panels<T> for Strided<'_, T> {
         }
         buf.as_ptr() as *const T
     }
-
-    fn scale(&self, j0: usize) -> *const f32 {
-        self.scale.map_or(core::ptr::null(), |s| s[j0..].as_ptr())
-    }
 }
 
-/// A weight matrix packed once for one instruction set's panel width, in its stored type:
-/// every panel's full k rows in turn (`[panels, k, nr]`).
+/// A weight matrix packed once for one instruction set's panel width: f32 and f16 in their
+/// stored type, every panel's full k rows in turn (`[panels, k, nr]`); int8 as the q16
+/// kernels' i16 pairs.
 #[derive(Debug)]
 pub struct Packed {
     pub isa: Isa,
@@ -68,12 +61,17 @@ pub struct Packed {
 pub enum PackedData {
     F32(Vec<f32>),
     F16(Vec<f16>),
-    I8 { q: Vec<i8>, scale: Vec<f32> },
+    /// int8 as pairs of i16 for the [`super::q16`] kernels (`[panels, k rounded up to even,
+    /// nr]`), with the per-channel scales padded to whole panels.
+    Q16 {
+        q: Vec<i16>,
+        scale: Vec<f32>,
+    },
 }
 
 fn pack_all<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize) -> Vec<T> {
     let panels = n.div_ceil(nr);
-    let src = Strided { data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr, scale: None };
+    let src = Strided { data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr };
     let mut out = vec![T::ZERO; panels * k * nr];
     for (panel, dst) in out.chunks_exact_mut((k * nr).max(1)).enumerate().take(panels) {
         // SAFETY: MaybeUninit<T> has T's layout and every element is initialised already
@@ -93,7 +91,8 @@ impl Packed {
             Weight::I8 { q, scale } => {
                 let mut s = scale[..n].to_vec();
                 s.resize(n.div_ceil(nr) * nr, 0.0);
-                PackedData::I8 { q: pack_all(q, b, k, n, nr), scale: s }
+                let src = super::q16::Strided { q, scale, offset: b.offset, rs: b.rs, cs: b.cs, k, n, nr };
+                PackedData::Q16 { q: super::q16::pack_all(&src), scale: s }
             }
         };
         Packed { isa, k, n, data }
@@ -104,7 +103,7 @@ impl Packed {
         match &self.data {
             PackedData::F32(d) => 4 * d.len(),
             PackedData::F16(d) => 2 * d.len(),
-            PackedData::I8 { q, scale } => q.len() + 4 * scale.len(),
+            PackedData::Q16 { q, scale } => 2 * q.len() + 4 * scale.len(),
         }
     }
 }
@@ -114,17 +113,12 @@ pub struct InPlace<'a, T> {
     pub data: &'a [T],
     pub k: usize,
     pub nr: usize,
-    pub scale: Option<&'a [f32]>,
 }
 
 impl<T: Elem> Panels<T> for InPlace<'_, T> {
     fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<T>]) -> *const T {
         let start = panel * self.k * self.nr + k0 * self.nr;
         self.data[start..start + kc * self.nr].as_ptr()
-    }
-
-    fn scale(&self, j0: usize) -> *const f32 {
-        self.scale.map_or(core::ptr::null(), |s| s[j0..].as_ptr())
     }
 }
 
