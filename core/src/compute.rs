@@ -1,6 +1,7 @@
 //! The compute trait: the two things a faster backend replaces (matrix products and parallel
 //! loops over disjoint chunks), and [`Scalar`], the single-threaded reference.
 
+use crate::nn::Activation;
 use crate::tensor::Weight;
 
 /// A read-only strided matrix inside a slice: element `(i, j)` is
@@ -137,6 +138,12 @@ pub trait Compute: Sync {
     /// Call `f(i, chunk)` for each `chunk`-long piece `i` of `data` (the last may be shorter),
     /// in any order and on any thread.
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
+
+    /// `xs ← f(xs)` on the calling thread. A backend may compile [`Activation::apply`] for
+    /// wider vectors; the results must be its bits (the conformance suite compares them).
+    fn activation(&self, f: Activation, xs: &mut [f32]) {
+        f.apply(xs);
+    }
 }
 
 /// The reference backend: one thread, a plain triple loop, f32 accumulation in `k` order.

@@ -4,6 +4,7 @@
 
 use crate::gemm::Isa;
 use crate::pool::Pool;
+use mofusion_core::nn::Activation;
 use mofusion_core::{Compute, MatMut, MatRef};
 use std::sync::OnceLock;
 
@@ -81,6 +82,10 @@ impl Compute for Threaded {
         accumulate: bool,
     ) {
         crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
+    }
+
+    fn activation(&self, f: Activation, xs: &mut [f32]) {
+        crate::gemm::activation(self.isa, f, xs);
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {

@@ -39,6 +39,10 @@ impl Compute for CountFlops<'_> {
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         self.inner.for_each_chunk(data, chunk, f);
     }
+
+    fn activation(&self, f: mofusion_core::nn::Activation, xs: &mut [f32]) {
+        self.inner.activation(f, xs);
+    }
 }
 
 #[cfg(test)]

@@ -146,6 +146,10 @@ impl Compute for Prepared<'_> {
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         self.threaded.for_each_chunk(data, chunk, f);
     }
+
+    fn activation(&self, f: mofusion_core::nn::Activation, xs: &mut [f32]) {
+        self.threaded.activation(f, xs);
+    }
 }
 
 /// A backend a [`crate::Generator`] runs on: given the model, the backend it should use

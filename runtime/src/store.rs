@@ -98,19 +98,36 @@ fn read_entries(
         metadata.insert(string(k), string(v));
     })
     .map_err(format)?;
-    let mut names = Vec::new();
-    st.names(|n| names.push(string(n))).map_err(format)?;
-    names.sort();
     let mut tensors = BTreeMap::new();
-    for n in names {
-        let view = st.tensor(&n).map_err(format)?.ok_or_else(|| LoadError::Format {
-            reason: format!("tensor `{n}`: its name does not read back (a bad escape)"),
-        })?;
-        if let D::Other { name, .. } = view.dtype {
-            return Err(LoadError::Dtype { name: n, dtype: name.to_string() });
+    let mut failure = None;
+    let mut gave_up = false;
+    let walked = st.tensors(|k, view| {
+        if failure.is_some() || gave_up {
+            return Ok(());
         }
-        let Some(storage) = place(&view) else { return Ok(None) };
-        tensors.insert(n, TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage });
+        let n = string(k);
+        if let D::Other { name, .. } = view.dtype {
+            failure = Some(LoadError::Dtype { name: n, dtype: name.to_string() });
+        } else if tensors.contains_key(&n) {
+            failure = Some(LoadError::Format { reason: format!("tensor `{n}` appears twice in the header") });
+        } else {
+            match place(&view) {
+                Some(storage) => {
+                    let entry =
+                        TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage };
+                    tensors.insert(n, entry);
+                }
+                None => gave_up = true,
+            }
+        }
+        Ok(())
+    });
+    walked.map_err(format)?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if gave_up {
+        return Ok(None);
     }
     Ok(Some((tensors, metadata)))
 }

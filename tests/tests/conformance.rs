@@ -13,7 +13,7 @@
 use half::f16;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
-use mofusion_runtime::gemm::q16::QMAX;
+use mofusion_runtime::gemm::q16::{MIN_MAX, QMAX};
 use mofusion_runtime::gemm::{Isa, KC};
 use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{nmse, reference_dir, Vectors};
@@ -73,7 +73,8 @@ fn fused(
 }
 
 /// `C ← (C +) A·B` for int8 B in the q16 product's documented order: per element and k block
-/// of `KC`, row i's block of A quantised (`round_ties_even(x · QMAX / max|x|)`), the exact
+/// of `KC`, row i's block of A quantised (`round_ties_even(x · QMAX / max|x|)`; zeros below
+/// `MIN_MAX`), the exact
 /// integer sum with B's int8 values, `v = (f32(sum) · scale[j]) · (max|x| / QMAX)`, added to
 /// C in block order (written, for the first block, unless `accumulate`).
 #[allow(clippy::too_many_arguments)]
@@ -96,7 +97,7 @@ fn q16(
             for (kb, k0) in (0..k).step_by(KC).enumerate() {
                 let block = k0..(k0 + KC).min(k);
                 let amax = block.clone().fold(0.0f32, |s, p| s.max(a(i, p).abs()));
-                let (inv, sa) = if amax > 0.0 { (QMAX / amax, amax / QMAX) } else { (0.0, 0.0) };
+                let (inv, sa) = if amax >= MIN_MAX { (QMAX / amax, amax / QMAX) } else { (0.0, 0.0) };
                 let sum: i64 =
                     block.map(|p| ((a(i, p) * inv).round_ties_even().clamp(-QMAX, QMAX) as i64) * q(p, j) as i64).sum();
                 let v = (sum as f32 * scale[j]) * sa;

@@ -258,3 +258,20 @@ fn a_window_beyond_the_memory_budget_is_refused_at_load() {
     assert!(m.contains("above the 4.3 GB budget"), "{m}");
     assert!(started.elapsed().as_secs_f64() < 2.0, "{:?}", started.elapsed());
 }
+
+#[test]
+fn a_tensor_named_twice_is_refused_by_name() {
+    // the committed file with a second tensor renamed to the first's name (JSON allows
+    // duplicate keys; the later one would silently win)
+    let bytes = tiny_audio().to_bytes();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+    assert!(header.contains("\"time_mlp.1.bias\":"));
+    let doubled = header.replacen("\"time_mlp.1.weight\":", "\"time_mlp.1.bias\":", 1);
+    assert_ne!(doubled, header);
+    let mut file = (doubled.len() as u64).to_le_bytes().to_vec();
+    file.extend_from_slice(doubled.as_bytes());
+    file.extend_from_slice(&bytes[8 + n..]);
+    let (_, m) = message(Model::from_bytes(&file));
+    assert_eq!(m, "not a valid safetensors model file: tensor `time_mlp.1.bias` appears twice in the header");
+}

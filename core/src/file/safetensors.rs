@@ -207,6 +207,12 @@ impl<'a> SafeTensors<'a> {
         }
     }
 
+    /// Each tensor's name (escapes unresolved) and view, in the header's order: one pass over
+    /// the header (looking each name up with [`SafeTensors::tensor`] would be quadratic).
+    pub fn tensors(&self, mut f: impl FnMut(Str<'a>, TensorView<'a>) -> Result<(), Error>) -> Result<(), Error> {
+        self.header.members(|k, v| if k.is("__metadata__") { Ok(()) } else { f(k, self.entry(k, v)?) })
+    }
+
     /// Each tensor's name (escapes unresolved), in the header's order.
     pub fn names(&self, mut f: impl FnMut(Str<'a>)) -> Result<(), Error> {
         self.header.members(|k, _| {

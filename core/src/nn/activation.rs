@@ -1,4 +1,29 @@
 //! Element-wise activations, in place.
+//!
+//! Each is `#[inline(always)]` so that a backend can compile the same per-element arithmetic
+//! for wider vectors (`#[target_feature]` wrappers, [`crate::Compute::activation`]): IEEE
+//! operations element by element, never contracted into fused multiply-adds, give the same
+//! bits at any width.
+
+/// An element-wise activation a backend applies ([`crate::Compute::activation`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Activation {
+    Mish,
+    Gelu,
+    QuickGelu,
+}
+
+impl Activation {
+    /// `xs ← f(xs)` in place.
+    #[inline(always)]
+    pub fn apply(self, xs: &mut [f32]) {
+        match self {
+            Activation::Mish => mish(xs),
+            Activation::Gelu => gelu(xs),
+            Activation::QuickGelu => quick_gelu(xs),
+        }
+    }
+}
 
 /// Above this, tanh(softplus(x)) is 1 in f32 (and e^{2x} would overflow).
 const MISH_LINEAR: f32 = 20.0;
@@ -7,17 +32,18 @@ const MISH_LINEAR: f32 = 20.0;
 /// e = eˣ, tanh(ln(1 + e)) = ((1 + e)² − 1)/((1 + e)² + 1) = n/(n + 2), n = e(e + 2)
 /// (three libm calls cost an eighth of a denoiser step); the exponential is
 /// [`super::fastmath::exp`].
+#[inline(always)]
 pub fn mish(xs: &mut [f32]) {
     for x in xs {
-        if *x < MISH_LINEAR {
-            let e = super::fastmath::exp(*x);
-            let n = e * (e + 2.0);
-            *x *= n / (n + 2.0);
-        }
+        let e = super::fastmath::exp(*x);
+        let n = e * (e + 2.0);
+        let m = *x * (n / (n + 2.0));
+        *x = if *x < MISH_LINEAR { m } else { *x };
     }
 }
 
 /// The exact GELU, x · ½(1 + erf(x/√2)), as `torch.nn.GELU()` (not the tanh approximation).
+#[inline(always)]
 pub fn gelu(xs: &mut [f32]) {
     for x in xs {
         *x = 0.5 * *x * (1.0 + super::fastmath::erf(*x * core::f32::consts::FRAC_1_SQRT_2));
@@ -25,6 +51,7 @@ pub fn gelu(xs: &mut [f32]) {
 }
 
 /// QuickGELU, x · σ(1.702 x), as CLIP's text tower.
+#[inline(always)]
 pub fn quick_gelu(xs: &mut [f32]) {
     for x in xs {
         *x /= 1.0 + super::fastmath::exp(-1.702 * *x);

@@ -8,7 +8,7 @@ pub mod fastmath;
 pub mod linear;
 pub mod norm;
 
-pub use activation::{gelu, mish, quick_gelu};
+pub use activation::{gelu, mish, quick_gelu, Activation};
 pub use attention::{attend, attention_scratch};
 pub use conv::{Conv1d, ConvTranspose1d};
 pub use embedding::{add_sinusoidal, add_sinusoidal_rows, sinusoidal};

@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{for_rows, mish, Conv1d, GroupNorm, Linear};
+use crate::nn::{for_rows, Activation, Conv1d, GroupNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// Conv1d(i, o, k, padding k/2) → GroupNorm → Mish; tensors `{prefix}.block.0` and `.block.1`.
@@ -39,7 +39,7 @@ impl<'w> Conv1dBlock<'w> {
         for_rows(cx, y, o, &|rows| {
             for row in rows.chunks_exact_mut(o) {
                 self.norm.apply(row, &stats);
-                mish(row);
+                cx.activation(Activation::Mish, row);
                 if let Some(add) = add {
                     row.iter_mut().zip(add).for_each(|(v, t)| *v += t);
                 }

@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, for_rows, gelu, LayerNorm, Linear};
+use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, for_rows, Activation, LayerNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// `x ← x + W_o·Attn(Q = W_q·LN₁(x) + PE(frame time), K, V)`, then `x ← x + FFN(LN₂(x))` with
@@ -128,7 +128,7 @@ impl<'w> CrossModalBlock<'w> {
         self.norm2.forward(cx, x, frames, ln);
         let hidden = &mut rest[..frames * self.ff0.output];
         self.ff0.forward(cx, ln, frames, hidden, false);
-        for_rows(cx, hidden, self.ff0.output, &gelu);
+        for_rows(cx, hidden, self.ff0.output, &|rows| cx.activation(Activation::Gelu, rows));
         self.ff2.forward(cx, hidden, frames, x, true);
     }
 }

@@ -10,11 +10,13 @@
 //! bounds the difference). int8 weights take the [`q16`] product instead (activations
 //! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
+mod elementwise;
 pub mod isa;
 mod kernels;
 pub mod panels;
 pub mod q16;
 
+pub(crate) use elementwise::activation;
 pub use isa::Isa;
 pub use panels::Packed;
 
@@ -205,8 +207,10 @@ fn block_q16(
     }
     let kernel = isa.kernel_q16();
     let mut bbuf = [MaybeUninit::<i16>::uninit(); KC * NR_MAX];
+    // not zeroed: quantise_strip writes every element the kernel reads
     let mut abuf = [MaybeUninit::<i16>::uninit(); MR_MAX * MC_STRIPS * KC];
     let mut ascale = [0.0f32; MR_MAX * MC_STRIPS];
+    let mut row = [0.0f32; KC];
     let strips = rows.len().div_ceil(mr);
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
@@ -215,7 +219,8 @@ fn block_q16(
         for s in 0..strips {
             let r0 = rows.start + s * mr;
             let r = r0..(r0 + mr).min(rows.end);
-            q16::quantise_strip(a, &mut abuf[s * len..(s + 1) * len], &mut ascale[s * mr..(s + 1) * mr], r, k0, kc, mr);
+            let (q, sc) = (&mut abuf[s * len..(s + 1) * len], &mut ascale[s * mr..(s + 1) * mr]);
+            q16::quantise_strip(a, q, sc, r, k0, kc, mr, &mut row);
         }
         for panel in panels.clone() {
             let j0 = panel * nr;
@@ -235,9 +240,8 @@ fn block_q16(
                 // SAFETY: the strip (quantised above) holds mr × 2·⌈kc/2⌉ i16, the panel as
                 // many per column, the scales cover the strip's rows and the panel's columns,
                 // and the tile lies inside C and belongs to this task alone
-                unsafe {
-                    kernel(abuf[s * len..].as_ptr() as *const i16, bp, kc.div_ceil(2), &tile, ascale[s * mr..].as_ptr())
-                };
+                let (strip, pairs) = (abuf[s * len..].as_ptr() as *const i16, kc.div_ceil(2));
+                unsafe { kernel(strip, pairs, bp, pairs, &tile, ascale[s * mr..].as_ptr()) };
             }
         }
     }

@@ -13,9 +13,9 @@
 //! Range: |a| ≤ 32767 and |b| ≤ 128, so a pair is below 2²³ and a block of [`super::KC`] = 256
 //! values (128 pairs) below 2³⁰: no i32 sum can overflow.
 //!
-//! Layouts: a strip of A is `[kc/2][MR][2]` i16 (row r's pair p at `2·(p·MR + r)`), a panel of
-//! B `[kc/2][NR][2]` (column j's pair p at `2·(p·NR + j)`); an odd k block is padded with a zero
-//! row.
+//! Layouts: a strip of A is `MR` quantised rows of `2·⌈kc/2⌉` i16 (row r's pair p at
+//! `2·(r·⌈kc/2⌉ + p)`), a panel of B `[kc/2][NR][2]` (column j's pair p at `2·(p·NR + j)`); an
+//! odd k block is padded with a zero.
 
 use super::kernels::Tile;
 use core::mem::MaybeUninit;
@@ -24,14 +24,67 @@ use mofusion_core::MatRef;
 /// The largest quantised magnitude.
 pub const QMAX: f32 = 32767.0;
 
-/// A q16 kernel: `(strip, panel, pairs, tile, row scales)`. Safety: `strip` addresses
-/// `MR · 2 · pairs` i16, the panel `NR · 2 · pairs`, the tile `rows × cols` writable floats
-/// of C, `cols` column scales in `tile.scale` (never null) and `MR` row scales.
-pub type KernelQ = unsafe fn(*const i16, *const i16, usize, &Tile, *const f32);
+/// A q16 kernel: `(strip, row stride, panel, pairs, tile, row scales)`, the strip's row r
+/// pair p at `strip[2·(r·stride + p)]`. Safety: the strip addresses `MR` rows of
+/// `2 · pairs` i16, the panel `NR · 2 · pairs`, the tile `rows × cols` writable floats of C,
+/// `cols` column scales in `tile.scale` (never null) and `MR` row scales.
+pub type KernelQ = unsafe fn(*const i16, usize, *const i16, usize, &Tile, *const f32);
 
-/// Rows `rows` (at most `mr`) of A's columns `k0..k0 + kc`, quantised: the strip into `q`
-/// (`[kc.div_ceil(2)][mr][2]`, zero past the last row and column) and each row's scale into
-/// `scale[..mr]` (0 for rows past the end and rows of zeros).
+/// Rounds to the nearest integer, ties to even, for |v| < 2²² (adding 1.5 · 2²³ leaves no
+/// fraction bits): the same bits as the vector conversions' default rounding, on every target.
+#[inline(always)]
+fn round_even(v: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0;
+    (v + MAGIC) - MAGIC
+}
+
+/// Rows whose largest magnitude is below this quantise to zeros (scale 0): `QMAX / max`
+/// would overflow, and their products are below anything f32 sums of the model resolve.
+pub const MIN_MAX: f32 = 1e-30;
+
+/// A row's `(1 / scale, scale)` from its largest magnitude, and whether it holds a NaN or an
+/// infinity (then the scale is NaN, so the product's outputs are NaN as they would be in f32).
+#[inline(always)]
+fn row_scale(amax: f32, non_finite: bool) -> (f32, f32) {
+    if non_finite {
+        (0.0, f32::NAN)
+    } else if amax < MIN_MAX {
+        (0.0, 0.0)
+    } else {
+        (QMAX / amax, amax / QMAX)
+    }
+}
+
+/// One row's block `x` (`kc` floats) quantised into `q` (`2·⌈kc/2⌉` i16, the odd tail
+/// zero); returns its scale (0 for a row of zeros, NaN for a row with a NaN or an infinity).
+fn quantise_row(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if x86::has_avx512_quantiser() {
+        // SAFETY: the CPU has the features; the function reads x and writes q within bounds
+        return unsafe { x86::quantise_row_avx512(x, q) };
+    }
+    quantise_row_portable(x, q)
+}
+
+/// [`quantise_row`] in plain code (the vector version gives the same bits).
+pub fn quantise_row_portable(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
+    let amax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    // v · 0 is NaN exactly when v is NaN or infinite
+    let probe = x.iter().fold(0.0f32, |z, v| z + v * 0.0);
+    let (inv, s) = row_scale(amax, probe.is_nan());
+    for (d, &v) in q.iter_mut().zip(x) {
+        d.write(round_even(v * inv).clamp(-QMAX, QMAX) as i16);
+    }
+    q[x.len()..].iter_mut().for_each(|d| {
+        d.write(0);
+    });
+    s
+}
+
+/// Rows `rows` (at most `mr`) of A's columns `k0..k0 + kc`, quantised: row r into
+/// `q[r·2⌈kc/2⌉ ..]` (zero past the last row and column) and its scale into `scale[r]` (0 for
+/// rows past the end and rows of zeros).
+#[allow(clippy::too_many_arguments)]
 pub fn quantise_strip(
     a: &MatRef,
     q: &mut [MaybeUninit<i16>],
@@ -40,19 +93,28 @@ pub fn quantise_strip(
     k0: usize,
     kc: usize,
     mr: usize,
+    row: &mut [f32; super::KC],
 ) {
-    let kc2 = kc.div_ceil(2);
+    let len = 2 * kc.div_ceil(2);
     for r in 0..mr {
         let i = rows.start + r;
-        let at = |p: usize| a.data[a.offset + i * a.rs + (k0 + p) * a.cs];
-        let amax = if i < rows.end { (0..kc).fold(0.0f32, |m, p| m.max(at(p).abs())) } else { 0.0 };
-        // a row of zeros (or past the end) quantises to zeros with scale 0
-        let (inv, s) = if amax > 0.0 { (QMAX / amax, amax / QMAX) } else { (0.0, 0.0) };
-        scale[r] = s;
-        for p in 0..2 * kc2 {
-            let v = if i < rows.end && p < kc { (at(p) * inv).round_ties_even().clamp(-QMAX, QMAX) as i16 } else { 0 };
-            q[2 * ((p / 2) * mr + r) + p % 2] = MaybeUninit::new(v);
+        let qr = &mut q[r * len..(r + 1) * len];
+        if i >= rows.end {
+            qr.iter_mut().for_each(|d| {
+                d.write(0);
+            });
+            scale[r] = 0.0;
+            continue;
         }
+        let start = a.offset + i * a.rs + k0 * a.cs;
+        scale[r] = if a.cs == 1 {
+            quantise_row(&a.data[start..start + kc], qr)
+        } else {
+            for (p, v) in row[..kc].iter_mut().enumerate() {
+                *v = a.data[start + p * a.cs];
+            }
+            quantise_row(&row[..kc], qr)
+        };
     }
 }
 
@@ -75,14 +137,15 @@ unsafe fn write_out<const NR: usize>(acc: &[[i32; NR]], t: &Tile, sa: *const f32
 ///
 /// # Safety
 /// See [`KernelQ`].
-pub unsafe fn portable(a: *const i16, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
+pub unsafe fn portable(a: *const i16, ars: usize, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
     const MR: usize = super::kernels::PORTABLE_MR;
     const NR: usize = super::kernels::PORTABLE_NR;
     let mut acc = [[0i32; NR]; MR];
     for p in 0..kc2 {
-        let (ap, bp) = (a.add(2 * p * MR), b.add(2 * p * NR));
+        let bp = b.add(2 * p * NR);
         for (r, acc_r) in acc.iter_mut().enumerate() {
-            let (x0, x1) = (*ap.add(2 * r) as i32, *ap.add(2 * r + 1) as i32);
+            let ap = a.add(2 * (r * ars + p));
+            let (x0, x1) = (*ap as i32, *ap.add(1) as i32);
             for (j, v) in acc_r.iter_mut().enumerate() {
                 *v += x0 * *bp.add(2 * j) as i32 + x1 * *bp.add(2 * j + 1) as i32;
             }
@@ -99,6 +162,7 @@ pub mod x86 {
     use super::super::kernels::x86::{AVX2_MR, AVX2_NR, AVX512_MR, AVX512_NR};
     use super::{write_out, Tile};
     use core::arch::x86_64::*;
+    use core::mem::MaybeUninit;
 
     macro_rules! kernel {
         ($name:ident, $feat:literal, $ivec:ty, $lanes:expr, $mr:expr, $nr:expr, $zero:ident, $load:ident,
@@ -107,7 +171,7 @@ pub mod x86 {
             /// # Safety
             /// See [`super::KernelQ`]; the CPU has the named features.
             #[target_feature(enable = $feat)]
-            pub unsafe fn $name(a: *const i16, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
+            pub unsafe fn $name(a: *const i16, ars: usize, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
                 const MR: usize = $mr;
                 const NR: usize = $nr;
                 const H: usize = NR / $lanes;
@@ -118,9 +182,9 @@ pub mod x86 {
                     for (h, v) in bv.iter_mut().enumerate() {
                         *v = $load(bp.add(2 * h * $lanes) as *const _);
                     }
-                    let ap = a.add(2 * p * MR) as *const i32;
+                    let ap = (a as *const i32).add(p);
                     for (r, acc_r) in acc.iter_mut().enumerate() {
-                        let x = $set1(ap.add(r).read_unaligned());
+                        let x = $set1(ap.add(r * ars).read_unaligned());
                         for h in 0..H {
                             acc_r[h] = $dot(acc_r[h], x, bv[h]);
                         }
@@ -146,6 +210,48 @@ pub mod x86 {
                 }
             }
         };
+    }
+
+    /// [`super::quantise_row`] with AVX-512: the same max, product and ties-to-even rounding
+    /// (`vcvtps2dq` in the default rounding mode) as the portable loop.
+    ///
+    /// Whether this CPU runs [`quantise_row_avx512`].
+    pub fn has_avx512_quantiser() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+    }
+
+    /// # Safety
+    /// The CPU has AVX-512 F, BW and VL; `q` holds at least `2·⌈x.len()/2⌉` values.
+    #[target_feature(enable = "avx512f,avx512bw,avx512vl")]
+    pub unsafe fn quantise_row_avx512(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
+        let n = x.len();
+        assert!(q.len() >= n.div_ceil(2) * 2);
+        let (mut m, mut z, zero) = (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
+        let mut i = 0;
+        while i < n {
+            let mask: __mmask16 = if n - i >= 16 { 0xFFFF } else { (1u16 << (n - i)) - 1 };
+            let v = _mm512_maskz_loadu_ps(mask, x.as_ptr().add(i));
+            m = _mm512_max_ps(m, _mm512_abs_ps(v));
+            z = _mm512_add_ps(z, _mm512_mul_ps(v, zero));
+            i += 16;
+        }
+        let amax = _mm512_reduce_max_ps(m);
+        let (inv, s) = super::row_scale(amax, _mm512_reduce_add_ps(z).is_nan());
+        let vinv = _mm512_set1_ps(inv);
+        let mut i = 0;
+        while i < n {
+            let mask: __mmask16 = if n - i >= 16 { 0xFFFF } else { (1u16 << (n - i)) - 1 };
+            let v = _mm512_maskz_loadu_ps(mask, x.as_ptr().add(i));
+            let r = _mm512_cvtepi32_epi16(_mm512_cvtps_epi32(_mm512_mul_ps(v, vinv)));
+            _mm256_mask_storeu_epi16((q.as_mut_ptr() as *mut i16).add(i), mask, r);
+            i += 16;
+        }
+        if n % 2 == 1 {
+            q[n].write(0);
+        }
+        s
     }
 
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
@@ -299,4 +405,74 @@ pub fn pack_all(src: &Strided) -> Vec<i16> {
         src.panel(panel, 0, k, buf);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows of every length 1..=256 (masked tails), zeros, ties (values landing on k + ½
+    /// after scaling), huge and tiny magnitudes.
+    fn rows() -> Vec<Vec<f32>> {
+        let mut v = Vec::new();
+        let mut s = 0x9E37_79B9u32;
+        for n in 1..=256usize {
+            v.push(
+                (0..n)
+                    .map(|_| {
+                        s ^= s << 13;
+                        s ^= s >> 17;
+                        s ^= s << 5;
+                        (s as f32 / u32::MAX as f32 - 0.5) * 7.0
+                    })
+                    .collect(),
+            );
+        }
+        v.push(vec![0.0; 37]);
+        // max 32767 → scale 1: every value x + 0.5 is a tie
+        v.push((0..64).map(|i| if i == 0 { 32767.0 } else { i as f32 - 31.5 }).collect());
+        v.push((0..50).map(|i| (i as f32 - 25.0) * 1e30).collect());
+        v.push((0..50).map(|i| (i as f32 - 25.0) * 1e-38).collect());
+        v.push((0..50).map(|i| (i as f32 - 25.0) * 1e-31).collect());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for at in [0, 15, 16, 33] {
+                let mut r: Vec<f32> = (0..34).map(|i| i as f32 - 17.0).collect();
+                r[at] = bad;
+                v.push(r);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn ties_round_to_even() {
+        assert_eq!([0.5f32, 1.5, 2.5, -0.5, -1.5, 3.4999998].map(round_even), [0.0, 2.0, 2.0, -0.0, -2.0, 3.0]);
+    }
+
+    #[test]
+    fn vector_quantiser_gives_the_portable_bits() {
+        #[cfg(target_arch = "x86_64")]
+        if x86::has_avx512_quantiser() {
+            for x in rows() {
+                let len = 2 * x.len().div_ceil(2);
+                let (mut a, mut b) = (vec![MaybeUninit::new(7i16); len], vec![MaybeUninit::new(-7i16); len]);
+                let sa = quantise_row_portable(&x, &mut a);
+                // SAFETY: the CPU has the features
+                let sb = unsafe { x86::quantise_row_avx512(&x, &mut b) };
+                // SAFETY: both wrote every element
+                let (a, b): (Vec<i16>, Vec<i16>) = unsafe {
+                    (a.iter().map(|v| v.assume_init()).collect(), b.iter().map(|v| v.assume_init()).collect())
+                };
+                assert_eq!((sa.to_bits(), &a), (sb.to_bits(), &b), "a row of {}: {:?}", x.len(), &x[..4]);
+                let amax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                if x.iter().any(|v| !v.is_finite()) {
+                    assert!(sa.is_nan() && a.iter().all(|&q| q == 0));
+                } else if amax < MIN_MAX {
+                    assert!(sa == 0.0 && a.iter().all(|&q| q == 0));
+                } else {
+                    assert!(a.iter().any(|&q| q.unsigned_abs() == 32767));
+                }
+            }
+        }
+    }
 }
