@@ -108,17 +108,23 @@ fn read_entries(
         let n = string(k);
         if let D::Other { name, .. } = view.dtype {
             failure = Some(LoadError::Dtype { name: n, dtype: name.to_string() });
-        } else if tensors.contains_key(&n) {
-            failure = Some(LoadError::Format { reason: format!("tensor `{n}` appears twice in the header") });
-        } else {
-            match place(&view) {
+            return Ok(());
+        }
+        match tensors.entry(n) {
+            std::collections::btree_map::Entry::Occupied(o) => {
+                let reason = format!("tensor `{}` appears twice in the header", o.key());
+                failure = Some(LoadError::Format { reason });
+            }
+            std::collections::btree_map::Entry::Vacant(v) => match place(&view) {
                 Some(storage) => {
-                    let entry =
-                        TensorEntry { dtype: view.dtype.as_str().to_string(), shape: view.shape.to_vec(), storage };
-                    tensors.insert(n, entry);
+                    v.insert(TensorEntry {
+                        dtype: view.dtype.as_str().to_string(),
+                        shape: view.shape.to_vec(),
+                        storage,
+                    });
                 }
                 None => gave_up = true,
-            }
+            },
         }
         Ok(())
     });
