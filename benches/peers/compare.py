@@ -1,16 +1,19 @@
-"""Our denoiser step against the same model file in PyTorch and in ONNX Runtime, side by side
-(the speed issue's peer comparison; Python only for the peers, never for the product).
+"""Our denoiser step against the same model file in PyTorch, ONNX Runtime and tract, side by
+side (the speed issue's peer comparison; Python only for the peers, never for the product).
 
     cargo build --release
-    pip install torch onnx onnxruntime safetensors
-    python benches/peers/compare.py target/ship/bandai-text-f32-bank.safetensors --frames 120
+    pip install torch onnx onnxruntime safetensors tract
+    python benches/peers/compare.py target/ship/bandai-text-f32-bank.safetensors --frames 120 \
+        --int8 models/bandai-text-int8.safetensors
 
 For n = 1 and 2 threads, alternating the runtimes, each timed as the median of --runs calls of
 one denoiser step at t = 500 on the same input: ours from `mofusion bench --json` (step p50),
 PyTorch's reference model (`export/python/mofusion_ref`, float32, `torch.set_num_threads(n)`),
-and ONNX Runtime (CPU provider, `intra_op_num_threads = n`) on its ONNX export. Every peer's
-output is checked against PyTorch's (max-abs printed). An f32 model file is needed (the int8
-one is compared in our own bench: int8 weights run the f32 product).
+ONNX Runtime (CPU provider, `intra_op_num_threads = n`) on its ONNX export and on that
+export's dynamic int8 quantisation (`quantize_dynamic`, QInt8 weights), and tract (the Rust
+ONNX runtime, its Python binding from PyPI; it runs on one thread whatever n is) on the same
+export. Every peer's output is checked against PyTorch's (max-abs, NMSE printed). The model
+file must be f32; `--int8` names its int8 conversion, timed by our bench beside ORT's int8.
 """
 import argparse
 import json
@@ -62,6 +65,7 @@ def main():
     ap.add_argument("model")
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--runs", type=int, default=30)
+    ap.add_argument("--int8", help="our int8 conversion of the same checkpoint")
     a = ap.parse_args()
     model, cfg, bank = load(a.model)
     kind = cfg["conditioning"]["kind"]
@@ -86,36 +90,82 @@ def main():
         ort = onnxruntime
     except Exception as e:  # the export is a peer's problem, not ours: say so and go on
         print(f"ONNX export failed ({type(e).__name__}: {str(e).splitlines()[0][:120]}); ONNX Runtime skipped")
+    q8_path = None
+    if ort is not None:
+        try:
+            from onnxruntime.quantization import QuantType, quantize_dynamic
+
+            q8_path = onnx_path.replace(".onnx", "-int8.onnx")
+            quantize_dynamic(onnx_path, q8_path, weight_type=QuantType.QInt8)
+        except Exception as e:
+            print(f"ORT dynamic quantisation failed ({type(e).__name__}: {str(e)[:120]}); its int8 skipped")
+            q8_path = None
+    tract_run = None
+    try:
+        import tract
+
+        tract_model = tract.onnx().load(onnx_path).into_model().into_runnable()
+        tract_run = lambda: tract_model.run([v.numpy() for v in args])  # noqa: E731
+    except Exception as e:
+        print(f"tract failed ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''}); tract skipped")
     exe = os.path.join(ROOT, "target", "release", "mofusion")
+
+    def ours(path, n):
+        out = subprocess.run([exe, "bench", path, "--threads", str(n), "--frames", str(a.frames), "--steps",
+                              str(a.runs), "--repeat", "1", "--json"], check=True, capture_output=True, text=True)
+        return json.loads(out.stdout)["step_ms"]["p50"]
+
+    def nmse(got):
+        return float(((got - want) ** 2).sum() / (want ** 2).sum())
+
+    checks = {}
     rows = []
     for n in (1, 2):
-        ours = json.loads(subprocess.run([exe, "bench", a.model, "--threads", str(n), "--frames", str(a.frames),
-                                          "--steps", str(a.runs), "--repeat", "1", "--json"],
-                                         check=True, capture_output=True, text=True).stdout)["step_ms"]["p50"]
+        row = {"threads": n, "ours_ms": ours(a.model, n)}
         torch.set_num_threads(n)
         with torch.no_grad():
-            pt = timed(lambda: model(*args), a.runs)
-        row = {"threads": n, "ours_ms": ours, "pytorch_ms": pt}
+            row["pytorch_ms"] = timed(lambda: model(*args), a.runs)
         if ort is not None:
             so = ort.SessionOptions()
             so.intra_op_num_threads = n
             so.inter_op_num_threads = 1
-            sess = ort.InferenceSession(onnx_path, so, providers=["CPUExecutionProvider"])
-            feeds = {i.name: v.numpy() for i, v in zip(sess.get_inputs(), args)}
-            got = sess.run(None, feeds)[0]
-            row["ort_ms"] = timed(lambda: sess.run(None, feeds), a.runs)
-            row["ort_max_abs"] = float(np.abs(got - want).max())
+            for key, path in (("ort", onnx_path), ("ort8", q8_path)):
+                if path is None:
+                    continue
+                sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
+                feeds = {i.name: v.numpy() for i, v in zip(sess.get_inputs(), args)}
+                got = sess.run(None, feeds)[0]
+                row[f"{key}_ms"] = timed(lambda: sess.run(None, feeds), a.runs)
+                checks[key] = (float(np.abs(got - want).max()), nmse(got))
+        if a.int8:
+            row["ours8_ms"] = ours(a.int8, n)
+        if tract_run is not None:
+            got = tract_run()[0].to_numpy()
+            row["tract_ms"] = timed(tract_run, a.runs)
+            checks["tract"] = (float(np.abs(got - want).max()), nmse(got))
         rows.append(row)
+
+    def ms(r, k):
+        return f"{r[k]:.2f} ms" if k in r else "–"
+
+    def ratio(r, k, of="ours_ms"):
+        return f"{r[of] / r[k]:.2f}" if k in r and of in r else "–"
+
     print(f"\n{a.model}, one denoiser step, {a.frames} frames, t = 500 (medians)\n")
-    print("| threads | ours | PyTorch | ONNX Runtime | ours / PyTorch | ours / ORT |")
-    print("|---|---|---|---|---|---|")
+    print("| threads | ours f32 | PyTorch | ONNX Runtime | tract | ours / PyTorch | ours / ORT | ours / tract |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        ort_ms = f"{r['ort_ms']:.2f} ms" if "ort_ms" in r else "–"
-        ratio = f"{r['ours_ms'] / r['ort_ms']:.2f}" if "ort_ms" in r else "–"
-        print(f"| {r['threads']} | {r['ours_ms']:.2f} ms | {r['pytorch_ms']:.2f} ms | {ort_ms} | "
-              f"{r['ours_ms'] / r['pytorch_ms']:.2f} | {ratio} |")
-    if rows and "ort_max_abs" in rows[0]:
-        print(f"\nONNX Runtime's output vs PyTorch's: max-abs {rows[0]['ort_max_abs']:.2e}")
+        print(f"| {r['threads']} | {ms(r, 'ours_ms')} | {ms(r, 'pytorch_ms')} | {ms(r, 'ort_ms')} | {ms(r, 'tract_ms')} | "
+              f"{ratio(r, 'pytorch_ms')} | {ratio(r, 'ort_ms')} | {ratio(r, 'tract_ms')} |")
+    if a.int8:
+        print("\n| threads | ours int8 | ORT dynamic int8 | ours int8 / ORT int8 | ours int8 / ORT f32 | ours int8 / ours f32 |")
+        print("|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['threads']} | {ms(r, 'ours8_ms')} | {ms(r, 'ort8_ms')} | {ratio(r, 'ort8_ms', 'ours8_ms')} | "
+                  f"{ratio(r, 'ort_ms', 'ours8_ms')} | {ratio(r, 'ours_ms', 'ours8_ms')} |")
+    names = {"ort": "ONNX Runtime", "ort8": "ORT dynamic int8", "tract": "tract"}
+    for k, (mx, e) in checks.items():
+        print(f"{names[k]}'s output vs PyTorch's: max-abs {mx:.2e}, NMSE {e:.2e}")
 
 
 if __name__ == "__main__":

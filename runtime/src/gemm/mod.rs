@@ -185,7 +185,15 @@ fn run_q16(
         return;
     }
     let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
-    split(pool, isa, m, k, n, &|rows, panels| block_q16(isa, &a, b, out, rows, panels, k, n, accumulate));
+    // tasks take rows (whole strips, as evenly as the threads allow: one task each), every
+    // column panel, so each row is quantised by one task only
+    let mr = isa.mr();
+    let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
+    let mc = m.div_ceil(mr).div_ceil(threads).min(MC_STRIPS) * mr;
+    let panels = n.div_ceil(isa.nr());
+    pool.run(m.div_ceil(mc), &|t: usize| {
+        block_q16(isa, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
+    });
 }
 
 /// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.
