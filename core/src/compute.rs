@@ -139,10 +139,36 @@ pub trait Compute: Sync {
     /// in any order and on any thread.
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
 
+    /// `f(i, [a_i, b_i, c_i])` for each item `i < items`, where `x_i` is the `i`-th `len`-long
+    /// piece of each `(x, len)` of `bufs` (each at least `items · len` long), in any order and
+    /// on any thread: the items of a batched call side by side. Each item's result must not
+    /// depend on where it runs.
+    fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
+        for_each_item_in_order(items, bufs, f);
+    }
+
     /// `xs ← f(xs)` on the calling thread. A backend may compile [`Activation::apply`] for
     /// wider vectors; the results must be its bits (the conformance suite compares them).
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         f.apply(xs);
+    }
+}
+
+/// [`Compute::for_each_item`] on the calling thread, items in order.
+pub fn for_each_item_in_order(
+    items: usize,
+    bufs: [(&mut [f32], usize); 3],
+    f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync),
+) {
+    let [(a, al), (b, bl), (c, cl)] = bufs;
+    assert!(a.len() >= items * al && b.len() >= items * bl && c.len() >= items * cl, "for_each_item: short buffer");
+    let (mut a, mut b, mut c) = (a, b, c);
+    for i in 0..items {
+        let (ai, ar) = core::mem::take(&mut a).split_at_mut(al);
+        let (bi, br) = core::mem::take(&mut b).split_at_mut(bl);
+        let (ci, cr) = core::mem::take(&mut c).split_at_mut(cl);
+        f(i, [ai, bi, ci]);
+        (a, b, c) = (ar, br, cr);
     }
 }
 

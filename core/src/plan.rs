@@ -20,8 +20,9 @@ pub(crate) struct Regions {
     /// Additive key bias `[slots, max_tokens]`: 0 for a token, −∞ for padding.
     pub bias: usize,
     /// Per item: sinusoid `[dim]`, hidden `[4·dim]`, temb `[dim]`, Mish(temb) `[dim]`; then
-    /// one ResBlock time projection `[max width]`.
+    /// each item's ResBlock time projection (`tproj_item` = the widest level).
     pub temb: usize,
+    pub tproj_item: usize,
     /// The kept skips (`[n_l, d_l]` each) of every item; one item's length and each level's
     /// offset inside it.
     pub skips: usize,
@@ -29,7 +30,9 @@ pub(crate) struct Regions {
     pub skip_offsets: heapless::Vec<usize, MAX_LEVELS>,
     /// Each of the two ping-pong activation buffers (the whole batch).
     pub act: usize,
+    /// Every item's scratch (`scratch_item` each; `set_context` uses the whole region).
     pub scratch: usize,
+    pub scratch_item: usize,
     /// The sampler's buffers: the batch input, the batch output and a noise draw
     /// (`[max_frames, channels]` each per item).
     pub sampler: usize,

@@ -88,6 +88,24 @@ impl Compute for Threaded {
         crate::gemm::activation(self.isa, f, xs);
     }
 
+    fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
+        let [(a, al), (b, bl), (c, cl)] = bufs;
+        assert!(a.len() >= items * al && b.len() >= items * bl && c.len() >= items * cl, "for_each_item: short buffer");
+        let (pa, pb, pc) = (Chunks(a.as_mut_ptr()), Chunks(b.as_mut_ptr()), Chunks(c.as_mut_ptr()));
+        self.pool.run(items, &|i| {
+            // SAFETY: item i's pieces are disjoint from every other item's and inside the
+            // buffers (checked above), which stay borrowed until the job returns
+            let pieces = unsafe {
+                [
+                    std::slice::from_raw_parts_mut(pa.at(i * al), al),
+                    std::slice::from_raw_parts_mut(pb.at(i * bl), bl),
+                    std::slice::from_raw_parts_mut(pc.at(i * cl), cl),
+                ]
+            };
+            f(i, pieces);
+        });
+    }
+
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         let chunk = chunk.max(1);
         let len = data.len();

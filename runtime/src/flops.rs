@@ -43,6 +43,10 @@ impl Compute for CountFlops<'_> {
     fn activation(&self, f: mofusion_core::nn::Activation, xs: &mut [f32]) {
         self.inner.activation(f, xs);
     }
+
+    fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
+        self.inner.for_each_item(items, bufs, f);
+    }
 }
 
 #[cfg(test)]

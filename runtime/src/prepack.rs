@@ -150,6 +150,10 @@ impl Compute for Prepared<'_> {
     fn activation(&self, f: mofusion_core::nn::Activation, xs: &mut [f32]) {
         self.threaded.activation(f, xs);
     }
+
+    fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
+        self.threaded.for_each_item(items, bufs, f);
+    }
 }
 
 /// A backend a [`crate::Generator`] runs on: given the model, the backend it should use

@@ -373,6 +373,14 @@ fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
     let n = 8 * 21 * 3;
     assert_eq!(&all[..n], &values[..]);
     assert_ne!(&all[n..2 * n], &all[..n]);
+    // on 2 threads the samples run side by side (one per thread): the same bytes as on 1
+    for threads in ["1", "2"] {
+        let one = dir.join(format!("many-{threads}.npy"));
+        let args = ["--frames", "8", "--steps", "2", "--seed", "4", "--samples", "3", "--threads", threads, "-o"];
+        let (ok, out, err) = mofusion(&[&["generate", m][..], &args[..], &[one.to_str().unwrap()]].concat());
+        assert!(ok, "{out}{err}");
+        assert_eq!(std::fs::read(&one).unwrap(), std::fs::read(&many).unwrap(), "--threads {threads}");
+    }
     let (ok, _, _) =
         mofusion(&["generate", m, "--frames", "8", "--steps", "2", "--samples", "2", "-o", csv.to_str().unwrap()]);
     assert!(ok && dir.join("m-0.csv").exists() && dir.join("m-1.csv").exists());

@@ -318,7 +318,8 @@ impl<'w> UNet<'w> {
             let bias = &bias[slot * max_tokens..slot * max_tokens + t];
             Keys::Context { k: &k[..t * d], v: &v[..t * d], tokens: t, bias }
         };
-        let run = Run { cx, items, mish_te, base: cfg.time_embed_base };
+        let (scratch_item, tproj_item) = (plan.regions.scratch_item, plan.regions.tproj_item);
+        let run = Run { cx, items, mish_te, base: cfg.time_embed_base, scratch_item, tproj_item };
 
         let (mut cur, mut nxt) = (act0, act1);
         let mut n = frames;
@@ -335,16 +336,16 @@ impl<'w> UNet<'w> {
                 StageKind::Mid => {
                     let d = s.width;
                     let time = FrameTime { stride: 1 << s.level, base: run.base };
-                    run.per_item(&*cur, &mut *nxt, n * width, n * d, |i, x, y| {
-                        self.mid_block1.forward(cx, x, n, run.temb(i), tproj, scratch, y)
+                    run.per_item(&*cur, &mut *nxt, n * width, n * d, scratch, tproj, |i, x, y, sc, tp| {
+                        self.mid_block1.forward(cx, x, n, run.temb(i), tp, sc, y)
                     });
                     probe.layer("mid_block1", &nxt[..b * n * d]);
-                    run.per_item_mut(&mut *nxt, n * d, |i, y| {
-                        self.mid_attn.forward(cx, y, n, time, keys(s.first_block, d, i), scratch)
+                    run.per_item_mut(&mut *nxt, n * d, scratch, |i, y, sc| {
+                        self.mid_attn.forward(cx, y, n, time, keys(s.first_block, d, i), sc)
                     });
                     probe.layer("mid_attn", &nxt[..b * n * d]);
-                    run.per_item(&*nxt, &mut *cur, n * d, n * d, |i, x, y| {
-                        self.mid_block2.forward(cx, x, n, run.temb(i), tproj, scratch, y)
+                    run.per_item(&*nxt, &mut *cur, n * d, n * d, scratch, tproj, |i, x, y, sc, tp| {
+                        self.mid_block2.forward(cx, x, n, run.temb(i), tp, sc, y)
                     });
                     probe.layer("mid_block2", &cur[..b * n * d]);
                 }
@@ -365,10 +366,14 @@ impl<'w> UNet<'w> {
             core::mem::swap(&mut cur, &mut nxt);
             width += dim;
         }
-        run.per_item(&*cur, &mut *nxt, n * width, n * dim, |_, x, y| self.final_block.forward(cx, x, n, y, None));
+        run.per_item(&*cur, &mut *nxt, n * width, n * dim, scratch, tproj, |_, x, y, _, _| {
+            self.final_block.forward(cx, x, n, y, None)
+        });
         probe.layer("final_conv.0", &nxt[..b * n * dim]);
         let c = cfg.channels;
-        run.per_item(&*nxt, &mut *out, n * dim, n * c, |_, x, y| self.final_conv.forward(cx, x, n, y, false));
+        run.per_item(&*nxt, &mut *out, n * dim, n * c, scratch, tproj, |_, x, y, _, _| {
+            self.final_conv.forward(cx, x, n, y, false)
+        });
         probe.layer("final_conv.1", &out[..b * n * c]);
         Ok(())
     }
@@ -405,6 +410,9 @@ struct Run<'r> {
     /// Mish(temb) of every item, `[batch, dim]`.
     mish_te: &'r [f32],
     base: f64,
+    /// Each item's piece of the scratch and of the time projections.
+    scratch_item: usize,
+    tproj_item: usize,
 }
 
 impl Run<'_> {
@@ -413,18 +421,34 @@ impl Run<'_> {
         &self.mish_te[i * dim..(i + 1) * dim]
     }
 
-    /// `f(i, x_i, y_i)` for each item over `[batch, …]` buffers of `xn` and `yn` floats per item.
-    fn per_item(&self, x: &[f32], y: &mut [f32], xn: usize, yn: usize, mut f: impl FnMut(usize, &[f32], &mut [f32])) {
-        for i in 0..self.items.len() {
-            f(i, &x[i * xn..(i + 1) * xn], &mut y[i * yn..(i + 1) * yn]);
-        }
+    /// `f(i, x_i, y_i, scratch_i, tproj_i)` for each item, side by side on the backend
+    /// ([`Compute::for_each_item`]): `x`, `y` are `[batch, …]` buffers of `xn` and `yn`
+    /// floats per item, and each item has its own scratch and ResBlock time projection.
+    #[allow(clippy::too_many_arguments)]
+    fn per_item(
+        &self,
+        x: &[f32],
+        y: &mut [f32],
+        xn: usize,
+        yn: usize,
+        scratch: &mut [f32],
+        tproj: &mut [f32],
+        f: impl Fn(usize, &[f32], &mut [f32], &mut [f32], &mut [f32]) + Sync,
+    ) {
+        let bufs = [(y, yn), (scratch, self.scratch_item), (tproj, self.tproj_item)];
+        self.cx.for_each_item(self.items.len(), bufs, &|i, [y, sc, tp]| f(i, &x[i * xn..(i + 1) * xn], y, sc, tp));
     }
 
-    /// `f(i, y_i)` for each item, in place.
-    fn per_item_mut(&self, y: &mut [f32], yn: usize, mut f: impl FnMut(usize, &mut [f32])) {
-        for i in 0..self.items.len() {
-            f(i, &mut y[i * yn..(i + 1) * yn]);
-        }
+    /// `f(i, y_i, scratch_i)` for each item, in place, side by side.
+    fn per_item_mut(
+        &self,
+        y: &mut [f32],
+        yn: usize,
+        scratch: &mut [f32],
+        f: impl Fn(usize, &mut [f32], &mut [f32]) + Sync,
+    ) {
+        let bufs = [(y, yn), (scratch, self.scratch_item), (&mut [][..], 0)];
+        self.cx.for_each_item(self.items.len(), bufs, &|i, [y, sc, _]| f(i, y, sc));
     }
 
     /// One level, down or up: ResBlock → block → ResBlock → block → [keep the skip] →
@@ -444,7 +468,7 @@ impl Run<'_> {
         tproj: &mut [f32],
         scratch: &mut [f32],
         keep: Option<(&mut [f32], usize, usize)>,
-        keys: &impl Fn(usize, usize, usize) -> Keys<'k>,
+        keys: &(impl Fn(usize, usize, usize) -> Keys<'k> + Sync),
         probe: &mut dyn Probe,
     ) -> usize {
         let (cx, b, d) = (self.cx, self.items.len(), s.width);
@@ -453,15 +477,21 @@ impl Run<'_> {
             Some(x) => x,
             None => cur,
         };
-        self.per_item(src, nxt, n * in_width, n * d, |i, x, y| {
-            lv.res0.forward(cx, x, n, self.temb(i), tproj, scratch, y)
+        self.per_item(src, nxt, n * in_width, n * d, scratch, tproj, |i, x, y, sc, tp| {
+            lv.res0.forward(cx, x, n, self.temb(i), tp, sc, y)
         });
         probe.layer(&join(prefix, 0), &nxt[..b * n * d]);
-        self.per_item_mut(nxt, n * d, |i, y| lv.attn0.forward(cx, y, n, time, keys(s.first_block, d, i), scratch));
+        self.per_item_mut(nxt, n * d, scratch, |i, y, sc| {
+            lv.attn0.forward(cx, y, n, time, keys(s.first_block, d, i), sc)
+        });
         probe.layer(&join(prefix, 1), &nxt[..b * n * d]);
-        self.per_item(nxt, cur, n * d, n * d, |i, x, y| lv.res1.forward(cx, x, n, self.temb(i), tproj, scratch, y));
+        self.per_item(nxt, cur, n * d, n * d, scratch, tproj, |i, x, y, sc, tp| {
+            lv.res1.forward(cx, x, n, self.temb(i), tp, sc, y)
+        });
         probe.layer(&join(prefix, 2), &cur[..b * n * d]);
-        self.per_item_mut(cur, n * d, |i, y| lv.attn1.forward(cx, y, n, time, keys(s.first_block + 1, d, i), scratch));
+        self.per_item_mut(cur, n * d, scratch, |i, y, sc| {
+            lv.attn1.forward(cx, y, n, time, keys(s.first_block + 1, d, i), sc)
+        });
         probe.layer(&join(prefix, 3), &cur[..b * n * d]);
         if let Some((skips, item, offset)) = keep {
             for i in 0..b {
@@ -472,12 +502,12 @@ impl Run<'_> {
             Resample::None => return n,
             Resample::Down(conv) => {
                 let m = conv.output_frames(n);
-                self.per_item(cur, nxt, n * d, m * d, |_, x, y| conv.forward(cx, x, n, y, false));
+                self.per_item(cur, nxt, n * d, m * d, scratch, tproj, |_, x, y, _, _| conv.forward(cx, x, n, y, false));
                 m
             }
             Resample::Up(conv) => {
                 let m = conv.output_frames(n);
-                self.per_item(cur, nxt, n * d, m * d, |_, x, y| conv.forward(cx, x, n, y));
+                self.per_item(cur, nxt, n * d, m * d, scratch, tproj, |_, x, y, _, _| conv.forward(cx, x, n, y));
                 m
             }
         };

@@ -192,6 +192,9 @@ impl Plan {
                 skips += mul(here, d)?;
             }
         }
+        // every item of a batch has its own scratch (items run side by side)
+        let scratch_item = scratch;
+        scratch = mul(batch, scratch_item)?;
         // the final block: concat(x, skip of level 0) when the config has it
         let final_in = if config.level0_skip { 2 * config.dim } else { config.dim };
         act = act.max(mul(n, final_in)?);
@@ -204,9 +207,9 @@ impl Plan {
             Conditioning::Text => mul(2 * tokens, cd)?.max(id + 2 * cd + mul(tokens, cd)?),
         });
         let max_width = (0..config.levels()).map(|l| config.width(l)).max().unwrap_or(0);
-        // per item: sinusoid [dim], hidden [4·dim], temb [dim], Mish(temb) [dim]; then one
-        // ResBlock time projection [max width]
-        let temb = batch * 7 * config.dim + max_width;
+        // per item: sinusoid [dim], hidden [4·dim], temb [dim], Mish(temb) [dim]; then each
+        // item's ResBlock time projection [max width]
+        let temb = batch * (7 * config.dim + max_width);
         let motion = mul(n, config.channels)?;
         // the sampler: the batch's input x (guided: x twice), its output, and a noise draw
         let sampler = if sampling { mul(2 * batch + 1, motion)? } else { 0 };
@@ -221,6 +224,8 @@ impl Plan {
             skip_offsets,
             act: mul(batch, act)?,
             scratch,
+            scratch_item,
+            tproj_item: max_width,
             sampler,
         };
         let floats =

@@ -234,14 +234,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let mut motion = None;
     let k = a.samples as usize;
     let mut bar = super::progress::Bar::new(!a.quiet);
-    for i in 0..k {
-        req.seed = a.seed.wrapping_add(i as u64);
-        bar.sample(i, k);
-        let m = generator.generate_with(&req, &mut |p| bar.update(p));
-        let m = m.map_err(|e| {
-            bar.finish();
-            e.to_string()
-        })?;
+    let mut keep = |i: usize, m: mofusion::Motion| -> Result<(), Failure> {
         if k > 1 {
             if is_npy(&a.output) {
                 all.extend_from_slice(&m.positions);
@@ -250,6 +243,27 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
             }
         }
         motion = Some(m);
+        Ok(())
+    };
+    let lanes = compute.threads().min(k);
+    if lanes > 1 {
+        // samples side by side, one per thread, each on a one-thread generator: the same
+        // bits as one after another (results never depend on the thread count)
+        let results = samples_in_parallel(&model, compute, options, &req, a.seed, k, lanes, &mut bar);
+        for (i, m) in results.into_iter().enumerate() {
+            let m = m.inspect_err(|_| bar.finish())?;
+            keep(i, m)?;
+        }
+    } else {
+        for i in 0..k {
+            req.seed = a.seed.wrapping_add(i as u64);
+            bar.sample(i, k);
+            let m = generator.generate_with(&req, &mut |p| bar.update(p)).map_err(|e| {
+                bar.finish();
+                e.to_string()
+            })?;
+            keep(i, m)?;
+        }
     }
     bar.finish();
     let seconds = start.elapsed().as_secs_f64();
@@ -293,4 +307,53 @@ fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
     let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("motion");
     let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
     p.with_file_name(format!("{stem}-{i}.{ext}"))
+}
+
+/// Samples `seed … seed + k − 1` of `req`, `lanes` at a time, each lane a one-thread generator
+/// with `compute`'s kernels; results in sample order.
+#[allow(clippy::too_many_arguments)]
+fn samples_in_parallel(
+    model: &mofusion::Model,
+    compute: &Threaded,
+    options: GeneratorOptions,
+    req: &mofusion::Request,
+    seed: u64,
+    k: usize,
+    lanes: usize,
+    bar: &mut super::progress::Bar,
+) -> Vec<Result<mofusion::Motion, String>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Vec<Mutex<Option<Result<mofusion::Motion, String>>>> = (0..k).map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|s| {
+        for _ in 0..lanes {
+            s.spawn(|| {
+                let one = Threaded::with_isa(1, compute.isa()).expect("the same CPU");
+                let mut g = Generator::new(model, &one, options).map_err(|e| e.to_string());
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= k {
+                        break;
+                    }
+                    let mut r = *req;
+                    r.seed = seed.wrapping_add(i as u64);
+                    let m = match &mut g {
+                        Ok(g) => g.generate(&r).map_err(|e| e.to_string()),
+                        Err(e) => Err(e.clone()),
+                    };
+                    *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(m);
+                    done.fetch_add(1, Ordering::SeqCst);
+                }
+            });
+        }
+        while done.load(Ordering::SeqCst) < k {
+            let d = done.load(Ordering::SeqCst);
+            bar.sample(d, k);
+            bar.update(mofusion::Progress { window: 0, windows: 1, step: 0, steps: 1 });
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    });
+    results.into_iter().map(|r| r.into_inner().unwrap_or_else(|e| e.into_inner()).expect("every sample ran")).collect()
 }
