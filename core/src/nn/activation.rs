@@ -5,15 +5,23 @@
 //! operations element by element, never contracted into fused multiply-adds, give the same
 //! bits at any width.
 
-/// An element-wise activation a backend applies ([`crate::Compute::activation`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Activation {
+/// An activation a backend applies ([`crate::Compute::activation`]): element-wise, or the
+/// attention's softmax over rows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Activation<'a> {
     Mish,
     Gelu,
     QuickGelu,
+    /// [`super::attention::softmax_rows`] over `keys`-long rows (row i is query i).
+    Softmax {
+        keys: usize,
+        scale: f32,
+        key_bias: Option<&'a [f32]>,
+        causal: bool,
+    },
 }
 
-impl Activation {
+impl Activation<'_> {
     /// `xs ← f(xs)` in place.
     #[inline(always)]
     pub fn apply(self, xs: &mut [f32]) {
@@ -21,6 +29,9 @@ impl Activation {
             Activation::Mish => mish(xs),
             Activation::Gelu => gelu(xs),
             Activation::QuickGelu => quick_gelu(xs),
+            Activation::Softmax { keys, scale, key_bias, causal } => {
+                super::attention::softmax_rows(xs, keys, scale, key_bias, causal)
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Multi-head scaled dot-product attention with an additive key bias (0 or −∞ for padding).
 
 use crate::compute::{Compute, MatMut, MatRef};
+use crate::nn::Activation;
 
 /// Scratch floats [`attend`] needs: per head, the `[queries, keys]` scores and the
 /// `[queries, width / heads]` output.
@@ -37,26 +38,7 @@ pub fn attend(
         let qh = MatRef { data: q, offset: h * dh, rs: width, cs: 1 };
         let kt = MatRef { data: k, offset: h * dh, rs: 1, cs: width };
         cx.gemm(queries, dh, keys, qh, kt, MatMut::rows(scores, keys), false);
-        for (i, row) in scores.chunks_exact_mut(keys).enumerate() {
-            let mut max = f32::NEG_INFINITY;
-            for (j, s) in row.iter_mut().enumerate() {
-                *s *= scale;
-                if let Some(b) = key_bias {
-                    *s += b[j];
-                }
-                if causal && j > i {
-                    *s = f32::NEG_INFINITY;
-                }
-                max = max.max(*s);
-            }
-            let mut sum = 0.0f32;
-            for s in row.iter_mut() {
-                *s = super::fastmath::exp(*s - max);
-                sum += *s;
-            }
-            let inv = 1.0 / sum;
-            row.iter_mut().for_each(|s| *s *= inv);
-        }
+        cx.activation(Activation::Softmax { keys, scale, key_bias, causal }, scores);
         let vh = MatRef { data: v, offset: h * dh, rs: width, cs: 1 };
         cx.gemm(queries, keys, dh, MatRef::rows(scores, keys), vh, MatMut::rows(head_out, dh), false);
     });
@@ -65,6 +47,32 @@ pub fn attend(
         for (i, row) in head_out.chunks_exact(dh).enumerate() {
             out[i * width + h * dh..i * width + (h + 1) * dh].copy_from_slice(row);
         }
+    }
+}
+
+/// Each `keys`-long row i of `scores`: `s ← s · scale (+ key_bias)`, keys after i set to −∞
+/// when `causal`, then softmax (max subtracted; the fast exponential).
+#[inline(always)]
+pub fn softmax_rows(scores: &mut [f32], keys: usize, scale: f32, key_bias: Option<&[f32]>, causal: bool) {
+    for (i, row) in scores.chunks_exact_mut(keys).enumerate() {
+        // (the exponentials in a loop of their own, the sums in order in another: the first
+        // vectorises, the order of the sums is kept)
+        for (j, s) in row.iter_mut().enumerate() {
+            *s *= scale;
+            if let Some(b) = key_bias {
+                *s += b[j];
+            }
+            if causal && j > i {
+                *s = f32::NEG_INFINITY;
+            }
+        }
+        let max = row.iter().fold(f32::NEG_INFINITY, |m, &s| m.max(s));
+        for s in row.iter_mut() {
+            *s = super::fastmath::exp(*s - max);
+        }
+        let sum = row.iter().fold(0.0f32, |a, &s| a + s);
+        let inv = 1.0 / sum;
+        row.iter_mut().for_each(|s| *s *= inv);
     }
 }
 
