@@ -11,6 +11,8 @@ use mofusion_core::compute::WeightMat;
 use mofusion_core::nn::{attend, attention_scratch, Conv1d};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{Compute, MatMut, MatRef, Method, Scalar, Spacing};
+use mofusion_runtime::gemm::{gemm_packed, Isa, Packed};
+use mofusion_runtime::pool::Pool;
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use std::path::Path;
 
@@ -37,6 +39,20 @@ fn products(c: &mut Criterion) {
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm/{wt}/{name}/{m}x{k}x{n}"), |bench| {
                 bench.iter(|| cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut out, n), false))
+            });
+        }
+    }
+    // B packed once, as a model's weights are at load (int8: the q16 kernels' i16 pairs)
+    let isa = Isa::detect();
+    for (threads, pool) in [(1, Pool::new(1)), (2, Pool::new(2))] {
+        for (wt, weight) in
+            [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
+        {
+            let b = WeightMat { weight, offset: 2, rs: taps, cs: k * taps };
+            let packed = Packed::new(isa, &b, k, n);
+            let mut out = vec![0.0f32; m * n];
+            c.bench_function(&format!("gemm-packed/{wt}/{}-{threads}/{m}x{k}x{n}", isa.name()), |bench| {
+                bench.iter(|| gemm_packed(&pool, m, MatRef::rows(&x, k), &packed, MatMut::rows(&mut out, n), false))
             });
         }
     }
