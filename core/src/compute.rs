@@ -139,6 +139,18 @@ pub trait Compute: Sync {
     /// in any order and on any thread.
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
 
+    /// `C ← C + Σ_t A_t·B_t` over `terms` (at most [`MAX_TERMS`]), each term adding its
+    /// `m × k · k × n` product into C's rows `c_row0 ..` (C `[rows, n]` row-major in `c`); for
+    /// every element the terms are added in order, so the bits are those of the terms'
+    /// [`Compute::gemm_weight`] calls (accumulating) one after another: a convolution's taps
+    /// as one call a backend may run as one parallel job.
+    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[Term], c: &mut [f32]) {
+        for t in terms {
+            let cm = MatMut { data: &mut *c, offset: t.c_row0 * n, rs: n, cs: 1 };
+            self.gemm_weight(t.m, k, n, t.a, t.b, cm, true);
+        }
+    }
+
     /// `f(i, [a_i, b_i, c_i])` for each item `i < items`, where `x_i` is the `i`-th `len`-long
     /// piece of each `(x, len)` of `bufs` (each at least `items · len` long), in any order and
     /// on any thread: the items of a batched call side by side. Each item's result must not
@@ -152,6 +164,20 @@ pub trait Compute: Sync {
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         f.apply(xs);
     }
+}
+
+/// The most terms of one [`Compute::gemm_weight_sum`] (a convolution's taps: kernels are at
+/// most 31).
+pub const MAX_TERMS: usize = 32;
+
+/// One term of [`Compute::gemm_weight_sum`]: `A` `m × k` times `B`, into C's rows
+/// `c_row0 .. c_row0 + m`.
+#[derive(Clone, Copy, Debug)]
+pub struct Term<'a> {
+    pub m: usize,
+    pub a: MatRef<'a>,
+    pub b: WeightMat<'a>,
+    pub c_row0: usize,
 }
 
 /// [`Compute::for_each_item`] on the calling thread, items in order.

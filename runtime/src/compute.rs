@@ -88,6 +88,10 @@ impl Compute for Threaded {
         crate::gemm::activation(self.isa, f, xs);
     }
 
+    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
+        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, c);
+    }
+
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         let [(a, al), (b, bl), (c, cl)] = bufs;
         assert!(a.len() >= items * al && b.len() >= items * bl && c.len() >= items * cl, "for_each_item: short buffer");

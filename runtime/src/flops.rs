@@ -44,6 +44,11 @@ impl Compute for CountFlops<'_> {
         self.inner.activation(f, xs);
     }
 
+    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
+        terms.iter().for_each(|t| self.add(t.m, k, n));
+        self.inner.gemm_weight_sum(k, n, terms, c);
+    }
+
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.inner.for_each_item(items, bufs, f);
     }

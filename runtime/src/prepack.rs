@@ -151,6 +151,11 @@ impl Compute for Prepared<'_> {
         self.threaded.activation(f, xs);
     }
 
+    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
+        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
+        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), c);
+    }
+
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.threaded.for_each_item(items, bufs, f);
     }

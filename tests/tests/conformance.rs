@@ -320,3 +320,39 @@ fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set()
         println!("tiny-{label}: a step vs scalar, NMSE {:.2e}", nmse(&runs[0].1, &reference));
     }
 }
+
+#[test]
+fn a_sum_of_products_has_the_bits_of_its_products_one_after_another() {
+    use mofusion_core::compute::Term;
+    // a 5-tap convolution's terms over 304 rows (more than one row block), rows clipped at
+    // both ends as padding clips them, for each weight type
+    let (rows, k, n, taps) = (304, 96, 40, 5);
+    let x = values((rows + 4) * k, 11);
+    let w32 = values(n * k * taps, 12);
+    let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+    let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
+    let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
+    for w in [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }] {
+        let terms: Vec<Term> = (0..taps)
+            .map(|tap| {
+                let (lo, hi) = (2usize.saturating_sub(tap), (rows + 2 - tap).min(rows));
+                Term {
+                    m: hi - lo,
+                    a: MatRef { data: &x, offset: (lo + tap) * k, rs: k, cs: 1 },
+                    b: WeightMat { weight: w, offset: tap, rs: taps, cs: k * taps },
+                    c_row0: lo,
+                }
+            })
+            .collect();
+        for (name, cx) in backends() {
+            let mut one_by_one = values(rows * n, 13);
+            for t in &terms {
+                let c = MatMut { data: &mut one_by_one, offset: t.c_row0 * n, rs: n, cs: 1 };
+                cx.gemm_weight(t.m, k, n, t.a, t.b, c, true);
+            }
+            let mut summed = values(rows * n, 13);
+            cx.gemm_weight_sum(k, n, &terms, &mut summed);
+            assert_eq!(summed, one_by_one, "{name}, {} weights", w.dtype());
+        }
+    }
+}

@@ -3,7 +3,7 @@
 //! Each kernel tap is one strided matrix product over the frames it reaches, so zero padding
 //! costs nothing and no im2col buffer is needed.
 
-use crate::compute::{Compute, MatMut, MatRef, WeightMat};
+use crate::compute::{Compute, MatMut, MatRef, Term, WeightMat, MAX_TERMS};
 use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
@@ -59,8 +59,17 @@ impl<'w> Conv1d<'w> {
         } else {
             fill_bias(y, self.bias);
         }
+        // one term per tap (output frame t reads input frame t·s + tap − p), all taps in one
+        // call (in calls of MAX_TERMS for a kernel longer than any config allows)
+        let none = Term {
+            m: 0,
+            a: MatRef { data: x, offset: 0, rs: 0, cs: 0 },
+            b: WeightMat { weight: self.weight, offset: 0, rs: 0, cs: 0 },
+            c_row0: 0,
+        };
+        let mut terms = [none; MAX_TERMS];
+        let mut count = 0;
         for tap in 0..k {
-            // output frame t reads input frame t·s + tap − p
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
             if frames + p < tap + 1 {
                 continue;
@@ -70,11 +79,16 @@ impl<'w> Conv1d<'w> {
             if lo > hi {
                 continue;
             }
+            if count == MAX_TERMS {
+                cx.gemm_weight_sum(i, o, &terms, y);
+                count = 0;
+            }
             let a = MatRef { data: x, offset: (lo * s + tap - p) * i, rs: s * i, cs: 1 };
             let b = WeightMat { weight: self.weight, offset: tap, rs: k, cs: i * k };
-            let c = MatMut { data: &mut *y, offset: lo * o, rs: o, cs: 1 };
-            cx.gemm_weight(hi - lo + 1, i, o, a, b, c, true);
+            terms[count] = Term { m: hi - lo + 1, a, b, c_row0: lo };
+            count += 1;
         }
+        cx.gemm_weight_sum(i, o, &terms[..count], y);
     }
 }
 

@@ -15,10 +15,12 @@ pub mod isa;
 mod kernels;
 pub mod panels;
 pub mod q16;
+mod sum;
 
 pub(crate) use elementwise::activation;
 pub use isa::Isa;
 pub use panels::Packed;
+pub use sum::gemm_weight_sum;
 
 use crate::pool::Pool;
 use core::mem::MaybeUninit;
@@ -52,6 +54,13 @@ struct Out {
 // the caller's bounds check proved every (i, j) in range lies inside C.
 unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
+
+impl Out {
+    /// The same C from `by` elements further on (a term's first row).
+    fn shifted(self, by: usize) -> Out {
+        Out { ptr: self.ptr.wrapping_add(by), ..self }
+    }
+}
 
 /// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
 #[allow(clippy::too_many_arguments)]

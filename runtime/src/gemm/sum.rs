@@ -1,0 +1,96 @@
+//! [`mofusion_core::Compute::gemm_weight_sum`] as one parallel job: a convolution's taps, each
+//! task taking a band of C's rows and running every term over it, terms in order (the same
+//! bits as one product after another, with one hand-off instead of one per tap).
+
+use super::panels::{InPlace, Packed, PackedData, Strided};
+use super::{block, block_q16, q16, Isa, Out, MC_STRIPS, PARALLEL_WORK};
+use crate::pool::Pool;
+use core::ops::Range;
+use half::f16;
+use mofusion_core::compute::{check_gemm_weight, Term, WeightMat, MAX_TERMS};
+use mofusion_core::tensor::Weight;
+use mofusion_core::{MatMut, MatRef};
+
+/// A term's B in its kernel family: packed per use, or packed at load.
+enum TermB<'a> {
+    F32(Strided<'a, f32>),
+    F32Packed(InPlace<'a, f32>),
+    F16(Strided<'a, f16>),
+    F16Packed(InPlace<'a, f16>),
+    Q16(q16::Strided<'a>),
+    Q16Packed(q16::InPlace<'a>),
+}
+
+impl<'a> TermB<'a> {
+    fn new(isa: Isa, b: &WeightMat<'a>, k: usize, n: usize, packed: Option<&'a Packed>) -> TermB<'a> {
+        let nr = isa.nr();
+        let (offset, rs, cs) = (b.offset, b.rs, b.cs);
+        match (packed.filter(|p| p.isa == isa && p.k == k && p.n == n).map(|p| &p.data), b.weight) {
+            (Some(PackedData::F32(data)), _) => TermB::F32Packed(InPlace { data, k, nr }),
+            (Some(PackedData::F16(data)), _) => TermB::F16Packed(InPlace { data, k, nr }),
+            (Some(PackedData::Q16 { q, scale }), _) => {
+                TermB::Q16Packed(q16::InPlace { data: q, scale, kpad: 2 * k.div_ceil(2), nr })
+            }
+            (None, Weight::F32(data)) => TermB::F32(Strided { data, offset, rs, cs, n, nr }),
+            (None, Weight::F16(data)) => TermB::F16(Strided { data, offset, rs, cs, n, nr }),
+            (None, Weight::I8 { q, scale }) => TermB::Q16(q16::Strided { q, scale, offset, rs, cs, k, n, nr }),
+        }
+    }
+
+    /// Rows `rows` of this term's product added into C (from the term's first row), in
+    /// row blocks the kernels' buffers hold.
+    fn add(&self, isa: Isa, a: &MatRef, out: Out, rows: Range<usize>, k: usize, n: usize) {
+        let panels = 0..n.div_ceil(isa.nr());
+        let mc = isa.mr() * MC_STRIPS;
+        for r0 in rows.clone().step_by(mc) {
+            let r = r0..(r0 + mc).min(rows.end);
+            match self {
+                TermB::F32(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F32Packed(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F16(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F16Packed(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Q16(b) => block_q16(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Q16Packed(b) => block_q16(isa, a, b, out, r, panels.clone(), k, n, true),
+            }
+        }
+    }
+}
+
+/// `C ← C + Σ A_t·B_t` (C `[rows, n]` row-major), B of each term packed at load when
+/// `packed` has it.
+pub fn gemm_weight_sum<'a>(
+    pool: &Pool,
+    isa: Isa,
+    k: usize,
+    n: usize,
+    terms: &[Term<'a>],
+    packed: &dyn Fn(&WeightMat<'a>) -> Option<&'a Packed>,
+    c: &mut [f32],
+) {
+    assert!(terms.len() <= MAX_TERMS, "gemm_weight_sum: {} terms", terms.len());
+    for t in terms {
+        check_gemm_weight(t.m, k, n, &t.a, &t.b, &MatMut { data: &mut *c, offset: t.c_row0 * n, rs: n, cs: 1 });
+    }
+    if n == 0 {
+        return;
+    }
+    let rows = terms.iter().map(|t| t.c_row0 + t.m).max().unwrap_or(0);
+    let work: usize = terms.iter().map(|t| t.m * k.max(1) * n).sum();
+    let bs: [Option<TermB>; MAX_TERMS] =
+        core::array::from_fn(|i| terms.get(i).map(|t| TermB::new(isa, &t.b, k, n, packed(&t.b))));
+    let mr = isa.mr();
+    let threads = if work < PARALLEL_WORK { 1 } else { pool.threads() };
+    // bands of whole strips, one per thread
+    let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
+    let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1 };
+    pool.run(rows.div_ceil(per), &|task| {
+        let band = task * per..((task + 1) * per).min(rows);
+        for (t, b) in terms.iter().zip(bs.iter().flatten()) {
+            let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
+            if lo < hi {
+                let at = out.shifted(t.c_row0 * n);
+                b.add(isa, &t.a, at, lo - t.c_row0..hi - t.c_row0, k, n);
+            }
+        }
+    });
+}
