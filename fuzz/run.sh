@@ -18,7 +18,14 @@ z = zipfile.ZipFile('../tests/data/checkpoints/plain.pt')
 n = [x for x in z.namelist() if x.endswith('data.pkl')][0]
 open('corpus/pickle/plain.pkl', 'wb').write(z.read(n))"
 mkdir -p corpus/c_request && printf "\x07\0\0\0\x40\0\0\0" > corpus/c_request/a
-for t in model_file pickle bvh npy audio tokenizers c_request; do
+# text-encoder files: the tiny BERT converted with a vocabulary of its embedding's size
+mkdir -p corpus/text_encoder
+python3 -c "
+print('\\n'.join(['[PAD]', '[UNK]', '[CLS]', '[SEP]', '[MASK]'] + ['walk', 'wave', '##s', 'a', 'person'] + ['t%d' % i for i in range(990)]))" > corpus/vocab.txt
+(cd .. && cargo build -q --release -p mofusion-export && ./target/release/mofusion-export text-encoder \
+  tests/data/text/tiny-bert.safetensors --arch bert --heads 4 --vocab fuzz/corpus/vocab.txt -o fuzz/corpus/text_encoder/bert.safetensors)
+mkdir -p corpus/rename_rules && printf "# from the training repo\nnet.unet. -> \nmid.attn -> mid_attn\n" > corpus/rename_rules/a
+for t in model_file pickle bvh npy audio tokenizers c_request text_encoder rename_rules; do
   echo "== $t for $seconds s"
   cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 2>&1 \
     | grep -E "^#[0-9]+ *DONE|^Done|SUMMARY|ERROR|crash-|timeout-|oom-" || true

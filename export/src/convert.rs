@@ -111,8 +111,17 @@ impl fmt::Display for ConvertError {
 
 impl std::error::Error for ConvertError {}
 
+/// The most rename rules a file may hold.
+pub const MAX_RULES: usize = 10_000;
+/// The longest tensor name a renaming may make (and the longest FROM or TO), in bytes: rules
+/// that grow a name (`a -> aa`, again and again) would double it at every rule.
+pub const MAX_NAME: usize = 1024;
+/// The largest rules file read (bytes).
+pub const MAX_RULES_FILE: u64 = 1 << 20;
+
 /// Rename rules, one `FROM -> TO` a line (`#` starts a comment): every occurrence of FROM in a
-/// checkpoint name becomes TO, rules applied in order.
+/// checkpoint name becomes TO, rules applied in order. At most [`MAX_RULES`] rules, each side
+/// at most [`MAX_NAME`] bytes.
 pub fn parse_rules(text: &str) -> Result<Vec<(String, String)>, ConvertError> {
     let mut rules = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -123,17 +132,36 @@ pub fn parse_rules(text: &str) -> Result<Vec<(String, String)>, ConvertError> {
         let Some((from, to)) = line.split_once("->") else {
             return Err(ConvertError::Rules(format!("line {}: `{line}` is not `FROM -> TO`", i + 1)));
         };
-        let from = from.trim();
+        let (from, to) = (from.trim(), to.trim());
         if from.is_empty() {
             return Err(ConvertError::Rules(format!("line {}: empty FROM", i + 1)));
         }
-        rules.push((from.to_string(), to.trim().to_string()));
+        if from.len() > MAX_NAME || to.len() > MAX_NAME {
+            return Err(ConvertError::Rules(format!("line {}: a side longer than {MAX_NAME} bytes", i + 1)));
+        }
+        if rules.len() == MAX_RULES {
+            return Err(ConvertError::Rules(format!("more than {MAX_RULES} rules")));
+        }
+        rules.push((from.to_string(), to.to_string()));
     }
     Ok(rules)
 }
 
-fn rename(name: &str, rules: &[(String, String)]) -> String {
-    rules.iter().fold(name.to_string(), |n, (from, to)| n.replace(from, to))
+/// `name` after every rule in order; an error once it grows past [`MAX_NAME`] bytes.
+pub fn rename(name: &str, rules: &[(String, String)]) -> Result<String, ConvertError> {
+    let mut n = name.to_string();
+    for (i, (from, to)) in rules.iter().enumerate() {
+        // checked before replacing: the count of matches bounds the new length
+        let grown = n.len() + n.matches(from.as_str()).count() * to.len().saturating_sub(from.len());
+        if grown > MAX_NAME {
+            return Err(ConvertError::Rules(format!(
+                "rule {} (`{from} -> {to}`) makes `{name}` longer than {MAX_NAME} bytes",
+                i + 1
+            )));
+        }
+        n = n.replace(from.as_str(), to);
+    }
+    Ok(n)
 }
 
 /// The statistics from the checkpoint (`stats.mean`, `stats.std`) or the config's `stats`
@@ -215,7 +243,7 @@ pub fn convert(
     let mut not_float = Vec::new();
     let mut shapes: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (name, t) in &ck.tensors {
-        let name = rename(name, rules);
+        let name = rename(name, rules)?;
         shapes.insert(name.clone(), t.shape.clone());
         match &t.values {
             Some(v) => {
@@ -349,7 +377,19 @@ mod tests {
     #[test]
     fn rules_parse_and_apply_in_order() {
         let rules = parse_rules("# from the training repo\nnet.unet. -> \nmid.attn -> mid_attn  # renamed\n").unwrap();
-        assert_eq!(rename("net.unet.mid.attn.to_q.weight", &rules), "mid_attn.to_q.weight");
+        assert_eq!(rename("net.unet.mid.attn.to_q.weight", &rules).unwrap(), "mid_attn.to_q.weight");
         assert!(parse_rules("a = b").unwrap_err().to_string().contains("line 1"));
+    }
+
+    #[test]
+    fn rules_that_would_exhaust_memory_are_refused() {
+        // 64 doublings of every `a` would make a name of 2^64 bytes
+        let bomb = parse_rules(&"a -> aa\n".repeat(64)).unwrap();
+        let e = rename("time_mlp.a", &bomb).unwrap_err().to_string();
+        assert_eq!(e, "mapping rules: rule 10 (`a -> aa`) makes `time_mlp.a` longer than 1024 bytes");
+        let many = "x -> y\n".repeat(MAX_RULES + 1);
+        assert_eq!(parse_rules(&many).unwrap_err().to_string(), "mapping rules: more than 10000 rules");
+        let long = format!("{} -> b", "a".repeat(MAX_NAME + 1));
+        assert!(parse_rules(&long).unwrap_err().to_string().contains("line 1: a side longer than 1024 bytes"));
     }
 }

@@ -127,11 +127,31 @@ fn inspect(ck: &Checkpoint) -> String {
     s
 }
 
+/// The largest config JSON and prompts list read (bytes): far beyond any real one.
+const MAX_TEXT_FILE: u64 = 16 << 20;
+
+/// `path` as text, refused by name when it is larger than `limit` bytes (checked before
+/// reading, and while reading for files that grow).
+fn read_text(path: &std::path::Path, limit: u64) -> Result<String, String> {
+    use std::io::Read;
+    let cannot = |e: std::io::Error| format!("cannot read {}: {e}", path.display());
+    let f = std::fs::File::open(path).map_err(cannot)?;
+    let too_big = || format!("{}: larger than {limit} bytes (not a config, rules or prompts file?)", path.display());
+    if f.metadata().map_err(cannot)?.len() > limit {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::new();
+    f.take(limit + 1).read_to_end(&mut bytes).map_err(cannot)?;
+    if bytes.len() as u64 > limit {
+        return Err(too_big());
+    }
+    String::from_utf8(bytes).map_err(|e| format!("{}: not UTF-8 text ({})", path.display(), e.utf8_error()))
+}
+
 fn run(cli: Cli) -> Result<(String, bool), String> {
     match cli.command {
         Command::Spec { config } => {
-            let json =
-                std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            let json = read_text(&config, MAX_TEXT_FILE)?;
             Ok((spec_report(&json).map_err(|e| format!("{}: {e}", config.display()))?, true))
         }
         Command::Inspect { checkpoint, key } => {
@@ -149,11 +169,10 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
         }
         Command::Convert { checkpoint, config, output, dtype, int8, map, key } => {
             let quantisation = int8.quantisation(&dtype)?;
-            let json =
-                std::fs::read_to_string(&config).map_err(|e| format!("cannot read {}: {e}", config.display()))?;
+            let json = read_text(&config, MAX_TEXT_FILE)?;
             let rules = match &map {
                 Some(p) => {
-                    let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+                    let text = read_text(p, mofusion_export::convert::MAX_RULES_FILE)?;
                     parse_rules(&text).map_err(|e| format!("{}: {e}", p.display()))?
                 }
                 None => Vec::new(),
@@ -198,9 +217,9 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
         Command::PromptBank { model, text_encoder, prompts, output } => {
             let text = mofusion_runtime::text::TextModel::load(&text_encoder)
                 .map_err(|e| format!("{}: {e}", text_encoder.display()))?;
-            let list = std::fs::read(&prompts).map_err(|e| format!("cannot read {}: {e}", prompts.display()))?;
-            let list =
-                mofusion_export::prompt_bank::read_prompts(&list).map_err(|e| format!("{}: {e}", prompts.display()))?;
+            let list = read_text(&prompts, MAX_TEXT_FILE)?;
+            let list = mofusion_export::prompt_bank::read_prompts(list.as_bytes())
+                .map_err(|e| format!("{}: {e}", prompts.display()))?;
             let bytes = std::fs::read(&model).map_err(|e| format!("cannot read {}: {e}", model.display()))?;
             let (out, cut) = mofusion_export::prompt_bank::add_prompt_bank(&bytes, &text, &list)?;
             for (p, c) in list.iter().zip(&cut) {

@@ -13,8 +13,9 @@ use std::collections::HashMap;
 pub fn read_prompts(bytes: &[u8]) -> Result<Vec<String>, String> {
     let text = std::str::from_utf8(bytes).map_err(|e| format!("the prompt file is not UTF-8 text ({e})"))?;
     let mut prompts: Vec<String> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
-        if prompts.iter().any(|p| p == line) {
+        if !seen.insert(line) {
             return Err(format!("prompt `{line}` is listed twice"));
         }
         prompts.push(line.to_string());

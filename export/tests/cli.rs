@@ -92,3 +92,28 @@ fn failed_conversions_leave_nothing() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn oversized_or_binary_text_inputs_and_rule_bombs_are_refused_by_name() {
+    let dir = temp_dir("limits");
+    let out = dir.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    let config = fixture("tiny-audio.config.json");
+    // a config of 17 MB (sparse: nothing is written), a config that is not UTF-8
+    let huge = dir.join("huge.json");
+    std::fs::File::create(&huge).unwrap().set_len(17 << 20).unwrap();
+    let (ok, _, err) = export(&["convert", &fixture("plain.pt"), "--config", huge.to_str().unwrap(), "-o", o]);
+    assert!(!ok && err.contains("huge.json: larger than 16777216 bytes"), "{err}");
+    let binary = dir.join("binary.json");
+    std::fs::write(&binary, [b'{', 0xff, b'}']).unwrap();
+    let (ok, _, err) = export(&["convert", &fixture("plain.pt"), "--config", binary.to_str().unwrap(), "-o", o]);
+    assert!(!ok && err.contains("binary.json: not UTF-8 text"), "{err}");
+    // rules that double every `.` 64 times: refused at the rule that passes 1024 bytes
+    let rules = dir.join("bomb.rules");
+    std::fs::write(&rules, ". -> ..\n".repeat(64)).unwrap();
+    let (ok, _, err) =
+        export(&["convert", &fixture("plain.pt"), "--config", &config, "--map", rules.to_str().unwrap(), "-o", o]);
+    assert!(!ok && err.contains("longer than 1024 bytes"), "{err}");
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -106,6 +106,16 @@ impl TextModel {
         if let Some(extra) = store.first_unused(&src.used) {
             return Err(LoadError::UnexpectedTensor { name: extra.to_string() });
         }
+        // a WordPiece vocabulary is indexed at 8 bytes a line on every call: no more lines than
+        // the embedding has rows (a token past them could not be embedded anyway)
+        if let (TextArch::Bert, Some(vocab)) = (config.core.arch, store.metadata.get("tokenizer")) {
+            let (lines, rows) = (Vocab::size(vocab), config.core.vocab);
+            if lines > rows {
+                return Err(LoadError::Format {
+                    reason: format!("the tokenizer's vocabulary has {lines} entries, the encoder embeds {rows}"),
+                });
+            }
+        }
         Ok(TextModel { config, store })
     }
 

@@ -810,5 +810,18 @@ fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
     }
     println!("a run takes {whole} ms; killed 14 times: the old file {old_seen} times, the complete new one {new_seen}");
     assert!(old_seen > 0 && new_seen > 0, "the kills missed one side of the write: old {old_seen}, new {new_seen}");
+    // a killed write may leave its temporary file; the next write to the same output clears
+    // every one whose process is gone
+    let stale = dir.join(".motion.npy.tmp-4000000000");
+    std::fs::write(&stale, b"partial").unwrap();
+    let (ok, _, err) =
+        mofusion(&["generate", "--seconds", "1", "--steps", "2", "--quiet", "-o", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp-"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -176,3 +176,39 @@ fn tokenizers() {
         let _ = bpe.encode(&text, &mut ids);
     });
 }
+
+#[test]
+fn text_encoder_files_and_rename_rules() {
+    use mofusion_export::convert::{parse_rules, rename, WeightType};
+    // a text-encoder file: the tiny BERT with a vocabulary of its embedding's size
+    let ck = mofusion_export::checkpoint::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("data/text/tiny-bert.safetensors"),
+        None,
+    )
+    .unwrap();
+    let rows = ck.tensors["embeddings.word_embeddings.weight"].shape[0];
+    let vocab: Vec<String> = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", "a", "person", "walk", "##s"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain((9..rows).map(|i| format!("t{i}")))
+        .collect();
+    let file = mofusion_export::text_encoder::convert_text(
+        &ck,
+        mofusion_core::text::TextArch::Bert,
+        4,
+        Some(1e-12),
+        WeightType::F32,
+        Some(&vocab.join("\n")),
+    )
+    .unwrap();
+    campaign("text-encoder", &file.bytes, &|b| {
+        if let Ok(m) = mofusion_runtime::text::TextModel::from_bytes(b) {
+            let _ = m.encode_text(&mofusion_core::Scalar, "a person walks");
+        }
+    });
+    campaign("rename-rules", b"# from the training repo\nnet.unet. -> \nmid.attn -> mid_attn\n. -> ..\n", &|b| {
+        if let Ok(rules) = std::str::from_utf8(b).map_err(|_| ()).and_then(|t| parse_rules(t).map_err(|_| ())) {
+            let _ = rename("net.unet.mid.attn.to_q.weight", &rules);
+        }
+    });
+}

@@ -87,3 +87,24 @@ fn real_minilm_matches_transformers() {
         assert!(e <= b, "{}: {e}", wt.as_str());
     }
 }
+
+#[test]
+fn a_vocabulary_longer_than_the_embedding_is_refused_at_load() {
+    let ck = checkpoint::read(&data("tiny-bert.safetensors"), None).unwrap();
+    let rows = ck.tensors["embeddings.word_embeddings.weight"].shape[0];
+    let vocab: String = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain((5..rows + 3).map(|i| format!("tok{i}")))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let want = format!("the tokenizer's vocabulary has {} entries, the encoder embeds {rows}", rows + 3);
+    // refused when converting, and when loading a file made some other way
+    let e = convert_text(&ck, TextArch::Bert, 4, Some(1e-12), WeightType::F32, Some(&vocab)).err().unwrap();
+    assert!(e.to_string().contains(&want), "{e}");
+    let done = convert_text(&ck, TextArch::Bert, 4, Some(1e-12), WeightType::F32, None).unwrap();
+    let mut raw = mofusion_tests::RawFile::from_bytes(&done.bytes);
+    raw.metadata.insert("tokenizer".into(), vocab);
+    let e = TextModel::from_bytes(&raw.to_bytes()).err().expect("refused").to_string();
+    assert_eq!(e, format!("not a valid safetensors model file: {want}"));
+}
