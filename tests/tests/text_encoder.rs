@@ -100,11 +100,13 @@ fn a_vocabulary_longer_than_the_embedding_is_refused_at_load() {
         .join("\n");
     let want = format!("the tokenizer's vocabulary has {} entries, the encoder embeds {rows}", rows + 3);
     // refused when converting, and when loading a file made some other way
-    let e = convert_text(&ck, TextArch::Bert, 4, Some(1e-12), WeightType::F32, Some(&vocab)).err().unwrap();
+    let Err(e) = convert_text(&ck, TextArch::Bert, 4, Some(1e-12), WeightType::F32, Some(&vocab)) else {
+        panic!("a vocabulary past the embedding converted")
+    };
     assert!(e.to_string().contains(&want), "{e}");
     let done = convert_text(&ck, TextArch::Bert, 4, Some(1e-12), WeightType::F32, None).unwrap();
     let mut raw = mofusion_tests::RawFile::from_bytes(&done.bytes);
     raw.metadata.insert("tokenizer".into(), vocab);
-    let e = TextModel::from_bytes(&raw.to_bytes()).err().expect("refused").to_string();
-    assert_eq!(e, format!("not a valid safetensors model file: {want}"));
+    let Err(e) = TextModel::from_bytes(&raw.to_bytes()) else { panic!("a vocabulary past the embedding loaded") };
+    assert_eq!(e.to_string(), format!("not a valid safetensors model file: {want}"));
 }
