@@ -254,10 +254,19 @@ pub mod x86 {
         s
     }
 
+    /// `vpdpwssd` written out: LLVM otherwise lowers `_mm512_dpwssd_epi32` to `vpmaddwd` +
+    /// `vpaddd` (two instructions for one: the kernel ran at 1.2× the f32 one instead of ~2×).
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
     #[inline]
-    unsafe fn dot512_vnni(acc: __m512i, a: __m512i, b: __m512i) -> __m512i {
-        _mm512_dpwssd_epi32(acc, a, b)
+    unsafe fn dot512_vnni(mut acc: __m512i, a: __m512i, b: __m512i) -> __m512i {
+        core::arch::asm!(
+            "vpdpwssd {acc}, {a}, {b}",
+            acc = inout(zmm_reg) acc,
+            a = in(zmm_reg) a,
+            b = in(zmm_reg) b,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+        acc
     }
     #[target_feature(enable = "avx512f,avx512bw")]
     #[inline]
