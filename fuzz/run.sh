@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Fuzz every target for SECONDS each (default 120), seeded from the test data; a crash lands
-# in fuzz/artifacts/<target>/ (commit it under tests/data/ as a regression input).
-#     cargo install cargo-fuzz && bash fuzz/run.sh 300
+# Fuzz every target (or those listed) for SECONDS each (default 120), seeded from the test
+# data; a crash lands in fuzz/artifacts/<target>/ (commit it under tests/data/ as a regression
+# input).
+#     cargo install cargo-fuzz && bash fuzz/run.sh 300 ["audio npy"]
 set -euo pipefail
 cd "$(dirname "$0")"
 seconds="${1:-120}"
@@ -25,8 +26,13 @@ print('\\n'.join(['[PAD]', '[UNK]', '[CLS]', '[SEP]', '[MASK]'] + ['walk', 'wave
 (cd .. && cargo build -q --release -p mofusion-export && ./target/release/mofusion-export text-encoder \
   tests/data/text/tiny-bert.safetensors --arch bert --heads 4 --vocab fuzz/corpus/vocab.txt -o fuzz/corpus/text_encoder/bert.safetensors)
 mkdir -p corpus/rename_rules && printf "# from the training repo\nnet.unet. -> \nmid.attn -> mid_attn\n" > corpus/rename_rules/a
-for t in model_file pickle bvh npy audio tokenizers c_request text_encoder rename_rules; do
+# targets list (default: all); each keeps going past a crash (-fork=1 -ignore_crashes=1: the
+# known upstream symphonia overflows would otherwise end the audio run at once), every crash
+# written to artifacts/<target>/
+targets="${2:-model_file pickle bvh npy audio tokenizers c_request text_encoder rename_rules}"
+for t in $targets; do
   echo "== $t for $seconds s"
-  cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 2>&1 \
-    | grep -E "^#[0-9]+ *DONE|^Done|SUMMARY|ERROR|crash-|timeout-|oom-" || true
+  cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 \
+    -fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1 2>&1 \
+    | grep -E "^#[0-9]+: cov|^INFO: fuzzed|crash-|timeout-|oom-" | tail -4 || true
 done

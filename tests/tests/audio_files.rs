@@ -162,7 +162,11 @@ fn rates_and_lengths_are_bounded_before_decoding() {
 /// build; a wrap in release). Either way: an error, not a crash.
 #[test]
 fn the_fuzzer_s_adpcm_overflow_is_an_error() {
-    let e = decode_file(&file("fuzz-adpcm-overflow.wav")).unwrap_err();
-    let m = e.to_string();
-    assert!(m.contains("adpcm") || m.contains("the decoder failed on this file"), "{m}");
+    // the second: found by the 280 s run of 2026-12-13, a multiplication overflowing in the
+    // same decoder
+    for name in ["fuzz-adpcm-overflow.wav", "fuzz-adpcm-multiply.wav"] {
+        let e = decode_file(&file(name)).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("adpcm") || m.contains("the decoder failed on this file"), "{name}: {m}");
+    }
 }
