@@ -5,9 +5,9 @@
 //! operations element by element, never contracted into fused multiply-adds, give the same
 //! bits at any width.
 
-/// An activation a backend applies ([`crate::Compute::activation`]): element-wise, or the
-/// attention's softmax over rows.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// An activation a backend applies ([`crate::Compute::activation`]): element-wise, or a
+/// per-row operation (the attention's softmax, LayerNorm).
+#[derive(Clone, Copy, Debug)]
 pub enum Activation<'a> {
     Mish,
     Gelu,
@@ -19,6 +19,8 @@ pub enum Activation<'a> {
         key_bias: Option<&'a [f32]>,
         causal: bool,
     },
+    /// [`super::LayerNorm::rows_in_place`] over rows of its width.
+    LayerNorm(super::LayerNorm<'a>),
 }
 
 impl Activation<'_> {
@@ -32,6 +34,7 @@ impl Activation<'_> {
             Activation::Softmax { keys, scale, key_bias, causal } => {
                 super::attention::softmax_rows(xs, keys, scale, key_bias, causal)
             }
+            Activation::LayerNorm(norm) => norm.rows_in_place(xs),
         }
     }
 }

@@ -3,6 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
+use crate::nn::Activation;
 use crate::tensor::{f32_tensor, WeightSource};
 
 /// `torch.nn.GroupNorm(groups, channels)` over `[frames, channels]`: each group of
@@ -37,7 +38,7 @@ impl<'w> GroupNorm<'w> {
     }
 
     /// Each group's mean and 1/√(var + eps) over `x` `[frames, channels]`: per group, the
-    /// rows' partial sums added in row order (two passes: the mean, then the squared
+    /// rows' partial sums ([`sum8`]) added in row order (two passes: the mean, then the squared
     /// deviations).
     pub fn stats(&self, x: &[f32], frames: usize) -> GroupStats {
         let c = self.weight.len();
@@ -47,14 +48,14 @@ impl<'w> GroupNorm<'w> {
         let groups = self.groups.min(MAX_GROUPS);
         for row in x.chunks_exact(c).take(frames) {
             for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
-                st.mean[g] += cols.iter().map(|&v| v as f64).sum::<f64>();
+                st.mean[g] += sum8(cols, |v| v as f64);
             }
         }
         st.mean[..groups].iter_mut().for_each(|m| *m /= count);
         for row in x.chunks_exact(c).take(frames) {
             for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
                 let mean = st.mean[g];
-                st.inv[g] += cols.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>();
+                st.inv[g] += sum8(cols, |v| (v as f64 - mean) * (v as f64 - mean));
             }
         }
         st.inv[..groups].iter_mut().for_each(|v| *v = 1.0 / libm::sqrt(*v / count + self.eps));
@@ -100,26 +101,51 @@ impl<'w> LayerNorm<'w> {
         Ok(LayerNorm { weight, bias, eps })
     }
 
-    /// `x` `[rows, width]` → `y` `[rows, width]`, rows in parallel on `cx`.
+    /// `x` `[rows, width]` → `y` `[rows, width]`, rows in parallel on `cx` (each chunk copied,
+    /// then normalised in place by [`Activation::LayerNorm`], which a backend may compile for
+    /// wider vectors).
     pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32]) {
         let w = self.weight.len();
         let per = super::rows_per_chunk(w);
         cx.for_each_chunk(&mut y[..rows * w], per * w, &|i, yc| {
-            self.forward_rows(&x[i * per * w..], yc.len() / w, yc);
+            yc.copy_from_slice(&x[i * per * w..i * per * w + yc.len()]);
+            cx.activation(Activation::LayerNorm(*self), yc);
         });
     }
 
-    fn forward_rows(&self, x: &[f32], rows: usize, y: &mut [f32]) {
+    /// Each `width`-long row of `y` normalised in place: mean and variance in float64 over
+    /// [`sum8`]'s fixed order, then scale and shift.
+    #[inline(always)]
+    pub fn rows_in_place(&self, y: &mut [f32]) {
         let w = self.weight.len();
-        for (xr, yr) in x.chunks_exact(w).zip(y.chunks_exact_mut(w)).take(rows) {
-            let mean = xr.iter().map(|&v| v as f64).sum::<f64>() / w as f64;
-            let var = xr.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>() / w as f64;
+        for yr in y.chunks_exact_mut(w) {
+            let mean = sum8(yr, |v| v as f64) / w as f64;
+            let var = sum8(yr, |v| (v as f64 - mean) * (v as f64 - mean)) / w as f64;
             let inv = 1.0 / libm::sqrt(var + self.eps);
-            for ch in 0..w {
-                yr[ch] = ((xr[ch] as f64 - mean) * inv) as f32 * self.weight[ch] + self.bias[ch];
+            for ((v, &g), &b) in yr.iter_mut().zip(self.weight).zip(self.bias) {
+                *v = ((*v as f64 - mean) * inv) as f32 * g + b;
             }
         }
     }
+}
+
+/// Σ f(x) over `xs` in 8 interleaved float64 partial sums (lane i takes elements i, i + 8, …),
+/// added pairwise at the end: one fixed order, so the same bits at any vector width (a single
+/// running sum is a chain no vector unit can shorten).
+#[inline(always)]
+pub fn sum8(xs: &[f32], f: impl Fn(f32) -> f64) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = xs.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(v);
+        }
+    }
+    for (a, &v) in acc.iter_mut().zip(rest) {
+        *a += f(v);
+    }
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
 }
 
 #[cfg(test)]
