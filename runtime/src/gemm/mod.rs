@@ -60,6 +60,14 @@ impl Out {
     fn shifted(self, by: usize) -> Out {
         Out { ptr: self.ptr.wrapping_add(by), ..self }
     }
+
+    /// The `rows × cols` tile of C at `(i0, j0)`, added into when `add`, with int8 column
+    /// scales `scale` (null for f32 kernels).
+    fn tile(self, i0: usize, j0: usize, rows: usize, cols: usize, add: bool, scale: *const f32) -> Tile {
+        // (i0, j0) is inside C (the callers' bounds checks), so the offset stays in it
+        let c = self.ptr.wrapping_add(i0 * self.rs + j0 * self.cs);
+        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale }
+    }
 }
 
 /// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
@@ -244,16 +252,7 @@ fn block_q16(
             let bp = b.panel(panel, k0, kc, &mut bbuf);
             for s in 0..strips {
                 let i0 = rows.start + s * mr;
-                let tile = Tile {
-                    // SAFETY (of the pointer arithmetic): (i0, j0) is inside C
-                    c: unsafe { out.ptr.add(i0 * out.rs + j0 * out.cs) },
-                    rs: out.rs,
-                    cs: out.cs,
-                    rows: mr.min(rows.end - i0),
-                    cols: nr.min(n - j0),
-                    add,
-                    scale: b.scale(j0),
-                };
+                let tile = out.tile(i0, j0, mr.min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));
                 // SAFETY: the strip (quantised above) holds mr × 2·⌈kc/2⌉ i16, the panel as
                 // many per column, the scales cover the strip's rows and the panel's columns,
                 // and the tile lies inside C and belongs to this task alone
@@ -306,16 +305,7 @@ fn block<T: KernelFor>(
                 } else {
                     Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }
                 };
-                let tile = Tile {
-                    // SAFETY (of the pointer arithmetic): (i0, j0) is inside C
-                    c: unsafe { out.ptr.add(i0 * out.rs + j0 * out.cs) },
-                    rs: out.rs,
-                    cs: out.cs,
-                    rows: mr.min(rows.end - i0),
-                    cols: nr.min(n - j0),
-                    add,
-                    scale: core::ptr::null(),
-                };
+                let tile = out.tile(i0, j0, mr.min(rows.end - i0), nr.min(n - j0), add, core::ptr::null());
                 // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
                 // inside it by the bounds check; packed: written above), the panel kc × nr
                 // elements, and the tile lies inside C and belongs to this task alone
