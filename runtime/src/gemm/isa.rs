@@ -67,7 +67,23 @@ impl Isa {
         }
     }
 
-    /// Rows of a tile.
+    /// Rows of a tile for a product of `m` rows: the full tile, or for AVX-512 the short one
+    /// when its strips cost less (a strip costs its rows plus [`STRIP_COST`] rows' worth:
+    /// loading B and writing C). Either gives the same bits; only the speed differs.
+    pub fn mr_for(self, m: usize) -> usize {
+        let full = self.mr();
+        #[cfg(target_arch = "x86_64")]
+        if self == Isa::Avx512 {
+            let short = kernels::x86::AVX512_MR_SHORT;
+            let cost = |mr: usize| m.div_ceil(mr) * (mr + STRIP_COST);
+            if cost(short) < cost(full) {
+                return short;
+            }
+        }
+        full
+    }
+
+    /// Rows of the full tile.
     pub fn mr(self) -> usize {
         match self {
             #[cfg(target_arch = "x86_64")]
@@ -78,12 +94,22 @@ impl Isa {
         }
     }
 
-    /// The int8 × 16-bit kernel (AVX-512 takes `vpdpwssd` when the CPU has VNNI: the same
-    /// integers).
-    pub fn kernel_q16(self) -> super::q16::KernelQ {
+    /// The int8 × 16-bit kernel for tiles of `mr` rows ([`Isa::mr_for`]; AVX-512 takes
+    /// `vpdpwssd` when the CPU has VNNI: the same integers).
+    pub fn kernel_q16(self, mr: usize) -> super::q16::KernelQ {
+        #[cfg(target_arch = "x86_64")]
+        let short = mr == kernels::x86::AVX512_MR_SHORT;
         match self {
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => super::q16::x86::avx512_vnni,
+            Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => {
+                if short {
+                    super::q16::x86::avx512_vnni_short
+                } else {
+                    super::q16::x86::avx512_vnni
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 if short => super::q16::x86::avx512_short,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => super::q16::x86::avx512,
             #[cfg(target_arch = "x86_64")]
@@ -104,16 +130,23 @@ impl Isa {
     }
 }
 
+/// A strip's fixed cost in rows' worth of work, for [`Isa::mr_for`] (measured: 15-row
+/// products run 1.6× faster in two 8-row strips than in 12 + 3, 60-row ones slower in 8s).
+const STRIP_COST: usize = 4;
+
 /// The kernel of each instruction set for one element type of B.
 pub trait KernelFor: Elem {
-    fn kernel(isa: Isa) -> Kernel<Self>;
+    /// The kernel for tiles of `mr` rows ([`Isa::mr_for`]).
+    fn kernel(isa: Isa, mr: usize) -> Kernel<Self>;
 }
 
 macro_rules! kernel_for {
-    ($t:ty, $avx512:ident, $avx2:ident) => {
+    ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident) => {
         impl KernelFor for $t {
-            fn kernel(isa: Isa) -> Kernel<$t> {
+            fn kernel(isa: Isa, mr: usize) -> Kernel<$t> {
                 match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx512 if mr == kernels::x86::AVX512_MR_SHORT => kernels::x86::$avx512_short,
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx512 => kernels::x86::$avx512,
                     #[cfg(target_arch = "x86_64")]
@@ -125,5 +158,5 @@ macro_rules! kernel_for {
     };
 }
 
-kernel_for!(f32, avx512_f32, avx2_f32);
-kernel_for!(f16, avx512_f16, avx2_f16);
+kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32);
+kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16);

@@ -98,13 +98,17 @@ pub unsafe fn portable<T: Elem>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
 
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
-    //! AVX-512 (12 × 32 tile, 24 zmm accumulators) and AVX2 + FMA (6 × 16, 12 ymm).
+    //! AVX-512 (12 × 32 tile, 24 zmm accumulators, or 8 × 32 for short products) and AVX2 +
+    //! FMA (6 × 16, 12 ymm).
 
     use super::{write_out, Strip, Tile};
     use core::arch::x86_64::*;
     use half::f16;
 
     pub const AVX512_MR: usize = 12;
+    /// The shorter AVX-512 tile's rows (8 × 32, 16 accumulators), for products whose rows
+    /// a 12-row tile would leave mostly empty (15 frames: 12 + 3 against 8 + 7).
+    pub const AVX512_MR_SHORT: usize = 8;
     pub const AVX512_NR: usize = 32;
     pub const AVX2_MR: usize = 6;
     pub const AVX2_NR: usize = 16;
@@ -179,7 +183,7 @@ pub mod x86 {
     }
 
     macro_rules! avx512 {
-        ($name:ident, $t:ty, $load:ident) => {
+        ($name:ident, $t:ty, $load:ident, $mr:expr) => {
             kernel!(
                 $name,
                 "avx512f",
@@ -187,7 +191,7 @@ pub mod x86 {
                 $load,
                 __m512,
                 16,
-                AVX512_MR,
+                $mr,
                 AVX512_NR,
                 _mm512_setzero_ps,
                 _mm512_set1_ps,
@@ -219,8 +223,10 @@ pub mod x86 {
         };
     }
 
-    avx512!(avx512_f32, f32, load512_f32);
-    avx512!(avx512_f16, f16, load512_f16);
+    avx512!(avx512_f32, f32, load512_f32, AVX512_MR);
+    avx512!(avx512_f16, f16, load512_f16, AVX512_MR);
+    avx512!(avx512_f32_short, f32, load512_f32, AVX512_MR_SHORT);
+    avx512!(avx512_f16_short, f16, load512_f16, AVX512_MR_SHORT);
     avx2!(avx2_f32, f32, load256_f32);
     avx2!(avx2_f16, f16, load256_f16);
 }

@@ -127,12 +127,13 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
 fn split(
     pool: &Pool,
     isa: Isa,
+    mr: usize,
     m: usize,
     k: usize,
     n: usize,
     block: &(dyn Fn(core::ops::Range<usize>, core::ops::Range<usize>) + Sync),
 ) {
-    let mc = isa.mr() * MC_STRIPS;
+    let mc = mr * MC_STRIPS;
     let row_blocks = m.div_ceil(mc);
     let col_panels = n.div_ceil(isa.nr());
     let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
@@ -182,7 +183,8 @@ fn run<T: KernelFor>(
         return;
     }
     let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
-    split(pool, isa, m, k, n, &|rows, panels| block(isa, &a, b, out, rows, panels, k, n, accumulate));
+    let mr = isa.mr_for(m);
+    split(pool, isa, mr, m, k, n, &|rows, panels| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
 }
 
 /// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`q16`]).
@@ -204,12 +206,12 @@ fn run_q16(
     let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
     // tasks take rows (whole strips, as evenly as the threads allow: one task each), every
     // column panel, so each row is quantised by one task only
-    let mr = isa.mr();
+    let mr = isa.mr_for(m);
     let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
     let mc = m.div_ceil(mr).div_ceil(threads).min(MC_STRIPS) * mr;
     let panels = n.div_ceil(isa.nr());
     pool.run(m.div_ceil(mc), &|t: usize| {
-        block_q16(isa, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
+        block_q16(isa, mr, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
     });
 }
 
@@ -217,6 +219,7 @@ fn run_q16(
 #[allow(clippy::too_many_arguments)]
 fn block_q16(
     isa: Isa,
+    mr: usize,
     a: &MatRef,
     b: &dyn q16::PairPanels,
     out: Out,
@@ -226,11 +229,11 @@ fn block_q16(
     n: usize,
     accumulate: bool,
 ) {
-    let (mr, nr) = (isa.mr(), isa.nr());
+    let nr = isa.nr();
     if k == 0 {
         return zero(out, rows, panels, nr, n, accumulate);
     }
-    let kernel = isa.kernel_q16();
+    let kernel = isa.kernel_q16(mr);
     let mut bbuf = [MaybeUninit::<i16>::uninit(); KC * NR_MAX];
     // not zeroed: quantise_strip writes every element the kernel reads
     let mut abuf = [MaybeUninit::<i16>::uninit(); MR_MAX * MC_STRIPS * KC];
@@ -263,10 +266,12 @@ fn block_q16(
     }
 }
 
-/// One row block of C over some column panels, k block by k block.
+/// One row block of C over some column panels, k block by k block, in strips of `mr` rows
+/// ([`Isa::mr_for`]).
 #[allow(clippy::too_many_arguments)]
 fn block<T: KernelFor>(
     isa: Isa,
+    mr: usize,
     a: &MatRef,
     b: &dyn Panels<T>,
     out: Out,
@@ -276,11 +281,11 @@ fn block<T: KernelFor>(
     n: usize,
     accumulate: bool,
 ) {
-    let (mr, nr) = (isa.mr(), isa.nr());
+    let nr = isa.nr();
     if k == 0 {
         return zero(out, rows, panels, nr, n, accumulate);
     }
-    let kernel = T::kernel(isa);
+    let kernel = T::kernel(isa, mr);
     // not zeroed: every element read is written first (panels and strips are padded)
     let mut bbuf = [MaybeUninit::<T>::uninit(); KC * NR_MAX];
     let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * MC_STRIPS * KC];

@@ -156,10 +156,10 @@ pub unsafe fn portable(a: *const i16, ars: usize, b: *const i16, kc2: usize, t: 
 
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
-    //! AVX-512 (12 × 32: `vpdpwssd` with VNNI, else `vpmaddwd` + `vpaddd`) and AVX2 (6 × 16,
-    //! `vpmaddwd` + `vpaddd`): the f32 kernels' tiles.
+    //! AVX-512 (12 × 32 or the short 8 × 32: `vpdpwssd` with VNNI, else `vpmaddwd` + `vpaddd`)
+    //! and AVX2 (6 × 16, `vpmaddwd` + `vpaddd`): the f32 kernels' tiles.
 
-    use super::super::kernels::x86::{AVX2_MR, AVX2_NR, AVX512_MR, AVX512_NR};
+    use super::super::kernels::x86::{AVX2_MR, AVX2_NR, AVX512_MR, AVX512_MR_SHORT, AVX512_NR};
     use super::{write_out, Tile};
     use core::arch::x86_64::*;
     use core::mem::MaybeUninit;
@@ -299,11 +299,49 @@ pub mod x86 {
         _mm512_set1_ps
     );
     kernel!(
+        avx512_vnni_short,
+        "avx512f,avx512bw,avx512vnni",
+        __m512i,
+        16,
+        AVX512_MR_SHORT,
+        AVX512_NR,
+        _mm512_setzero_si512,
+        _mm512_loadu_si512,
+        _mm512_set1_epi32,
+        dot512_vnni,
+        _mm512_cvtepi32_ps,
+        _mm512_mul_ps,
+        _mm512_add_ps,
+        _mm512_loadu_ps,
+        _mm512_storeu_ps,
+        _mm512_storeu_si512,
+        _mm512_set1_ps
+    );
+    kernel!(
         avx512,
         "avx512f,avx512bw",
         __m512i,
         16,
         AVX512_MR,
+        AVX512_NR,
+        _mm512_setzero_si512,
+        _mm512_loadu_si512,
+        _mm512_set1_epi32,
+        dot512,
+        _mm512_cvtepi32_ps,
+        _mm512_mul_ps,
+        _mm512_add_ps,
+        _mm512_loadu_ps,
+        _mm512_storeu_ps,
+        _mm512_storeu_si512,
+        _mm512_set1_ps
+    );
+    kernel!(
+        avx512_short,
+        "avx512f,avx512bw",
+        __m512i,
+        16,
+        AVX512_MR_SHORT,
         AVX512_NR,
         _mm512_setzero_si512,
         _mm512_loadu_si512,

@@ -39,18 +39,18 @@ impl<'a> TermB<'a> {
 
     /// Rows `rows` of this term's product added into C (from the term's first row), in
     /// row blocks the kernels' buffers hold.
-    fn add(&self, isa: Isa, a: &MatRef, out: Out, rows: Range<usize>, k: usize, n: usize) {
+    fn add(&self, isa: Isa, mr: usize, a: &MatRef, out: Out, rows: Range<usize>, k: usize, n: usize) {
         let panels = 0..n.div_ceil(isa.nr());
-        let mc = isa.mr() * MC_STRIPS;
+        let mc = mr * MC_STRIPS;
         for r0 in rows.clone().step_by(mc) {
             let r = r0..(r0 + mc).min(rows.end);
             match self {
-                TermB::F32(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
-                TermB::F32Packed(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
-                TermB::F16(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
-                TermB::F16Packed(b) => block(isa, a, b, out, r, panels.clone(), k, n, true),
-                TermB::Q16(b) => block_q16(isa, a, b, out, r, panels.clone(), k, n, true),
-                TermB::Q16Packed(b) => block_q16(isa, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F32(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F32Packed(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F16(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::F16Packed(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Q16(b) => block_q16(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Q16Packed(b) => block_q16(isa, mr, a, b, out, r, panels.clone(), k, n, true),
             }
         }
     }
@@ -78,7 +78,7 @@ pub fn gemm_weight_sum<'a>(
     let work: usize = terms.iter().map(|t| t.m * k.max(1) * n).sum();
     let bs: [Option<TermB>; MAX_TERMS] =
         core::array::from_fn(|i| terms.get(i).map(|t| TermB::new(isa, &t.b, k, n, packed(&t.b))));
-    let mr = isa.mr();
+    let mr = isa.mr_for(rows);
     let threads = if work < PARALLEL_WORK { 1 } else { pool.threads() };
     // bands of whole strips, one per thread
     let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
@@ -89,7 +89,7 @@ pub fn gemm_weight_sum<'a>(
             let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
             if lo < hi {
                 let at = out.shifted(t.c_row0 * n);
-                b.add(isa, &t.a, at, lo - t.c_row0..hi - t.c_row0, k, n);
+                b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, k, n);
             }
         }
     });
