@@ -16,14 +16,18 @@ const EXP_HI: f32 = 88.376_26;
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     let xc = x.clamp(EXP_LO, EXP_HI);
-    let n = (xc * core::f32::consts::LOG2_E + ROUND) - ROUND;
+    let shifted = xc * core::f32::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
+    // n as an integer from the bits of n + 1.5·2²³ (its low mantissa bits): `n as i32` is a
+    // saturating conversion, which LLVM takes out of the vector one lane at a time
+    let ni = shifted.to_bits() as i32 - ROUND.to_bits() as i32;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
     let p = (((((1.987_569_1e-4 * r + 1.398_2e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r + 0.166_666_65) * r
         + 0.5)
         * (r * r)
         + r
         + 1.0;
-    let v = p * f32::from_bits(((n as i32 + 127) << 23) as u32);
+    let v = p * f32::from_bits(((ni + 127) << 23) as u32);
     if x < EXP_LO {
         0.0
     } else if x > EXP_HI {
