@@ -51,29 +51,57 @@ pub fn attend(
 }
 
 /// Each `keys`-long row i of `scores`: `s ← s · scale (+ key_bias)`, keys after i set to −∞
-/// when `causal`, then softmax (max subtracted; the fast exponential).
+/// when `causal`, then softmax (max subtracted; the fast exponential; the sum in [`LANES`]
+/// interleaved partial sums added pairwise: one fixed order, so the same bits at any vector
+/// width, where a single running sum is a chain no vector unit can shorten).
 #[inline(always)]
 pub fn softmax_rows(scores: &mut [f32], keys: usize, scale: f32, key_bias: Option<&[f32]>, causal: bool) {
     for (i, row) in scores.chunks_exact_mut(keys).enumerate() {
-        // (the exponentials in a loop of their own, the sums in order in another: the first
-        // vectorises, the order of the sums is kept)
-        for (j, s) in row.iter_mut().enumerate() {
-            *s *= scale;
-            if let Some(b) = key_bias {
-                *s += b[j];
-            }
-            if causal && j > i {
-                *s = f32::NEG_INFINITY;
-            }
+        match key_bias {
+            Some(b) => row.iter_mut().zip(b).for_each(|(s, &b)| *s = *s * scale + b),
+            None => row.iter_mut().for_each(|s| *s *= scale),
         }
-        let max = row.iter().fold(f32::NEG_INFINITY, |m, &s| m.max(s));
+        if causal && i + 1 < keys {
+            row[i + 1..].iter_mut().for_each(|s| *s = f32::NEG_INFINITY);
+        }
+        // the largest score: the same value in any order (±0 aside, which subtract alike)
+        let max = lanes(row, f32::NEG_INFINITY, f32::max, |s| s);
         for s in row.iter_mut() {
             *s = super::fastmath::exp(*s - max);
         }
-        let sum = row.iter().fold(0.0f32, |a, &s| a + s);
+        let sum = lanes(row, 0.0, |a, b| a + b, |s| s);
         let inv = 1.0 / sum;
         row.iter_mut().for_each(|s| *s *= inv);
     }
+}
+
+/// Partial results of [`lanes`].
+pub const LANES: usize = 16;
+
+/// `op` folded over `f(x)` for `xs` in [`LANES`] interleaved partial results (lane l takes
+/// elements l, l + 16, …, each from `init`), then combined pairwise: lanes l and l + 8, then
+/// l and l + 4, l + 2, l + 1.
+#[inline(always)]
+pub fn lanes(xs: &[f32], init: f32, op: impl Fn(f32, f32) -> f32, f: impl Fn(f32) -> f32) -> f32 {
+    let mut acc = [init; LANES];
+    let chunks = xs.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a = op(*a, f(v));
+        }
+    }
+    for (a, &v) in acc.iter_mut().zip(rest) {
+        *a = op(*a, f(v));
+    }
+    let mut width = LANES / 2;
+    while width > 0 {
+        for l in 0..width {
+            acc[l] = op(acc[l], acc[l + width]);
+        }
+        width /= 2;
+    }
+    acc[0]
 }
 
 #[cfg(test)]
