@@ -21,6 +21,14 @@ pub enum Activation<'a> {
     },
     /// [`super::LayerNorm::rows_in_place`] over rows of its width.
     LayerNorm(super::LayerNorm<'a>),
+    /// A convolution block's output pass over rows of the norm's channels: each row
+    /// normalised by [`super::GroupNorm::apply`] with `stats`, then Mish, then `add` (one
+    /// value per channel) added when given.
+    GroupNormMish {
+        norm: super::GroupNorm<'a>,
+        stats: &'a super::GroupStats,
+        add: Option<&'a [f32]>,
+    },
 }
 
 impl Activation<'_> {
@@ -35,6 +43,15 @@ impl Activation<'_> {
                 super::attention::softmax_rows(xs, keys, scale, key_bias, causal)
             }
             Activation::LayerNorm(norm) => norm.rows_in_place(xs),
+            Activation::GroupNormMish { norm, stats, add } => {
+                for row in xs.chunks_exact_mut(norm.weight.len()) {
+                    norm.apply(row, stats);
+                    mish(row);
+                    if let Some(add) = add {
+                        row.iter_mut().zip(add).for_each(|(v, t)| *v += t);
+                    }
+                }
+            }
         }
     }
 }

@@ -63,7 +63,7 @@ impl<'w> GroupNorm<'w> {
     }
 
     /// Normalise one row `[channels]` with `stats`, then scale and shift.
-    #[inline]
+    #[inline(always)]
     pub fn apply(&self, row: &mut [f32], stats: &GroupStats) {
         for (g, cols) in row.chunks_exact_mut(stats.per).enumerate() {
             let (mean, inv) = (stats.mean[g], stats.inv[g]);

@@ -36,15 +36,8 @@ impl<'w> Conv1dBlock<'w> {
         let y = &mut y[..frames * o];
         self.conv.forward(cx, x, frames, y, false);
         let stats = self.norm.stats(y, frames);
-        for_rows(cx, y, o, &|rows| {
-            for row in rows.chunks_exact_mut(o) {
-                self.norm.apply(row, &stats);
-                cx.activation(Activation::Mish, row);
-                if let Some(add) = add {
-                    row.iter_mut().zip(add).for_each(|(v, t)| *v += t);
-                }
-            }
-        });
+        let pass = Activation::GroupNormMish { norm: self.norm, stats: &stats, add };
+        for_rows(cx, y, o, &|rows| cx.activation(pass, rows));
     }
 }
 
