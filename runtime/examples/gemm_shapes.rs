@@ -1,0 +1,48 @@
+//! Packed f32/int8 products of the deep U-Net levels' shapes, B hot (one matrix) or cold
+//! (cycling through 32 MB of matrices, as a step does).
+//! `cargo run --release -p mofusion-runtime --example gemm_shapes`
+use mofusion::gemm::{self, Isa, Packed};
+use mofusion::pool::Pool;
+use mofusion_core::compute::WeightMat;
+use mofusion_core::{MatMut, MatRef, Weight};
+use std::time::Instant;
+
+fn main() {
+    let isa = Isa::detect();
+    let threads: usize = std::env::args().nth(1).map_or(1, |s| s.parse().unwrap());
+    let pool = Pool::new(threads);
+    for &(m, k, n) in
+        &[(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)]
+    {
+        let bytes = 4 * k * n;
+        let copies = (32 << 20) / bytes;
+        let w: Vec<f32> = (0..k * n).map(|i| ((i * 7919 % 1000) as f32) * 1e-3 - 0.5).collect();
+        let packs: Vec<Packed> = (0..copies)
+            .map(|_| Packed::new(isa, &WeightMat { weight: Weight::F32(&w), offset: 0, rs: n, cs: 1 }, k, n))
+            .collect();
+        let a: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 97) as f32) * 0.01).collect();
+        let mut c = vec![0.0f32; m * n];
+        for (label, count) in [("hot", 1), ("cold", copies)] {
+            let reps = 20000usize.max(copies * 4);
+            let t0 = Instant::now();
+            for r in 0..reps {
+                let b = &packs[r % count];
+                gemm::gemm_packed(
+                    &pool,
+                    m,
+                    MatRef { data: &a, offset: 0, rs: k, cs: 1 },
+                    b,
+                    MatMut::rows(&mut c, n),
+                    false,
+                );
+            }
+            let dt = t0.elapsed().as_secs_f64() / reps as f64;
+            println!(
+                "{m}x{k}x{n} {label}: {:.2} µs, {:.1} GFLOP/s, B {:.1} GB/s",
+                dt * 1e6,
+                2.0 * (m * k * n) as f64 / dt * 1e-9,
+                bytes as f64 / dt * 1e-9
+            );
+        }
+    }
+}
