@@ -135,8 +135,18 @@ struct Case {
 
 fn cases() -> Vec<Case> {
     let mut v = Vec::new();
-    let sizes =
-        [(1, 1, 1), (3, 5, 2), (17, 33, 9), (65, 0, 20), (4, 7, 16), (120, 63, 8), (70, 300, 40), (304, 256, 33)];
+    // m = 1, 3, 4, 15 take the short AVX-512 tile (15: one strip of A in place, one packed)
+    let sizes = [
+        (1, 1, 1),
+        (3, 5, 2),
+        (17, 33, 9),
+        (65, 0, 20),
+        (4, 7, 16),
+        (120, 63, 8),
+        (70, 300, 40),
+        (304, 256, 33),
+        (15, 40, 70),
+    ];
     for (i, &(m, k, n)) in sizes.iter().enumerate() {
         for flags in 0..4u32 {
             let (a_t, b_t) = (flags & 1 == 1, flags & 2 == 2);

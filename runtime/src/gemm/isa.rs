@@ -160,3 +160,20 @@ macro_rules! kernel_for {
 
 kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32);
 kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_products_take_the_short_tile() {
+        // the conformance suite's m = 1, 3, 4 and 15 run the short AVX-512 kernels
+        #[cfg(target_arch = "x86_64")]
+        {
+            let picks: Vec<usize> = [1, 3, 4, 15, 17, 30, 60, 120].map(|m| Isa::Avx512.mr_for(m)).to_vec();
+            assert_eq!(picks, [8, 8, 8, 8, 12, 12, 12, 12]);
+            assert_eq!(Isa::Avx2.mr_for(15), 6);
+        }
+        assert_eq!(Isa::Portable.mr_for(15), 4);
+    }
+}
