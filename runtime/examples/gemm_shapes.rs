@@ -1,5 +1,5 @@
 //! Packed f32/int8 products of the deep U-Net levels' shapes, B hot (one matrix) or cold
-//! (cycling through 32 MB of matrices, as a step does).
+//! (cycling through 32 MB of matrices, as a step does); `INT8=1` for int8 weights.
 //! `cargo run --release -p mofusion-runtime --example gemm_shapes`
 use mofusion::gemm::{self, Isa, Packed};
 use mofusion::pool::Pool;
@@ -17,8 +17,12 @@ fn main() {
         let bytes = 4 * k * n;
         let copies = (32 << 20) / bytes;
         let w: Vec<f32> = (0..k * n).map(|i| ((i * 7919 % 1000) as f32) * 1e-3 - 0.5).collect();
+        let q: Vec<i8> = w.iter().map(|v| (v * 254.0) as i8).collect();
+        let scale = vec![1.0f32 / 127.0; n];
+        let int8 = std::env::var("INT8").is_ok();
+        let weight = if int8 { Weight::I8 { q: &q, scale: &scale } } else { Weight::F32(&w) };
         let packs: Vec<Packed> = (0..copies)
-            .map(|_| Packed::new(isa, &WeightMat { weight: Weight::F32(&w), offset: 0, rs: n, cs: 1 }, k, n))
+            .map(|_| Packed::new(isa, &WeightMat { weight, offset: 0, rs: n, cs: 1 }, k, n))
             .collect();
         let a: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 97) as f32) * 0.01).collect();
         let mut c = vec![0.0f32; m * n];

@@ -16,8 +16,9 @@ pub use linear::Linear;
 pub use norm::{GroupNorm, GroupStats, LayerNorm, MAX_GROUPS};
 
 /// Elements per task of a row-parallel pass (norms, activations): enough work to outweigh
-/// handing it to another thread.
-const PARALLEL_CHUNK: usize = 8192;
+/// handing it to another thread (2048: a level-0 activation of 120 frames × 32 channels
+/// splits in two; 8192 kept it on one thread, measured 7 % slower on 2 threads).
+const PARALLEL_CHUNK: usize = 2048;
 
 /// Whole rows of `width` per task of a row-parallel pass.
 pub fn rows_per_chunk(width: usize) -> usize {
