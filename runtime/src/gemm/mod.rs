@@ -234,7 +234,7 @@ fn block_q16(
         return zero(out, rows, panels, nr, n, accumulate);
     }
     let kernel = isa.kernel_q16(mr);
-    let mut bbuf = [MaybeUninit::<i16>::uninit(); KC * NR_MAX];
+    let mut bbuf = [MaybeUninit::<i8>::uninit(); KC * NR_MAX];
     // not zeroed: quantise_strip writes every element the kernel reads
     let mut abuf = [MaybeUninit::<i16>::uninit(); MR_MAX * MC_STRIPS * KC];
     let mut ascale = [0.0f32; MR_MAX * MC_STRIPS];
@@ -257,7 +257,7 @@ fn block_q16(
                 let i0 = rows.start + s * mr;
                 let tile = out.tile(i0, j0, mr.min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));
                 // SAFETY: the strip (quantised above) holds mr × 2·⌈kc/2⌉ i16, the panel as
-                // many per column, the scales cover the strip's rows and the panel's columns,
+                // many int8 per column, the scales cover the strip's rows and the panel's columns,
                 // and the tile lies inside C and belongs to this task alone
                 let (strip, pairs) = (abuf[s * len..].as_ptr() as *const i16, kc.div_ceil(2));
                 unsafe { kernel(strip, pairs, bp, pairs, &tile, ascale[s * mr..].as_ptr()) };

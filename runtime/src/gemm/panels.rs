@@ -47,8 +47,8 @@ impl<T: Elem> Panels<T> for Strided<'_, T> {
 }
 
 /// A weight matrix packed once for one instruction set's panel width: f32 and f16 in their
-/// stored type, every panel's full k rows in turn (`[panels, k, nr]`); int8 as the q16
-/// kernels' i16 pairs.
+/// stored type, every panel's full k rows in turn (`[panels, k, nr]`); int8 in the q16
+/// kernels' pairs.
 #[derive(Debug)]
 pub struct Packed {
     pub isa: Isa,
@@ -61,10 +61,10 @@ pub struct Packed {
 pub enum PackedData {
     F32(Vec<f32>),
     F16(Vec<f16>),
-    /// int8 as pairs of i16 for the [`super::q16`] kernels (`[panels, k rounded up to even,
-    /// nr]`), with the per-channel scales padded to whole panels.
+    /// int8 in pairs for the [`super::q16`] kernels (`[panels, k rounded up to even, nr]`),
+    /// with the per-channel scales padded to whole panels.
     Q16 {
-        q: Vec<i16>,
+        q: Vec<i8>,
         scale: Vec<f32>,
     },
 }
@@ -103,7 +103,7 @@ impl Packed {
         match &self.data {
             PackedData::F32(d) => 4 * d.len(),
             PackedData::F16(d) => 2 * d.len(),
-            PackedData::Q16 { q, scale } => 2 * q.len() + 4 * scale.len(),
+            PackedData::Q16 { q, scale } => q.len() + 4 * scale.len(),
         }
     }
 }

@@ -14,8 +14,9 @@
 //! values (128 pairs) below 2³⁰: no i32 sum can overflow.
 //!
 //! Layouts: a strip of A is `MR` quantised rows of `2·⌈kc/2⌉` i16 (row r's pair p at
-//! `2·(r·⌈kc/2⌉ + p)`), a panel of B `[kc/2][NR][2]` (column j's pair p at `2·(p·NR + j)`); an
-//! odd k block is padded with a zero.
+//! `2·(r·⌈kc/2⌉ + p)`), a panel of B `[kc/2][NR][2]` int8 (column j's pair p at
+//! `2·(p·NR + j)`; the kernels widen each to i16 as they load it, so B streams from memory at
+//! one byte a weight); an odd k block is padded with a zero.
 
 use super::kernels::Tile;
 use core::mem::MaybeUninit;
@@ -26,9 +27,9 @@ pub const QMAX: f32 = 32767.0;
 
 /// A q16 kernel: `(strip, row stride, panel, pairs, tile, row scales)`, the strip's row r
 /// pair p at `strip[2·(r·stride + p)]`. Safety: the strip addresses `MR` rows of
-/// `2 · pairs` i16, the panel `NR · 2 · pairs`, the tile `rows × cols` writable floats of C,
+/// `2 · pairs` i16, the panel `NR · 2 · pairs` int8, the tile `rows × cols` writable floats of C,
 /// `cols` column scales in `tile.scale` (never null) and `MR` row scales.
-pub type KernelQ = unsafe fn(*const i16, usize, *const i16, usize, &Tile, *const f32);
+pub type KernelQ = unsafe fn(*const i16, usize, *const i8, usize, &Tile, *const f32);
 
 /// Rounds to the nearest integer, ties to even, for |v| < 2²² (adding 1.5 · 2²³ leaves no
 /// fraction bits): the same bits as the vector conversions' default rounding, on every target.
@@ -137,7 +138,7 @@ unsafe fn write_out<const NR: usize>(acc: &[[i32; NR]], t: &Tile, sa: *const f32
 ///
 /// # Safety
 /// See [`KernelQ`].
-pub unsafe fn portable(a: *const i16, ars: usize, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
+pub unsafe fn portable(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
     const MR: usize = super::kernels::PORTABLE_MR;
     const NR: usize = super::kernels::PORTABLE_NR;
     let mut acc = [[0i32; NR]; MR];
@@ -171,7 +172,7 @@ pub mod x86 {
             /// # Safety
             /// See [`super::KernelQ`]; the CPU has the named features.
             #[target_feature(enable = $feat)]
-            pub unsafe fn $name(a: *const i16, ars: usize, b: *const i16, kc2: usize, t: &Tile, sa: *const f32) {
+            pub unsafe fn $name(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
                 const MR: usize = $mr;
                 const NR: usize = $nr;
                 const H: usize = NR / $lanes;
@@ -180,7 +181,7 @@ pub mod x86 {
                     let bp = b.add(2 * p * NR);
                     let mut bv: [$ivec; H] = [$zero(); H];
                     for (h, v) in bv.iter_mut().enumerate() {
-                        *v = $load(bp.add(2 * h * $lanes) as *const _);
+                        *v = $load(bp.add(2 * h * $lanes));
                     }
                     let ap = (a as *const i32).add(p);
                     for (r, acc_r) in acc.iter_mut().enumerate() {
@@ -268,6 +269,18 @@ pub mod x86 {
         );
         acc
     }
+    /// 16 columns' pairs of int8 B (32 bytes) widened to i16 pairs.
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
+    unsafe fn load512(p: *const i8) -> __m512i {
+        _mm512_cvtepi8_epi16(_mm256_loadu_si256(p as *const __m256i))
+    }
+    /// 8 columns' pairs of int8 B (16 bytes) widened to i16 pairs.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    unsafe fn load256(p: *const i8) -> __m256i {
+        _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i))
+    }
     #[target_feature(enable = "avx512f,avx512bw")]
     #[inline]
     unsafe fn dot512(acc: __m512i, a: __m512i, b: __m512i) -> __m512i {
@@ -287,7 +300,7 @@ pub mod x86 {
         AVX512_MR,
         AVX512_NR,
         _mm512_setzero_si512,
-        _mm512_loadu_si512,
+        load512,
         _mm512_set1_epi32,
         dot512_vnni,
         _mm512_cvtepi32_ps,
@@ -306,7 +319,7 @@ pub mod x86 {
         AVX512_MR_SHORT,
         AVX512_NR,
         _mm512_setzero_si512,
-        _mm512_loadu_si512,
+        load512,
         _mm512_set1_epi32,
         dot512_vnni,
         _mm512_cvtepi32_ps,
@@ -325,7 +338,7 @@ pub mod x86 {
         AVX512_MR,
         AVX512_NR,
         _mm512_setzero_si512,
-        _mm512_loadu_si512,
+        load512,
         _mm512_set1_epi32,
         dot512,
         _mm512_cvtepi32_ps,
@@ -344,7 +357,7 @@ pub mod x86 {
         AVX512_MR_SHORT,
         AVX512_NR,
         _mm512_setzero_si512,
-        _mm512_loadu_si512,
+        load512,
         _mm512_set1_epi32,
         dot512,
         _mm512_cvtepi32_ps,
@@ -363,7 +376,7 @@ pub mod x86 {
         AVX2_MR,
         AVX2_NR,
         _mm256_setzero_si256,
-        _mm256_loadu_si256,
+        load256,
         _mm256_set1_epi32,
         dot256,
         _mm256_cvtepi32_ps,
@@ -376,11 +389,11 @@ pub mod x86 {
     );
 }
 
-/// B's int8 panels as pairs of i16.
+/// B's int8 panels in pairs.
 pub trait PairPanels: Sync {
-    /// Rows `k0..k0 + kc` of panel `panel` as `[kc.div_ceil(2)][nr][2]` i16, in place or
+    /// Rows `k0..k0 + kc` of panel `panel` as `[kc.div_ceil(2)][nr][2]` int8, in place or
     /// packed into `buf` (at least `2 · kc.div_ceil(2) · nr` long).
-    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<i16>]) -> *const i16;
+    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<i8>]) -> *const i8;
     /// The column scales from column `j0`.
     fn scale(&self, j0: usize) -> *const f32;
 }
@@ -398,21 +411,21 @@ pub struct Strided<'a> {
 }
 
 impl PairPanels for Strided<'_> {
-    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<i16>]) -> *const i16 {
+    fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<i8>]) -> *const i8 {
         let (nr, j0) = (self.nr, panel * self.nr);
         let cols = nr.min(self.n - j0);
         for p in 0..2 * kc.div_ceil(2) {
             let row = k0 + p;
             for jj in 0..nr {
                 let v = if p < kc && row < self.k && jj < cols {
-                    self.q[self.offset + row * self.rs + (j0 + jj) * self.cs] as i16
+                    self.q[self.offset + row * self.rs + (j0 + jj) * self.cs]
                 } else {
                     0
                 };
                 buf[2 * ((p / 2) * nr + jj) + p % 2] = MaybeUninit::new(v);
             }
         }
-        buf.as_ptr() as *const i16
+        buf.as_ptr() as *const i8
     }
 
     fn scale(&self, j0: usize) -> *const f32 {
@@ -422,14 +435,14 @@ impl PairPanels for Strided<'_> {
 
 /// int8 B packed once: every panel's `kpad` rows (k rounded up to even) in turn, as pairs.
 pub struct InPlace<'a> {
-    pub data: &'a [i16],
+    pub data: &'a [i8],
     pub scale: &'a [f32],
     pub kpad: usize,
     pub nr: usize,
 }
 
 impl PairPanels for InPlace<'_> {
-    fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<i16>]) -> *const i16 {
+    fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<i8>]) -> *const i8 {
         // k0 is a multiple of KC, so even: its pairs start at row k0
         let start = panel * self.kpad * self.nr + k0 * self.nr;
         self.data[start..start + 2 * kc.div_ceil(2) * self.nr].as_ptr()
@@ -441,14 +454,14 @@ impl PairPanels for InPlace<'_> {
 }
 
 /// `q` (`k × n` int8 through strides) packed as [`InPlace`] panels for tiles `nr` wide.
-pub fn pack_all(src: &Strided) -> Vec<i16> {
+pub fn pack_all(src: &Strided) -> Vec<i8> {
     let (k, n, nr) = (src.k, src.n, src.nr);
     let kpad = 2 * k.div_ceil(2);
     let panels = n.div_ceil(nr);
-    let mut out = vec![0i16; panels * kpad * nr];
+    let mut out = vec![0i8; panels * kpad * nr];
     for (panel, dst) in out.chunks_exact_mut((kpad * nr).max(1)).enumerate().take(panels) {
         // SAFETY: MaybeUninit<i16> has i16's layout and every element is initialised already
-        let buf = unsafe { &mut *(dst as *mut [i16] as *mut [MaybeUninit<i16>]) };
+        let buf = unsafe { &mut *(dst as *mut [i8] as *mut [MaybeUninit<i8>]) };
         src.panel(panel, 0, k, buf);
     }
     out
