@@ -111,7 +111,8 @@ def main():
     exe = os.path.join(ROOT, "target", "release", "mofusion")
 
     def ours(path, n):
-        out = subprocess.run([exe, "bench", path, "--threads", str(n), "--frames", str(a.frames), "--steps",
+        out = subprocess.run([exe, "bench", path, "--threads", str(n), "--frames", str(a.frames),
+                              "--step-frames", str(a.frames), "--steps",
                               str(a.runs), "--repeat", "1", "--json"], check=True, capture_output=True, text=True)
         return json.loads(out.stdout)["step_ms"]["p50"]
 

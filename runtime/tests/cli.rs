@@ -682,6 +682,25 @@ fn bench_reports_steps_generations_and_the_machine() {
     assert_eq!(j["weight_types"], serde_json::json!(["F32"]));
     assert!(j["workspace_bytes"].as_u64().unwrap() > 0);
     assert!(j["cpu_features"].is_array());
+    // the step over more frames than a window, as a peer runs it (the generation still in
+    // windows); rounded up to the frame multiple
+    let (ok, out, err) = mofusion(&[
+        "bench",
+        model.to_str().unwrap(),
+        "--frames",
+        "40",
+        "--step-frames",
+        "301",
+        "--steps",
+        "2",
+        "--repeat",
+        "1",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let long: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!((j["window_frames"].as_u64(), long["window_frames"].as_u64()), (Some(40), Some(304)));
+    assert!(long["step_gflop"].as_f64().unwrap() > 7.0 * j["step_gflop"].as_f64().unwrap());
 }
 
 #[test]

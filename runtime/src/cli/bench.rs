@@ -24,6 +24,11 @@ pub struct BenchArgs {
     /// Frames of motion (default 300: 10 s at 30 fps).
     #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=18000))]
     frames: u32,
+    /// Frames of the step figures (default: the window the generation runs, at most
+    /// `--frames`); a longer step is one denoiser call over all of them, as a peer runtime
+    /// given the same input would run it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=18000))]
+    step_frames: Option<u32>,
     /// Denoiser calls for the step figures.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10000))]
     steps: u32,
@@ -88,7 +93,10 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         }
     };
     // one denoiser step on one window
-    let window = model.config.file.window_frames.min(frames.next_multiple_of(cfg.frame_multiple()));
+    let window = match a.step_frames {
+        Some(f) => (f as usize).next_multiple_of(cfg.frame_multiple()),
+        None => model.config.file.window_frames.min(frames.next_multiple_of(cfg.frame_multiple())),
+    };
     let unet = model.unet().map_err(|e| e.to_string())?;
     let tokens = match condition {
         Condition::Text { tokens, .. } | Condition::Audio { tokens, .. } => tokens.min(cfg.tokens_for(window)),
