@@ -164,6 +164,39 @@ pub trait Compute: Sync {
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         f.apply(xs);
     }
+
+    /// One attention head on the calling thread: `out ← softmax(q·kᵀ) · v`, `scores` at least
+    /// `queries × keys` floats of scratch, `out` `[queries, dh]` row-major. The default is
+    /// [`attention_head_unfused`]; a backend may run it in blocks of queries, but the bits
+    /// must be those of its own products and activation run one after another.
+    fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
+        attention_head_unfused(self, head, scores, out);
+    }
+}
+
+/// One head of [`crate::nn::attention::attend`]: `q` `[queries, dh]`, `k` and `v`
+/// `[keys, dh]` (strided views into the projections), `softmax` an [`Activation::Softmax`]
+/// over `keys`-long rows.
+#[derive(Clone, Copy, Debug)]
+pub struct AttentionHead<'a> {
+    pub q: MatRef<'a>,
+    pub k: MatRef<'a>,
+    pub v: MatRef<'a>,
+    pub queries: usize,
+    pub keys: usize,
+    pub dh: usize,
+    pub softmax: Activation<'a>,
+}
+
+/// [`Compute::attention_head`] as three calls: the scores product (B = kᵀ), the softmax over
+/// all the scores, the product by `v`.
+pub fn attention_head_unfused<C: Compute + ?Sized>(cx: &C, h: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
+    let (queries, keys, dh) = (h.queries, h.keys, h.dh);
+    let scores = &mut scores[..queries * keys];
+    let kt = MatRef { data: h.k.data, offset: h.k.offset, rs: h.k.cs, cs: h.k.rs };
+    cx.gemm(queries, dh, keys, h.q, kt, MatMut::rows(scores, keys), false);
+    cx.activation(h.softmax, scores);
+    cx.gemm(queries, keys, dh, MatRef::rows(scores, keys), h.v, MatMut::rows(out, dh), false);
 }
 
 /// The most terms of one [`Compute::gemm_weight_sum`] (a convolution's taps: kernels are at

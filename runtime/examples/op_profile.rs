@@ -75,6 +75,11 @@ impl Compute for Timed<'_> {
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.inner.for_each_item(items, bufs, f);
     }
+    fn attention_head(&self, h: mofusion_core::compute::AttentionHead, scores: &mut [f32], out: &mut [f32]) {
+        let f = 4.0 * (h.queries * h.keys * h.dh) as f64;
+        let key = || format!("head {}x{}x{}", h.queries, h.keys, h.dh);
+        self.time(key, f, || self.inner.attention_head(h, scores, out));
+    }
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         let len = xs.len();
         self.time(|| format!("{} {len}", act_name(&f)), 0.0, || self.inner.activation(f, xs));

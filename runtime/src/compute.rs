@@ -4,6 +4,7 @@
 
 use crate::gemm::Isa;
 use crate::pool::Pool;
+use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::Activation;
 use mofusion_core::{Compute, MatMut, MatRef};
 use std::sync::OnceLock;
@@ -86,6 +87,12 @@ impl Compute for Threaded {
 
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         crate::gemm::activation(self.isa, f, xs);
+    }
+
+    fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
+        if !crate::gemm::attention_head(self.isa, &head, scores, out) {
+            attention_head_unfused(self, head, scores, out);
+        }
     }
 
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {

@@ -151,6 +151,10 @@ impl Compute for Prepared<'_> {
         self.threaded.activation(f, xs);
     }
 
+    fn attention_head(&self, head: mofusion_core::compute::AttentionHead, scores: &mut [f32], out: &mut [f32]) {
+        self.threaded.attention_head(head, scores, out);
+    }
+
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
         gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), c);

@@ -11,6 +11,8 @@
 //! documented integer order, bit for bit.
 
 use half::f16;
+use mofusion_core::compute::{attention_head_unfused, AttentionHead};
+use mofusion_core::nn::Activation;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
 use mofusion_runtime::gemm::q16::{MIN_MAX, QMAX};
@@ -215,6 +217,43 @@ fn products_match_the_scalar_reference() {
             assert_eq!(got, fused_product(c, i as u64), "{name} {c:?}: not the documented order's bits");
             let e = nmse(&got, &want);
             assert!(e <= FUSED_NMSE, "{name} {c:?}: NMSE {e:.3e} against the scalar loop");
+        }
+    }
+}
+
+/// A backend's attention head (the threaded one runs it in blocks of queries, with v in
+/// narrow panels for heads of 8 or 16) against the same backend's three calls one after
+/// another: the same bits; against the scalar reference within [`FUSED_NMSE`]. Shapes of the
+/// `small` model at 304 frames and 317 tokens (self- and cross-attention), a head too big for
+/// its scratch, short strips, and a causal softmax (which takes the three calls).
+#[test]
+fn attention_heads_give_the_bits_of_their_three_calls() {
+    let shapes = [(304, 319, 8), (152, 319, 16), (76, 60, 32), (38, 319, 64), (15, 15, 64), (13, 7, 8), (20, 20, 8)];
+    for (name, cx) in backends() {
+        for (case, &(queries, keys, dh)) in shapes.iter().enumerate() {
+            let width = 2 * dh;
+            let (q, k, v) = (values(queries * width, 1), values(keys * width, 2), values(keys * width, 3));
+            let mut bias = vec![0.0f32; keys];
+            bias[keys / 2] = f32::NEG_INFINITY;
+            let causal = case == shapes.len() - 1;
+            let softmax = Activation::Softmax { keys, scale: 0.35, key_bias: Some(&bias), causal };
+            // head 1 of 2: every view strided and offset
+            fn view(d: &[f32], dh: usize) -> MatRef<'_> {
+                MatRef { data: d, offset: dh, rs: 2 * dh, cs: 1 }
+            }
+            let head = AttentionHead { q: view(&q, dh), k: view(&k, dh), v: view(&v, dh), queries, keys, dh, softmax };
+            let run = |f: &dyn Fn(&mut [f32], &mut [f32])| {
+                let (mut scores, mut out) = (values(queries * keys, 4), values(queries * dh, 5));
+                f(&mut scores, &mut out);
+                out
+            };
+            let fast = run(&|s, o| cx.attention_head(head, s, o));
+            let three = run(&|s, o| attention_head_unfused(&cx, head, s, o));
+            let scalar = run(&|s, o| Scalar.attention_head(head, s, o));
+            let differ = fast.iter().zip(&three).position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(differ, None, "{name} {queries}×{keys}×{dh}: not the three calls' bits");
+            let e = nmse(&fast, &scalar);
+            assert!(e <= FUSED_NMSE, "{name} {queries}×{keys}×{dh}: NMSE {e:.3e} against the scalar reference");
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Multi-head scaled dot-product attention with an additive key bias (0 or −∞ for padding).
 
-use crate::compute::{Compute, MatMut, MatRef};
+use crate::compute::{AttentionHead, Compute, MatRef};
 use crate::nn::Activation;
 
 /// Scratch floats [`attend`] needs: per head, the `[queries, keys]` scores and the
@@ -35,12 +35,16 @@ pub fn attend(
     let scratch = &mut scratch[..heads * chunk];
     cx.for_each_chunk(scratch, chunk, &|h, buf| {
         let (scores, head_out) = buf.split_at_mut(queries * keys);
-        let qh = MatRef { data: q, offset: h * dh, rs: width, cs: 1 };
-        let kt = MatRef { data: k, offset: h * dh, rs: 1, cs: width };
-        cx.gemm(queries, dh, keys, qh, kt, MatMut::rows(scores, keys), false);
-        cx.activation(Activation::Softmax { keys, scale, key_bias, causal }, scores);
-        let vh = MatRef { data: v, offset: h * dh, rs: width, cs: 1 };
-        cx.gemm(queries, keys, dh, MatRef::rows(scores, keys), vh, MatMut::rows(head_out, dh), false);
+        let head = AttentionHead {
+            q: MatRef { data: q, offset: h * dh, rs: width, cs: 1 },
+            k: MatRef { data: k, offset: h * dh, rs: width, cs: 1 },
+            v: MatRef { data: v, offset: h * dh, rs: width, cs: 1 },
+            queries,
+            keys,
+            dh,
+            softmax: Activation::Softmax { keys, scale, key_bias, causal },
+        };
+        cx.attention_head(head, scores, head_out);
     });
     for h in 0..heads {
         let head_out = &scratch[h * chunk + queries * keys..(h + 1) * chunk];
@@ -66,9 +70,7 @@ pub fn softmax_rows(scores: &mut [f32], keys: usize, scale: f32, key_bias: Optio
         }
         // the largest score: the same value in any order (±0 aside, which subtract alike)
         let max = lanes(row, f32::NEG_INFINITY, f32::max, |s| s);
-        for s in row.iter_mut() {
-            *s = super::fastmath::exp(*s - max);
-        }
+        super::activation::map16(row, max, |s| super::fastmath::exp(s - max));
         let sum = lanes(row, 0.0, |a, b| a + b, |s| s);
         let inv = 1.0 / sum;
         row.iter_mut().for_each(|s| *s *= inv);

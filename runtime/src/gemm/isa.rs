@@ -118,6 +118,23 @@ impl Isa {
         }
     }
 
+    /// An f32 kernel for B of at most `n` columns in panels narrower than [`Isa::nr`], when
+    /// this instruction set has one for tiles of `mr` rows: `(panel width, kernel)`. The same
+    /// bits as the full-width kernel (each element's chain is the same).
+    pub fn narrow_f32(self, mr: usize, n: usize) -> Option<(usize, Kernel<f32>)> {
+        #[cfg(target_arch = "x86_64")]
+        if self == Isa::Avx512 && n <= kernels::x86::AVX512_NR_NARROW {
+            let k: Kernel<f32> = match mr {
+                kernels::x86::AVX512_MR => kernels::x86::avx512_f32_narrow,
+                kernels::x86::AVX512_MR_SHORT => kernels::x86::avx512_f32_short_narrow,
+                _ => return None,
+            };
+            return Some((kernels::x86::AVX512_NR_NARROW, k));
+        }
+        let _ = (mr, n);
+        None
+    }
+
     /// Columns of a tile: the width of B's packed panels.
     pub fn nr(self) -> usize {
         match self {

@@ -110,6 +110,10 @@ pub mod x86 {
     /// a 12-row tile would leave mostly empty (15 frames: 12 + 3 against 8 + 7).
     pub const AVX512_MR_SHORT: usize = 8;
     pub const AVX512_NR: usize = 32;
+    /// The narrow AVX-512 tile's columns (one register a row), for products by B of at most
+    /// 16 columns (an attention head of 8 or 16 dimensions times its values, which a 32-wide
+    /// panel would pad with 75 % or 50 % zeros).
+    pub const AVX512_NR_NARROW: usize = 16;
     pub const AVX2_MR: usize = 6;
     pub const AVX2_NR: usize = 16;
 
@@ -184,6 +188,9 @@ pub mod x86 {
 
     macro_rules! avx512 {
         ($name:ident, $t:ty, $load:ident, $mr:expr) => {
+            avx512!($name, $t, $load, $mr, AVX512_NR);
+        };
+        ($name:ident, $t:ty, $load:ident, $mr:expr, $nr:expr) => {
             kernel!(
                 $name,
                 "avx512f",
@@ -192,7 +199,7 @@ pub mod x86 {
                 __m512,
                 16,
                 $mr,
-                AVX512_NR,
+                $nr,
                 _mm512_setzero_ps,
                 _mm512_set1_ps,
                 _mm512_fmadd_ps,
@@ -227,6 +234,8 @@ pub mod x86 {
     avx512!(avx512_f16, f16, load512_f16, AVX512_MR);
     avx512!(avx512_f32_short, f32, load512_f32, AVX512_MR_SHORT);
     avx512!(avx512_f16_short, f16, load512_f16, AVX512_MR_SHORT);
+    avx512!(avx512_f32_narrow, f32, load512_f32, AVX512_MR, AVX512_NR_NARROW);
+    avx512!(avx512_f32_short_narrow, f32, load512_f32, AVX512_MR_SHORT, AVX512_NR_NARROW);
     avx2!(avx2_f32, f32, load256_f32);
     avx2!(avx2_f16, f16, load256_f16);
 }

@@ -10,6 +10,7 @@
 //! bounds the difference). int8 weights take the [`q16`] product instead (activations
 //! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
+mod attention;
 mod elementwise;
 pub mod isa;
 mod kernels;
@@ -17,6 +18,7 @@ pub mod panels;
 pub mod q16;
 mod sum;
 
+pub use attention::attention_head;
 pub(crate) use elementwise::activation;
 pub use isa::Isa;
 pub use panels::Packed;
