@@ -65,27 +65,50 @@ const MISH_LINEAR: f32 = 20.0;
 /// [`super::fastmath::exp`].
 #[inline(always)]
 pub fn mish(xs: &mut [f32]) {
-    for x in xs {
-        let e = super::fastmath::exp(*x);
+    map16(xs, 0.0, |x| {
+        let e = super::fastmath::exp(x);
         let n = e * (e + 2.0);
-        let m = *x * (n / (n + 2.0));
-        *x = if *x < MISH_LINEAR { m } else { *x };
-    }
+        let m = x * (n / (n + 2.0));
+        if x < MISH_LINEAR {
+            m
+        } else {
+            x
+        }
+    });
 }
 
 /// The exact GELU, x · ½(1 + erf(x/√2)), as `torch.nn.GELU()` (not the tanh approximation).
 #[inline(always)]
 pub fn gelu(xs: &mut [f32]) {
-    for x in xs {
-        *x = 0.5 * *x * (1.0 + super::fastmath::erf(*x * core::f32::consts::FRAC_1_SQRT_2));
-    }
+    map16(xs, 0.0, |x| 0.5 * x * (1.0 + super::fastmath::erf(x * core::f32::consts::FRAC_1_SQRT_2)));
 }
 
 /// QuickGELU, x · σ(1.702 x), as CLIP's text tower.
 #[inline(always)]
 pub fn quick_gelu(xs: &mut [f32]) {
-    for x in xs {
-        *x /= 1.0 + super::fastmath::exp(-1.702 * *x);
+    map16(xs, 0.0, |x| x / (1.0 + super::fastmath::exp(-1.702 * x)));
+}
+
+/// `x ← f(x)` for every element, 16 at a time: the last (short) piece through a 16-long copy
+/// filled with `pad`, so that it too runs as one vector instead of a scalar loop (which, for
+/// the exponential's dozens of operations, cost as much as the vector part of a 319-long
+/// softmax row). Element by element, so the bits do not depend on the split.
+#[inline(always)]
+pub fn map16(xs: &mut [f32], pad: f32, f: impl Fn(f32) -> f32) {
+    let mut chunks = xs.chunks_exact_mut(16);
+    for c in &mut chunks {
+        for x in c.iter_mut() {
+            *x = f(*x);
+        }
+    }
+    let rest = chunks.into_remainder();
+    if !rest.is_empty() {
+        let mut t = [pad; 16];
+        t[..rest.len()].copy_from_slice(rest);
+        for x in t.iter_mut() {
+            *x = f(*x);
+        }
+        rest.copy_from_slice(&t[..rest.len()]);
     }
 }
 

@@ -36,10 +36,33 @@ impl<T: Elem> Panels<T> for Strided<'_, T> {
     fn panel(&self, panel: usize, k0: usize, kc: usize, buf: &mut [MaybeUninit<T>]) -> *const T {
         let (nr, j0) = (self.nr, panel * self.nr);
         let cols = nr.min(self.n - j0);
-        for (p, row) in buf[..kc * nr].chunks_exact_mut(nr).enumerate() {
-            let base = self.offset + (k0 + p) * self.rs + j0 * self.cs;
-            for (jj, v) in row.iter_mut().enumerate() {
-                *v = MaybeUninit::new(if jj < cols { self.data[base + jj * self.cs] } else { T::ZERO });
+        let buf = &mut buf[..kc * nr];
+        if kc > 0 && cols > 0 {
+            // every element read lies in `data` (one check for the panel, not one each)
+            let last = self.offset + (k0 + kc - 1) * self.rs + (j0 + cols - 1) * self.cs;
+            assert!(last < self.data.len(), "gemm: B out of bounds");
+        }
+        if self.cs == 1 {
+            // rows of B in place: a copy per row, zeros past the last column
+            for (p, row) in buf.chunks_exact_mut(nr).enumerate() {
+                let base = self.offset + (k0 + p) * self.rs + j0;
+                for (v, &x) in row.iter_mut().zip(&self.data[base..base + cols]) {
+                    *v = MaybeUninit::new(x);
+                }
+                row[cols..].iter_mut().for_each(|v| *v = MaybeUninit::new(T::ZERO));
+            }
+        } else {
+            // columns of B in place (a transposed view: kᵀ of attention): a column at a time,
+            // its kc elements contiguous when rs = 1
+            for jj in 0..nr {
+                if jj < cols {
+                    let base = self.offset + k0 * self.rs + (j0 + jj) * self.cs;
+                    for p in 0..kc {
+                        buf[p * nr + jj] = MaybeUninit::new(self.data[base + p * self.rs]);
+                    }
+                } else {
+                    (0..kc).for_each(|p| buf[p * nr + jj] = MaybeUninit::new(T::ZERO));
+                }
             }
         }
         buf.as_ptr() as *const T
