@@ -372,10 +372,17 @@ fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set()
 
 #[test]
 fn a_sum_of_products_has_the_bits_of_its_products_one_after_another() {
+    // a 5-tap convolution's terms over 304 rows (more than one row block) and over 15 (the
+    // short tile), rows clipped at both ends as padding clips them, for each weight type; int8
+    // with k ≤ 256 takes the input quantised once for all taps, k = 320 the per-term path
+    for (rows, k, n) in [(304, 96, 40), (15, 256, 70), (15, 320, 33)] {
+        taps_case(rows, k, n);
+    }
+}
+
+fn taps_case(rows: usize, k: usize, n: usize) {
     use mofusion_core::compute::Term;
-    // a 5-tap convolution's terms over 304 rows (more than one row block), rows clipped at
-    // both ends as padding clips them, for each weight type
-    let (rows, k, n, taps) = (304, 96, 40, 5);
+    let taps = 5;
     let x = values((rows + 4) * k, 11);
     let w32 = values(n * k * taps, 12);
     let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
@@ -401,7 +408,7 @@ fn a_sum_of_products_has_the_bits_of_its_products_one_after_another() {
             }
             let mut summed = values(rows * n, 13);
             cx.gemm_weight_sum(k, n, &terms, &mut summed);
-            assert_eq!(summed, one_by_one, "{name}, {} weights", w.dtype());
+            assert_eq!(summed, one_by_one, "{name}, {} weights, {rows}×{k}×{n}", w.dtype());
         }
     }
 }

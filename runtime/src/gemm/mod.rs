@@ -17,6 +17,7 @@ mod kernels;
 pub mod panels;
 pub mod q16;
 mod sum;
+mod taps;
 
 pub use attention::attention_head;
 pub(crate) use elementwise::activation;
@@ -28,7 +29,7 @@ use crate::pool::Pool;
 use core::mem::MaybeUninit;
 use isa::KernelFor;
 use kernels::{Strip, Tile};
-use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat};
+use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 use panels::{pack_strip, InPlace, PackedData, Panels, Strided};

@@ -3,6 +3,7 @@
 //! bits as one product after another, with one hand-off instead of one per tap).
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
+use super::taps::{add_band, tap_rows};
 use super::{block, block_q16, q16, Isa, Out, MC_STRIPS, PARALLEL_WORK};
 use crate::pool::Pool;
 use core::ops::Range;
@@ -10,6 +11,9 @@ use half::f16;
 use mofusion_core::compute::{check_gemm_weight, Term, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
+
+/// An int8 B of no columns: the filler of unused term slots (never read).
+static NONE: q16::InPlace<'static> = q16::InPlace { data: &[], scale: &[], kpad: 0, nr: 0 };
 
 /// A term's B in its kernel family: packed per use, or packed at load.
 enum TermB<'a> {
@@ -83,6 +87,21 @@ pub fn gemm_weight_sum<'a>(
     // bands of whole strips, one per thread
     let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
     let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1 };
+    // int8 taps of one convolution: the input quantised once for all taps
+    let q16: [Option<&dyn q16::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
+        Some(TermB::Q16(b)) => Some(b as &dyn q16::PairPanels),
+        Some(TermB::Q16Packed(b)) => Some(b as &dyn q16::PairPanels),
+        _ => None,
+    });
+    let all_q16 = q16[..terms.len()].iter().all(Option::is_some);
+    if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_q16) {
+        let panels: [&dyn q16::PairPanels; MAX_TERMS] = core::array::from_fn(|i| q16[i].unwrap_or(&NONE));
+        pool.run(rows.div_ceil(per), &|task| {
+            let band = task * per..((task + 1) * per).min(rows);
+            add_band(isa, mr, terms, &taps[..terms.len()], &panels[..terms.len()], out, band, k, n);
+        });
+        return;
+    }
     pool.run(rows.div_ceil(per), &|task| {
         let band = task * per..((task + 1) * per).min(rows);
         for (t, b) in terms.iter().zip(bs.iter().flatten()) {
