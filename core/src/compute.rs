@@ -1,7 +1,7 @@
 //! The compute trait: the two things a faster backend replaces (matrix products and parallel
 //! loops over disjoint chunks), and [`Scalar`], the single-threaded reference.
 
-use crate::nn::Activation;
+use crate::nn::{Activation, GroupNorm, GroupStats};
 use crate::tensor::Weight;
 
 /// A read-only strided matrix inside a slice: element `(i, j)` is
@@ -163,6 +163,12 @@ pub trait Compute: Sync {
     /// wider vectors; the results must be its bits (the conformance suite compares them).
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         f.apply(xs);
+    }
+
+    /// `norm`'s statistics over `x` `[frames, channels]` on the calling thread. A backend may
+    /// compile [`GroupNorm::stats`] for wider vectors; the results must be its bits.
+    fn group_stats(&self, norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
+        norm.stats(x, frames)
     }
 
     /// One attention head on the calling thread: `out ← softmax(q·kᵀ) · v`, `scores` at least

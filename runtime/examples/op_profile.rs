@@ -80,6 +80,16 @@ impl Compute for Timed<'_> {
         let key = || format!("head {}x{}x{}", h.queries, h.keys, h.dh);
         self.time(key, f, || self.inner.attention_head(h, scores, out));
     }
+    fn group_stats(
+        &self,
+        norm: &mofusion_core::nn::GroupNorm,
+        x: &[f32],
+        frames: usize,
+    ) -> mofusion_core::nn::GroupStats {
+        let mut st = None;
+        self.time(|| format!("group_stats {}", x.len()), 0.0, || st = Some(self.inner.group_stats(norm, x, frames)));
+        st.expect("ran")
+    }
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         let len = xs.len();
         self.time(|| format!("{} {len}", act_name(&f)), 0.0, || self.inner.activation(f, xs));

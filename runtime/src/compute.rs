@@ -5,7 +5,7 @@
 use crate::gemm::Isa;
 use crate::pool::Pool;
 use mofusion_core::compute::{attention_head_unfused, AttentionHead};
-use mofusion_core::nn::Activation;
+use mofusion_core::nn::{Activation, GroupNorm, GroupStats};
 use mofusion_core::{Compute, MatMut, MatRef};
 use std::sync::OnceLock;
 
@@ -87,6 +87,10 @@ impl Compute for Threaded {
 
     fn activation(&self, f: Activation, xs: &mut [f32]) {
         crate::gemm::activation(self.isa, f, xs);
+    }
+
+    fn group_stats(&self, norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
+        crate::gemm::group_stats(self.isa, norm, x, frames)
     }
 
     fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {

@@ -151,6 +151,15 @@ impl Compute for Prepared<'_> {
         self.threaded.activation(f, xs);
     }
 
+    fn group_stats(
+        &self,
+        norm: &mofusion_core::nn::GroupNorm,
+        x: &[f32],
+        frames: usize,
+    ) -> mofusion_core::nn::GroupStats {
+        self.threaded.group_stats(norm, x, frames)
+    }
+
     fn attention_head(&self, head: mofusion_core::compute::AttentionHead, scores: &mut [f32], out: &mut [f32]) {
         self.threaded.attention_head(head, scores, out);
     }

@@ -40,6 +40,7 @@ impl<'w> GroupNorm<'w> {
     /// Each group's mean and 1/√(var + eps) over `x` `[frames, channels]`: per group, the
     /// rows' partial sums ([`sum8`]) added in row order (two passes: the mean, then the squared
     /// deviations).
+    #[inline(always)]
     pub fn stats(&self, x: &[f32], frames: usize) -> GroupStats {
         let c = self.weight.len();
         let per = c / self.groups;

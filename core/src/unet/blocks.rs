@@ -35,7 +35,7 @@ impl<'w> Conv1dBlock<'w> {
         let o = self.conv.output;
         let y = &mut y[..frames * o];
         self.conv.forward(cx, x, frames, y, false);
-        let stats = self.norm.stats(y, frames);
+        let stats = cx.group_stats(&self.norm, y, frames);
         let pass = Activation::GroupNormMish { norm: self.norm, stats: &stats, add };
         for_rows(cx, y, o, &|rows| cx.activation(pass, rows));
     }

@@ -3,7 +3,7 @@
 //! so the same bits as the core's baseline build, 16 or 8 lanes at a time instead of 4.
 
 use super::Isa;
-use mofusion_core::nn::Activation;
+use mofusion_core::nn::{Activation, GroupNorm, GroupStats};
 
 /// `xs ← f(xs)` with `isa`'s vectors.
 pub fn activation(isa: Isa, f: Activation, xs: &mut [f32]) {
@@ -27,4 +27,29 @@ unsafe fn avx512(f: Activation, xs: &mut [f32]) {
 #[target_feature(enable = "avx2")]
 unsafe fn avx2(f: Activation, xs: &mut [f32]) {
     f.apply(xs)
+}
+
+/// [`GroupNorm::stats`] with `isa`'s vectors (its f64 partial sums in 8 fixed lanes: the same
+/// bits at any width).
+pub fn group_stats(isa: Isa, norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
+    match isa {
+        // SAFETY: as in `activation`
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { stats_avx512(norm, x, frames) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { stats_avx2(norm, x, frames) },
+        _ => norm.stats(x, frames),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn stats_avx512(norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
+    norm.stats(x, frames)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn stats_avx2(norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
+    norm.stats(x, frames)
 }

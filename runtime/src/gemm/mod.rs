@@ -20,7 +20,7 @@ mod sum;
 mod taps;
 
 pub use attention::attention_head;
-pub(crate) use elementwise::activation;
+pub(crate) use elementwise::{activation, group_stats};
 pub use isa::Isa;
 pub use panels::Packed;
 pub use sum::gemm_weight_sum;
