@@ -9,7 +9,7 @@ use mofusion_core::{seeded_table, Conditioning, Config, Error, NoProbe, Plan, Sc
 pub const FRAMES: usize = 16;
 pub const CHANNELS: usize = 63;
 /// Floats the workspace needs (the host test checks this equals the plan).
-pub const WORKSPACE: usize = 3_800;
+pub const WORKSPACE: usize = 5_512;
 /// The largest tensor of `tiny`: 32 × 128 × 5.
 pub const TABLE: usize = 20_480;
 

@@ -3,10 +3,26 @@
 use crate::compute::{AttentionHead, Compute, MatRef};
 use crate::nn::Activation;
 
-/// Scratch floats [`attend`] needs: per head, the `[queries, keys]` scores and the
+/// Scratch floats [`attend`] needs: per head, its scores scratch ([`head_scratch`]) and the
 /// `[queries, width / heads]` output.
 pub fn attention_scratch(queries: usize, keys: usize, width: usize, heads: usize) -> usize {
-    heads * (queries * keys + queries * (width / heads))
+    let dh = width / heads;
+    heads * (head_scratch(queries, keys, dh) + queries * dh)
+}
+
+/// Columns of the widest panels a backend packs kᵀ and v into for [`Compute::attention_head`].
+pub const HEAD_PANEL: usize = 32;
+/// Rows of the largest block of queries a backend scores at a time.
+pub const HEAD_BLOCK: usize = 12;
+
+/// Floats of one head's scores scratch: the `[queries, keys]` scores, or, when more, what a
+/// backend needs to run the head in blocks ([`Compute::attention_head`]: kᵀ and v in panels
+/// of up to [`HEAD_PANEL`] columns and one block of up to [`HEAD_BLOCK`] rows of scores), so
+/// the blocked path is never refused for want of room (a 30-query head over 77 text tokens
+/// needed 4× its scores).
+pub fn head_scratch(queries: usize, keys: usize, dh: usize) -> usize {
+    let round = |v: usize| v.div_ceil(HEAD_PANEL) * HEAD_PANEL;
+    (queries * keys).max(round(keys) * dh + round(dh) * keys + HEAD_BLOCK * keys)
 }
 
 /// `out[i, h·dh..(h+1)·dh] = softmax(Q_h K_hᵀ / √dh + key_bias) V_h` for every head `h`.
@@ -30,11 +46,12 @@ pub fn attend(
     out: &mut [f32],
 ) {
     let dh = width / heads;
-    let chunk = queries * keys + queries * dh;
+    let per = head_scratch(queries, keys, dh);
+    let chunk = per + queries * dh;
     let scale = (1.0 / libm::sqrt(dh as f64)) as f32;
     let scratch = &mut scratch[..heads * chunk];
     cx.for_each_chunk(scratch, chunk, &|h, buf| {
-        let (scores, head_out) = buf.split_at_mut(queries * keys);
+        let (scores, head_out) = buf.split_at_mut(per);
         let head = AttentionHead {
             q: MatRef { data: q, offset: h * dh, rs: width, cs: 1 },
             k: MatRef { data: k, offset: h * dh, rs: width, cs: 1 },
@@ -47,7 +64,7 @@ pub fn attend(
         cx.attention_head(head, scores, head_out);
     });
     for h in 0..heads {
-        let head_out = &scratch[h * chunk + queries * keys..(h + 1) * chunk];
+        let head_out = &scratch[h * chunk + per..(h + 1) * chunk];
         for (i, row) in head_out.chunks_exact(dh).enumerate() {
             out[i * width + h * dh..i * width + (h + 1) * dh].copy_from_slice(row);
         }
@@ -119,7 +136,7 @@ mod tests {
         let k = [1.0f32, 0.5, 1.0, 2.0];
         let v = [10.0f32, 20.0, 30.0, 40.0];
         let bias = [0.0f32, f32::NEG_INFINITY];
-        let mut scratch = [0.0f32; 16];
+        let mut scratch = [0.0f32; 512];
         let mut out = [0.0f32; 2];
         attend(&Scalar, &q, &k, &v, 1, 2, 2, 2, None, false, &mut scratch, &mut out);
         assert!((out[0] - 20.0).abs() < 1e-5);

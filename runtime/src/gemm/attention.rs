@@ -10,14 +10,17 @@
 use super::isa::KernelFor;
 use super::kernels::{Strip, Tile};
 use super::panels::{pack_strip, Panels, Strided};
-use super::{Isa, KC, MR_MAX};
+use super::{Isa, KC, MR_MAX, NR_MAX};
 use core::mem::MaybeUninit;
 use mofusion_core::compute::AttentionHead;
+use mofusion_core::nn::attention::{HEAD_BLOCK, HEAD_PANEL};
 use mofusion_core::nn::Activation;
 use mofusion_core::MatRef;
 
 /// Strips of queries per block: with 12-row strips and 320 keys, 15 KB of scores.
 const BLOCK_STRIPS: usize = 1;
+// the plan's head scratch (`head_scratch`) has room for these blocks and panels
+const _: () = assert!(MR_MAX * BLOCK_STRIPS <= HEAD_BLOCK && NR_MAX <= HEAD_PANEL);
 
 /// `out ← softmax(q·kᵀ) · v` for one head, in blocks; false (and nothing written) when the
 /// head does not take this path: a causal softmax (its mask needs the query's own index), a
