@@ -86,33 +86,46 @@ pub fn softmax_rows(scores: &mut [f32], keys: usize, scale: f32, key_bias: Optio
             row[i + 1..].iter_mut().for_each(|s| *s = f32::NEG_INFINITY);
         }
         // the largest score: the same value in any order (±0 aside, which subtract alike)
-        let max = lanes(row, f32::NEG_INFINITY, f32::max, |s| s);
-        super::activation::map16(row, max, |s| super::fastmath::exp(s - max));
-        let sum = lanes(row, 0.0, |a, b| a + b, |s| s);
-        let inv = 1.0 / sum;
+        let mut top = [f32::NEG_INFINITY; LANES];
+        let mut chunks = row.chunks_exact(LANES);
+        for c in &mut chunks {
+            for (t, &v) in top.iter_mut().zip(c) {
+                *t = t.max(v);
+            }
+        }
+        for (t, &v) in top.iter_mut().zip(chunks.remainder()) {
+            *t = t.max(v);
+        }
+        let max = combine(top, f32::max);
+        // the exponentials, summed as they are made: lane l takes elements l, l + 16, … (the
+        // tail through a copy padded with −∞, whose exponential 0 adds nothing)
+        let mut sum = [0.0f32; LANES];
+        let mut chunks = row.chunks_exact_mut(LANES);
+        for c in &mut chunks {
+            for (a, v) in sum.iter_mut().zip(c.iter_mut()) {
+                *v = super::fastmath::exp(*v - max);
+                *a += *v;
+            }
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let mut t = [f32::NEG_INFINITY; LANES];
+            t[..rest.len()].copy_from_slice(rest);
+            for (a, v) in sum.iter_mut().zip(t.iter_mut()) {
+                *v = super::fastmath::exp(*v - max);
+                *a += *v;
+            }
+            rest.copy_from_slice(&t[..rest.len()]);
+        }
+        let inv = 1.0 / combine(sum, |a, b| a + b);
         row.iter_mut().for_each(|s| *s *= inv);
     }
 }
 
-/// Partial results of [`lanes`].
-pub const LANES: usize = 16;
-
-/// `op` folded over `f(x)` for `xs` in [`LANES`] interleaved partial results (lane l takes
-/// elements l, l + 16, …, each from `init`), then combined pairwise: lanes l and l + 8, then
-/// l and l + 4, l + 2, l + 1.
+/// [`LANES`] partial results combined pairwise: lanes l and l + 8, then l and l + 4, l + 2,
+/// l + 1.
 #[inline(always)]
-pub fn lanes(xs: &[f32], init: f32, op: impl Fn(f32, f32) -> f32, f: impl Fn(f32) -> f32) -> f32 {
-    let mut acc = [init; LANES];
-    let chunks = xs.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a = op(*a, f(v));
-        }
-    }
-    for (a, &v) in acc.iter_mut().zip(rest) {
-        *a = op(*a, f(v));
-    }
+fn combine(mut acc: [f32; LANES], op: impl Fn(f32, f32) -> f32) -> f32 {
     let mut width = LANES / 2;
     while width > 0 {
         for l in 0..width {
@@ -122,6 +135,9 @@ pub fn lanes(xs: &[f32], init: f32, op: impl Fn(f32, f32) -> f32, f: impl Fn(f32
     }
     acc[0]
 }
+
+/// Partial results of the softmax's max and sum.
+pub const LANES: usize = 16;
 
 #[cfg(test)]
 mod tests {
