@@ -26,7 +26,7 @@ fn main() {
         dh,
         softmax: Activation::Softmax { keys, scale: 0.2, key_bias: None, causal: false },
     };
-    let reps = 20_000_000 / (queries * keys * dh).max(1) + 100;
+    let reps = 200_000_000 / (queries * keys * dh).max(1) + 100;
     let t0 = Instant::now();
     for _ in 0..reps {
         cx.attention_head(head, &mut scores, &mut out);

@@ -50,6 +50,11 @@ struct Shared {
     /// than 1 on the shipped model).
     published: AtomicU64,
     active: AtomicUsize,
+    /// Workers asleep on `wake`, and whether a submitter sleeps on `done` (each changed under
+    /// the state lock before sleeping): the condvars are signalled only when someone sleeps
+    /// (a notify is a system call even with no waiter, two per job).
+    sleeping: AtomicUsize,
+    submitter_sleeps: AtomicUsize,
 }
 
 /// Spin rounds (`spin_loop` hints) before a thread sleeps: some tens of µs.
@@ -85,6 +90,8 @@ impl Pool {
             next: AtomicUsize::new(0),
             published: AtomicU64::new(0),
             active: AtomicUsize::new(0),
+            sleeping: AtomicUsize::new(0),
+            submitter_sleeps: AtomicUsize::new(0),
         });
         // every worker is running when `new` returns, so a thread's start-up (std allocates
         // for it on the new thread) never lands inside a caller's first generation
@@ -132,7 +139,11 @@ impl Pool {
             st.generation += 1;
             s.published.store(st.generation, Ordering::Release);
         }
-        s.wake.notify_all();
+        // a worker about to sleep checked the generation under the lock: it either counted
+        // itself asleep before the job was published (seen here) or saw the job
+        if s.sleeping.load(Ordering::SeqCst) > 0 {
+            s.wake.notify_all();
+        }
         IN_JOB.with(|j| j.set(true));
         claim(s, f, tasks);
         IN_JOB.with(|j| j.set(false));
@@ -144,7 +155,9 @@ impl Pool {
         }
         let mut st = lock(&s.state);
         while st.busy > 0 {
+            s.submitter_sleeps.store(1, Ordering::SeqCst);
             st = s.done.wait(st).unwrap_or_else(|e| e.into_inner());
+            s.submitter_sleeps.store(0, Ordering::SeqCst);
         }
         st.job = None;
     }
@@ -173,7 +186,9 @@ fn worker(s: &Shared) {
         }
         let mut st = lock(&s.state);
         while st.generation == seen && !st.stop {
+            s.sleeping.fetch_add(1, Ordering::SeqCst);
             st = s.wake.wait(st).unwrap_or_else(|e| e.into_inner());
+            s.sleeping.fetch_sub(1, Ordering::SeqCst);
         }
         if st.stop {
             return;
@@ -189,7 +204,9 @@ fn worker(s: &Shared) {
         let mut st = lock(&s.state);
         st.busy -= 1;
         s.active.fetch_sub(1, Ordering::AcqRel);
-        if st.busy == 0 {
+        // the submitter sets its flag under the lock before sleeping, so with the lock held
+        // here it is either asleep (flag set) or will see busy = 0 before it would sleep
+        if st.busy == 0 && s.submitter_sleeps.load(Ordering::SeqCst) != 0 {
             s.done.notify_all();
         }
     }
@@ -224,5 +241,27 @@ mod tests {
         }
         assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 50));
         assert_eq!(Pool::new(0).threads(), 1);
+    }
+
+    #[test]
+    fn sleeping_workers_wake_for_the_next_job_and_share_it() {
+        // workers sleep after their spin; the condvars are signalled only for sleepers, so a
+        // lost wake-up would leave the job to the caller alone (or hang the wait for them)
+        let pool = Pool::new(3);
+        for round in 0..20 {
+            if round % 4 == 0 {
+                std::thread::sleep(std::time::Duration::from_millis(30));
+            }
+            let threads: Mutex<Vec<std::thread::ThreadId>> = Mutex::new(Vec::new());
+            pool.run(64, &|_| {
+                std::thread::sleep(std::time::Duration::from_micros(300));
+                threads.lock().unwrap().push(std::thread::current().id());
+            });
+            let mut ids = threads.into_inner().unwrap();
+            assert_eq!(ids.len(), 64);
+            ids.sort_by_key(|id| format!("{id:?}"));
+            ids.dedup();
+            assert!(ids.len() >= 2, "round {round}: the job ran on {} thread(s)", ids.len());
+        }
     }
 }
