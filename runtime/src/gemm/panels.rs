@@ -2,6 +2,7 @@
 //! packed per use from a strided view, or once at load ([`Packed`]) in the stored type.
 
 use super::isa::Isa;
+use super::KC;
 use super::kernels::Elem;
 use core::mem::MaybeUninit;
 use half::f16;
@@ -70,8 +71,7 @@ impl<T: Elem> Panels<T> for Strided<'_, T> {
 }
 
 /// A weight matrix packed once for one instruction set's panel width: f32 and f16 in their
-/// stored type, every panel's full k rows in turn (`[panels, k, nr]`); int8 in the q16
-/// kernels' pairs.
+/// stored type ([`InPlace`]'s layout); int8 in the q16 kernels' pairs, the same way.
 #[derive(Debug)]
 pub struct Packed {
     pub isa: Isa,
@@ -84,8 +84,8 @@ pub struct Packed {
 pub enum PackedData {
     F32(Vec<f32>),
     F16(Vec<f16>),
-    /// int8 in pairs for the [`super::q16`] kernels (`[panels, k rounded up to even, nr]`),
-    /// with the per-channel scales padded to whole panels.
+    /// int8 in pairs for the [`super::q16`] kernels (`[k blocks][panels][kc rounded up to
+    /// even][nr]`), with the per-channel scales padded to whole panels.
     Q16 {
         q: Vec<i8>,
         scale: Vec<f32>,
@@ -96,10 +96,14 @@ fn pack_all<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize) -
     let panels = n.div_ceil(nr);
     let src = Strided { data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr };
     let mut out = vec![T::ZERO; panels * k * nr];
-    for (panel, dst) in out.chunks_exact_mut((k * nr).max(1)).enumerate().take(panels) {
-        // SAFETY: MaybeUninit<T> has T's layout and every element is initialised already
-        let buf = unsafe { &mut *(dst as *mut [T] as *mut [MaybeUninit<T>]) };
-        src.panel(panel, 0, k, buf);
+    for k0 in (0..k).step_by(KC) {
+        let kc = KC.min(k - k0);
+        for panel in 0..panels {
+            let at = InPlace::<T>::start(panels, nr, panel, k0, kc);
+            // SAFETY: MaybeUninit<T> has T's layout and every element is initialised already
+            let buf = unsafe { &mut *(&mut out[at..at + kc * nr] as *mut [T] as *mut [MaybeUninit<T>]) };
+            src.panel(panel, k0, kc, buf);
+        }
     }
     out
 }
@@ -131,16 +135,27 @@ impl Packed {
     }
 }
 
-/// A [`Packed`] matrix's panels, in place.
+/// A [`Packed`] matrix's panels, in place: k block by k block ([`KC`] rows), each block's
+/// panels one after another (`[k blocks][panels][kc][nr]`), so a product reads B as one
+/// sequential stream per k block (the prefetcher's best case: a panel-major layout jumped
+/// k · nr elements from panel to panel).
 pub struct InPlace<'a, T> {
     pub data: &'a [T],
-    pub k: usize,
+    pub panels: usize,
     pub nr: usize,
+}
+
+impl<T> InPlace<'_, T> {
+    /// Where rows `k0..k0 + kc` of panel `panel` start (k0 a multiple of [`KC`], kc the
+    /// block's rows).
+    pub fn start(panels: usize, nr: usize, panel: usize, k0: usize, kc: usize) -> usize {
+        k0 * panels * nr + panel * kc * nr
+    }
 }
 
 impl<T: Elem> Panels<T> for InPlace<'_, T> {
     fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<T>]) -> *const T {
-        let start = panel * self.k * self.nr + k0 * self.nr;
+        let start = Self::start(self.panels, self.nr, panel, k0, kc);
         self.data[start..start + kc * self.nr].as_ptr()
     }
 }

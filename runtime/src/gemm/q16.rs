@@ -433,18 +433,26 @@ impl PairPanels for Strided<'_> {
     }
 }
 
-/// int8 B packed once: every panel's `kpad` rows (k rounded up to even) in turn, as pairs.
+/// int8 B packed once, as [`super::panels::InPlace`]: k block by k block, each block's panels
+/// one after another, each panel's rows (rounded up to even) as pairs.
 pub struct InPlace<'a> {
     pub data: &'a [i8],
     pub scale: &'a [f32],
-    pub kpad: usize,
+    pub panels: usize,
     pub nr: usize,
+}
+
+impl InPlace<'_> {
+    /// Where rows `k0..k0 + kc` of panel `panel` start (k0 a multiple of [`super::KC`], so
+    /// even, and every block before it whole).
+    pub fn start(panels: usize, nr: usize, panel: usize, k0: usize, kc: usize) -> usize {
+        k0 * panels * nr + panel * 2 * kc.div_ceil(2) * nr
+    }
 }
 
 impl PairPanels for InPlace<'_> {
     fn panel(&self, panel: usize, k0: usize, kc: usize, _buf: &mut [MaybeUninit<i8>]) -> *const i8 {
-        // k0 is a multiple of KC, so even: its pairs start at row k0
-        let start = panel * self.kpad * self.nr + k0 * self.nr;
+        let start = Self::start(self.panels, self.nr, panel, k0, kc);
         self.data[start..start + 2 * kc.div_ceil(2) * self.nr].as_ptr()
     }
 
@@ -456,13 +464,17 @@ impl PairPanels for InPlace<'_> {
 /// `q` (`k × n` int8 through strides) packed as [`InPlace`] panels for tiles `nr` wide.
 pub fn pack_all(src: &Strided) -> Vec<i8> {
     let (k, n, nr) = (src.k, src.n, src.nr);
-    let kpad = 2 * k.div_ceil(2);
     let panels = n.div_ceil(nr);
-    let mut out = vec![0i8; panels * kpad * nr];
-    for (panel, dst) in out.chunks_exact_mut((kpad * nr).max(1)).enumerate().take(panels) {
-        // SAFETY: MaybeUninit<i16> has i16's layout and every element is initialised already
-        let buf = unsafe { &mut *(dst as *mut [i8] as *mut [MaybeUninit<i8>]) };
-        src.panel(panel, 0, k, buf);
+    let mut out = vec![0i8; panels * 2 * k.div_ceil(2) * nr];
+    for k0 in (0..k).step_by(super::KC) {
+        let kc = super::KC.min(k - k0);
+        for panel in 0..panels {
+            let at = InPlace::start(panels, nr, panel, k0, kc);
+            let len = 2 * kc.div_ceil(2) * nr;
+            // SAFETY: MaybeUninit<i8> has i8's layout and every element is initialised already
+            let buf = unsafe { &mut *(&mut out[at..at + len] as *mut [i8] as *mut [MaybeUninit<i8>]) };
+            src.panel(panel, k0, kc, buf);
+        }
     }
     out
 }

@@ -13,7 +13,7 @@ use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
 /// An int8 B of no columns: the filler of unused term slots (never read).
-static NONE: q16::InPlace<'static> = q16::InPlace { data: &[], scale: &[], kpad: 0, nr: 0 };
+static NONE: q16::InPlace<'static> = q16::InPlace { data: &[], scale: &[], panels: 0, nr: 0 };
 
 /// A term's B in its kernel family: packed per use, or packed at load.
 enum TermB<'a> {
@@ -30,10 +30,10 @@ impl<'a> TermB<'a> {
         let nr = isa.nr();
         let (offset, rs, cs) = (b.offset, b.rs, b.cs);
         match (packed.filter(|p| p.isa == isa && p.k == k && p.n == n).map(|p| &p.data), b.weight) {
-            (Some(PackedData::F32(data)), _) => TermB::F32Packed(InPlace { data, k, nr }),
-            (Some(PackedData::F16(data)), _) => TermB::F16Packed(InPlace { data, k, nr }),
+            (Some(PackedData::F32(data)), _) => TermB::F32Packed(InPlace { data, panels: n.div_ceil(nr), nr }),
+            (Some(PackedData::F16(data)), _) => TermB::F16Packed(InPlace { data, panels: n.div_ceil(nr), nr }),
             (Some(PackedData::Q16 { q, scale }), _) => {
-                TermB::Q16Packed(q16::InPlace { data: q, scale, kpad: 2 * k.div_ceil(2), nr })
+                TermB::Q16Packed(q16::InPlace { data: q, scale, panels: n.div_ceil(nr), nr })
             }
             (None, Weight::F32(data)) => TermB::F32(Strided { data, offset, rs, cs, n, nr }),
             (None, Weight::F16(data)) => TermB::F16(Strided { data, offset, rs, cs, n, nr }),
