@@ -152,8 +152,17 @@ pub mod x86 {
                 const H: usize = NR / $lanes;
                 let mut acc: [[$vec; H]; MR] = [[$zero(); H]; MR];
                 let mut a = s.a;
+                // the panel after this one (the next in a packed matrix's stream), fetched
+                // while this one is multiplied: a matrix read once per product otherwise
+                // waits on memory at every panel's first strip
+                let next = b.wrapping_add(kc * NR) as *const i8;
                 for p in 0..kc {
                     let bp = b.add(p * NR);
+                    let mut line = 0;
+                    while line < NR * core::mem::size_of::<$t>() {
+                        _mm_prefetch::<_MM_HINT_T0>(next.wrapping_add(p * NR * core::mem::size_of::<$t>() + line));
+                        line += 64;
+                    }
                     let mut bv: [$vec; H] = [$zero(); H];
                     for (h, v) in bv.iter_mut().enumerate() {
                         *v = $load(bp.add(h * $lanes));
