@@ -37,9 +37,11 @@ impl<'w> GroupNorm<'w> {
         }
     }
 
-    /// Each group's mean and 1/√(var + eps) over `x` `[frames, channels]`: per group, the
-    /// rows' partial sums ([`sum8`]) added in row order (two passes: the mean, then the squared
-    /// deviations).
+    /// Each group's mean and 1/√(var + eps) over `x` `[frames, channels]`, in float64: per
+    /// channel a sum over the frames in frame order (the channels of a row side by side, so
+    /// the sums vectorise across channels), then a group's channel sums added in channel
+    /// order; two passes (the mean, then the squared deviations). One fixed order, so the
+    /// same bits at any vector width.
     #[inline(always)]
     pub fn stats(&self, x: &[f32], frames: usize) -> GroupStats {
         let c = self.weight.len();
@@ -47,18 +49,15 @@ impl<'w> GroupNorm<'w> {
         let count = (frames * per) as f64;
         let mut st = GroupStats { mean: [0.0; MAX_GROUPS], inv: [0.0; MAX_GROUPS], per };
         let groups = self.groups.min(MAX_GROUPS);
-        for row in x.chunks_exact(c).take(frames) {
-            for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
-                st.mean[g] += sum8(cols, |v| v as f64);
-            }
-        }
+        let rows = &x[..frames * c];
+        let zero = [0.0f64; COLUMN_BLOCK];
+        column_sums(rows, c, |_| zero, |ch, sum| st.mean[ch / per] += sum);
         st.mean[..groups].iter_mut().for_each(|m| *m /= count);
-        for row in x.chunks_exact(c).take(frames) {
-            for (g, cols) in row.chunks_exact(per).enumerate().take(groups) {
-                let mean = st.mean[g];
-                st.inv[g] += sum8(cols, |v| (v as f64 - mean) * (v as f64 - mean));
-            }
-        }
+        let mean = st.mean;
+        // the second pass subtracts each channel's group mean: a block's means looked up once
+        let means =
+            |c0: usize| -> [f64; COLUMN_BLOCK] { core::array::from_fn(|j| mean[((c0 + j) / per).min(MAX_GROUPS - 1)]) };
+        column_squares(rows, c, means, |ch, sum| st.inv[ch / per] += sum);
         st.inv[..groups].iter_mut().for_each(|v| *v = 1.0 / libm::sqrt(*v / count + self.eps));
         st
     }
@@ -126,6 +125,46 @@ impl<'w> LayerNorm<'w> {
             for ((v, &g), &b) in yr.iter_mut().zip(self.weight).zip(self.bias) {
                 *v = ((*v as f64 - mean) * inv) as f32 * g + b;
             }
+        }
+    }
+}
+
+/// Channels [`column_sums`] sums at a time.
+const COLUMN_BLOCK: usize = 64;
+
+/// For each channel `ch` of `rows` (`[frames, c]`): Σ over the frames, in frame order, of
+/// `x − m` (`m` the channel's entry of `centre(block's first channel)`), in float64, handed to
+/// `add(ch, sum)` in channel order.
+#[inline(always)]
+fn column_sums(rows: &[f32], c: usize, centre: impl Fn(usize) -> [f64; COLUMN_BLOCK], add: impl FnMut(usize, f64)) {
+    columns(rows, c, centre, |d| d, add);
+}
+
+/// [`column_sums`] of the squares `(x − m)²`.
+#[inline(always)]
+fn column_squares(rows: &[f32], c: usize, centre: impl Fn(usize) -> [f64; COLUMN_BLOCK], add: impl FnMut(usize, f64)) {
+    columns(rows, c, centre, |d| d * d, add);
+}
+
+#[inline(always)]
+fn columns(
+    rows: &[f32],
+    c: usize,
+    centre: impl Fn(usize) -> [f64; COLUMN_BLOCK],
+    f: impl Fn(f64) -> f64,
+    mut add: impl FnMut(usize, f64),
+) {
+    for c0 in (0..c).step_by(COLUMN_BLOCK) {
+        let w = COLUMN_BLOCK.min(c - c0);
+        let m = centre(c0);
+        let mut acc = [0.0f64; COLUMN_BLOCK];
+        for row in rows.chunks_exact(c) {
+            for ((a, &v), &m) in acc[..w].iter_mut().zip(&row[c0..c0 + w]).zip(&m[..w]) {
+                *a += f(v as f64 - m);
+            }
+        }
+        for (j, &sum) in acc[..w].iter().enumerate() {
+            add(c0 + j, sum);
         }
     }
 }

@@ -116,8 +116,12 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
     }
     let nr = isa.nr();
     match &b.data {
-        PackedData::F32(data) => run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate),
-        PackedData::F16(data) => run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate),
+        PackedData::F32(data) => {
+            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate)
+        }
+        PackedData::F16(data) => {
+            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate)
+        }
         PackedData::Q16 { q, scale } => {
             let b = q16::InPlace { data: q, scale, panels: n.div_ceil(nr), nr };
             run_q16(pool, isa, m, k, n, a, &b, c, accumulate)

@@ -2,8 +2,8 @@
 //! packed per use from a strided view, or once at load ([`Packed`]) in the stored type.
 
 use super::isa::Isa;
-use super::KC;
 use super::kernels::Elem;
+use super::KC;
 use core::mem::MaybeUninit;
 use half::f16;
 use mofusion_core::compute::WeightMat;
