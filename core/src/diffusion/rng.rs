@@ -6,6 +6,14 @@
 pub trait NoiseSource {
     /// Fill `out` with independent N(0, 1) values.
     fn fill_normal(&mut self, out: &mut [f32]);
+
+    /// Move past the values [`NoiseSource::fill_normal`] would write into `out` and leave
+    /// `out` zero: for a draw the sampler multiplies by zero (DDIM with η = 0), so the stream
+    /// stays where the draw would have left it. The default draws them, then zeroes.
+    fn skip_normal(&mut self, out: &mut [f32]) {
+        self.fill_normal(out);
+        out.fill(0.0);
+    }
 }
 
 /// xoshiro256++ (Blackman & Vigna), 256 bits of state.
@@ -65,11 +73,35 @@ impl NoiseSource for Rng {
             }
         }
     }
+
+    /// The two draws of each pair without their logarithm, cosine and sine (which cost a
+    /// few percent of a whole generation when made for nothing at every step).
+    fn skip_normal(&mut self, out: &mut [f32]) {
+        for _ in 0..out.len().div_ceil(2) {
+            self.next_u64();
+            self.next_u64();
+        }
+        out.fill(0.0);
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn skipping_leaves_the_stream_where_drawing_does() {
+        let (mut a, mut b) = (Rng::new(7), Rng::new(7));
+        let (mut x, mut y) = ([1.0f32; 7], [1.0f32; 7]);
+        a.fill_normal(&mut x);
+        b.skip_normal(&mut y);
+        assert_eq!(y, [0.0; 7]);
+        let (mut x, mut y) = ([0.0f32; 4], [0.0f32; 4]);
+        a.fill_normal(&mut x);
+        b.fill_normal(&mut y);
+        assert_eq!(x, y);
+        assert_eq!(a, b);
+    }
 
     #[test]
     fn splitmix_matches_its_published_first_output() {

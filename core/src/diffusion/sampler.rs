@@ -165,7 +165,11 @@ pub fn sample(
         let (out, rest) = rest.split_at_mut(batch * n);
         let out = &out[..n];
         let z = &mut rest[..n];
-        noise.fill_normal(z);
+        match s.method {
+            // σ = 0: the draw is multiplied by zero; only the stream's position matters
+            Method::Ddim { eta, .. } if eta == 0.0 => noise.skip_normal(z),
+            _ => noise.fill_normal(z),
+        }
         let a_t = sched.alpha_bar(Some(t));
         let a_p = sched.alpha_bar(prev);
         let (sa_t, s1a_t) = (libm::sqrt(a_t), libm::sqrt(1.0 - a_t));
