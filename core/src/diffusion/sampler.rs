@@ -167,7 +167,7 @@ pub fn sample(
         let z = &mut rest[..n];
         match s.method {
             // σ = 0: the draw is multiplied by zero; only the stream's position matters
-            Method::Ddim { eta, .. } if eta == 0.0 => noise.skip_normal(z),
+            Method::Ddim { eta: 0.0, .. } => noise.skip_normal(z),
             _ => noise.fill_normal(z),
         }
         let a_t = sched.alpha_bar(Some(t));
