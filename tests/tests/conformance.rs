@@ -375,7 +375,8 @@ fn a_sum_of_products_has_the_bits_of_its_products_one_after_another() {
     // a 5-tap convolution's terms over 304 rows (more than one row block) and over 15 (the
     // short tile), rows clipped at both ends as padding clips them, for each weight type; int8
     // with k ≤ 256 takes the input quantised once for all taps, k = 320 the per-term path
-    for (rows, k, n) in [(304, 96, 40), (15, 256, 70), (15, 320, 33)] {
+    // (38 rows on 2 threads: uneven bands of strips, so float weights split by columns)
+    for (rows, k, n) in [(304, 96, 40), (15, 256, 70), (15, 320, 33), (38, 64, 128)] {
         taps_case(rows, k, n);
     }
 }

@@ -1,6 +1,7 @@
 //! [`mofusion_core::Compute::gemm_weight_sum`] as one parallel job: a convolution's taps, each
-//! task taking a band of C's rows and running every term over it, terms in order (the same
-//! bits as one product after another, with one hand-off instead of one per tap).
+//! task taking a band of C's rows (or, for float weights when the bands would be uneven, a
+//! group of column panels) and running every term over it, terms in order (the same bits as
+//! one product after another, with one hand-off instead of one per tap).
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
 use super::taps::{add_band, tap_rows};
@@ -41,10 +42,20 @@ impl<'a> TermB<'a> {
         }
     }
 
-    /// Rows `rows` of this term's product added into C (from the term's first row), in
-    /// row blocks the kernels' buffers hold.
-    fn add(&self, isa: Isa, mr: usize, a: &MatRef, out: Out, rows: Range<usize>, k: usize, n: usize) {
-        let panels = 0..n.div_ceil(isa.nr());
+    /// Rows `rows` × column panels `panels` of this term's product added into C (from the
+    /// term's first row), in row blocks the kernels' buffers hold.
+    #[allow(clippy::too_many_arguments)]
+    fn add(
+        &self,
+        isa: Isa,
+        mr: usize,
+        a: &MatRef,
+        out: Out,
+        rows: Range<usize>,
+        panels: Range<usize>,
+        k: usize,
+        n: usize,
+    ) {
         let mc = mr * MC_STRIPS;
         for r0 in rows.clone().step_by(mc) {
             let r = r0..(r0 + mc).min(rows.end);
@@ -102,13 +113,30 @@ pub fn gemm_weight_sum<'a>(
         });
         return;
     }
+    let panels = n.div_ceil(isa.nr());
+    // bands of whole strips can be uneven when rows are few (38 rows in 12-row strips: 24 +
+    // 14); then, for float weights, each thread takes column panels over every row instead
+    // (the same terms in the same order for every element)
+    let uneven = |largest: usize, total: usize| 5 * largest * threads > 6 * total;
+    let by_columns =
+        threads > 1 && !all_q16 && uneven(per.min(rows), rows) && !uneven(panels.div_ceil(threads), panels);
+    if by_columns {
+        let per = panels.div_ceil(threads);
+        pool.run(panels.div_ceil(per), &|task| {
+            let cols = task * per..((task + 1) * per).min(panels);
+            for (t, b) in terms.iter().zip(bs.iter().flatten()) {
+                b.add(isa, mr, &t.a, out.shifted(t.c_row0 * n), 0..t.m, cols.clone(), k, n);
+            }
+        });
+        return;
+    }
     pool.run(rows.div_ceil(per), &|task| {
         let band = task * per..((task + 1) * per).min(rows);
         for (t, b) in terms.iter().zip(bs.iter().flatten()) {
             let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
             if lo < hi {
                 let at = out.shifted(t.c_row0 * n);
-                b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, k, n);
+                b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, 0..panels, k, n);
             }
         }
     });
