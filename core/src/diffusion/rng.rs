@@ -14,6 +14,13 @@ pub trait NoiseSource {
         self.fill_normal(out);
         out.fill(0.0);
     }
+
+    /// [`NoiseSource::fill_normal`] where `used` is true; elsewhere any value (the stream
+    /// moves as the full draw moves it). The default draws them all.
+    fn fill_normal_where(&mut self, out: &mut [f32], used: &[bool]) {
+        let _ = used;
+        self.fill_normal(out);
+    }
 }
 
 /// xoshiro256++ (Blackman & Vigna), 256 bits of state.
@@ -83,6 +90,27 @@ impl NoiseSource for Rng {
         }
         out.fill(0.0);
     }
+
+    /// Pairs with no used value are skipped as [`Rng::skip_normal`] skips them (zeros): the
+    /// held frames of a window are a few of its values, and only they read the draw.
+    fn fill_normal_where(&mut self, out: &mut [f32], used: &[bool]) {
+        if used.len() != out.len() {
+            return self.fill_normal(out);
+        }
+        for (pair, u) in out.chunks_mut(2).zip(used.chunks(2)) {
+            if u.iter().any(|&u| u) {
+                let (a, b) = self.normal_pair();
+                pair[0] = a as f32;
+                if let Some(x) = pair.get_mut(1) {
+                    *x = b as f32;
+                }
+            } else {
+                self.next_u64();
+                self.next_u64();
+                pair.fill(0.0);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -100,6 +128,21 @@ mod tests {
         a.fill_normal(&mut x);
         b.fill_normal(&mut y);
         assert_eq!(x, y);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_partly_used_draw_gives_the_used_values_and_the_same_stream() {
+        let (mut a, mut b) = (Rng::new(9), Rng::new(9));
+        let used: [bool; 9] = core::array::from_fn(|i| i == 3 || i == 8);
+        let (mut x, mut y) = ([0.0f32; 9], [0.0f32; 9]);
+        a.fill_normal(&mut x);
+        b.fill_normal_where(&mut y, &used);
+        for i in 0..9 {
+            if used[i] {
+                assert_eq!(x[i].to_bits(), y[i].to_bits());
+            }
+        }
         assert_eq!(a, b);
     }
 

@@ -131,7 +131,7 @@ pub fn sample(
     if let Some(k) = &s.known {
         let (_, smp) = ws.split();
         let z = &mut smp[draw_at..draw_at + n];
-        noise.fill_normal(z);
+        noise.fill_normal_where(z, k.mask);
         replace_known(x, k, z, sched.alpha_bar(t_at(0)));
     }
     trace.step(0, t_at(0), x);
@@ -195,7 +195,8 @@ pub fn sample(
             }
         }
         if let Some(k) = &s.known {
-            noise.fill_normal(z);
+            // only the known values read this draw
+            noise.fill_normal_where(z, k.mask);
             replace_known(x, k, z, a_p);
         }
         trace.step(i + 1, prev, x);
