@@ -67,28 +67,34 @@ impl Rng {
         let theta = 2.0 * core::f64::consts::PI * u2;
         (r * libm::cos(theta), r * libm::sin(theta))
     }
+
+    /// `pair` (one or two values) from [`Rng::normal_pair`].
+    fn write_pair(&mut self, pair: &mut [f32]) {
+        let (a, b) = self.normal_pair();
+        pair[0] = a as f32;
+        if let Some(x) = pair.get_mut(1) {
+            *x = b as f32;
+        }
+    }
+
+    /// The stream moved past one pair without its maths; `pair` zero.
+    fn skip_pair(&mut self, pair: &mut [f32]) {
+        self.next_u64();
+        self.next_u64();
+        pair.fill(0.0);
+    }
 }
 
 impl NoiseSource for Rng {
     /// Values come in pairs; an odd-length fill drops the last pair's second value.
     fn fill_normal(&mut self, out: &mut [f32]) {
-        for pair in out.chunks_mut(2) {
-            let (a, b) = self.normal_pair();
-            pair[0] = a as f32;
-            if let Some(x) = pair.get_mut(1) {
-                *x = b as f32;
-            }
-        }
+        out.chunks_mut(2).for_each(|pair| self.write_pair(pair));
     }
 
     /// The two draws of each pair without their logarithm, cosine and sine (which cost a
     /// few percent of a whole generation when made for nothing at every step).
     fn skip_normal(&mut self, out: &mut [f32]) {
-        for _ in 0..out.len().div_ceil(2) {
-            self.next_u64();
-            self.next_u64();
-        }
-        out.fill(0.0);
+        out.chunks_mut(2).for_each(|pair| self.skip_pair(pair));
     }
 
     /// Pairs with no used value are skipped as [`Rng::skip_normal`] skips them (zeros): the
@@ -99,15 +105,9 @@ impl NoiseSource for Rng {
         }
         for (pair, u) in out.chunks_mut(2).zip(used.chunks(2)) {
             if u.iter().any(|&u| u) {
-                let (a, b) = self.normal_pair();
-                pair[0] = a as f32;
-                if let Some(x) = pair.get_mut(1) {
-                    *x = b as f32;
-                }
+                self.write_pair(pair);
             } else {
-                self.next_u64();
-                self.next_u64();
-                pair.fill(0.0);
+                self.skip_pair(pair);
             }
         }
     }

@@ -292,82 +292,35 @@ pub mod x86 {
         _mm256_add_epi32(acc, _mm256_madd_epi16(a, b))
     }
 
-    kernel!(
-        avx512_vnni,
-        "avx512f,avx512bw,avx512vnni",
-        __m512i,
-        16,
-        AVX512_MR,
-        AVX512_NR,
-        _mm512_setzero_si512,
-        load512,
-        _mm512_set1_epi32,
-        dot512_vnni,
-        _mm512_cvtepi32_ps,
-        _mm512_mul_ps,
-        _mm512_add_ps,
-        _mm512_loadu_ps,
-        _mm512_storeu_ps,
-        _mm512_storeu_si512,
-        _mm512_set1_ps
-    );
-    kernel!(
-        avx512_vnni_short,
-        "avx512f,avx512bw,avx512vnni",
-        __m512i,
-        16,
-        AVX512_MR_SHORT,
-        AVX512_NR,
-        _mm512_setzero_si512,
-        load512,
-        _mm512_set1_epi32,
-        dot512_vnni,
-        _mm512_cvtepi32_ps,
-        _mm512_mul_ps,
-        _mm512_add_ps,
-        _mm512_loadu_ps,
-        _mm512_storeu_ps,
-        _mm512_storeu_si512,
-        _mm512_set1_ps
-    );
-    kernel!(
-        avx512,
-        "avx512f,avx512bw",
-        __m512i,
-        16,
-        AVX512_MR,
-        AVX512_NR,
-        _mm512_setzero_si512,
-        load512,
-        _mm512_set1_epi32,
-        dot512,
-        _mm512_cvtepi32_ps,
-        _mm512_mul_ps,
-        _mm512_add_ps,
-        _mm512_loadu_ps,
-        _mm512_storeu_ps,
-        _mm512_storeu_si512,
-        _mm512_set1_ps
-    );
-    kernel!(
-        avx512_short,
-        "avx512f,avx512bw",
-        __m512i,
-        16,
-        AVX512_MR_SHORT,
-        AVX512_NR,
-        _mm512_setzero_si512,
-        load512,
-        _mm512_set1_epi32,
-        dot512,
-        _mm512_cvtepi32_ps,
-        _mm512_mul_ps,
-        _mm512_add_ps,
-        _mm512_loadu_ps,
-        _mm512_storeu_ps,
-        _mm512_storeu_si512,
-        _mm512_set1_ps
-    );
+    /// The AVX-512 kernels: one body per (dot product, tile rows).
+    macro_rules! avx512 {
+        ($name:ident, $feat:literal, $dot:ident, $mr:expr) => {
+            kernel!(
+                $name,
+                $feat,
+                __m512i,
+                16,
+                $mr,
+                AVX512_NR,
+                _mm512_setzero_si512,
+                load512,
+                _mm512_set1_epi32,
+                $dot,
+                _mm512_cvtepi32_ps,
+                _mm512_mul_ps,
+                _mm512_add_ps,
+                _mm512_loadu_ps,
+                _mm512_storeu_ps,
+                _mm512_storeu_si512,
+                _mm512_set1_ps
+            );
+        };
+    }
+
+    avx512!(avx512_vnni, "avx512f,avx512bw,avx512vnni", dot512_vnni, AVX512_MR);
+    avx512!(avx512_vnni_short, "avx512f,avx512bw,avx512vnni", dot512_vnni, AVX512_MR_SHORT);
+    avx512!(avx512, "avx512f,avx512bw", dot512, AVX512_MR);
+    avx512!(avx512_short, "avx512f,avx512bw", dot512, AVX512_MR_SHORT);
     kernel!(
         avx2,
         "avx2,fma,f16c",

@@ -16,31 +16,26 @@ use mofusion_core::compute::Term;
 /// Input rows one row block may need: its rows, the taps' span and a strip's overhang.
 const ROWS: usize = MR_MAX * MC_STRIPS + 32;
 
-/// Where term `t`'s A row `r` lies: input row `first + r` of the shared input.
-#[derive(Clone, Copy)]
-pub struct TapRows {
-    pub first: usize,
-}
-
-/// The taps' shared input rows when `terms` are taps of one stride-1 convolution over one
+/// Each term's first input row (term `t`'s A row `r` is input row `tap_rows(..)[t] + r` of the
+/// shared input) when `terms` are taps of one stride-1 convolution over one
 /// contiguous input (every A the same slice, row stride `k`, unit column stride, starting on
 /// a row), `k` fits one k block and a row block of `mr`-row strips with the taps' shifts fits
 /// the buffer; else None (the per-term path runs).
-pub fn tap_rows(terms: &[Term], k: usize, mr: usize) -> Option<[TapRows; MAX_TERMS]> {
+pub fn tap_rows(terms: &[Term], k: usize, mr: usize) -> Option<[usize; MAX_TERMS]> {
     let first = terms.first()?;
     if k == 0 || k > KC {
         return None;
     }
-    let mut rows = [TapRows { first: 0 }; super::MAX_TERMS];
+    let mut rows = [0usize; MAX_TERMS];
     let (mut lo, mut hi) = (isize::MAX, isize::MIN);
     for (r, t) in rows.iter_mut().zip(terms) {
         let same = core::ptr::eq(t.a.data, first.a.data);
         if !same || t.a.cs != 1 || t.a.rs != k || t.a.offset % k != 0 {
             return None;
         }
-        r.first = t.a.offset / k;
+        *r = t.a.offset / k;
         // input row of output row i: i + shift
-        let shift = r.first as isize - t.c_row0 as isize;
+        let shift = *r as isize - t.c_row0 as isize;
         (lo, hi) = (lo.min(shift), hi.max(shift));
     }
     let spread = (hi - lo) as usize;
@@ -55,7 +50,7 @@ pub fn add_band(
     isa: Isa,
     mr: usize,
     terms: &[Term],
-    rows: &[TapRows],
+    rows: &[usize],
     bs: &[&dyn PairPanels],
     out: Out,
     band: Range<usize>,
@@ -79,7 +74,7 @@ pub fn add_band(
         let span = |i: usize| {
             let t = &terms[i];
             let (lo, hi) = (c0.max(t.c_row0), c1.min(t.c_row0 + t.m));
-            (lo < hi).then(|| (rows[i].first + lo - t.c_row0, rows[i].first + hi - t.c_row0 + mr - 1))
+            (lo < hi).then(|| (rows[i] + lo - t.c_row0, rows[i] + hi - t.c_row0 + mr - 1))
         };
         let (mut x0, mut x1) = (usize::MAX, 0);
         for i in 0..terms.len() {
@@ -108,7 +103,7 @@ pub fn add_band(
                 let j0 = panel * nr;
                 let bp = b.panel(panel, 0, k, &mut bbuf);
                 for i0 in (lo..hi).step_by(mr) {
-                    let x = rows[i].first + i0 - t.c_row0 - x0;
+                    let x = rows[i] + i0 - t.c_row0 - x0;
                     let tile: Tile = out.tile(i0, j0, mr.min(hi - i0), nr.min(n - j0), true, b.scale(j0));
                     let strip = qbuf[x * len..].as_ptr() as *const i16;
                     // SAFETY: input rows x0 + x .. + mr lie in the block's quantised rows (its
