@@ -701,6 +701,14 @@ fn bench_reports_steps_generations_and_the_machine() {
     let long: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!((j["window_frames"].as_u64(), long["window_frames"].as_u64()), (Some(40), Some(304)));
     assert!(long["step_gflop"].as_f64().unwrap() > 7.0 * j["step_gflop"].as_f64().unwrap());
+    // a step whose workspace is over the memory budget is refused before it is allocated
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mofusion"))
+        .args(["bench", model.to_str().unwrap(), "--step-frames", "18000", "--steps", "1", "--repeat", "1"])
+        .env("MOFUSION_MEMORY_BUDGET_MB", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("-frame step plans") && err.contains("budget"), "{err}");
 }
 
 #[test]

@@ -103,6 +103,15 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         Condition::None => 0,
     };
     let plan = Plan::new(cfg, window, tokens).map_err(|e| e.to_string())?;
+    let budget = mofusion::config::memory_budget();
+    if plan.bytes() > budget {
+        return Err(format!(
+            "a {window}-frame step plans {:.1} GB of workspace, above the {:.1} GB budget (MOFUSION_MEMORY_BUDGET_MB raises it)",
+            plan.bytes() as f64 / 1e9,
+            budget as f64 / 1e9
+        )
+        .into());
+    }
     let mut buf = vec![0.0f32; plan.floats];
     let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
     let ctx = match condition {
