@@ -71,16 +71,19 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
         for s0 in (0..rows).step_by(mr) {
             let sr = mr.min(rows - s0);
             let i0 = r0 + s0;
-            let strip = if sr == mr {
-                Strip { a: h.q.data[h.q.offset + i0 * h.q.rs..].as_ptr(), rs: h.q.rs, ps: 1 }
+            // in place when whole, or a short strip from mr rows before its end (its first
+            // sums skipped) when q has them
+            let (strip, skip) = if i0 + sr >= mr {
+                let from = i0 + sr - mr;
+                (Strip { a: h.q.data[h.q.offset + from * h.q.rs..].as_ptr(), rs: h.q.rs, ps: 1 }, mr - sr)
             } else {
                 let packed = pack_strip(&h.q, &mut abuf, i0..i0 + sr, 0, dh, mr);
-                Strip { a: packed.as_ptr(), rs: 1, ps: mr }
+                (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
             };
             for p in 0..kt_panels {
                 let cols = nr.min(keys - p * nr);
                 let c = s_ptr.wrapping_add(s0 * keys + p * nr);
-                let tile = Tile { c, rs: keys, cs: 1, rows: sr, cols, add: false, scale: core::ptr::null() };
+                let tile = Tile { c, rs: keys, cs: 1, rows: sr, cols, add: false, scale: core::ptr::null(), skip };
                 // SAFETY: the strip holds mr × dh floats (rows of q, or packed), the panel
                 // dh × nr, and the tile lies inside the block's scores
                 unsafe { kernel(&strip, kt_buf[p * dh * nr..].as_ptr(), dh, &tile) };
@@ -95,16 +98,17 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
             let kc = KC.min(keys - k0);
             for s0 in (0..rows).step_by(mr) {
                 let sr = mr.min(rows - s0);
-                let strip = if sr == mr {
-                    Strip { a: s[s0 * keys + k0..].as_ptr(), rs: keys, ps: 1 }
+                let (strip, skip) = if s0 + sr >= mr {
+                    let from = s0 + sr - mr;
+                    (Strip { a: s[from * keys + k0..].as_ptr(), rs: keys, ps: 1 }, mr - sr)
                 } else {
                     let packed = pack_strip(&sm, &mut abuf, s0..s0 + sr, k0, kc, mr);
-                    Strip { a: packed.as_ptr(), rs: 1, ps: mr }
+                    (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
                 };
                 for p in 0..v_panels {
                     let cols = nv.min(dh - p * nv);
                     let c = out_ptr.wrapping_add((r0 + s0) * dh + p * nv);
-                    let tile = Tile { c, rs: dh, cs: 1, rows: sr, cols, add: kb > 0, scale: core::ptr::null() };
+                    let tile = Tile { c, rs: dh, cs: 1, rows: sr, cols, add: kb > 0, scale: core::ptr::null(), skip };
                     // SAFETY: the strip holds mr × kc floats, the panel's rows k0.. hold
                     // kc × nv, and the tile lies inside out (queries × dh, checked above)
                     unsafe { pv_kernel(&strip, v_buf[p * keys * nv + k0 * nv..].as_ptr(), kc, &tile) };

@@ -42,7 +42,9 @@ pub struct Strip {
 
 /// Where a tile's sums go: `rows × cols` of C from `c` (at most `MR × NR`), added when `add`;
 /// `scale` holds int8 B's column scales for the [`super::q16`] kernels (null, and unread, for
-/// the f32 ones).
+/// the f32 ones). The f32 kernels skip their first `skip` rows of sums (`skip + rows ≤ MR`): a
+/// short last strip read in place from `MR − rows` rows earlier, instead of packed (the q16
+/// kernels quantise every strip, so theirs is always 0).
 pub struct Tile {
     pub c: *mut f32,
     pub rs: usize,
@@ -51,6 +53,7 @@ pub struct Tile {
     pub cols: usize,
     pub add: bool,
     pub scale: *const f32,
+    pub skip: usize,
 }
 
 /// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
@@ -93,7 +96,7 @@ pub unsafe fn portable<T: Elem>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
             }
         }
     }
-    write_out(&acc, t);
+    write_out(&acc[t.skip..], t);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -175,8 +178,8 @@ pub mod x86 {
                     }
                     a = a.add(s.ps);
                 }
-                if t.rows == MR && t.cols == NR && t.cs == 1 {
-                    for (r, acc_r) in acc.iter().enumerate() {
+                if t.cols == NR && t.cs == 1 {
+                    for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
                         for (h, &sum) in acc_r.iter().enumerate() {
                             let d = t.c.add(r * t.rs + h * $lanes);
                             $storeu(d, if t.add { $add($loadu(d), sum) } else { sum });
@@ -189,7 +192,7 @@ pub mod x86 {
                             $storeu(row.as_mut_ptr().add(h * $lanes), sum);
                         }
                     }
-                    write_out(&spill, t);
+                    write_out(&spill[t.skip..], t);
                 }
             }
         };

@@ -69,7 +69,7 @@ impl Out {
     fn tile(self, i0: usize, j0: usize, rows: usize, cols: usize, add: bool, scale: *const f32) -> Tile {
         // (i0, j0) is inside C (the callers' bounds checks), so the offset stays in it
         let c = self.ptr.wrapping_add(i0 * self.rs + j0 * self.cs);
-        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale }
+        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale, skip: 0 }
     }
 }
 
@@ -296,13 +296,21 @@ fn block<T: KernelFor>(
     // not zeroed: every element read is written first (panels and strips are padded)
     let mut bbuf = [MaybeUninit::<T>::uninit(); KC * NR_MAX];
     let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * MC_STRIPS * KC];
-    // rows read in place when contiguous; strided rows, and a last strip short of MR, packed
+    // rows read in place when contiguous (a last strip short of MR from MR rows before the
+    // block's end, its first sums skipped, when A has them); strided rows packed
     let in_place = a.cs == 1;
     let strips = rows.len().div_ceil(mr);
+    let short_in_place = in_place && rows.end >= mr;
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
         let add = accumulate || kb > 0;
-        let packed_from = if in_place { rows.len() / mr } else { 0 };
+        let packed_from = if short_in_place {
+            strips
+        } else if in_place {
+            rows.len() / mr
+        } else {
+            0
+        };
         for s in packed_from..strips {
             let r0 = rows.start + s * mr;
             pack_strip(a, &mut abuf[s * mr * kc..(s + 1) * mr * kc], r0..(r0 + mr).min(rows.end), k0, kc, mr);
@@ -312,12 +320,14 @@ fn block<T: KernelFor>(
             let bp = b.panel(panel, k0, kc, &mut bbuf);
             for s in 0..strips {
                 let i0 = rows.start + s * mr;
-                let strip = if s < packed_from {
-                    Strip { a: a.data[a.offset + i0 * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 }
+                let sr = mr.min(rows.end - i0);
+                let (strip, skip) = if s < packed_from {
+                    let from = i0 + sr - mr;
+                    (Strip { a: a.data[a.offset + from * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 }, mr - sr)
                 } else {
-                    Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }
+                    (Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }, 0)
                 };
-                let tile = out.tile(i0, j0, mr.min(rows.end - i0), nr.min(n - j0), add, core::ptr::null());
+                let tile = Tile { skip, ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null()) };
                 // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
                 // inside it by the bounds check; packed: written above), the panel kc × nr
                 // elements, and the tile lies inside C and belongs to this task alone

@@ -170,13 +170,36 @@ pub fn pack_strip<'p>(
     kc: usize,
     mr: usize,
 ) -> &'p [f32] {
-    for p in 0..kc {
+    let (buf, n) = (&mut buf[..mr * kc], rows.len());
+    assert!(n <= mr, "pack_strip: {n} rows for a strip of {mr}");
+    if n > 0 && kc > 0 {
+        // every element read lies in A (one check for the strip, not one each)
+        let last = a.offset + (rows.end - 1) * a.rs + (k0 + kc - 1) * a.cs;
+        assert!(last < a.data.len(), "gemm: A out of bounds");
+    }
+    let zero = MaybeUninit::new(0.0);
+    if a.rs == 1 {
+        // a transposed view (rows contiguous down a column): a column's rows at a time
+        for (p, col) in buf.chunks_exact_mut(mr).enumerate() {
+            let base = a.offset + rows.start + (k0 + p) * a.cs;
+            for (v, &x) in col.iter_mut().zip(&a.data[base..base + n]) {
+                *v = MaybeUninit::new(x);
+            }
+            col[n..].iter_mut().for_each(|v| *v = zero);
+        }
+    } else {
         for r in 0..mr {
-            let i = rows.start + r;
-            buf[p * mr + r] =
-                MaybeUninit::new(if i < rows.end { a.data[a.offset + i * a.rs + (k0 + p) * a.cs] } else { 0.0 });
+            if r < n {
+                let base = a.offset + (rows.start + r) * a.rs + k0 * a.cs;
+                let row = &a.data[base..=base + (kc - 1) * a.cs];
+                for (p, &x) in row.iter().step_by(a.cs).enumerate() {
+                    buf[p * mr + r] = MaybeUninit::new(x);
+                }
+            } else {
+                (0..kc).for_each(|p| buf[p * mr + r] = zero);
+            }
         }
     }
-    // SAFETY: the loop wrote all mr·kc elements (MaybeUninit<f32> has f32's layout)
-    unsafe { &*(&buf[..mr * kc] as *const [MaybeUninit<f32>] as *const [f32]) }
+    // SAFETY: the loops wrote all mr·kc elements (MaybeUninit<f32> has f32's layout)
+    unsafe { &*(buf as *const [MaybeUninit<f32>] as *const [f32]) }
 }

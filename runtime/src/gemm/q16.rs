@@ -191,8 +191,8 @@ pub mod x86 {
                         }
                     }
                 }
-                if t.rows == MR && t.cols == NR && t.cs == 1 {
-                    for (r, acc_r) in acc.iter().enumerate() {
+                if t.cols == NR && t.cs == 1 {
+                    for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
                         let s = $set1ps(*sa.add(r));
                         for (h, &sum) in acc_r.iter().enumerate() {
                             let v = $mul($mul($cvt(sum), $loadps(t.scale.add(h * $lanes))), s);
