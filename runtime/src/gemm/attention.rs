@@ -26,6 +26,9 @@ const _: () = assert!(MR_MAX * BLOCK_STRIPS <= HEAD_BLOCK && NR_MAX <= HEAD_PANE
 /// head does not take this path: a causal softmax (its mask needs the query's own index), a
 /// head wider than [`KC`], or `scores` too short for the panels and one block.
 pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut [f32]) -> bool {
+    if super::attention_lanes::attention_head(isa, h, scores, out) {
+        return true;
+    }
     let (queries, keys, dh) = (h.queries, h.keys, h.dh);
     let Activation::Softmax { causal: false, .. } = h.softmax else { return false };
     if queries == 0 || keys == 0 || dh == 0 || dh > KC || h.q.cs != 1 {

@@ -11,6 +11,7 @@
 //! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
 mod attention;
+mod attention_lanes;
 mod elementwise;
 pub mod isa;
 mod kernels;

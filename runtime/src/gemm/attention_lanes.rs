@@ -1,0 +1,213 @@
+//! Attention heads of 8 or 16 dimensions with the queries in AVX-512's lanes: 16 queries at
+//! a time, each key's scores for all 16 one vector (`Σ_d q[·, d] · k[j, d]`, k broadcast), so
+//! no product has only 8 terms per element (the scores' kernel spent more on its tile than on
+//! its sums) and no output is 8 columns of a 16-wide register (v's product wasted half).
+//!
+//! The bits are those of the three calls ([`super::sgemm`], the softmax, [`super::sgemm`]),
+//! operation for operation, only transposed: each score the fused multiply-add chain over d
+//! from zero; then `· scale (+ bias)`; the largest score (any order gives it); the exponentials
+//! summed in [`LANES`] interleaved partial sums (key j into sum j mod 16) combined pairwise;
+//! each weight `e · (1 / sum)`; each output the chain over the keys of one k block of [`KC`]
+//! from zero, blocks added in order.
+
+use super::Isa;
+use mofusion_core::compute::AttentionHead;
+use mofusion_core::nn::Activation;
+
+/// Queries per group: one AVX-512 vector.
+pub const L: usize = 16;
+
+/// Floats of scratch [`attention_head`] needs: one group's scores, a vector per key.
+pub fn scratch(keys: usize) -> usize {
+    keys * L
+}
+
+/// `out ← softmax(q·kᵀ) · v` for one head of 8 or 16 dimensions (not causal), queries 16 at
+/// a time, on AVX-512; false (nothing written) for other heads and instruction sets (their
+/// blocked path gives the same bits) or when `scratch` is short.
+pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mut [f32]) -> bool {
+    let Activation::Softmax { keys, scale, key_bias, causal: false } = h.softmax else { return false };
+    if isa != Isa::Avx512 || !matches!(h.dh, 8 | 16) {
+        return false;
+    }
+    if keys != h.keys || keys == 0 || h.queries == 0 || h.q.cs != 1 || h.k.cs != 1 || h.v.cs != 1 {
+        return false;
+    }
+    if scratch.len() < self::scratch(keys) || out.len() < h.queries * h.dh || key_bias.is_some_and(|b| b.len() < keys) {
+        return false;
+    }
+    // every row of q, k and v read lies in its data (one check each, not one per element)
+    let fits = |m: &mofusion_core::MatRef, rows: usize| m.offset + (rows - 1) * m.rs + h.dh <= m.data.len();
+    if !(fits(&h.q, h.queries) && fits(&h.k, keys) && fits(&h.v, keys)) {
+        return false;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: `Isa::Avx512` is only constructed for CPUs that have it; the views, the
+        // scratch, the bias and out were bounds-checked above
+        unsafe {
+            match h.dh {
+                8 => x86::head::<8>(h, scale, key_bias, scratch, out),
+                _ => x86::head::<16>(h, scale, key_bias, scratch, out),
+            }
+        }
+        true
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (scale, out);
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub mod x86 {
+    use super::L;
+    use crate::gemm::KC;
+    use core::arch::x86_64::*;
+    use mofusion_core::compute::AttentionHead;
+    use mofusion_core::nn::attention::LANES;
+
+    /// [`mofusion_core::nn::fastmath::exp`], 16 lanes, operation for operation (no fused
+    /// multiply-adds: its separate roundings).
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub unsafe fn exp(x: __m512) -> __m512 {
+        let (lo, hi) = (_mm512_set1_ps(-87.336_54), _mm512_set1_ps(88.376_26));
+        let round = _mm512_set1_ps(12_582_912.0);
+        // clamp: `max_ps` returns its second operand when either is NaN, so NaN stays NaN
+        let xc = _mm512_min_ps(hi, _mm512_max_ps(lo, x));
+        let shifted = _mm512_add_ps(_mm512_mul_ps(xc, _mm512_set1_ps(core::f32::consts::LOG2_E)), round);
+        let n = _mm512_sub_ps(shifted, round);
+        let ni = _mm512_sub_epi32(_mm512_castps_si512(shifted), _mm512_castps_si512(round));
+        let r = _mm512_sub_ps(
+            _mm512_sub_ps(xc, _mm512_mul_ps(n, _mm512_set1_ps(0.693_359_4))),
+            _mm512_mul_ps(n, _mm512_set1_ps(-2.121_944_4e-4)),
+        );
+        let step = |t: __m512, c: f32| _mm512_add_ps(_mm512_mul_ps(t, r), _mm512_set1_ps(c));
+        let t = _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(1.987_569_1e-4), r), _mm512_set1_ps(1.398_2e-3));
+        let t = step(step(step(step(t, 8.333_452e-3), 4.166_579_6e-2), 0.166_666_65), 0.5);
+        let p = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(t, _mm512_mul_ps(r, r)), r), _mm512_set1_ps(1.0));
+        let two_n = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(ni, _mm512_set1_epi32(127))));
+        let v = _mm512_mul_ps(p, two_n);
+        let v = _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x, lo), _mm512_setzero_ps());
+        _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, hi), _mm512_set1_ps(f32::INFINITY))
+    }
+
+    /// Every group of 16 queries of the head.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F; q, k and v hold every row of `dh = DH` read, `scratch` at least
+    /// 16 floats per key, `bias` (when given) a value per key, `out` `queries × DH`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn head<const DH: usize>(
+        h: &AttentionHead,
+        scale: f32,
+        bias: Option<&[f32]>,
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
+        let keys = h.keys;
+        let st = scratch.as_mut_ptr();
+        let (kp, vp) = (h.k.data.as_ptr().add(h.k.offset), h.v.data.as_ptr().add(h.v.offset));
+        for q0 in (0..h.queries).step_by(L) {
+            let n = L.min(h.queries - q0);
+            // the group's queries, transposed (lanes past the last query zero: computed, not kept)
+            let mut t = [[0.0f32; L]; DH];
+            for l in 0..n {
+                let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
+                for d in 0..DH {
+                    t[d][l] = row[d];
+                }
+            }
+            let mut qt = [_mm512_setzero_ps(); DH];
+            for d in 0..DH {
+                qt[d] = _mm512_loadu_ps(t[d].as_ptr());
+            }
+            // scores (the chain over d from zero), scaled and biased, and their largest
+            let mut top = _mm512_set1_ps(f32::NEG_INFINITY);
+            let sc = _mm512_set1_ps(scale);
+            for j in 0..keys {
+                let kj = kp.add(j * h.k.rs);
+                let mut acc = _mm512_setzero_ps();
+                for (d, &q) in qt.iter().enumerate() {
+                    acc = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj.add(d)), acc);
+                }
+                acc = _mm512_mul_ps(acc, sc);
+                if let Some(b) = bias {
+                    acc = _mm512_add_ps(acc, _mm512_set1_ps(*b.get_unchecked(j)));
+                }
+                // f32::max: a NaN score is passed over (max_ps returns its second operand)
+                top = _mm512_max_ps(acc, top);
+                _mm512_storeu_ps(st.add(j * L), acc);
+            }
+            // exponentials, key j summed into partial sum j mod LANES, combined pairwise
+            let mut sums = [_mm512_setzero_ps(); LANES];
+            for j0 in (0..keys).step_by(LANES) {
+                for (jj, sum) in sums.iter_mut().enumerate().take(keys - j0) {
+                    let at = st.add((j0 + jj) * L);
+                    let e = exp(_mm512_sub_ps(_mm512_loadu_ps(at), top));
+                    _mm512_storeu_ps(at, e);
+                    *sum = _mm512_add_ps(*sum, e);
+                }
+            }
+            let mut width = LANES / 2;
+            while width > 0 {
+                for p in 0..width {
+                    sums[p] = _mm512_add_ps(sums[p], sums[p + width]);
+                }
+                width /= 2;
+            }
+            let inv = _mm512_div_ps(_mm512_set1_ps(1.0), sums[0]);
+            // the weights (e · inv) times v, k block by k block
+            let mut o = [_mm512_setzero_ps(); DH];
+            for (kb, j0) in (0..keys).step_by(KC).enumerate() {
+                let mut acc = [_mm512_setzero_ps(); DH];
+                for j in j0..keys.min(j0 + KC) {
+                    let p = _mm512_mul_ps(_mm512_loadu_ps(st.add(j * L)), inv);
+                    let vj = vp.add(j * h.v.rs);
+                    for (d, a) in acc.iter_mut().enumerate() {
+                        *a = _mm512_fmadd_ps(p, _mm512_set1_ps(*vj.add(d)), *a);
+                    }
+                }
+                for d in 0..DH {
+                    o[d] = if kb == 0 { acc[d] } else { _mm512_add_ps(o[d], acc[d]) };
+                }
+            }
+            for d in 0..DH {
+                _mm512_storeu_ps(t[d].as_mut_ptr(), o[d]);
+            }
+            for l in 0..n {
+                let row = &mut out[(q0 + l) * DH..][..DH];
+                for d in 0..DH {
+                    row[d] = t[d][l];
+                }
+            }
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use core::arch::x86_64::*;
+    use mofusion_core::nn::fastmath;
+
+    #[test]
+    fn the_vector_exponential_has_the_core_s_bits() {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            return;
+        }
+        let mut xs: Vec<f32> = (0..200_000).map(|i| -100.0 + i as f32 * 0.001_03).collect();
+        xs.extend([0.0, -0.0, f32::NEG_INFINITY, f32::INFINITY, f32::NAN, -87.336_54, 88.376_26, 1e-30, -1e-30]);
+        xs.resize(xs.len().div_ceil(16) * 16, 0.5);
+        let mut got = vec![0.0f32; xs.len()];
+        for (x, g) in xs.chunks_exact(16).zip(got.chunks_exact_mut(16)) {
+            // SAFETY: the CPU has AVX-512F (checked above); 16 floats each side
+            unsafe { _mm512_storeu_ps(g.as_mut_ptr(), super::x86::exp(_mm512_loadu_ps(x.as_ptr()))) };
+        }
+        for (&x, &g) in xs.iter().zip(&got) {
+            let want = fastmath::exp(x);
+            assert!(g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan()), "exp({x}): {g} against {want}");
+        }
+    }
+}
