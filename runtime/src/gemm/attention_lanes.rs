@@ -27,7 +27,7 @@ pub fn scratch(keys: usize) -> usize {
 /// blocked path gives the same bits) or when `scratch` is short.
 pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mut [f32]) -> bool {
     let Activation::Softmax { keys, scale, key_bias, causal: false } = h.softmax else { return false };
-    if isa != Isa::Avx512 || !matches!(h.dh, 8 | 16) {
+    if isa != Isa::Avx512 || !matches!(h.dh, 8 | 16 | 32 | 64) {
         return false;
     }
     if keys != h.keys || keys == 0 || h.queries == 0 || h.q.cs != 1 || h.k.cs != 1 || h.v.cs != 1 {
@@ -48,7 +48,9 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
         unsafe {
             match h.dh {
                 8 => x86::head::<8>(h, scale, key_bias, scratch, out),
-                _ => x86::head::<16>(h, scale, key_bias, scratch, out),
+                16 => x86::head::<16>(h, scale, key_bias, scratch, out),
+                32 => x86::head::<32>(h, scale, key_bias, scratch, out),
+                _ => x86::head::<64>(h, scale, key_bias, scratch, out),
             }
         }
         true
@@ -94,6 +96,69 @@ pub mod x86 {
         _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, hi), _mm512_set1_ps(f32::INFINITY))
     }
 
+    /// Keys scored at a time when q is read from memory (heads over 16 dimensions): four
+    /// chains in flight hide the multiply-add's latency, each q vector loaded once for four.
+    const KEYS_AT_ONCE: usize = 4;
+    /// Dimensions of v multiplied per pass over the keys (their sums held in registers).
+    const DIMS_AT_ONCE: usize = 16;
+
+    /// The group's scores into `st` (key j's 16 at `st[16 j..]`), scaled and biased; returns
+    /// their largest per query. Each score is the chain over d from zero: one key at a time
+    /// with q in registers for 8 or 16 dimensions, [`KEYS_AT_ONCE`] at a time from `t` for
+    /// more.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn scores<const DH: usize>(
+        h: &AttentionHead,
+        t: &[[f32; L]; DH],
+        scale: f32,
+        bias: Option<&[f32]>,
+        st: *mut f32,
+    ) -> __m512 {
+        let (keys, kp) = (h.keys, h.k.data.as_ptr().add(h.k.offset));
+        let mut top = _mm512_set1_ps(f32::NEG_INFINITY);
+        let sc = _mm512_set1_ps(scale);
+        let mut finish = |j: usize, acc: __m512| {
+            let mut acc = _mm512_mul_ps(acc, sc);
+            if let Some(b) = bias {
+                acc = _mm512_add_ps(acc, _mm512_set1_ps(*b.get_unchecked(j)));
+            }
+            // f32::max: a NaN score is passed over (max_ps returns its second operand)
+            top = _mm512_max_ps(acc, top);
+            _mm512_storeu_ps(st.add(j * L), acc);
+        };
+        if DH <= 16 {
+            let mut qt = [_mm512_setzero_ps(); DH];
+            for d in 0..DH {
+                qt[d] = _mm512_loadu_ps(t[d].as_ptr());
+            }
+            for j in 0..keys {
+                let kj = kp.add(j * h.k.rs);
+                let mut acc = _mm512_setzero_ps();
+                for (d, &q) in qt.iter().enumerate() {
+                    acc = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj.add(d)), acc);
+                }
+                finish(j, acc);
+            }
+        } else {
+            for j0 in (0..keys).step_by(KEYS_AT_ONCE) {
+                // a short last group repeats the last key (its chain computed, not kept)
+                let kj: [*const f32; KEYS_AT_ONCE] = core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
+                let mut acc = [_mm512_setzero_ps(); KEYS_AT_ONCE];
+                for d in 0..DH {
+                    let q = _mm512_loadu_ps(t[d].as_ptr());
+                    for u in 0..KEYS_AT_ONCE {
+                        acc[u] = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj[u].add(d)), acc[u]);
+                    }
+                }
+                for (u, &a) in acc.iter().enumerate().take(keys - j0) {
+                    finish(j0 + u, a);
+                }
+            }
+        }
+        top
+    }
+
     /// Every group of 16 queries of the head.
     ///
     /// # Safety
@@ -109,38 +174,18 @@ pub mod x86 {
     ) {
         let keys = h.keys;
         let st = scratch.as_mut_ptr();
-        let (kp, vp) = (h.k.data.as_ptr().add(h.k.offset), h.v.data.as_ptr().add(h.v.offset));
+        let vp = h.v.data.as_ptr().add(h.v.offset);
         for q0 in (0..h.queries).step_by(L) {
             let n = L.min(h.queries - q0);
             // the group's queries, transposed (lanes past the last query zero: computed, not kept)
             let mut t = [[0.0f32; L]; DH];
             for l in 0..n {
                 let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
-                for d in 0..DH {
-                    t[d][l] = row[d];
+                for (td, &x) in t.iter_mut().zip(row) {
+                    td[l] = x;
                 }
             }
-            let mut qt = [_mm512_setzero_ps(); DH];
-            for d in 0..DH {
-                qt[d] = _mm512_loadu_ps(t[d].as_ptr());
-            }
-            // scores (the chain over d from zero), scaled and biased, and their largest
-            let mut top = _mm512_set1_ps(f32::NEG_INFINITY);
-            let sc = _mm512_set1_ps(scale);
-            for j in 0..keys {
-                let kj = kp.add(j * h.k.rs);
-                let mut acc = _mm512_setzero_ps();
-                for (d, &q) in qt.iter().enumerate() {
-                    acc = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj.add(d)), acc);
-                }
-                acc = _mm512_mul_ps(acc, sc);
-                if let Some(b) = bias {
-                    acc = _mm512_add_ps(acc, _mm512_set1_ps(*b.get_unchecked(j)));
-                }
-                // f32::max: a NaN score is passed over (max_ps returns its second operand)
-                top = _mm512_max_ps(acc, top);
-                _mm512_storeu_ps(st.add(j * L), acc);
-            }
+            let top = scores::<DH>(h, &t, scale, bias, st);
             // exponentials, key j summed into partial sum j mod LANES, combined pairwise
             let mut sums = [_mm512_setzero_ps(); LANES];
             for j0 in (0..keys).step_by(LANES) {
@@ -159,28 +204,32 @@ pub mod x86 {
                 width /= 2;
             }
             let inv = _mm512_div_ps(_mm512_set1_ps(1.0), sums[0]);
-            // the weights (e · inv) times v, k block by k block
-            let mut o = [_mm512_setzero_ps(); DH];
-            for (kb, j0) in (0..keys).step_by(KC).enumerate() {
-                let mut acc = [_mm512_setzero_ps(); DH];
-                for j in j0..keys.min(j0 + KC) {
-                    let p = _mm512_mul_ps(_mm512_loadu_ps(st.add(j * L)), inv);
-                    let vj = vp.add(j * h.v.rs);
-                    for (d, a) in acc.iter_mut().enumerate() {
-                        *a = _mm512_fmadd_ps(p, _mm512_set1_ps(*vj.add(d)), *a);
+            // the weights (e · inv) times v, k block by k block, DIMS_AT_ONCE dimensions per
+            // pass (the group's transposed queries' room takes the output)
+            for d0 in (0..DH).step_by(DIMS_AT_ONCE) {
+                let w = DIMS_AT_ONCE.min(DH - d0);
+                let mut o = [_mm512_setzero_ps(); DIMS_AT_ONCE];
+                for (kb, j0) in (0..keys).step_by(KC).enumerate() {
+                    let mut acc = [_mm512_setzero_ps(); DIMS_AT_ONCE];
+                    for j in j0..keys.min(j0 + KC) {
+                        let p = _mm512_mul_ps(_mm512_loadu_ps(st.add(j * L)), inv);
+                        let vj = vp.add(j * h.v.rs + d0);
+                        for (d, a) in acc.iter_mut().enumerate().take(w) {
+                            *a = _mm512_fmadd_ps(p, _mm512_set1_ps(*vj.add(d)), *a);
+                        }
+                    }
+                    for d in 0..w {
+                        o[d] = if kb == 0 { acc[d] } else { _mm512_add_ps(o[d], acc[d]) };
                     }
                 }
-                for d in 0..DH {
-                    o[d] = if kb == 0 { acc[d] } else { _mm512_add_ps(o[d], acc[d]) };
+                for d in 0..w {
+                    _mm512_storeu_ps(t[d0 + d].as_mut_ptr(), o[d]);
                 }
-            }
-            for d in 0..DH {
-                _mm512_storeu_ps(t[d].as_mut_ptr(), o[d]);
             }
             for l in 0..n {
                 let row = &mut out[(q0 + l) * DH..][..DH];
-                for d in 0..DH {
-                    row[d] = t[d][l];
+                for (x, td) in row.iter_mut().zip(&t) {
+                    *x = td[l];
                 }
             }
         }
