@@ -145,10 +145,10 @@ pub mod x86 {
                 // a short last group repeats the last key (its chain computed, not kept)
                 let kj: [*const f32; KEYS_AT_ONCE] = core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
                 let mut acc = [_mm512_setzero_ps(); KEYS_AT_ONCE];
-                for d in 0..DH {
-                    let q = _mm512_loadu_ps(t[d].as_ptr());
-                    for u in 0..KEYS_AT_ONCE {
-                        acc[u] = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj[u].add(d)), acc[u]);
+                for (d, td) in t.iter().enumerate() {
+                    let q = _mm512_loadu_ps(td.as_ptr());
+                    for (a, k) in acc.iter_mut().zip(&kj) {
+                        *a = _mm512_fmadd_ps(q, _mm512_set1_ps(*k.add(d)), *a);
                     }
                 }
                 for (u, &a) in acc.iter().enumerate().take(keys - j0) {
