@@ -1,6 +1,6 @@
 //! Packed f32/int8 products of the deep U-Net levels' shapes, B hot (one matrix) or cold
 //! (cycling through 32 MB of matrices, as a step does); `INT8=1` for int8 weights.
-//! `cargo run --release -p mofusion-runtime --example gemm_shapes`
+//! `cargo run --release -p mofusion-runtime --example gemm_shapes [THREADS [M,K,N ...]]`
 use mofusion::gemm::{self, Isa, Packed};
 use mofusion::pool::Pool;
 use mofusion_core::compute::WeightMat;
@@ -11,9 +11,16 @@ fn main() {
     let isa = Isa::detect();
     let threads: usize = std::env::args().nth(1).map_or(1, |s| s.parse().unwrap());
     let pool = Pool::new(threads);
-    for &(m, k, n) in
-        &[(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)]
-    {
+    // shapes as M,K,N arguments after the thread count, or the small model's deep levels
+    let given: Vec<(usize, usize, usize)> = std::env::args()
+        .skip(2)
+        .map(|s| {
+            let v: Vec<usize> = s.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1], v[2])
+        })
+        .collect();
+    let default = [(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)];
+    for &(m, k, n) in if given.is_empty() { &default[..] } else { &given[..] } {
         let bytes = 4 * k * n;
         let copies = (32 << 20) / bytes;
         let w: Vec<f32> = (0..k * n).map(|i| ((i * 7919 % 1000) as f32) * 1e-3 - 0.5).collect();
