@@ -19,7 +19,8 @@ fn main() {
             (v[0], v[1], v[2])
         })
         .collect();
-    let default = [(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)];
+    let default =
+        [(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)];
     for &(m, k, n) in if given.is_empty() { &default[..] } else { &given[..] } {
         let bytes = 4 * k * n;
         let copies = (32 << 20) / bytes;

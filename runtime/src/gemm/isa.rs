@@ -9,7 +9,7 @@ use half::f16;
 pub enum Isa {
     /// AVX-512F + BW: a 12 × 32 tile.
     Avx512,
-    /// AVX2 + FMA + F16C: a 6 × 16 tile.
+    /// AVX2 + FMA + F16C: a 6 × 16 tile (5 × 16 for short products).
     Avx2,
     /// Any CPU: a 4 × 16 tile of plain loops.
     Portable,
@@ -72,15 +72,24 @@ impl Isa {
     /// loading B and writing C). Either gives the same bits; only the speed differs.
     pub fn mr_for(self, m: usize) -> usize {
         let full = self.mr();
-        #[cfg(target_arch = "x86_64")]
-        if self == Isa::Avx512 {
-            let short = kernels::x86::AVX512_MR_SHORT;
+        if let Some(short) = self.mr_short() {
             let cost = |mr: usize| m.div_ceil(mr) * (mr + STRIP_COST);
             if cost(short) < cost(full) {
                 return short;
             }
         }
         full
+    }
+
+    /// Rows of the shorter tile, where the instruction set has one.
+    fn mr_short(self) -> Option<usize> {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => Some(kernels::x86::AVX512_MR_SHORT),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => Some(kernels::x86::AVX2_MR_SHORT),
+            _ => None,
+        }
     }
 
     /// Rows of the full tile.
@@ -97,8 +106,7 @@ impl Isa {
     /// The int8 × 16-bit kernel for tiles of `mr` rows ([`Isa::mr_for`]; AVX-512 takes
     /// `vpdpwssd` when the CPU has VNNI: the same integers).
     pub fn kernel_q16(self, mr: usize) -> super::q16::KernelQ {
-        #[cfg(target_arch = "x86_64")]
-        let short = mr == kernels::x86::AVX512_MR_SHORT;
+        let short = Some(mr) == self.mr_short() && mr != self.mr();
         match self {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => {
@@ -112,6 +120,8 @@ impl Isa {
             Isa::Avx512 if short => super::q16::x86::avx512_short,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => super::q16::x86::avx512,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 if short => super::q16::x86::avx2_short,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => super::q16::x86::avx2,
             _ => super::q16::portable,
@@ -158,7 +168,7 @@ pub trait KernelFor: Elem {
 }
 
 macro_rules! kernel_for {
-    ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident) => {
+    ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident, $avx2_short:ident) => {
         impl KernelFor for $t {
             fn kernel(isa: Isa, mr: usize) -> Kernel<$t> {
                 match isa {
@@ -166,6 +176,8 @@ macro_rules! kernel_for {
                     Isa::Avx512 if mr == kernels::x86::AVX512_MR_SHORT => kernels::x86::$avx512_short,
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx512 => kernels::x86::$avx512,
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx2 if mr == kernels::x86::AVX2_MR_SHORT => kernels::x86::$avx2_short,
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => kernels::x86::$avx2,
                     _ => kernels::portable::<$t>,
@@ -175,8 +187,8 @@ macro_rules! kernel_for {
     };
 }
 
-kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32);
-kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16);
+kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32, avx2_f32_short);
+kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16, avx2_f16_short);
 
 #[cfg(test)]
 mod tests {
@@ -189,7 +201,8 @@ mod tests {
         {
             let picks: Vec<usize> = [1, 3, 4, 15, 17, 30, 60, 120].map(|m| Isa::Avx512.mr_for(m)).to_vec();
             assert_eq!(picks, [8, 8, 8, 8, 12, 12, 12, 12]);
-            assert_eq!(Isa::Avx2.mr_for(15), 6);
+            let picks: Vec<usize> = [1, 3, 5, 13, 14, 15, 28, 30, 60, 120].map(|m| Isa::Avx2.mr_for(m)).to_vec();
+            assert_eq!(picks, [5, 5, 5, 5, 5, 5, 6, 6, 6, 6]);
         }
         assert_eq!(Isa::Portable.mr_for(15), 4);
     }

@@ -102,7 +102,7 @@ pub unsafe fn portable<T: Elem>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
     //! AVX-512 (12 × 32 tile, 24 zmm accumulators, or 8 × 32 for short products) and AVX2 +
-    //! FMA (6 × 16, 12 ymm).
+    //! FMA (6 × 16, 12 ymm, or 5 × 16 for short products).
 
     use super::{write_out, Strip, Tile};
     use core::arch::x86_64::*;
@@ -118,6 +118,10 @@ pub mod x86 {
     /// panel would pad with 75 % or 50 % zeros).
     pub const AVX512_NR_NARROW: usize = 16;
     pub const AVX2_MR: usize = 6;
+    /// The shorter AVX2 tile's rows (5 × 16, 10 accumulators: still enough sums in flight for
+    /// two FMA pipes of 4 cycles' latency), for products of 13–15 rows (the deep levels'),
+    /// which 6-row strips would cover as 18.
+    pub const AVX2_MR_SHORT: usize = 5;
     pub const AVX2_NR: usize = 16;
 
     #[target_feature(enable = "avx512f")]
@@ -222,7 +226,7 @@ pub mod x86 {
         };
     }
     macro_rules! avx2 {
-        ($name:ident, $t:ty, $load:ident) => {
+        ($name:ident, $t:ty, $load:ident, $mr:expr) => {
             kernel!(
                 $name,
                 "avx2,fma,f16c",
@@ -230,7 +234,7 @@ pub mod x86 {
                 $load,
                 __m256,
                 8,
-                AVX2_MR,
+                $mr,
                 AVX2_NR,
                 _mm256_setzero_ps,
                 _mm256_set1_ps,
@@ -248,6 +252,8 @@ pub mod x86 {
     avx512!(avx512_f16_short, f16, load512_f16, AVX512_MR_SHORT);
     avx512!(avx512_f32_narrow, f32, load512_f32, AVX512_MR, AVX512_NR_NARROW);
     avx512!(avx512_f32_short_narrow, f32, load512_f32, AVX512_MR_SHORT, AVX512_NR_NARROW);
-    avx2!(avx2_f32, f32, load256_f32);
-    avx2!(avx2_f16, f16, load256_f16);
+    avx2!(avx2_f32, f32, load256_f32, AVX2_MR);
+    avx2!(avx2_f16, f16, load256_f16, AVX2_MR);
+    avx2!(avx2_f32_short, f32, load256_f32, AVX2_MR_SHORT);
+    avx2!(avx2_f16_short, f16, load256_f16, AVX2_MR_SHORT);
 }

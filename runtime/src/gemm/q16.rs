@@ -158,9 +158,9 @@ pub unsafe fn portable(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
     //! AVX-512 (12 × 32 or the short 8 × 32: `vpdpwssd` with VNNI, else `vpmaddwd` + `vpaddd`)
-    //! and AVX2 (6 × 16, `vpmaddwd` + `vpaddd`): the f32 kernels' tiles.
+    //! and AVX2 (6 × 16 or the short 5 × 16, `vpmaddwd` + `vpaddd`): the f32 kernels' tiles.
 
-    use super::super::kernels::x86::{AVX2_MR, AVX2_NR, AVX512_MR, AVX512_MR_SHORT, AVX512_NR};
+    use super::super::kernels::x86::{AVX2_MR, AVX2_MR_SHORT, AVX2_NR, AVX512_MR, AVX512_MR_SHORT, AVX512_NR};
     use super::{write_out, Tile};
     use core::arch::x86_64::*;
     use core::mem::MaybeUninit;
@@ -321,25 +321,33 @@ pub mod x86 {
     avx512!(avx512_vnni_short, "avx512f,avx512bw,avx512vnni", dot512_vnni, AVX512_MR_SHORT);
     avx512!(avx512, "avx512f,avx512bw", dot512, AVX512_MR);
     avx512!(avx512_short, "avx512f,avx512bw", dot512, AVX512_MR_SHORT);
-    kernel!(
-        avx2,
-        "avx2,fma,f16c",
-        __m256i,
-        8,
-        AVX2_MR,
-        AVX2_NR,
-        _mm256_setzero_si256,
-        load256,
-        _mm256_set1_epi32,
-        dot256,
-        _mm256_cvtepi32_ps,
-        _mm256_mul_ps,
-        _mm256_add_ps,
-        _mm256_loadu_ps,
-        _mm256_storeu_ps,
-        _mm256_storeu_si256,
-        _mm256_set1_ps
-    );
+    /// The AVX2 kernels: one body per tile rows.
+    macro_rules! avx2 {
+        ($name:ident, $mr:expr) => {
+            kernel!(
+                $name,
+                "avx2,fma,f16c",
+                __m256i,
+                8,
+                $mr,
+                AVX2_NR,
+                _mm256_setzero_si256,
+                load256,
+                _mm256_set1_epi32,
+                dot256,
+                _mm256_cvtepi32_ps,
+                _mm256_mul_ps,
+                _mm256_add_ps,
+                _mm256_loadu_ps,
+                _mm256_storeu_ps,
+                _mm256_storeu_si256,
+                _mm256_set1_ps
+            );
+        };
+    }
+
+    avx2!(avx2, AVX2_MR);
+    avx2!(avx2_short, AVX2_MR_SHORT);
 }
 
 /// B's int8 panels in pairs.
