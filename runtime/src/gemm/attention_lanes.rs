@@ -1,7 +1,8 @@
-//! Attention heads of 8 or 16 dimensions with the queries in AVX-512's lanes: 16 queries at
-//! a time, each key's scores for all 16 one vector (`Σ_d q[·, d] · k[j, d]`, k broadcast), so
-//! no product has only 8 terms per element (the scores' kernel spent more on its tile than on
-//! its sums) and no output is 8 columns of a 16-wide register (v's product wasted half).
+//! Attention heads of 8 to 64 dimensions with the queries in the vector lanes (AVX-512: 16
+//! queries at a time; AVX2: 8), each key's scores for the group one vector (`Σ_d q[·, d] ·
+//! k[j, d]`, k broadcast), so no product has only 8 terms per element (the scores' kernel
+//! spent more on its tile than on its sums) and no output is 8 columns of a 16-wide register
+//! (v's product wasted half).
 //!
 //! The bits are those of the three calls ([`super::sgemm`], the softmax, [`super::sgemm`]),
 //! operation for operation, only transposed: each score the fused multiply-add chain over d
@@ -14,7 +15,7 @@ use super::Isa;
 use mofusion_core::compute::AttentionHead;
 use mofusion_core::nn::Activation;
 
-/// Queries per group: one AVX-512 vector.
+/// Queries per group of the widest vectors (AVX-512's).
 pub const L: usize = 16;
 
 /// Floats of scratch [`attention_head`] needs: one group's scores, a vector per key.
@@ -22,12 +23,12 @@ pub fn scratch(keys: usize) -> usize {
     keys * L
 }
 
-/// `out ← softmax(q·kᵀ) · v` for one head of 8 or 16 dimensions (not causal), queries 16 at
-/// a time, on AVX-512; false (nothing written) for other heads and instruction sets (their
-/// blocked path gives the same bits) or when `scratch` is short.
+/// `out ← softmax(q·kᵀ) · v` for one head of 8, 16, 32 or 64 dimensions (not causal), a
+/// vector of queries at a time, on AVX-512 or AVX2; false (nothing written) for other heads
+/// and instruction sets (their blocked path gives the same bits) or when `scratch` is short.
 pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mut [f32]) -> bool {
     let Activation::Softmax { keys, scale, key_bias, causal: false } = h.softmax else { return false };
-    if isa != Isa::Avx512 || !matches!(h.dh, 8 | 16 | 32 | 64) {
+    if !matches!(isa, Isa::Avx512 | Isa::Avx2) || !matches!(h.dh, 8 | 16 | 32 | 64) {
         return false;
     }
     if keys != h.keys || keys == 0 || h.queries == 0 || h.q.cs != 1 || h.k.cs != 1 || h.v.cs != 1 {
@@ -43,14 +44,23 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
     }
     #[cfg(target_arch = "x86_64")]
     {
-        // SAFETY: `Isa::Avx512` is only constructed for CPUs that have it; the views, the
+        macro_rules! run {
+            ($isa:ident) => {
+                match h.dh {
+                    8 => x86::$isa::head::<8>(h, scale, key_bias, scratch, out),
+                    16 => x86::$isa::head::<16>(h, scale, key_bias, scratch, out),
+                    32 => x86::$isa::head::<32>(h, scale, key_bias, scratch, out),
+                    _ => x86::$isa::head::<64>(h, scale, key_bias, scratch, out),
+                }
+            };
+        }
+        // SAFETY: an `Isa` is only detected (or forced) on CPUs that have it; the views, the
         // scratch, the bias and out were bounds-checked above
         unsafe {
-            match h.dh {
-                8 => x86::head::<8>(h, scale, key_bias, scratch, out),
-                16 => x86::head::<16>(h, scale, key_bias, scratch, out),
-                32 => x86::head::<32>(h, scale, key_bias, scratch, out),
-                _ => x86::head::<64>(h, scale, key_bias, scratch, out),
+            if isa == Isa::Avx512 {
+                run!(avx512)
+            } else {
+                run!(avx2)
             }
         }
         true
@@ -64,11 +74,7 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
 
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
-    use super::L;
-    use crate::gemm::KC;
     use core::arch::x86_64::*;
-    use mofusion_core::compute::AttentionHead;
-    use mofusion_core::nn::attention::LANES;
 
     /// [`mofusion_core::nn::fastmath::exp`], 16 lanes, operation for operation (no fused
     /// multiply-adds: its separate roundings).
@@ -96,143 +102,234 @@ pub mod x86 {
         _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, hi), _mm512_set1_ps(f32::INFINITY))
     }
 
-    /// Keys scored at a time when q is read from memory (heads over 16 dimensions): four
-    /// chains in flight hide the multiply-add's latency, each q vector loaded once for four.
-    const KEYS_AT_ONCE: usize = 4;
-    /// Dimensions of v multiplied per pass over the keys (their sums held in registers).
-    const DIMS_AT_ONCE: usize = 16;
-
-    /// The group's scores into `st` (key j's 16 at `st[16 j..]`), scaled and biased; returns
-    /// their largest per query. Each score is the chain over d from zero: one key at a time
-    /// with q in registers for 8 or 16 dimensions, [`KEYS_AT_ONCE`] at a time from `t` for
-    /// more.
-    #[target_feature(enable = "avx512f")]
+    /// [`exp`] in 8 lanes with AVX2 (the same operations; blends for the masked moves).
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn scores<const DH: usize>(
-        h: &AttentionHead,
-        t: &[[f32; L]; DH],
-        scale: f32,
-        bias: Option<&[f32]>,
-        st: *mut f32,
-    ) -> __m512 {
-        let (keys, kp) = (h.keys, h.k.data.as_ptr().add(h.k.offset));
-        let mut top = _mm512_set1_ps(f32::NEG_INFINITY);
-        let sc = _mm512_set1_ps(scale);
-        let mut finish = |j: usize, acc: __m512| {
-            let mut acc = _mm512_mul_ps(acc, sc);
-            if let Some(b) = bias {
-                acc = _mm512_add_ps(acc, _mm512_set1_ps(*b.get_unchecked(j)));
-            }
-            // f32::max: a NaN score is passed over (max_ps returns its second operand)
-            top = _mm512_max_ps(acc, top);
-            _mm512_storeu_ps(st.add(j * L), acc);
-        };
-        if DH <= 16 {
-            let mut qt = [_mm512_setzero_ps(); DH];
-            for d in 0..DH {
-                qt[d] = _mm512_loadu_ps(t[d].as_ptr());
-            }
-            for j in 0..keys {
-                let kj = kp.add(j * h.k.rs);
-                let mut acc = _mm512_setzero_ps();
-                for (d, &q) in qt.iter().enumerate() {
-                    acc = _mm512_fmadd_ps(q, _mm512_set1_ps(*kj.add(d)), acc);
-                }
-                finish(j, acc);
-            }
-        } else {
-            for j0 in (0..keys).step_by(KEYS_AT_ONCE) {
-                // a short last group repeats the last key (its chain computed, not kept)
-                let kj: [*const f32; KEYS_AT_ONCE] = core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
-                let mut acc = [_mm512_setzero_ps(); KEYS_AT_ONCE];
-                for (d, td) in t.iter().enumerate() {
-                    let q = _mm512_loadu_ps(td.as_ptr());
-                    for (a, k) in acc.iter_mut().zip(&kj) {
-                        *a = _mm512_fmadd_ps(q, _mm512_set1_ps(*k.add(d)), *a);
-                    }
-                }
-                for (u, &a) in acc.iter().enumerate().take(keys - j0) {
-                    finish(j0 + u, a);
-                }
-            }
-        }
-        top
+    pub unsafe fn exp256(x: __m256) -> __m256 {
+        let (lo, hi) = (_mm256_set1_ps(-87.336_54), _mm256_set1_ps(88.376_26));
+        let round = _mm256_set1_ps(12_582_912.0);
+        let xc = _mm256_min_ps(hi, _mm256_max_ps(lo, x));
+        let shifted = _mm256_add_ps(_mm256_mul_ps(xc, _mm256_set1_ps(core::f32::consts::LOG2_E)), round);
+        let n = _mm256_sub_ps(shifted, round);
+        let ni = _mm256_sub_epi32(_mm256_castps_si256(shifted), _mm256_castps_si256(round));
+        let r = _mm256_sub_ps(
+            _mm256_sub_ps(xc, _mm256_mul_ps(n, _mm256_set1_ps(0.693_359_4))),
+            _mm256_mul_ps(n, _mm256_set1_ps(-2.121_944_4e-4)),
+        );
+        let step = |t: __m256, c: f32| _mm256_add_ps(_mm256_mul_ps(t, r), _mm256_set1_ps(c));
+        let t = _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(1.987_569_1e-4), r), _mm256_set1_ps(1.398_2e-3));
+        let t = step(step(step(step(t, 8.333_452e-3), 4.166_579_6e-2), 0.166_666_65), 0.5);
+        let p = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(t, _mm256_mul_ps(r, r)), r), _mm256_set1_ps(1.0));
+        let two_n = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(ni, _mm256_set1_epi32(127))));
+        let v = _mm256_mul_ps(p, two_n);
+        let v = _mm256_blendv_ps(v, _mm256_setzero_ps(), _mm256_cmp_ps::<_CMP_LT_OQ>(x, lo));
+        _mm256_blendv_ps(v, _mm256_set1_ps(f32::INFINITY), _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi))
     }
 
-    /// Every group of 16 queries of the head.
-    ///
-    /// # Safety
-    /// The CPU has AVX-512F; q, k and v hold every row of `dh = DH` read, `scratch` at least
-    /// 16 floats per key, `bias` (when given) a value per key, `out` `queries × DH`.
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn head<const DH: usize>(
-        h: &AttentionHead,
-        scale: f32,
-        bias: Option<&[f32]>,
-        scratch: &mut [f32],
-        out: &mut [f32],
-    ) {
-        let keys = h.keys;
-        let st = scratch.as_mut_ptr();
-        let vp = h.v.data.as_ptr().add(h.v.offset);
-        for q0 in (0..h.queries).step_by(L) {
-            let n = L.min(h.queries - q0);
-            // the group's queries, transposed (lanes past the last query zero: computed, not kept)
-            let mut t = [[0.0f32; L]; DH];
-            for l in 0..n {
-                let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
-                for (td, &x) in t.iter_mut().zip(row) {
-                    td[l] = x;
-                }
-            }
-            let top = scores::<DH>(h, &t, scale, bias, st);
-            // exponentials, key j summed into partial sum j mod LANES, combined pairwise
-            let mut sums = [_mm512_setzero_ps(); LANES];
-            for j0 in (0..keys).step_by(LANES) {
-                for (jj, sum) in sums.iter_mut().enumerate().take(keys - j0) {
-                    let at = st.add((j0 + jj) * L);
-                    let e = exp(_mm512_sub_ps(_mm512_loadu_ps(at), top));
-                    _mm512_storeu_ps(at, e);
-                    *sum = _mm512_add_ps(*sum, e);
-                }
-            }
-            let mut width = LANES / 2;
-            while width > 0 {
-                for p in 0..width {
-                    sums[p] = _mm512_add_ps(sums[p], sums[p + width]);
-                }
-                width /= 2;
-            }
-            let inv = _mm512_div_ps(_mm512_set1_ps(1.0), sums[0]);
-            // the weights (e · inv) times v, k block by k block, DIMS_AT_ONCE dimensions per
-            // pass (the group's transposed queries' room takes the output)
-            for d0 in (0..DH).step_by(DIMS_AT_ONCE) {
-                let w = DIMS_AT_ONCE.min(DH - d0);
-                let mut o = [_mm512_setzero_ps(); DIMS_AT_ONCE];
-                for (kb, j0) in (0..keys).step_by(KC).enumerate() {
-                    let mut acc = [_mm512_setzero_ps(); DIMS_AT_ONCE];
-                    for j in j0..keys.min(j0 + KC) {
-                        let p = _mm512_mul_ps(_mm512_loadu_ps(st.add(j * L)), inv);
-                        let vj = vp.add(j * h.v.rs + d0);
-                        for (d, a) in acc.iter_mut().enumerate().take(w) {
-                            *a = _mm512_fmadd_ps(p, _mm512_set1_ps(*vj.add(d)), *a);
+    /// Keys scored at a time when q is read from memory (heads wider than the registers hold):
+    /// four chains in flight hide the multiply-add's latency, each q vector loaded once for four.
+    const KEYS_AT_ONCE: usize = 4;
+
+    /// One body per instruction set: `head::<DH>` over groups of `$l` queries (one vector),
+    /// q kept in registers for heads of at most `$qregs` dimensions, v's product `$dims`
+    /// dimensions per pass over the keys.
+    macro_rules! lanes {
+        ($feat:literal, $vec:ty, $l:expr, $qregs:expr, $dims:expr, $zero:ident, $set1:ident, $load:ident,
+         $store:ident, $fma:ident, $mul:ident, $add:ident, $sub:ident, $max:ident, $div:ident, $exp:path) => {
+            use super::KEYS_AT_ONCE;
+            use crate::gemm::KC;
+            use core::arch::x86_64::*;
+            use mofusion_core::compute::AttentionHead;
+            use mofusion_core::nn::attention::LANES;
+
+            /// Queries per group: one vector.
+            pub const L: usize = $l;
+            /// Dimensions of v multiplied per pass over the keys (their sums held in registers).
+            const DIMS_AT_ONCE: usize = $dims;
+
+            /// The group's scores into `st` (key j's L at `st[L j..]`), scaled and biased;
+            /// returns their largest per query. Each score is the chain over d from zero: one
+            /// key at a time with q in registers for narrow heads, [`KEYS_AT_ONCE`] at a time
+            /// from `t` for wider.
+            #[target_feature(enable = $feat)]
+            #[inline]
+            unsafe fn scores<const DH: usize>(
+                h: &AttentionHead,
+                t: &[[f32; L]; DH],
+                scale: f32,
+                bias: Option<&[f32]>,
+                st: *mut f32,
+            ) -> $vec {
+                let (keys, kp) = (h.keys, h.k.data.as_ptr().add(h.k.offset));
+                let mut top = $set1(f32::NEG_INFINITY);
+                let sc = $set1(scale);
+                let mut finish = |j: usize, acc: $vec| {
+                    let mut acc = $mul(acc, sc);
+                    if let Some(b) = bias {
+                        acc = $add(acc, $set1(*b.get_unchecked(j)));
+                    }
+                    // f32::max: a NaN score is passed over (max_ps returns its second operand)
+                    top = $max(acc, top);
+                    $store(st.add(j * L), acc);
+                };
+                if DH <= $qregs {
+                    let mut qt = [$zero(); DH];
+                    for d in 0..DH {
+                        qt[d] = $load(t[d].as_ptr());
+                    }
+                    for j in 0..keys {
+                        let kj = kp.add(j * h.k.rs);
+                        let mut acc = $zero();
+                        for (d, &q) in qt.iter().enumerate() {
+                            acc = $fma(q, $set1(*kj.add(d)), acc);
+                        }
+                        finish(j, acc);
+                    }
+                } else {
+                    for j0 in (0..keys).step_by(KEYS_AT_ONCE) {
+                        // a short last group repeats the last key (its chain computed, not kept)
+                        let kj: [*const f32; KEYS_AT_ONCE] =
+                            core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
+                        let mut acc = [$zero(); KEYS_AT_ONCE];
+                        for (d, td) in t.iter().enumerate() {
+                            let q = $load(td.as_ptr());
+                            for (a, k) in acc.iter_mut().zip(&kj) {
+                                *a = $fma(q, $set1(*k.add(d)), *a);
+                            }
+                        }
+                        for (u, &a) in acc.iter().enumerate().take(keys - j0) {
+                            finish(j0 + u, a);
                         }
                     }
-                    for d in 0..w {
-                        o[d] = if kb == 0 { acc[d] } else { _mm512_add_ps(o[d], acc[d]) };
+                }
+                top
+            }
+
+            /// Every group of L queries of the head.
+            ///
+            /// # Safety
+            /// The CPU has the features; q, k and v hold every row of `dh = DH` read,
+            /// `scratch` at least L floats per key, `bias` (when given) a value per key, `out`
+            /// `queries × DH`.
+            #[target_feature(enable = $feat)]
+            pub unsafe fn head<const DH: usize>(
+                h: &AttentionHead,
+                scale: f32,
+                bias: Option<&[f32]>,
+                scratch: &mut [f32],
+                out: &mut [f32],
+            ) {
+                let keys = h.keys;
+                let st = scratch.as_mut_ptr();
+                let vp = h.v.data.as_ptr().add(h.v.offset);
+                for q0 in (0..h.queries).step_by(L) {
+                    let n = L.min(h.queries - q0);
+                    // the group's queries, transposed (lanes past the last query zero:
+                    // computed, not kept)
+                    let mut t = [[0.0f32; L]; DH];
+                    for l in 0..n {
+                        let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
+                        for (td, &x) in t.iter_mut().zip(row) {
+                            td[l] = x;
+                        }
+                    }
+                    let top = scores::<DH>(h, &t, scale, bias, st);
+                    // exponentials, key j summed into partial sum j mod LANES (each sum's
+                    // keys in order, one sum at a time), combined pairwise
+                    let mut sums = [$zero(); LANES];
+                    for (jj, sum) in sums.iter_mut().enumerate().take(keys) {
+                        let mut acc = $zero();
+                        for j in (jj..keys).step_by(LANES) {
+                            let at = st.add(j * L);
+                            let e = $exp($sub($load(at), top));
+                            $store(at, e);
+                            acc = $add(acc, e);
+                        }
+                        *sum = acc;
+                    }
+                    let mut width = LANES / 2;
+                    while width > 0 {
+                        for p in 0..width {
+                            sums[p] = $add(sums[p], sums[p + width]);
+                        }
+                        width /= 2;
+                    }
+                    let inv = $div($set1(1.0), sums[0]);
+                    // the weights (e · inv) times v, k block by k block, DIMS_AT_ONCE
+                    // dimensions per pass (the group's transposed queries' room takes the output)
+                    for d0 in (0..DH).step_by(DIMS_AT_ONCE) {
+                        let w = DIMS_AT_ONCE.min(DH - d0);
+                        let mut o = [$zero(); DIMS_AT_ONCE];
+                        for (kb, j0) in (0..keys).step_by(KC).enumerate() {
+                            let mut acc = [$zero(); DIMS_AT_ONCE];
+                            for j in j0..keys.min(j0 + KC) {
+                                let p = $mul($load(st.add(j * L)), inv);
+                                let vj = vp.add(j * h.v.rs + d0);
+                                for (d, a) in acc.iter_mut().enumerate().take(w) {
+                                    *a = $fma(p, $set1(*vj.add(d)), *a);
+                                }
+                            }
+                            for d in 0..w {
+                                o[d] = if kb == 0 { acc[d] } else { $add(o[d], acc[d]) };
+                            }
+                        }
+                        for d in 0..w {
+                            $store(t[d0 + d].as_mut_ptr(), o[d]);
+                        }
+                    }
+                    for l in 0..n {
+                        let row = &mut out[(q0 + l) * DH..][..DH];
+                        for (x, td) in row.iter_mut().zip(&t) {
+                            *x = td[l];
+                        }
                     }
                 }
-                for d in 0..w {
-                    _mm512_storeu_ps(t[d0 + d].as_mut_ptr(), o[d]);
-                }
             }
-            for l in 0..n {
-                let row = &mut out[(q0 + l) * DH..][..DH];
-                for (x, td) in row.iter_mut().zip(&t) {
-                    *x = td[l];
-                }
-            }
-        }
+        };
+    }
+
+    /// 16 queries a group (32 zmm: q in registers up to 16 dimensions).
+    pub mod avx512 {
+        lanes!(
+            "avx512f",
+            __m512,
+            16,
+            16,
+            16,
+            _mm512_setzero_ps,
+            _mm512_set1_ps,
+            _mm512_loadu_ps,
+            _mm512_storeu_ps,
+            _mm512_fmadd_ps,
+            _mm512_mul_ps,
+            _mm512_add_ps,
+            _mm512_sub_ps,
+            _mm512_max_ps,
+            _mm512_div_ps,
+            super::exp
+        );
+    }
+
+    /// 8 queries a group (16 ymm: q in registers up to 8 dimensions, v's product 8 at a time).
+    pub mod avx2 {
+        lanes!(
+            "avx2,fma",
+            __m256,
+            8,
+            8,
+            8,
+            _mm256_setzero_ps,
+            _mm256_set1_ps,
+            _mm256_loadu_ps,
+            _mm256_storeu_ps,
+            _mm256_fmadd_ps,
+            _mm256_mul_ps,
+            _mm256_add_ps,
+            _mm256_sub_ps,
+            _mm256_max_ps,
+            _mm256_div_ps,
+            super::exp256
+        );
     }
 }
 
@@ -241,22 +338,46 @@ mod tests {
     use core::arch::x86_64::*;
     use mofusion_core::nn::fastmath;
 
+    /// Inputs over exp's whole range, its clamps and the special values, `lanes`-padded.
+    fn inputs(lanes: usize) -> Vec<f32> {
+        let mut xs: Vec<f32> = (0..200_000).map(|i| -100.0 + i as f32 * 0.001_03).collect();
+        xs.extend([0.0, -0.0, f32::NEG_INFINITY, f32::INFINITY, f32::NAN, -87.336_54, 88.376_26, 1e-30, -1e-30]);
+        xs.resize(xs.len().div_ceil(lanes) * lanes, 0.5);
+        xs
+    }
+
+    fn check(xs: &[f32], got: &[f32]) {
+        for (&x, &g) in xs.iter().zip(got) {
+            let want = fastmath::exp(x);
+            assert!(g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan()), "exp({x}): {g} against {want}");
+        }
+    }
+
     #[test]
     fn the_vector_exponential_has_the_core_s_bits() {
         if !std::arch::is_x86_feature_detected!("avx512f") {
             return;
         }
-        let mut xs: Vec<f32> = (0..200_000).map(|i| -100.0 + i as f32 * 0.001_03).collect();
-        xs.extend([0.0, -0.0, f32::NEG_INFINITY, f32::INFINITY, f32::NAN, -87.336_54, 88.376_26, 1e-30, -1e-30]);
-        xs.resize(xs.len().div_ceil(16) * 16, 0.5);
+        let xs = inputs(16);
         let mut got = vec![0.0f32; xs.len()];
         for (x, g) in xs.chunks_exact(16).zip(got.chunks_exact_mut(16)) {
             // SAFETY: the CPU has AVX-512F (checked above); 16 floats each side
             unsafe { _mm512_storeu_ps(g.as_mut_ptr(), super::x86::exp(_mm512_loadu_ps(x.as_ptr()))) };
         }
-        for (&x, &g) in xs.iter().zip(&got) {
-            let want = fastmath::exp(x);
-            assert!(g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan()), "exp({x}): {g} against {want}");
+        check(&xs, &got);
+    }
+
+    #[test]
+    fn the_avx2_exponential_has_the_core_s_bits() {
+        if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+            return;
         }
+        let xs = inputs(8);
+        let mut got = vec![0.0f32; xs.len()];
+        for (x, g) in xs.chunks_exact(8).zip(got.chunks_exact_mut(8)) {
+            // SAFETY: the CPU has AVX2 and FMA (checked above); 8 floats each side
+            unsafe { _mm256_storeu_ps(g.as_mut_ptr(), super::x86::exp256(_mm256_loadu_ps(x.as_ptr()))) };
+        }
+        check(&xs, &got);
     }
 }
