@@ -34,7 +34,9 @@ fn main() {
         let a: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 97) as f32) * 0.01).collect();
         let mut c = vec![0.0f32; m * n];
         for (label, count) in [("hot", 1), ("cold", copies)] {
-            let reps = 20000usize.max(copies * 4);
+            // about 4 G multiply-adds a measurement (20000 calls of the small shapes; a
+            // paper-size product no longer runs for minutes), every copy used 4 times at least
+            let reps = (4_000_000_000 / (m * k * n).max(1)).clamp(1, 20000).max(copies * 4);
             let t0 = Instant::now();
             for r in 0..reps {
                 let b = &packs[r % count];
