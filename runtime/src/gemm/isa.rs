@@ -67,7 +67,7 @@ impl Isa {
         }
     }
 
-    /// Rows of a tile for a product of `m` rows: the full tile, or for AVX-512 the short one
+    /// Rows of a tile for a product of `m` rows: the full tile, or (AVX-512, AVX2) the short one
     /// when its strips cost less (a strip costs its rows plus [`STRIP_COST`] rows' worth:
     /// loading B and writing C). Either gives the same bits; only the speed differs.
     pub fn mr_for(self, m: usize) -> usize {
@@ -106,7 +106,7 @@ impl Isa {
     /// The int8 × 16-bit kernel for tiles of `mr` rows ([`Isa::mr_for`]; AVX-512 takes
     /// `vpdpwssd` when the CPU has VNNI: the same integers).
     pub fn kernel_q16(self, mr: usize) -> super::q16::KernelQ {
-        let short = Some(mr) == self.mr_short() && mr != self.mr();
+        let short = Some(mr) == self.mr_short();
         match self {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => {
