@@ -64,6 +64,11 @@ fn quantise_row(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
         // SAFETY: the CPU has the features; the function reads x and writes q within bounds
         return unsafe { x86::quantise_row_avx512(x, q) };
     }
+    #[cfg(target_arch = "x86_64")]
+    if x86::has_avx2_quantiser() {
+        // SAFETY: as above
+        return unsafe { x86::quantise_row_avx2(x, q) };
+    }
     quantise_row_portable(x, q)
 }
 
@@ -248,6 +253,71 @@ pub mod x86 {
             let r = _mm512_cvtepi32_epi16(_mm512_cvtps_epi32(_mm512_mul_ps(v, vinv)));
             _mm256_mask_storeu_epi16((q.as_mut_ptr() as *mut i16).add(i), mask, r);
             i += 16;
+        }
+        if n % 2 == 1 {
+            q[n].write(0);
+        }
+        s
+    }
+
+    /// Whether this CPU runs [`quantise_row_avx2`].
+    pub fn has_avx2_quantiser() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// [`super::quantise_row`] with AVX2, 8 values at a time: the same max, product and
+    /// ties-to-even rounding (`vcvtps2dq`) as the portable loop; a row whose scale's inverse
+    /// is 0 (zeros, or a NaN or an infinity) is all zeros there, and written as zeros here
+    /// (`vcvtps2dq` would turn a NaN into −32768 after the saturating pack).
+    ///
+    /// # Safety
+    /// The CPU has AVX2; `q` holds at least `2·⌈x.len()/2⌉` values.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn quantise_row_avx2(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
+        let n = x.len();
+        assert!(q.len() >= n.div_ceil(2) * 2);
+        let body = n - n % 8;
+        let sign = _mm256_set1_ps(-0.0);
+        let (mut m, mut z, zero) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+        for i in (0..body).step_by(8) {
+            let v = _mm256_loadu_ps(x.as_ptr().add(i));
+            m = _mm256_max_ps(m, _mm256_andnot_ps(sign, v));
+            z = _mm256_add_ps(z, _mm256_mul_ps(v, zero));
+        }
+        let mut lanes = [0.0f32; 8];
+        _mm256_storeu_ps(lanes.as_mut_ptr(), m);
+        let mut amax = lanes.iter().fold(0.0f32, |a, &v| a.max(v));
+        _mm256_storeu_ps(lanes.as_mut_ptr(), z);
+        let mut probe = lanes.iter().fold(0.0f32, |a, &v| a + v);
+        for &v in &x[body..] {
+            amax = amax.max(v.abs());
+            probe += v * 0.0;
+        }
+        let (inv, s) = super::row_scale(amax, probe.is_nan());
+        let out = q.as_mut_ptr() as *mut i16;
+        if inv == 0.0 {
+            q[..n.div_ceil(2) * 2].iter_mut().for_each(|d| {
+                d.write(0);
+            });
+            return s;
+        }
+        // every value finite and |v · inv| ≤ 32767 (+ rounding): the pack never saturates
+        let vinv = _mm256_set1_ps(inv);
+        let mut tail = [0.0f32; 8];
+        tail[..n - body].copy_from_slice(&x[body..]);
+        for i in (0..n).step_by(8) {
+            let src = if i < body { x.as_ptr().add(i) } else { tail.as_ptr() };
+            let r = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_loadu_ps(src), vinv));
+            let h = _mm_packs_epi32(_mm256_castsi256_si128(r), _mm256_extracti128_si256::<1>(r));
+            if i < body {
+                _mm_storeu_si128(out.add(i) as *mut __m128i, h);
+            } else {
+                let mut t = [0i16; 8];
+                _mm_storeu_si128(t.as_mut_ptr() as *mut __m128i, h);
+                for (j, &v) in t.iter().enumerate().take(n - body) {
+                    q[i + j].write(v);
+                }
+            }
         }
         if n % 2 == 1 {
             q[n].write(0);
@@ -483,20 +553,36 @@ mod tests {
     }
 
     #[test]
-    fn vector_quantiser_gives_the_portable_bits() {
+    fn vector_quantisers_give_the_portable_bits() {
         #[cfg(target_arch = "x86_64")]
-        if x86::has_avx512_quantiser() {
+        for (name, has, f) in [
+            (
+                "avx512",
+                x86::has_avx512_quantiser(),
+                x86::quantise_row_avx512 as unsafe fn(&[f32], &mut [MaybeUninit<i16>]) -> f32,
+            ),
+            ("avx2", x86::has_avx2_quantiser(), x86::quantise_row_avx2),
+        ] {
+            if !has {
+                continue;
+            }
             for x in rows() {
                 let len = 2 * x.len().div_ceil(2);
                 let (mut a, mut b) = (vec![MaybeUninit::new(7i16); len], vec![MaybeUninit::new(-7i16); len]);
                 let sa = quantise_row_portable(&x, &mut a);
                 // SAFETY: the CPU has the features
-                let sb = unsafe { x86::quantise_row_avx512(&x, &mut b) };
+                let sb = unsafe { f(&x, &mut b) };
                 // SAFETY: both wrote every element
                 let (a, b): (Vec<i16>, Vec<i16>) = unsafe {
                     (a.iter().map(|v| v.assume_init()).collect(), b.iter().map(|v| v.assume_init()).collect())
                 };
-                assert_eq!((sa.to_bits(), &a), (sb.to_bits(), &b), "a row of {}: {:?}", x.len(), &x[..4]);
+                assert_eq!(
+                    (sa.to_bits(), &a),
+                    (sb.to_bits(), &b),
+                    "{name}: a row of {}: {:?}",
+                    x.len(),
+                    &x[..x.len().min(4)]
+                );
                 let amax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
                 if x.iter().any(|v| !v.is_finite()) {
                     assert!(sa.is_nan() && a.iter().all(|&q| q == 0));
