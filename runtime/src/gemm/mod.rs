@@ -147,7 +147,7 @@ fn split(
     let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
         1
     } else {
-        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).clamp(1, col_panels)
+        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).max(pool.threads()).clamp(1, col_panels)
     };
     let per_group = col_panels.div_ceil(groups);
     pool.run(row_blocks * groups, &|t: usize| {
