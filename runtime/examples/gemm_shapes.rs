@@ -1,5 +1,6 @@
 //! Packed f32/int8 products of the deep U-Net levels' shapes, B hot (one matrix) or cold
-//! (cycling through 32 MB of matrices, as a step does); `INT8=1` for int8 weights.
+//! (cycling through 32 MB of matrices, as a step does; `COLD_MB=N` for N MB: 256 is past this
+//! machine's 32 MB L3, as the `paper` model's weights are); `INT8=1` for int8 weights.
 //! `cargo run --release -p mofusion-runtime --example gemm_shapes [THREADS [M,K,N ...]]`
 use mofusion::gemm::{self, Isa, Packed};
 use mofusion::pool::Pool;
@@ -23,7 +24,7 @@ fn main() {
         [(15usize, 256usize, 256usize), (15, 1024, 256), (30, 128, 128), (60, 64, 64), (120, 32, 32), (120, 128, 128)];
     for &(m, k, n) in if given.is_empty() { &default[..] } else { &given[..] } {
         let bytes = 4 * k * n;
-        let copies = (32 << 20) / bytes;
+        let copies = (std::env::var("COLD_MB").map_or(32, |s| s.parse().unwrap()) << 20) / bytes;
         let w: Vec<f32> = (0..k * n).map(|i| ((i * 7919 % 1000) as f32) * 1e-3 - 0.5).collect();
         let q: Vec<i8> = w.iter().map(|v| (v * 254.0) as i8).collect();
         let scale = vec![1.0f32 / 127.0; n];
