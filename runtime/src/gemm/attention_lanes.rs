@@ -126,17 +126,12 @@ pub mod x86 {
         _mm256_blendv_ps(v, _mm256_set1_ps(f32::INFINITY), _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi))
     }
 
-    /// Keys scored at a time when q is read from memory (heads wider than the registers hold):
-    /// four chains in flight hide the multiply-add's latency, each q vector loaded once for four.
-    const KEYS_AT_ONCE: usize = 4;
-
     /// One body per instruction set: `head::<DH>` over groups of `$l` queries (one vector),
-    /// q kept in registers for heads of at most `$qregs` dimensions, v's product `$dims`
-    /// dimensions per pass over the keys.
+    /// q kept in registers for heads of at most `$qregs` dimensions, `$keys` keys scored at a
+    /// time otherwise, v's product `$dims` dimensions per pass over the keys.
     macro_rules! lanes {
-        ($feat:literal, $vec:ty, $l:expr, $qregs:expr, $dims:expr, $zero:ident, $set1:ident, $load:ident,
+        ($feat:literal, $vec:ty, $l:expr, $qregs:expr, $keys:expr, $dims:expr, $zero:ident, $set1:ident, $load:ident,
          $store:ident, $fma:ident, $mul:ident, $add:ident, $sub:ident, $max:ident, $div:ident, $exp:path) => {
-            use super::KEYS_AT_ONCE;
             use crate::gemm::KC;
             use core::arch::x86_64::*;
             use mofusion_core::compute::AttentionHead;
@@ -144,6 +139,9 @@ pub mod x86 {
 
             /// Queries per group: one vector.
             pub const L: usize = $l;
+            /// Keys scored at a time when q is read from memory (heads wider than the registers
+            /// hold): that many multiply-add chains in flight, each q vector loaded once for all.
+            const KEYS_AT_ONCE: usize = $keys;
             /// Dimensions of v multiplied per pass over the keys (their sums held in registers).
             const DIMS_AT_ONCE: usize = $dims;
 
@@ -295,6 +293,7 @@ pub mod x86 {
             __m512,
             16,
             16,
+            4,
             16,
             _mm512_setzero_ps,
             _mm512_set1_ps,
@@ -315,6 +314,7 @@ pub mod x86 {
         lanes!(
             "avx2,fma",
             __m256,
+            8,
             8,
             8,
             8,
