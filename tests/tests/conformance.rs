@@ -260,9 +260,11 @@ fn attention_heads_give_the_bits_of_their_three_calls() {
 
 #[test]
 fn weight_products_of_every_type_match_the_scalar_reference() {
-    // one odd k block and three (k = 640: a conv of 128 channels × 5 taps)
+    // one odd k block and three (k = 640: a conv of 128 channels × 5 taps); 15 rows on 2
+    // threads: uneven bands of strips, so the threads split the columns (int8: each quantises
+    // every row)
     let mut worst_q16 = 0.0f64;
-    for (m, k, n) in [(37, 33, 21), (70, 640, 40)] {
+    for (m, k, n) in [(37, 33, 21), (70, 640, 40), (15, 320, 64)] {
         let x = values(m * k, 7);
         let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
         let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
@@ -375,7 +377,7 @@ fn a_sum_of_products_has_the_bits_of_its_products_one_after_another() {
     // a 5-tap convolution's terms over 304 rows (more than one row block) and over 15 (the
     // short tile), rows clipped at both ends as padding clips them, for each weight type; int8
     // with k ≤ 256 takes the input quantised once for all taps, k = 320 the per-term path
-    // (38 rows on 2 threads: uneven bands of strips, so float weights split by columns)
+    // (15 and 38 rows on 2 threads: uneven bands of strips, so the threads split the columns)
     for (rows, k, n) in [(304, 96, 40), (15, 256, 70), (15, 320, 33), (38, 64, 128)] {
         taps_case(rows, k, n);
     }

@@ -212,15 +212,40 @@ fn run_q16(
         return;
     }
     let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
-    // tasks take rows (whole strips, as evenly as the threads allow: one task each), every
-    // column panel, so each row is quantised by one task only
+    // tasks take rows (whole strips, in as many tasks as the threads take evenly, each at most
+    // a row block), every column panel, so each row is quantised by one task only; when the
+    // rows split unevenly (15 rows in 5-row strips: 10 + 5), each thread takes column panels
+    // over every row instead, quantising every row itself (the same values: the same bits)
     let mr = isa.mr_for(m);
     let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
-    let mc = m.div_ceil(mr).div_ceil(threads).min(MC_STRIPS) * mr;
+    let strips = m.div_ceil(mr);
+    let tasks = (threads * strips.div_ceil(threads * MC_STRIPS)).min(strips);
+    let mc = strips.div_ceil(tasks) * mr;
     let panels = n.div_ceil(isa.nr());
-    pool.run(m.div_ceil(mc), &|t: usize| {
+    let row_tasks = m.div_ceil(mc);
+    if threads > 1
+        && uneven(threads, row_tasks.div_ceil(threads) * mc, m)
+        && !uneven(threads, panels.div_ceil(threads), panels)
+    {
+        let per = panels.div_ceil(threads);
+        let block = mr * MC_STRIPS;
+        pool.run(panels.div_ceil(per), &|t: usize| {
+            let cols = t * per..((t + 1) * per).min(panels);
+            for r0 in (0..m).step_by(block) {
+                block_q16(isa, mr, &a, b, out, r0..(r0 + block).min(m), cols.clone(), k, n, accumulate);
+            }
+        });
+        return;
+    }
+    pool.run(row_tasks, &|t: usize| {
         block_q16(isa, mr, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
     });
+}
+
+/// Whether a split whose largest share is `largest` of `total` (rows or column panels) keeps
+/// `threads` threads more than a fifth apart from an even share.
+fn uneven(threads: usize, largest: usize, total: usize) -> bool {
+    5 * largest * threads > 6 * total
 }
 
 /// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.

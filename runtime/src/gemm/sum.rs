@@ -1,11 +1,11 @@
 //! [`mofusion_core::Compute::gemm_weight_sum`] as one parallel job: a convolution's taps, each
-//! task taking a band of C's rows (or, for float weights when the bands would be uneven, a
+//! task taking a band of C's rows (or, when the bands would be uneven, a
 //! group of column panels) and running every term over it, terms in order (the same bits as
 //! one product after another, with one hand-off instead of one per tap).
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
 use super::taps::{add_band, tap_rows};
-use super::{block, block_q16, q16, Isa, Out, MC_STRIPS, PARALLEL_WORK};
+use super::{block, block_q16, q16, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
 use crate::pool::Pool;
 use core::ops::Range;
 use half::f16;
@@ -105,21 +105,29 @@ pub fn gemm_weight_sum<'a>(
         _ => None,
     });
     let all_q16 = q16[..terms.len()].iter().all(Option::is_some);
-    if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_q16) {
-        let panels: [&dyn q16::PairPanels; MAX_TERMS] = core::array::from_fn(|i| q16[i].unwrap_or(&NONE));
-        pool.run(rows.div_ceil(per), &|task| {
-            let band = task * per..((task + 1) * per).min(rows);
-            add_band(isa, mr, terms, &taps[..terms.len()], &panels[..terms.len()], out, band, k, n);
-        });
-        return;
-    }
     let panels = n.div_ceil(isa.nr());
     // bands of whole strips can be uneven when rows are few (38 rows in 12-row strips: 24 +
-    // 14); then, for float weights, each thread takes column panels over every row instead
-    // (the same terms in the same order for every element)
-    let uneven = |largest: usize, total: usize| 5 * largest * threads > 6 * total;
+    // 14); then each thread takes column panels over every row instead (the same terms in the
+    // same order for every element; int8 inputs quantised by each thread: the same values)
     let by_columns =
-        threads > 1 && !all_q16 && uneven(per.min(rows), rows) && !uneven(panels.div_ceil(threads), panels);
+        threads > 1 && uneven(threads, per.min(rows), rows) && !uneven(threads, panels.div_ceil(threads), panels);
+    if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_q16) {
+        let bs: [&dyn q16::PairPanels; MAX_TERMS] = core::array::from_fn(|i| q16[i].unwrap_or(&NONE));
+        let (bs, taps) = (&bs[..terms.len()], &taps[..terms.len()]);
+        if by_columns {
+            let per = panels.div_ceil(threads);
+            pool.run(panels.div_ceil(per), &|task| {
+                let cols = task * per..((task + 1) * per).min(panels);
+                add_band(isa, mr, terms, taps, bs, out, 0..rows, cols, k, n);
+            });
+        } else {
+            pool.run(rows.div_ceil(per), &|task| {
+                let band = task * per..((task + 1) * per).min(rows);
+                add_band(isa, mr, terms, taps, bs, out, band, 0..panels, k, n);
+            });
+        }
+        return;
+    }
     if by_columns {
         let per = panels.div_ceil(threads);
         pool.run(panels.div_ceil(per), &|task| {

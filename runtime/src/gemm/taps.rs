@@ -42,9 +42,9 @@ pub fn tap_rows(terms: &[Term], k: usize, mr: usize) -> Option<[usize; MAX_TERMS
     (mr * MC_STRIPS + spread + mr <= ROWS).then_some(rows)
 }
 
-/// C's rows `band` (row-major, `n` wide, at `out`) plus every term's product over them, the
-/// terms' int8 B panels in `bs` (term order), their inputs at `rows` ([`tap_rows`] for the
-/// same `mr`).
+/// C's rows `band` (row-major, `n` wide, at `out`), column panels `panels`, plus every term's
+/// product over them, the terms' int8 B panels in `bs` (term order), their inputs at `rows`
+/// ([`tap_rows`] for the same `mr`).
 #[allow(clippy::too_many_arguments)]
 pub fn add_band(
     isa: Isa,
@@ -54,6 +54,7 @@ pub fn add_band(
     bs: &[&dyn PairPanels],
     out: Out,
     band: Range<usize>,
+    panels: Range<usize>,
     k: usize,
     n: usize,
 ) {
@@ -99,7 +100,7 @@ pub fn add_band(
                 continue;
             }
             let b = bs[i];
-            for panel in 0..n.div_ceil(nr) {
+            for panel in panels.clone() {
                 let j0 = panel * nr;
                 let bp = b.panel(panel, 0, k, &mut bbuf);
                 for i0 in (lo..hi).step_by(mr) {
