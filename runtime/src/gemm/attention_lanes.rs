@@ -102,13 +102,18 @@ pub mod x86 {
         _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, hi), _mm512_set1_ps(f32::INFINITY))
     }
 
-    /// [`exp`] in 8 lanes with AVX2 (the same operations; blends for the masked moves).
+    /// [`exp`] in 8 lanes with AVX2 for what the softmax passes it, `x = s − max` (≤ 0, or
+    /// NaN: the largest score is at least every other, and a NaN stays NaN): the same
+    /// operations without the upper clamp and its +∞, which cannot apply, and the lower one's
+    /// zero as a mask (`x < lo` gives +0, NaN passes). Seven instructions of 47 fewer, in a
+    /// pass whose keys' chains of ~75 cycles fill the reorder buffer.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn exp256(x: __m256) -> __m256 {
-        let (lo, hi) = (_mm256_set1_ps(-87.336_54), _mm256_set1_ps(88.376_26));
+    pub unsafe fn exp256_nonpositive(x: __m256) -> __m256 {
+        let lo = _mm256_set1_ps(-87.336_54);
         let round = _mm256_set1_ps(12_582_912.0);
-        let xc = _mm256_min_ps(hi, _mm256_max_ps(lo, x));
+        // `max_ps` returns its second operand when either is NaN, so NaN stays NaN
+        let xc = _mm256_max_ps(lo, x);
         let shifted = _mm256_add_ps(_mm256_mul_ps(xc, _mm256_set1_ps(core::f32::consts::LOG2_E)), round);
         let n = _mm256_sub_ps(shifted, round);
         let ni = _mm256_sub_epi32(_mm256_castps_si256(shifted), _mm256_castps_si256(round));
@@ -121,9 +126,7 @@ pub mod x86 {
         let t = step(step(step(step(t, 8.333_452e-3), 4.166_579_6e-2), 0.166_666_65), 0.5);
         let p = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(t, _mm256_mul_ps(r, r)), r), _mm256_set1_ps(1.0));
         let two_n = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(ni, _mm256_set1_epi32(127))));
-        let v = _mm256_mul_ps(p, two_n);
-        let v = _mm256_blendv_ps(v, _mm256_setzero_ps(), _mm256_cmp_ps::<_CMP_LT_OQ>(x, lo));
-        _mm256_blendv_ps(v, _mm256_set1_ps(f32::INFINITY), _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi))
+        _mm256_and_ps(_mm256_mul_ps(p, two_n), _mm256_cmp_ps::<_CMP_NLT_UQ>(x, lo))
     }
 
     /// One body per instruction set: `head::<DH>` over groups of `$l` queries (one vector),
@@ -328,7 +331,7 @@ pub mod x86 {
             _mm256_sub_ps,
             _mm256_max_ps,
             _mm256_div_ps,
-            super::exp256
+            super::exp256_nonpositive
         );
     }
 }
@@ -368,15 +371,17 @@ mod tests {
     }
 
     #[test]
-    fn the_avx2_exponential_has_the_core_s_bits() {
+    fn the_avx2_exponential_has_the_core_s_bits_where_the_softmax_calls_it() {
         if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
             return;
         }
-        let xs = inputs(8);
+        // x = s − max: zero or below (to −∞, past the lower clamp), or NaN
+        let mut xs: Vec<f32> = inputs(8).into_iter().filter(|x| !(*x > 0.0)).collect();
+        xs.resize(xs.len().div_ceil(8) * 8, -0.0);
         let mut got = vec![0.0f32; xs.len()];
         for (x, g) in xs.chunks_exact(8).zip(got.chunks_exact_mut(8)) {
             // SAFETY: the CPU has AVX2 and FMA (checked above); 8 floats each side
-            unsafe { _mm256_storeu_ps(g.as_mut_ptr(), super::x86::exp256(_mm256_loadu_ps(x.as_ptr()))) };
+            unsafe { _mm256_storeu_ps(g.as_mut_ptr(), super::x86::exp256_nonpositive(_mm256_loadu_ps(x.as_ptr()))) };
         }
         check(&xs, &got);
     }
