@@ -376,7 +376,7 @@ mod tests {
             return;
         }
         // x = s − max: zero or below (to −∞, past the lower clamp), or NaN
-        let mut xs: Vec<f32> = inputs(8).into_iter().filter(|x| !(*x > 0.0)).collect();
+        let mut xs: Vec<f32> = inputs(8).into_iter().filter(|x| x.is_nan() || *x <= 0.0).collect();
         xs.resize(xs.len().div_ceil(8) * 8, -0.0);
         let mut got = vec![0.0f32; xs.len()];
         for (x, g) in xs.chunks_exact(8).zip(got.chunks_exact_mut(8)) {
