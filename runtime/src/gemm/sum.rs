@@ -1,7 +1,7 @@
 //! [`mofusion_core::Compute::gemm_weight_sum`] as one parallel job: a convolution's taps, each
-//! task taking a band of C's rows (or, when the bands would be uneven, a
-//! group of column panels) and running every term over it, terms in order (the same bits as
-//! one product after another, with one hand-off instead of one per tap).
+//! task taking a band of C's rows (or, when the bands would be uneven, a group of column
+//! panels) and running every term over it, terms in order (the same bits as one product after
+//! another, with one hand-off instead of one per tap).
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
 use super::taps::{add_band, tap_rows};
