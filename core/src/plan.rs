@@ -36,6 +36,12 @@ pub(crate) struct Regions {
     /// The sampler's buffers: the batch input, the batch output and a noise draw
     /// (`[max_frames, channels]` each per item).
     pub sampler: usize,
+    /// The frame-time encodings the cross-modal blocks add to their queries (and
+    /// self-attention keys), one table per stage (`[max_frames >> level, width]`), written
+    /// once by [`Workspace::new`]; each block's table offset inside the region (0 and none
+    /// unless [`Plan::with_frame_tables`]).
+    pub frame_time: usize,
+    pub frame_time_offsets: heapless::Vec<usize, MAX_BLOCKS>,
 }
 
 /// How much memory one denoiser needs, and how it is laid out.
@@ -82,13 +88,27 @@ pub(crate) struct Parts<'b> {
     pub act0: &'b mut [f32],
     pub act1: &'b mut [f32],
     pub scratch: &'b mut [f32],
+    pub frame_time: &'b [f32],
 }
 
 impl<'a> Workspace<'a> {
-    /// Fails with [`Error::BufferLength`] when `buf` is shorter than `plan.floats`.
+    /// Fails with [`Error::BufferLength`] when `buf` is shorter than `plan.floats`. Writes the
+    /// frame-time tables when the plan has them (the only part of the buffer kept from here on).
     pub fn new(plan: Plan, buf: &'a mut [f32]) -> Result<Self, Error> {
         if buf.len() < plan.floats {
             return Err(Error::BufferLength { what: "workspace buffer", expected: plan.floats, found: buf.len() });
+        }
+        let r = &plan.regions;
+        let Some(at) = plan.floats.checked_sub(r.frame_time) else {
+            return Err(Error::BufferLength { what: "workspace plan", expected: r.frame_time, found: plan.floats });
+        };
+        let tables = &mut buf[at..plan.floats];
+        for s in crate::unet::layout::stages(&plan.config).iter().filter(|_| r.frame_time > 0) {
+            let rows = plan.max_frames >> s.level;
+            let off = r.frame_time_offsets[s.first_block];
+            let table = &mut tables[off..off + rows * s.width];
+            table.fill(0.0);
+            crate::nn::add_sinusoidal_rows(1 << s.level, plan.config.time_embed_base, s.width, table, None);
         }
         Ok(Workspace { plan, buf, tokens: [0; 2] })
     }
@@ -107,7 +127,11 @@ impl<'a> Workspace<'a> {
         let (act0, rest) = rest.split_at_mut(r.act);
         let (act1, rest) = rest.split_at_mut(r.act);
         let (scratch, rest) = rest.split_at_mut(r.scratch);
-        let sampler = &mut rest[..r.sampler];
-        (Parts { plan: &self.plan, tokens: self.tokens, kv, bias, temb, skips, act0, act1, scratch }, sampler)
+        let (sampler, rest) = rest.split_at_mut(r.sampler);
+        let frame_time = &rest[..r.frame_time];
+        (
+            Parts { plan: &self.plan, tokens: self.tokens, kv, bias, temb, skips, act0, act1, scratch, frame_time },
+            sampler,
+        )
     }
 }

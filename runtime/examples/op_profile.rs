@@ -108,7 +108,7 @@ fn main() {
     let cx = threaded.for_model(&model);
     let unet = model.unet().expect("unet");
     let tokens = if cfg.conditioning.kind == mofusion_core::Conditioning::None { 0 } else { cfg.tokens_for(frames) };
-    let plan = Plan::new(cfg, frames, tokens).expect("plan");
+    let plan = Plan::new(cfg, frames, tokens).and_then(Plan::with_frame_tables).expect("plan");
     let mut buf = vec![0.0f32; plan.floats];
     let mut ws = Workspace::new(plan, &mut buf).expect("workspace");
     let features = vec![0.0f32; tokens * cfg.conditioning.input_dim];

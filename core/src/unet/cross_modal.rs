@@ -3,7 +3,7 @@
 use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::{add_sinusoidal_rows, attend, attention_scratch, for_rows, Activation, LayerNorm, Linear};
+use crate::nn::{attend, attention_scratch, for_rows, Activation, LayerNorm, Linear};
 use crate::tensor::WeightSource;
 
 /// `x ← x + W_o·Attn(Q = W_q·LN₁(x) + PE(frame time), K, V)`, then `x ← x + FFN(LN₂(x))` with
@@ -37,11 +37,28 @@ pub enum Keys<'a> {
 }
 
 /// Frame-time encoding of the queries: frame `i` at a level downsampled by `stride` is the
-/// level-0 frame `i·stride`, i.e. the time `i·stride / fps` seconds.
+/// level-0 frame `i·stride`, i.e. the time `i·stride / fps` seconds; computed per call by
+/// [`crate::nn::add_sinusoidal_rows`], or its values read from a table the workspace holds
+/// (`[frames ≥ the block's, width]`, written once: [`crate::Plan::with_frame_tables`]).
 #[derive(Clone, Copy, Debug)]
-pub struct FrameTime {
-    pub stride: usize,
-    pub base: f64,
+pub enum FrameTime<'t> {
+    Computed { stride: usize, base: f64 },
+    Table(&'t [f32]),
+}
+
+impl FrameTime<'_> {
+    /// `q` (and `k`), `[frames, width]`, plus each row's encoding.
+    fn add(&self, width: usize, q: &mut [f32], k: Option<&mut [f32]>) {
+        match *self {
+            FrameTime::Computed { stride, base } => crate::nn::add_sinusoidal_rows(stride, base, width, q, k),
+            FrameTime::Table(t) => {
+                q.iter_mut().zip(t).for_each(|(v, t)| *v += t);
+                if let Some(k) = k {
+                    k.iter_mut().zip(t).for_each(|(v, t)| *v += t);
+                }
+            }
+        }
+    }
 }
 
 impl<'w> CrossModalBlock<'w> {
@@ -111,12 +128,12 @@ impl<'w> CrossModalBlock<'w> {
                     let (v, rest) = rest.split_at_mut(nd);
                     self.to_k.forward(cx, ln, frames, k, false);
                     // the frame times of queries and keys: one table for both
-                    add_sinusoidal_rows(time.stride, time.base, d, q, Some(&mut *k));
+                    time.add(d, q, Some(&mut *k));
                     self.to_v.forward(cx, ln, frames, v, false);
                     (&*k, &*v, frames, None, rest)
                 }
                 Keys::Context { k, v, tokens, bias } => {
-                    add_sinusoidal_rows(time.stride, time.base, d, q, None);
+                    time.add(d, q, None);
                     (k, v, tokens, Some(bias), rest)
                 }
             };

@@ -284,7 +284,7 @@ impl<'w> UNet<'w> {
         let (max_tokens, kv_slot) = (plan.max_tokens, plan.regions.kv_slot);
         let kv_offsets = &plan.regions.kv_offsets;
         let (skip_item, skip_offsets) = (plan.regions.skip_item, &plan.regions.skip_offsets);
-        let Parts { kv, bias, temb, skips, act0, act1, scratch, tokens, .. } = parts;
+        let Parts { kv, bias, temb, skips, act0, act1, scratch, tokens, frame_time, .. } = parts;
         let (kv, bias) = (&*kv, &*bias);
         let b = items.len();
 
@@ -319,7 +319,9 @@ impl<'w> UNet<'w> {
             Keys::Context { k: &k[..t * d], v: &v[..t * d], tokens: t, bias }
         };
         let (scratch_item, tproj_item) = (plan.regions.scratch_item, plan.regions.tproj_item);
-        let run = Run { cx, items, mish_te, base: cfg.time_embed_base, scratch_item, tproj_item };
+        let frame_time_offsets = &plan.regions.frame_time_offsets[..];
+        let base = cfg.time_embed_base;
+        let run = Run { cx, items, mish_te, base, frame_time, frame_time_offsets, scratch_item, tproj_item };
 
         let (mut cur, mut nxt) = (act0, act1);
         let mut n = frames;
@@ -335,7 +337,7 @@ impl<'w> UNet<'w> {
                 }
                 StageKind::Mid => {
                     let d = s.width;
-                    let time = FrameTime { stride: 1 << s.level, base: run.base };
+                    let time = run.time(s);
                     run.per_item(&*cur, &mut *nxt, n * width, n * d, scratch, tproj, |i, x, y, sc, tp| {
                         self.mid_block1.forward(cx, x, n, run.temb(i), tp, sc, y)
                     });
@@ -410,12 +412,24 @@ struct Run<'r> {
     /// Mish(temb) of every item, `[batch, dim]`.
     mish_te: &'r [f32],
     base: f64,
+    /// The workspace's frame-time tables and each block's offset among them (none: each
+    /// block computes its own).
+    frame_time: &'r [f32],
+    frame_time_offsets: &'r [usize],
     /// Each item's piece of the scratch and of the time projections.
     scratch_item: usize,
     tproj_item: usize,
 }
 
 impl Run<'_> {
+    /// The frame-time encoding of stage `s`'s blocks.
+    fn time(&self, s: &Stage) -> FrameTime<'_> {
+        match self.frame_time_offsets.get(s.first_block) {
+            Some(&at) => FrameTime::Table(&self.frame_time[at..]),
+            None => FrameTime::Computed { stride: 1 << s.level, base: self.base },
+        }
+    }
+
     fn temb(&self, i: usize) -> &[f32] {
         let dim = self.mish_te.len() / self.items.len();
         &self.mish_te[i * dim..(i + 1) * dim]
@@ -472,7 +486,7 @@ impl Run<'_> {
         probe: &mut dyn Probe,
     ) -> usize {
         let (cx, b, d) = (self.cx, self.items.len(), s.width);
-        let time = FrameTime { stride: 1 << s.level, base: self.base };
+        let time = self.time(s);
         let src: &[f32] = match input {
             Some(x) => x,
             None => cur,

@@ -227,6 +227,8 @@ impl Plan {
             scratch_item,
             tproj_item: max_width,
             sampler,
+            frame_time: 0,
+            frame_time_offsets: heapless::Vec::new(),
         };
         let floats =
             [regions.kv, regions.bias, regions.temb, regions.skips, regions.act, regions.act, scratch, sampler]
@@ -234,6 +236,32 @@ impl Plan {
                 .try_fold(0usize, |a, &b| a.checked_add(b))
                 .ok_or(too_big)?;
         Ok(Plan { config: config.clone(), max_frames: n, max_tokens: tokens, batch, slots, floats, regions })
+    }
+}
+
+impl Plan {
+    /// This plan with a region for the cross-modal blocks' frame-time tables (one per stage,
+    /// `[max_frames >> level, width]`), which [`crate::Workspace::new`] then writes once instead
+    /// of every block computing its table on every call (libm sines and cosines: 2.4 % of a
+    /// `small` step's instructions, on one thread). The same bits either way; more memory
+    /// (+9.6 % for the no_std profile's generation), so a choice: the runtime's generator takes
+    /// it, the fixed-buffer profile does not.
+    pub fn with_frame_tables(mut self) -> Result<Plan, Error> {
+        let too_big =
+            Error::ExceedsPlan { what: "floats of workspace", requested: usize::MAX, planned: isize::MAX as usize };
+        let (mut total, mut offsets) = (0usize, heapless::Vec::new());
+        for s in stages(&self.config) {
+            for _ in 0..s.blocks {
+                let _ = offsets.push(total);
+            }
+            let rows = frames_of(&s, self.max_frames).0;
+            total = rows.checked_mul(s.width).and_then(|t| t.checked_add(total)).ok_or(too_big.clone())?;
+        }
+        let extra = total - self.regions.frame_time;
+        self.floats = self.floats.checked_add(extra).ok_or(too_big)?;
+        self.regions.frame_time = total;
+        self.regions.frame_time_offsets = offsets;
+        Ok(self)
     }
 }
 

@@ -102,7 +102,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         Condition::Text { tokens, .. } | Condition::Audio { tokens, .. } => tokens.min(cfg.tokens_for(window)),
         Condition::None => 0,
     };
-    let plan = Plan::new(cfg, window, tokens).map_err(|e| e.to_string())?;
+    let plan = Plan::new(cfg, window, tokens).and_then(Plan::with_frame_tables).map_err(|e| e.to_string())?;
     let budget = mofusion::config::memory_budget();
     if plan.bytes() > budget {
         return Err(format!(

@@ -78,7 +78,8 @@ impl<'m> Generator<'m> {
         }
         let max_frames = options.max_frames.unwrap_or((600.0 * cfg.fps) as usize);
         let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
-        let plan = Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?;
+        // the frame-time tables once per generator, not per block and step
+        let plan = Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?.with_frame_tables()?;
         let unet = model.unet()?;
         let sk = &model.config.file.skeleton;
         let hips = (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j]));

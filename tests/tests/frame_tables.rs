@@ -1,0 +1,41 @@
+//! A plan with the frame-time tables (`Plan::with_frame_tables`: written once by
+//! `Workspace::new`) gives a denoiser call the bits of a plan without them (each block
+//! computing its encoding), for self-attention (`tiny-none`: queries and keys) and
+//! cross-attention (audio, text: queries), at the plan's frames and at fewer.
+
+use mofusion_core::plan::Workspace;
+use mofusion_core::{Context, NoProbe, Plan, Scalar};
+use mofusion_runtime::Model;
+use mofusion_tests::{reference_dir, Vectors};
+
+#[test]
+fn frame_tables_give_the_computed_encodings_bits() {
+    for kind in ["none", "audio", "text"] {
+        let dir = reference_dir();
+        let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
+        let v = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors"))).unwrap();
+        let cfg = model.core_config();
+        let unet = model.unet().unwrap();
+        let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
+        let mask: Vec<bool> = v.get("input.mask").iter().map(|&m| m != 0.0).collect();
+        let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
+        let computed = Plan::new(cfg, frames, tokens).unwrap();
+        let tabled = computed.clone().with_frame_tables().unwrap();
+        assert!(tabled.floats > computed.floats, "tiny-{kind}: {} ≤ {}", tabled.floats, computed.floats);
+        let run = |plan: Plan, n: usize| {
+            let mut buf = vec![f32::NAN; plan.floats];
+            let mut ws = Workspace::new(plan, &mut buf).unwrap();
+            unet.set_context(&Scalar, &mut ws, context, &mut NoProbe).unwrap();
+            let mut eps = vec![0.0f32; n * cfg.channels];
+            let x = &v.get("input.x_t")[..n * cfg.channels];
+            unet.denoise(&Scalar, &mut ws, x, n, 500, &mut eps, &mut NoProbe).unwrap();
+            eps
+        };
+        for n in [frames, 64] {
+            let (a, b) = (run(computed.clone(), n), run(tabled.clone(), n));
+            assert!(a.iter().all(|e| e.is_finite()), "tiny-{kind}, {n} frames");
+            let differ = a.iter().zip(&b).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+            assert_eq!(differ, 0, "tiny-{kind}, {n} frames: {differ} of {} values differ", a.len());
+        }
+    }
+}
