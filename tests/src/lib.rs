@@ -59,3 +59,30 @@ impl RawFile {
         safetensors::serialize(views, Some(self.metadata.clone())).unwrap()
     }
 }
+
+/// A committed `tiny` model (`kind`: none, audio or text) and its 120-frame reference vectors:
+/// the input's frames and context tokens, and its key mask.
+pub struct TinyCase {
+    pub model: mofusion_runtime::Model,
+    pub vectors: Vectors,
+    pub frames: usize,
+    pub tokens: usize,
+    pub mask: Vec<bool>,
+}
+
+impl TinyCase {
+    pub fn load(kind: &str) -> TinyCase {
+        let dir = reference_dir();
+        let model = mofusion_runtime::Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
+        let vectors = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors"))).unwrap();
+        let (frames, tokens) = (vectors.shape("input.x_t")[0], vectors.shape("input.context")[0]);
+        let mask = vectors.get("input.mask").iter().map(|&m| m != 0.0).collect();
+        TinyCase { model, vectors, frames, tokens, mask }
+    }
+
+    /// The vectors' context (none for the unconditioned model).
+    pub fn context(&self) -> Option<mofusion_core::Context<'_>> {
+        let features = self.vectors.get("input.context");
+        (self.tokens > 0).then(|| mofusion_core::Context { features, tokens: self.tokens, mask: Some(&self.mask) })
+    }
+}

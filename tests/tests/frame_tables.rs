@@ -4,21 +4,16 @@
 //! cross-attention (audio, text: queries), at the plan's frames and at fewer.
 
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Context, NoProbe, Plan, Scalar};
-use mofusion_runtime::Model;
-use mofusion_tests::{reference_dir, Vectors};
+use mofusion_core::{NoProbe, Plan, Scalar};
+use mofusion_tests::TinyCase;
 
 #[test]
 fn frame_tables_give_the_computed_encodings_bits() {
     for kind in ["none", "audio", "text"] {
-        let dir = reference_dir();
-        let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
-        let v = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors"))).unwrap();
-        let cfg = model.core_config();
-        let unet = model.unet().unwrap();
-        let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
-        let mask: Vec<bool> = v.get("input.mask").iter().map(|&m| m != 0.0).collect();
-        let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
+        let case = TinyCase::load(kind);
+        let (v, frames, tokens, context) = (&case.vectors, case.frames, case.tokens, case.context());
+        let cfg = case.model.core_config();
+        let unet = case.model.unet().unwrap();
         let computed = Plan::new(cfg, frames, tokens).unwrap();
         let tabled = computed.clone().with_frame_tables().unwrap();
         assert!(tabled.floats > computed.floats, "tiny-{kind}: {} ≤ {}", tabled.floats, computed.floats);

@@ -10,7 +10,7 @@ use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
 use mofusion_runtime::gemm::Isa;
 use mofusion_runtime::{Backend, Model, Threaded};
-use mofusion_tests::{reference_dir, Vectors};
+use mofusion_tests::{reference_dir, TinyCase, Vectors};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -107,19 +107,16 @@ fn counter_sees_allocations_on_every_thread() {
 fn denoiser_allocates_nothing() {
     let _alone = alone();
     for kind in ["none", "audio", "text"] {
-        let dir = reference_dir();
-        let model = Model::load(dir.join(format!("tiny-{kind}.safetensors"))).unwrap();
-        let v = Vectors::read(&dir.join(format!("tiny-{kind}-120.safetensors"))).unwrap();
+        let case = TinyCase::load(kind);
+        let (v, model, frames, tokens, context) =
+            (&case.vectors, &case.model, case.frames, case.tokens, case.context());
         let cfg = model.core_config();
         let unet = model.unet().unwrap();
-        let (frames, tokens) = (v.shape("input.x_t")[0], v.shape("input.context")[0]);
-        let mask: Vec<bool> = v.get("input.mask").iter().map(|&m| m != 0.0).collect();
         let plan = Plan::new(cfg, frames, tokens).unwrap();
         let mut buf = vec![0.0f32; plan.floats];
         let mut ws = Workspace::new(plan, &mut buf).unwrap();
         let mut eps = vec![0.0f32; frames * cfg.channels];
-        let context = (tokens > 0).then(|| Context { features: v.get("input.context"), tokens, mask: Some(&mask) });
-        for (name, cx) in backends(&model) {
+        for (name, cx) in backends(model) {
             let cx = &*cx;
             let n = allocations_in(|| {
                 unet.set_context(cx, &mut ws, context, &mut NoProbe).unwrap();
