@@ -16,6 +16,13 @@ use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
 
+/// The workspace plan of a generator over `window` frames: a whole sampling run, with the
+/// frame-time tables (written once per generator, not by every block on every step). The
+/// model check at load sizes its memory budget by this plan too.
+pub(crate) fn plan(cfg: &Config, window: usize, guided: bool) -> Result<Plan, mofusion_core::Error> {
+    Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?.with_frame_tables()
+}
+
 #[derive(Clone, Copy, Debug)]
 pub struct GeneratorOptions {
     /// Frames per window (default: the model's `window_frames`).
@@ -78,8 +85,7 @@ impl<'m> Generator<'m> {
         }
         let max_frames = options.max_frames.unwrap_or((600.0 * cfg.fps) as usize);
         let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
-        // the frame-time tables once per generator, not per block and step
-        let plan = Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?.with_frame_tables()?;
+        let plan = plan(cfg, window, guided)?;
         let unet = model.unet()?;
         let sk = &model.config.file.skeleton;
         let hips = (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j]));
