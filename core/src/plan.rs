@@ -103,9 +103,13 @@ impl<'a> Workspace<'a> {
             return Err(Error::BufferLength { what: "workspace plan", expected: r.frame_time, found: plan.floats });
         };
         let tables = &mut buf[at..plan.floats];
-        for s in crate::unet::layout::stages(&plan.config).iter().filter(|_| r.frame_time > 0) {
+        let stages = crate::unet::layout::stages(&plan.config);
+        for (i, s) in stages.iter().enumerate().filter(|_| r.frame_time > 0) {
             let rows = plan.max_frames >> s.level;
             let off = r.frame_time_offsets[s.first_block];
+            if stages[..i].iter().any(|e| r.frame_time_offsets[e.first_block] == off) {
+                continue; // a shared table, written for the earlier stage
+            }
             let table = &mut tables[off..off + rows * s.width];
             table.fill(0.0);
             crate::nn::add_sinusoidal_rows(1 << s.level, plan.config.time_embed_base, s.width, table, None);

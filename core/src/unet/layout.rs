@@ -249,13 +249,23 @@ impl Plan {
     pub fn with_frame_tables(mut self) -> Result<Plan, Error> {
         let too_big =
             Error::ExceedsPlan { what: "floats of workspace", requested: usize::MAX, planned: isize::MAX as usize };
-        let (mut total, mut offsets) = (0usize, heapless::Vec::new());
-        for s in stages(&self.config) {
+        let (mut total, mut offsets) = (0usize, heapless::Vec::<usize, MAX_BLOCKS>::new());
+        let stages = stages(&self.config);
+        for (i, s) in stages.iter().enumerate() {
+            // a stage at the level and width of an earlier one (the middle and the deepest
+            // down stage) shares its table
+            let at = match stages[..i].iter().find(|e| (e.level, e.width) == (s.level, s.width)) {
+                Some(e) => offsets[e.first_block],
+                None => {
+                    let rows = frames_of(s, self.max_frames).0;
+                    let at = total;
+                    total = rows.checked_mul(s.width).and_then(|t| t.checked_add(total)).ok_or(too_big.clone())?;
+                    at
+                }
+            };
             for _ in 0..s.blocks {
-                let _ = offsets.push(total);
+                let _ = offsets.push(at);
             }
-            let rows = frames_of(&s, self.max_frames).0;
-            total = rows.checked_mul(s.width).and_then(|t| t.checked_add(total)).ok_or(too_big.clone())?;
         }
         let extra = total - self.regions.frame_time;
         self.floats = self.floats.checked_add(extra).ok_or(too_big)?;
