@@ -34,3 +34,13 @@ fn frame_tables_give_the_computed_encodings_bits() {
         }
     }
 }
+
+#[test]
+fn a_plan_whose_floats_do_not_cover_its_tables_is_refused() {
+    let case = TinyCase::load("none");
+    let mut plan = Plan::new(case.model.core_config(), case.frames, 0).unwrap().with_frame_tables().unwrap();
+    plan.floats = 10;
+    let mut buf = vec![0.0f32; 10];
+    let err = Workspace::new(plan, &mut buf).err().expect("a plan smaller than its tables");
+    assert!(matches!(err, mofusion_core::Error::BufferLength { what: "workspace plan", found: 10, .. }), "{err:?}");
+}
