@@ -23,7 +23,7 @@ pub const WORKSPACE: usize = 318_341;
 /// Bytes for the config JSON, unescaped.
 pub const CONFIG_BYTES: usize = 65_536;
 /// FNV-1a (64-bit) over the output's f32 bits, as the host computes it.
-pub const MOTION_FNV: u64 = 0x96c8_64fd_9b4f_159e;
+pub const MOTION_FNV: u64 = 0x203a_f9ad_6123_57bc;
 
 /// FNV-1a over the bits of `xs`: one number that changes with any bit of the motion.
 pub fn fnv(xs: &[f32]) -> u64 {

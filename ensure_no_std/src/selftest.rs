@@ -16,8 +16,8 @@ pub const TABLE: usize = 20_480;
 pub static WEIGHTS: [f32; TABLE] = seeded_table::<TABLE>(0x5EED);
 
 /// Σ ε̂ and Σ |ε̂| of the host's run (f64 sums of the f32 output).
-pub const EPS_SUM: f64 = 92.13916128501296;
-pub const EPS_ABS_SUM: f64 = 248.89847189188004;
+pub const EPS_SUM: f64 = 92.13916175905615;
+pub const EPS_ABS_SUM: f64 = 248.8984680613503;
 
 /// ε̂ of the self-test into `eps` `[FRAMES, CHANNELS]`.
 pub fn run(workspace: &mut [f32], eps: &mut [f32]) -> Result<(), Error> {

@@ -10,9 +10,9 @@ const ROUND: f32 = 12_582_912.0;
 const EXP_LO: f32 = -87.336_54;
 const EXP_HI: f32 = 88.376_26;
 
-/// eˣ: x = n·ln 2 + r with |r| ≤ ln 2 / 2, eʳ by the minimax polynomial of Cephes' `expf`,
-/// 2ⁿ from the exponent bits. Within 2 ulp of the exact value on [−87.33, 88.37] (checked
-/// against libm in the tests); 0 below, +∞ above, NaN for NaN.
+/// eˣ: x = n·ln 2 + r with |r| ≤ ln 2 / 2, eʳ by the minimax polynomial of Cephes' `expf`
+/// (in Estrin's form), 2ⁿ from the exponent bits. Within 2 ulp of the exact value on
+/// [−87.33, 88.37] (checked against libm in the tests); 0 below, +∞ above, NaN for NaN.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     let xc = x.clamp(EXP_LO, EXP_HI);
@@ -22,11 +22,14 @@ pub fn exp(x: f32) -> f32 {
     // saturating conversion, which LLVM takes out of the vector one lane at a time
     let ni = shifted.to_bits() as i32 - ROUND.to_bits() as i32;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
-    let p = (((((1.987_569_1e-4 * r + 1.398_2e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r + 0.166_666_65) * r
-        + 0.5)
-        * (r * r)
-        + r
-        + 1.0;
+    // the polynomial in Estrin's form: three independent pairs and the powers r², r⁴, a chain
+    // of 5 roundings where Horner's form has 10 (every lane's exponential is one such chain,
+    // and a softmax row's keep the reorder buffer full)
+    let r2 = r * r;
+    let t = (0.166_666_65 * r + 0.5)
+        + r2 * (8.333_452e-3 * r + 4.166_579_6e-2)
+        + (r2 * r2) * (1.987_569_1e-4 * r + 1.398_2e-3);
+    let p = t * r2 + r + 1.0;
     let v = p * f32::from_bits(((ni + 127) << 23) as u32);
     if x < EXP_LO {
         0.0

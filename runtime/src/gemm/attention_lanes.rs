@@ -92,10 +92,13 @@ pub mod x86 {
             _mm512_sub_ps(xc, _mm512_mul_ps(n, _mm512_set1_ps(0.693_359_4))),
             _mm512_mul_ps(n, _mm512_set1_ps(-2.121_944_4e-4)),
         );
-        let step = |t: __m512, c: f32| _mm512_add_ps(_mm512_mul_ps(t, r), _mm512_set1_ps(c));
-        let t = _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(1.987_569_1e-4), r), _mm512_set1_ps(1.398_2e-3));
-        let t = step(step(step(step(t, 8.333_452e-3), 4.166_579_6e-2), 0.166_666_65), 0.5);
-        let p = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(t, _mm512_mul_ps(r, r)), r), _mm512_set1_ps(1.0));
+        let pair = |hi: f32, lo: f32| _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(hi), r), _mm512_set1_ps(lo));
+        let r2 = _mm512_mul_ps(r, r);
+        let t = _mm512_add_ps(
+            _mm512_add_ps(pair(0.166_666_65, 0.5), _mm512_mul_ps(r2, pair(8.333_452e-3, 4.166_579_6e-2))),
+            _mm512_mul_ps(_mm512_mul_ps(r2, r2), pair(1.987_569_1e-4, 1.398_2e-3)),
+        );
+        let p = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(t, r2), r), _mm512_set1_ps(1.0));
         let two_n = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(ni, _mm512_set1_epi32(127))));
         let v = _mm512_mul_ps(p, two_n);
         let v = _mm512_mask_mov_ps(v, _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x, lo), _mm512_setzero_ps());
@@ -105,8 +108,8 @@ pub mod x86 {
     /// [`exp`] in 8 lanes with AVX2 for what the softmax passes it, `x = s − max` (≤ 0, or
     /// NaN: the largest score is at least every other, and a NaN stays NaN): the same
     /// operations without the upper clamp and its +∞, which cannot apply, and the lower one's
-    /// zero as a mask (`x < lo` gives +0, NaN passes). Seven instructions of 47 fewer, in a
-    /// pass whose keys' chains of ~75 cycles fill the reorder buffer.
+    /// zero as a mask (`x < lo` gives +0, NaN passes). Seven instructions fewer, in a pass
+    /// whose keys' chains (some 60 cycles each) fill the reorder buffer.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn exp256_nonpositive(x: __m256) -> __m256 {
@@ -121,10 +124,13 @@ pub mod x86 {
             _mm256_sub_ps(xc, _mm256_mul_ps(n, _mm256_set1_ps(0.693_359_4))),
             _mm256_mul_ps(n, _mm256_set1_ps(-2.121_944_4e-4)),
         );
-        let step = |t: __m256, c: f32| _mm256_add_ps(_mm256_mul_ps(t, r), _mm256_set1_ps(c));
-        let t = _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(1.987_569_1e-4), r), _mm256_set1_ps(1.398_2e-3));
-        let t = step(step(step(step(t, 8.333_452e-3), 4.166_579_6e-2), 0.166_666_65), 0.5);
-        let p = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(t, _mm256_mul_ps(r, r)), r), _mm256_set1_ps(1.0));
+        let pair = |hi: f32, lo: f32| _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(hi), r), _mm256_set1_ps(lo));
+        let r2 = _mm256_mul_ps(r, r);
+        let t = _mm256_add_ps(
+            _mm256_add_ps(pair(0.166_666_65, 0.5), _mm256_mul_ps(r2, pair(8.333_452e-3, 4.166_579_6e-2))),
+            _mm256_mul_ps(_mm256_mul_ps(r2, r2), pair(1.987_569_1e-4, 1.398_2e-3)),
+        );
+        let p = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(t, r2), r), _mm256_set1_ps(1.0));
         let two_n = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(ni, _mm256_set1_epi32(127))));
         _mm256_and_ps(_mm256_mul_ps(p, two_n), _mm256_cmp_ps::<_CMP_NLT_UQ>(x, lo))
     }
