@@ -35,6 +35,13 @@ impl Activation<'_> {
     /// `xs ← f(xs)` in place.
     #[inline(always)]
     pub fn apply(self, xs: &mut [f32]) {
+        self.apply_by(xs, libm::sqrt)
+    }
+
+    /// [`Activation::apply`] with `sqrt` for LayerNorm's √ (a correctly rounded one: the same
+    /// bits; see [`super::GroupNorm::stats_by`]).
+    #[inline(always)]
+    pub fn apply_by(self, xs: &mut [f32], sqrt: impl Fn(f64) -> f64) {
         match self {
             Activation::Mish => mish(xs),
             Activation::Gelu => gelu(xs),
@@ -42,7 +49,7 @@ impl Activation<'_> {
             Activation::Softmax { keys, scale, key_bias, causal } => {
                 super::attention::softmax_rows(xs, keys, scale, key_bias, causal)
             }
-            Activation::LayerNorm(norm) => norm.rows_in_place(xs),
+            Activation::LayerNorm(norm) => norm.rows_in_place_by(xs, sqrt),
             Activation::GroupNormMish { norm, stats, add } => {
                 for row in xs.chunks_exact_mut(norm.weight.len()) {
                     norm.apply(row, stats);

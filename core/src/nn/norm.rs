@@ -44,6 +44,13 @@ impl<'w> GroupNorm<'w> {
     /// same bits at any vector width.
     #[inline(always)]
     pub fn stats(&self, x: &[f32], frames: usize) -> GroupStats {
+        self.stats_by(x, frames, libm::sqrt)
+    }
+
+    /// [`GroupNorm::stats`] with `sqrt` for √ (a correctly rounded one, so the same bits: a
+    /// backend passes the instruction, see [`super::fastmath`]'s note on libm's).
+    #[inline(always)]
+    pub fn stats_by(&self, x: &[f32], frames: usize, sqrt: impl Fn(f64) -> f64) -> GroupStats {
         let c = self.weight.len();
         let per = c / self.groups;
         let count = (frames * per) as f64;
@@ -51,14 +58,23 @@ impl<'w> GroupNorm<'w> {
         let groups = self.groups.min(MAX_GROUPS);
         let rows = &x[..frames * c];
         let zero = [0.0f64; COLUMN_BLOCK];
-        column_sums(rows, c, |_| zero, |ch, sum| st.mean[ch / per] += sum);
+        column_sums(rows, c, |_| zero, by_group(&mut st.mean, per));
         st.mean[..groups].iter_mut().for_each(|m| *m /= count);
         let mean = st.mean;
         // the second pass subtracts each channel's group mean: a block's means looked up once
-        let means =
-            |c0: usize| -> [f64; COLUMN_BLOCK] { core::array::from_fn(|j| mean[((c0 + j) / per).min(MAX_GROUPS - 1)]) };
-        column_squares(rows, c, means, |ch, sum| st.inv[ch / per] += sum);
-        st.inv[..groups].iter_mut().for_each(|v| *v = 1.0 / libm::sqrt(*v / count + self.eps));
+        let means = |c0: usize| -> [f64; COLUMN_BLOCK] {
+            let (mut g, mut left) = (c0 / per, per - c0 % per);
+            core::array::from_fn(|_| {
+                let m = mean[g.min(MAX_GROUPS - 1)];
+                left -= 1;
+                if left == 0 {
+                    (g, left) = (g + 1, per);
+                }
+                m
+            })
+        };
+        column_squares(rows, c, means, by_group(&mut st.inv, per));
+        st.inv[..groups].iter_mut().for_each(|v| *v = 1.0 / sqrt(*v / count + self.eps));
         st
     }
 
@@ -117,14 +133,38 @@ impl<'w> LayerNorm<'w> {
     /// [`sum8`]'s fixed order, then scale and shift.
     #[inline(always)]
     pub fn rows_in_place(&self, y: &mut [f32]) {
+        self.rows_in_place_by(y, libm::sqrt)
+    }
+
+    /// [`LayerNorm::rows_in_place`] with `sqrt` for √ (as [`GroupNorm::stats_by`]).
+    #[inline(always)]
+    pub fn rows_in_place_by(&self, y: &mut [f32], sqrt: impl Fn(f64) -> f64) {
         let w = self.weight.len();
         for yr in y.chunks_exact_mut(w) {
             let mean = sum8(yr, |v| v as f64) / w as f64;
             let var = sum8(yr, |v| (v as f64 - mean) * (v as f64 - mean)) / w as f64;
-            let inv = 1.0 / libm::sqrt(var + self.eps);
+            let inv = 1.0 / sqrt(var + self.eps);
             for ((v, &g), &b) in yr.iter_mut().zip(self.weight).zip(self.bias) {
                 *v = ((*v as f64 - mean) * inv) as f32 * g + b;
             }
+        }
+    }
+}
+
+/// `add(ch, sum)` for [`column_sums`]: the sums of channels 0, 1, … (in that order) added up
+/// per group of `per` into `sums` (zeros before): the group found by counting, not by
+/// `ch / per` (an integer division a channel), and its running sum kept in a register, not
+/// added into memory (a store-to-load chain a channel): the two cost a 15 × 128 GroupNorm's
+/// statistics most of their time. The same sums in the same order: the same bits.
+#[inline(always)]
+fn by_group(sums: &mut [f64; MAX_GROUPS], per: usize) -> impl FnMut(usize, f64) + '_ {
+    let (mut g, mut left, mut run) = (0, per, 0.0f64);
+    move |_, sum| {
+        run += sum;
+        left -= 1;
+        if left == 0 {
+            sums[g.min(MAX_GROUPS - 1)] = run;
+            (g, left, run) = (g + 1, per, 0.0);
         }
     }
 }
@@ -206,6 +246,47 @@ mod tests {
         assert!((x[5] - (6.0 - 3.5) / s).abs() < 1e-6);
         // group 1: 3,4,7,9 → mean 5.75, var 5.6875
         assert!((x[7] - (9.0 - 5.75) / libm::sqrtf(5.6875)).abs() < 1e-6);
+    }
+
+    /// Statistics of 15 frames × 384 channels in 8 groups of 48 (groups across the 64-channel
+    /// blocks): the bits of the documented order computed plainly — per channel over the
+    /// frames in frame order, the group's channels added in channel order from zero, then
+    /// 1/√(var/n + eps).
+    #[test]
+    fn group_statistics_are_the_documented_order_s_bits() {
+        const FRAMES: usize = 15;
+        const C: usize = 384;
+        let (frames, c, groups) = (FRAMES, C, 8);
+        let per = c / groups;
+        let mut x = [0.0f32; FRAMES * C];
+        for (i, v) in x.iter_mut().enumerate() {
+            *v = ((i * 7919 % 1009) as f32 - 500.0) * 1e-3 + (i % c) as f32 * 0.1;
+        }
+        let (w, b) = ([1.0f32; C], [0.0f32; C]);
+        let gn = GroupNorm { weight: &w, bias: &b, groups, eps: 1e-5 };
+        let st = gn.stats(&x, frames);
+        let n = (frames * per) as f64;
+        for g in 0..groups {
+            let channel = |ch: usize, m: f64, sq: bool| {
+                let mut s = 0.0f64;
+                for f in 0..frames {
+                    let d = x[f * c + ch] as f64 - m;
+                    s += if sq { d * d } else { d };
+                }
+                s
+            };
+            let mut mean = 0.0f64;
+            for ch in g * per..(g + 1) * per {
+                mean += channel(ch, 0.0, false);
+            }
+            mean /= n;
+            let mut var = 0.0f64;
+            for ch in g * per..(g + 1) * per {
+                var += channel(ch, mean, true);
+            }
+            let inv = 1.0 / libm::sqrt(var / n + 1e-5);
+            assert_eq!((st.mean[g].to_bits(), st.inv[g].to_bits()), (mean.to_bits(), inv.to_bits()), "group {g}");
+        }
     }
 
     #[test]
