@@ -122,7 +122,7 @@ impl<'w> LayerNorm<'w> {
     /// wider vectors).
     pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32]) {
         let w = self.weight.len();
-        let per = super::rows_per_chunk(w);
+        let per = super::rows_per_chunk(rows, w);
         cx.for_each_chunk(&mut y[..rows * w], per * w, &|i, yc| {
             yc.copy_from_slice(&x[i * per * w..i * per * w + yc.len()]);
             cx.activation(Activation::LayerNorm(*self), yc);
