@@ -148,6 +148,11 @@ fn cases() -> Vec<Case> {
         (70, 300, 40),
         (304, 256, 33),
         (15, 40, 70),
+        // strips of two heights where they cover the rows exactly (AVX2: 38 = 3 × 6 + 4 × 5,
+        // 16 = 6 + 2 × 5 over two k blocks; AVX-512: 20 = 12 + 8)
+        (38, 70, 50),
+        (16, 300, 17),
+        (20, 9, 64),
     ];
     for (i, &(m, k, n)) in sizes.iter().enumerate() {
         for flags in 0..4u32 {

@@ -81,6 +81,23 @@ impl Isa {
         full
     }
 
+    /// Strips for `rows` rows read in place, in tiles of `mr` rows ([`Isa::mr_for`]): `bigs`
+    /// full tiles then `smalls` short ones covering the rows exactly, when that costs less
+    /// (by [`STRIP_COST`]) than strips of `mr` alone, the last of which computes rows it drops.
+    pub fn mixed_strips(self, mr: usize, rows: usize) -> Option<MixedStrips> {
+        let (big, small) = (self.mr(), self.mr_short()?);
+        if rows.is_multiple_of(mr) {
+            return None;
+        }
+        let cost = |strips: usize, r: usize| strips * (r + STRIP_COST);
+        let uniform = cost(rows.div_ceil(mr), mr);
+        (0..=rows / big)
+            .rev()
+            .filter(|bigs| (rows - bigs * big).is_multiple_of(small))
+            .map(|bigs| MixedStrips { big, small, bigs, smalls: (rows - bigs * big) / small })
+            .find(|p| cost(p.bigs, big) + cost(p.smalls, small) < uniform)
+    }
+
     /// Rows of the shorter tile, where the instruction set has one.
     fn mr_short(self) -> Option<usize> {
         match self {
@@ -155,6 +172,16 @@ impl Isa {
             _ => kernels::PORTABLE_NR,
         }
     }
+}
+
+/// Strips of two heights covering a block's rows ([`Isa::mixed_strips`]): `bigs` of `big`
+/// rows, then `smalls` of `small`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MixedStrips {
+    pub big: usize,
+    pub small: usize,
+    pub bigs: usize,
+    pub smalls: usize,
 }
 
 /// A strip's fixed cost in rows' worth of work, for [`Isa::mr_for`] (measured: 15-row

@@ -100,18 +100,27 @@ pub fn add_band(
                 continue;
             }
             let b = bs[i];
+            // strips of mr rows, or of two heights covering the term's rows exactly
+            // ([`Isa::mixed_strips`]; the same integers either way)
+            let plan = isa.mixed_strips(mr, hi - lo);
+            let height = |s: usize| plan.map_or(mr, |p| if s < p.bigs { p.big } else { p.small });
             for panel in panels.clone() {
                 let j0 = panel * nr;
                 let bp = b.panel(panel, 0, k, &mut bbuf);
-                for i0 in (lo..hi).step_by(mr) {
+                let (mut i0, mut s) = (lo, 0);
+                while i0 < hi {
+                    let h = height(s);
+                    let kernel = if h == mr { kernel } else { isa.kernel_q16(h) };
                     let x = rows[i] + i0 - t.c_row0 - x0;
-                    let tile: Tile = out.tile(i0, j0, mr.min(hi - i0), nr.min(n - j0), true, b.scale(j0));
+                    let tile: Tile = out.tile(i0, j0, h.min(hi - i0), nr.min(n - j0), true, b.scale(j0));
                     let strip = qbuf[x * len..].as_ptr() as *const i16;
-                    // SAFETY: input rows x0 + x .. + mr lie in the block's quantised rows (its
-                    // span counts a strip's overhang), the panel holds pairs × nr int8, the
-                    // scales cover the strip's rows and the panel's columns, and the tile lies
-                    // inside C within this task's band
+                    // SAFETY: input rows x0 + x .. + h lie in the block's quantised rows (its
+                    // span counts a strip's overhang of up to mr − 1 rows; h ≤ mr or the strip
+                    // ends at the term's last row), the panel holds pairs × nr int8, the scales
+                    // cover the strip's rows and the panel's columns, and the tile lies inside
+                    // C within this task's band
                     unsafe { kernel(strip, pairs, bp, pairs, &tile, scale[x..].as_ptr()) };
+                    (i0, s) = (i0 + h, s + 1);
                 }
             }
         }
