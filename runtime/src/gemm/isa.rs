@@ -81,10 +81,16 @@ impl Isa {
         full
     }
 
-    /// Strips for `rows` rows read in place, in tiles of `mr` rows ([`Isa::mr_for`]): `bigs`
-    /// full tiles then `smalls` short ones covering the rows exactly, when that costs less
-    /// (by [`STRIP_COST`]) than strips of `mr` alone, the last of which computes rows it drops.
-    pub fn mixed_strips(self, mr: usize, rows: usize) -> Option<MixedStrips> {
+    /// The strips of a block of `rows` rows in tiles of `mr` rows ([`Isa::mr_for`]): those of
+    /// [`Isa::mixed_strips`], or `mr` rows each.
+    pub fn strips(self, mr: usize, rows: usize) -> Strips {
+        self.mixed_strips(mr, rows).unwrap_or(Strips { big: mr, small: mr, bigs: rows.div_ceil(mr), smalls: 0 })
+    }
+
+    /// Full tiles then short ones covering `rows` rows exactly, when that costs less (by
+    /// [`STRIP_COST`]) than strips of `mr` rows alone, the last of which computes rows it
+    /// drops (38 rows as 3 × 6 + 4 × 5 rather than 7 × 6).
+    pub fn mixed_strips(self, mr: usize, rows: usize) -> Option<Strips> {
         let (big, small) = (self.mr(), self.mr_short()?);
         if rows.is_multiple_of(mr) {
             return None;
@@ -94,7 +100,7 @@ impl Isa {
         (0..=rows / big)
             .rev()
             .filter(|bigs| (rows - bigs * big).is_multiple_of(small))
-            .map(|bigs| MixedStrips { big, small, bigs, smalls: (rows - bigs * big) / small })
+            .map(|bigs| Strips { big, small, bigs, smalls: (rows - bigs * big) / small })
             .find(|p| cost(p.bigs, big) + cost(p.smalls, small) < uniform)
     }
 
@@ -174,14 +180,35 @@ impl Isa {
     }
 }
 
-/// Strips of two heights covering a block's rows ([`Isa::mixed_strips`]): `bigs` of `big`
-/// rows, then `smalls` of `small`.
+/// How a block's rows are cut into strips: `bigs` strips of `big` rows, then `smalls` of
+/// `small` ([`Isa::strips`]; a last strip may run past the rows, its extra rows computed and
+/// dropped, only when the strips are all of one height).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MixedStrips {
+pub struct Strips {
     pub big: usize,
     pub small: usize,
     pub bigs: usize,
     pub smalls: usize,
+}
+
+impl Strips {
+    pub fn count(&self) -> usize {
+        self.bigs + self.smalls
+    }
+
+    /// Rows of strip `s`.
+    pub fn height(&self, s: usize) -> usize {
+        if s < self.bigs {
+            self.big
+        } else {
+            self.small
+        }
+    }
+
+    /// Rows before strip `s`.
+    pub fn above(&self, s: usize) -> usize {
+        s.min(self.bigs) * self.big + s.saturating_sub(self.bigs) * self.small
+    }
 }
 
 /// A strip's fixed cost in rows' worth of work, for [`Isa::mr_for`] (measured: 15-row
@@ -232,5 +259,27 @@ mod tests {
             assert_eq!(picks, [5, 5, 5, 5, 5, 5, 6, 6, 6, 6]);
         }
         assert_eq!(Isa::Portable.mr_for(15), 4);
+    }
+
+    #[test]
+    fn rows_two_heights_cover_exactly_are_cut_into_both() {
+        let plan = |isa: Isa, mr, rows| {
+            let p = isa.strips(mr, rows);
+            (p.bigs, p.big, p.smalls, p.small)
+        };
+        #[cfg(target_arch = "x86_64")]
+        {
+            // 38 = 3 × 6 + 4 × 5, 16 = 6 + 2 × 5, 12 rows of a 5-row product as 2 × 6
+            assert_eq!(plan(Isa::Avx2, 6, 38), (3, 6, 4, 5));
+            assert_eq!(plan(Isa::Avx2, 6, 16), (1, 6, 2, 5));
+            assert_eq!(plan(Isa::Avx2, 5, 12), (2, 6, 0, 5));
+            // a multiple of the tile, or rows no two heights cover: one height
+            assert_eq!(plan(Isa::Avx2, 6, 36), (6, 6, 0, 6));
+            assert_eq!(plan(Isa::Avx2, 5, 13), (3, 5, 0, 5));
+            assert_eq!(plan(Isa::Avx512, 12, 20), (1, 12, 1, 8));
+            let p = Isa::Avx2.strips(6, 38);
+            assert_eq!((0..p.count()).map(|s| (p.above(s), p.height(s))).next_back(), Some((33, 5)));
+        }
+        assert_eq!(plan(Isa::Portable, 4, 15), (4, 4, 0, 4));
     }
 }

@@ -28,7 +28,7 @@ pub use sum::gemm_weight_sum;
 
 use crate::pool::Pool;
 use core::mem::MaybeUninit;
-use isa::{KernelFor, MixedStrips};
+use isa::{KernelFor, Strips};
 use kernels::{Strip, Tile};
 use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
@@ -156,14 +156,14 @@ fn split(
     });
 }
 
-/// [`block`] for rows read in place in strips of two heights ([`Isa::mixed_strips`]: `big`
-/// rows each, then `small`), which cover the rows exactly where one height would compute
+/// [`block`] for rows read in place in strips of two heights ([`Isa::mixed_strips`]), which
+/// cover the rows exactly where one height would compute
 /// rows only to drop them (38 rows as 3 × 6 + 4 × 5 rather than 7 × 6). Each element's chain
 /// is the same in either kernel: the same bits as [`block`].
 #[allow(clippy::too_many_arguments)]
 fn block_mixed<T: KernelFor>(
     isa: Isa,
-    plan: MixedStrips,
+    plan: Strips,
     a: &MatRef,
     b: &dyn Panels<T>,
     out: Out,
@@ -176,8 +176,6 @@ fn block_mixed<T: KernelFor>(
 ) {
     let nr = isa.nr();
     let (big, small) = (T::kernel(isa, plan.big), T::kernel(isa, plan.small));
-    let strip_rows = |s: usize| if s < plan.bigs { plan.big } else { plan.small };
-    let strips = plan.bigs + plan.smalls;
     // every row read lies in A (one check for the block, not one a strip)
     let last = a.offset + (rows.end - 1) * a.rs + k - 1;
     assert!(last < a.data.len(), "gemm: A out of bounds");
@@ -187,16 +185,14 @@ fn block_mixed<T: KernelFor>(
         for panel in panels.clone() {
             let j0 = panel * nr;
             let bp = b.panel(panel, k0, kc, bbuf);
-            let mut i0 = rows.start;
-            for s in 0..strips {
-                let sr = strip_rows(s);
+            for s in 0..plan.count() {
+                let (i0, sr) = (rows.start + plan.above(s), plan.height(s));
                 let strip = Strip { a: a.data[a.offset + i0 * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 };
                 let tile = out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null());
                 let kernel = if s < plan.bigs { big } else { small };
                 // SAFETY: the strip's sr rows × kc columns lie in A (checked above), the panel
                 // holds kc × nr elements, and the tile lies inside C and belongs to this task
                 unsafe { kernel(&strip, bp, kc, &tile) };
-                i0 += sr;
             }
         }
     }
@@ -320,17 +316,14 @@ fn block_q16(
     // strips of mr rows (the last one short, padded), or of two heights covering the rows
     // exactly ([`Isa::mixed_strips`]: the same integers either way); strip s starts `above(s)`
     // rows into the block and has `height(s)` rows of the buffer
-    let plan = isa.mixed_strips(mr, rows.len());
-    let strips = plan.map_or(rows.len().div_ceil(mr), |p| p.bigs + p.smalls);
-    let height = |s: usize| plan.map_or(mr, |p| if s < p.bigs { p.big } else { p.small });
-    let above = |s: usize| plan.map_or(s * mr, |p| s.min(p.bigs) * p.big + s.saturating_sub(p.bigs) * p.small);
-    let kernels = [isa.kernel_q16(plan.map_or(mr, |p| p.big)), isa.kernel_q16(plan.map_or(mr, |p| p.small))];
-    let kernel = |s: usize| kernels[usize::from(plan.is_some_and(|p| s >= p.bigs))];
+    let plan = isa.strips(mr, rows.len());
+    let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
+    let (height, above) = (|s| plan.height(s), |s| plan.above(s));
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
         let per_row = 2 * kc.div_ceil(2);
         let add = accumulate || kb > 0;
-        for s in 0..strips {
+        for s in 0..plan.count() {
             let (r0, h) = (rows.start + above(s), height(s));
             let r = r0..(r0 + h).min(rows.end);
             let q = &mut abuf[above(s) * per_row..(above(s) + h) * per_row];
@@ -339,14 +332,15 @@ fn block_q16(
         for panel in panels.clone() {
             let j0 = panel * nr;
             let bp = b.panel(panel, k0, kc, &mut bbuf);
-            for s in 0..strips {
+            for s in 0..plan.count() {
                 let i0 = rows.start + above(s);
                 let tile = out.tile(i0, j0, height(s).min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));
                 // SAFETY: the strip (quantised above) holds height(s) × 2·⌈kc/2⌉ i16, the panel
                 // as many int8 per column, the scales cover the strip's rows and the panel's
                 // columns, and the tile lies inside C and belongs to this task alone
                 let (strip, pairs) = (abuf[above(s) * per_row..].as_ptr() as *const i16, kc.div_ceil(2));
-                unsafe { kernel(s)(strip, pairs, bp, pairs, &tile, ascale[above(s)..].as_ptr()) };
+                let kernel = if s < plan.bigs { big } else { small };
+                unsafe { kernel(strip, pairs, bp, pairs, &tile, ascale[above(s)..].as_ptr()) };
             }
         }
     }

@@ -61,7 +61,6 @@ pub fn add_band(
     let data = terms[0].a.data;
     let input_rows = data.len() / k;
     let nr = isa.nr();
-    let kernel = isa.kernel_q16(mr);
     let len = 2 * k.div_ceil(2);
     let pairs = k.div_ceil(2);
     let mut qbuf = [MaybeUninit::<i16>::uninit(); ROWS * KC];
@@ -102,15 +101,14 @@ pub fn add_band(
             let b = bs[i];
             // strips of mr rows, or of two heights covering the term's rows exactly
             // ([`Isa::mixed_strips`]; the same integers either way)
-            let plan = isa.mixed_strips(mr, hi - lo);
-            let height = |s: usize| plan.map_or(mr, |p| if s < p.bigs { p.big } else { p.small });
+            let plan = isa.strips(mr, hi - lo);
+            let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
             for panel in panels.clone() {
                 let j0 = panel * nr;
                 let bp = b.panel(panel, 0, k, &mut bbuf);
-                let (mut i0, mut s) = (lo, 0);
-                while i0 < hi {
-                    let h = height(s);
-                    let kernel = if h == mr { kernel } else { isa.kernel_q16(h) };
+                for s in 0..plan.count() {
+                    let (i0, h) = (lo + plan.above(s), plan.height(s));
+                    let kernel = if s < plan.bigs { big } else { small };
                     let x = rows[i] + i0 - t.c_row0 - x0;
                     let tile: Tile = out.tile(i0, j0, h.min(hi - i0), nr.min(n - j0), true, b.scale(j0));
                     let strip = qbuf[x * len..].as_ptr() as *const i16;
@@ -120,7 +118,6 @@ pub fn add_band(
                     // cover the strip's rows and the panel's columns, and the tile lies inside
                     // C within this task's band
                     unsafe { kernel(strip, pairs, bp, pairs, &tile, scale[x..].as_ptr()) };
-                    (i0, s) = (i0 + h, s + 1);
                 }
             }
         }
