@@ -157,9 +157,9 @@ fn split(
 }
 
 /// [`block`] for rows read in place in strips of two heights ([`Isa::mixed_strips`]), which
-/// cover the rows exactly where one height would compute
-/// rows only to drop them (38 rows as 3 × 6 + 4 × 5 rather than 7 × 6). Each element's chain
-/// is the same in either kernel: the same bits as [`block`].
+/// cover the rows exactly where one height would compute rows only to drop them (38 rows as
+/// 3 × 6 + 4 × 5 rather than 7 × 6). Each element's chain is the same in either kernel: the
+/// same bits as [`block`].
 #[allow(clippy::too_many_arguments)]
 fn block_mixed<T: KernelFor>(
     isa: Isa,
@@ -314,8 +314,8 @@ fn block_q16(
     let mut ascale = [0.0f32; MR_MAX * MC_STRIPS];
     let mut row = [0.0f32; KC];
     // strips of mr rows (the last one short, padded), or of two heights covering the rows
-    // exactly ([`Isa::mixed_strips`]: the same integers either way); strip s starts `above(s)`
-    // rows into the block and has `height(s)` rows of the buffer
+    // exactly ([`Isa::mixed_strips`]: the same integers either way); strip s starts
+    // `plan.above(s)` rows into the block and has `plan.height(s)` rows of the buffer
     let plan = isa.strips(mr, rows.len());
     let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
     let (height, above) = (|s| plan.height(s), |s| plan.above(s));
