@@ -2,13 +2,19 @@
 //! vectorise (libm's are scalar and took a fifth of a denoiser step).
 
 /// ln 2 split in two: `n·LN2_HI` is exact for the n that occur.
-const LN2_HI: f32 = 0.693_359_4;
-const LN2_LO: f32 = -2.121_944_4e-4;
+pub const LN2_HI: f32 = 0.693_359_4;
+pub const LN2_LO: f32 = -2.121_944_4e-4;
 /// 1.5·2²³: adding and subtracting it rounds an f32 below 2²² to the nearest integer.
-const ROUND: f32 = 12_582_912.0;
+pub const ROUND: f32 = 12_582_912.0;
 /// eˣ is 0 below this in the result's normal range, +∞ above the upper one.
-const EXP_LO: f32 = -87.336_54;
-const EXP_HI: f32 = 88.376_26;
+pub const EXP_LO: f32 = -87.336_54;
+pub const EXP_HI: f32 = 88.376_26;
+
+/// eʳ's polynomial (Cephes' `expf`) as Estrin's three pairs `[c₁, c₀]` (each `c₁·r + c₀`): the
+/// coefficients of r⁰…r⁵ in t, for eʳ = 1 + r + r²·t (the vector copies in the runtime use
+/// these, so one place states them).
+pub const EXP_PAIRS: [[f32; 2]; 3] =
+    [[0.166_666_65, 0.5], [8.333_452e-3, 4.166_579_6e-2], [1.987_569_1e-4, 1.398_2e-3]];
 
 /// eˣ: x = n·ln 2 + r with |r| ≤ ln 2 / 2, eʳ by the minimax polynomial of Cephes' `expf`
 /// (in Estrin's form), 2ⁿ from the exponent bits. Within 2 ulp of the exact value on
@@ -26,9 +32,8 @@ pub fn exp(x: f32) -> f32 {
     // of 5 roundings where Horner's form has 10 (every lane's exponential is one such chain,
     // and a softmax row's keep the reorder buffer full)
     let r2 = r * r;
-    let t = (0.166_666_65 * r + 0.5)
-        + r2 * (8.333_452e-3 * r + 4.166_579_6e-2)
-        + (r2 * r2) * (1.987_569_1e-4 * r + 1.398_2e-3);
+    let pair = |[c1, c0]: [f32; 2]| c1 * r + c0;
+    let t = pair(EXP_PAIRS[0]) + r2 * pair(EXP_PAIRS[1]) + (r2 * r2) * pair(EXP_PAIRS[2]);
     let p = t * r2 + r + 1.0;
     let v = p * f32::from_bits(((ni + 127) << 23) as u32);
     if x < EXP_LO {

@@ -75,28 +75,29 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
     use core::arch::x86_64::*;
+    use mofusion_core::nn::fastmath::{EXP_HI, EXP_LO, EXP_PAIRS, LN2_HI, LN2_LO, ROUND};
 
     /// [`mofusion_core::nn::fastmath::exp`], 16 lanes, operation for operation (no fused
     /// multiply-adds: its separate roundings).
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub unsafe fn exp(x: __m512) -> __m512 {
-        let (lo, hi) = (_mm512_set1_ps(-87.336_54), _mm512_set1_ps(88.376_26));
-        let round = _mm512_set1_ps(12_582_912.0);
+        let (lo, hi) = (_mm512_set1_ps(EXP_LO), _mm512_set1_ps(EXP_HI));
+        let round = _mm512_set1_ps(ROUND);
         // clamp: `max_ps` returns its second operand when either is NaN, so NaN stays NaN
         let xc = _mm512_min_ps(hi, _mm512_max_ps(lo, x));
         let shifted = _mm512_add_ps(_mm512_mul_ps(xc, _mm512_set1_ps(core::f32::consts::LOG2_E)), round);
         let n = _mm512_sub_ps(shifted, round);
         let ni = _mm512_sub_epi32(_mm512_castps_si512(shifted), _mm512_castps_si512(round));
         let r = _mm512_sub_ps(
-            _mm512_sub_ps(xc, _mm512_mul_ps(n, _mm512_set1_ps(0.693_359_4))),
-            _mm512_mul_ps(n, _mm512_set1_ps(-2.121_944_4e-4)),
+            _mm512_sub_ps(xc, _mm512_mul_ps(n, _mm512_set1_ps(LN2_HI))),
+            _mm512_mul_ps(n, _mm512_set1_ps(LN2_LO)),
         );
-        let pair = |hi: f32, lo: f32| _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(hi), r), _mm512_set1_ps(lo));
+        let pair = |[c1, c0]: [f32; 2]| _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(c1), r), _mm512_set1_ps(c0));
         let r2 = _mm512_mul_ps(r, r);
         let t = _mm512_add_ps(
-            _mm512_add_ps(pair(0.166_666_65, 0.5), _mm512_mul_ps(r2, pair(8.333_452e-3, 4.166_579_6e-2))),
-            _mm512_mul_ps(_mm512_mul_ps(r2, r2), pair(1.987_569_1e-4, 1.398_2e-3)),
+            _mm512_add_ps(pair(EXP_PAIRS[0]), _mm512_mul_ps(r2, pair(EXP_PAIRS[1]))),
+            _mm512_mul_ps(_mm512_mul_ps(r2, r2), pair(EXP_PAIRS[2])),
         );
         let p = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(t, r2), r), _mm512_set1_ps(1.0));
         let two_n = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(ni, _mm512_set1_epi32(127))));
@@ -113,22 +114,22 @@ pub mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn exp256_nonpositive(x: __m256) -> __m256 {
-        let lo = _mm256_set1_ps(-87.336_54);
-        let round = _mm256_set1_ps(12_582_912.0);
+        let lo = _mm256_set1_ps(EXP_LO);
+        let round = _mm256_set1_ps(ROUND);
         // `max_ps` returns its second operand when either is NaN, so NaN stays NaN
         let xc = _mm256_max_ps(lo, x);
         let shifted = _mm256_add_ps(_mm256_mul_ps(xc, _mm256_set1_ps(core::f32::consts::LOG2_E)), round);
         let n = _mm256_sub_ps(shifted, round);
         let ni = _mm256_sub_epi32(_mm256_castps_si256(shifted), _mm256_castps_si256(round));
         let r = _mm256_sub_ps(
-            _mm256_sub_ps(xc, _mm256_mul_ps(n, _mm256_set1_ps(0.693_359_4))),
-            _mm256_mul_ps(n, _mm256_set1_ps(-2.121_944_4e-4)),
+            _mm256_sub_ps(xc, _mm256_mul_ps(n, _mm256_set1_ps(LN2_HI))),
+            _mm256_mul_ps(n, _mm256_set1_ps(LN2_LO)),
         );
-        let pair = |hi: f32, lo: f32| _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(hi), r), _mm256_set1_ps(lo));
+        let pair = |[c1, c0]: [f32; 2]| _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(c1), r), _mm256_set1_ps(c0));
         let r2 = _mm256_mul_ps(r, r);
         let t = _mm256_add_ps(
-            _mm256_add_ps(pair(0.166_666_65, 0.5), _mm256_mul_ps(r2, pair(8.333_452e-3, 4.166_579_6e-2))),
-            _mm256_mul_ps(_mm256_mul_ps(r2, r2), pair(1.987_569_1e-4, 1.398_2e-3)),
+            _mm256_add_ps(pair(EXP_PAIRS[0]), _mm256_mul_ps(r2, pair(EXP_PAIRS[1]))),
+            _mm256_mul_ps(_mm256_mul_ps(r2, r2), pair(EXP_PAIRS[2])),
         );
         let p = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(t, r2), r), _mm256_set1_ps(1.0));
         let two_n = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(ni, _mm256_set1_epi32(127))));
