@@ -809,13 +809,16 @@ fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
     let out = dir.join("motion.npy");
     let old = mofusion::npy::encode(&[1, 1, 3], &[1.0, 2.0, 3.0]);
     let (mut old_seen, mut new_seen) = (0, 0);
-    // how long a whole run takes, then kills spread over it (and past its end)
+    // how long a whole run takes, then kills spread over it and past its end (up to 12 runs'
+    // time: on a loaded machine a run took over 3× the first one's time, so no kill landed
+    // after the write)
     let t0 = std::time::Instant::now();
     let (ok, _, err) =
         mofusion(&["generate", "--seconds", "60", "--steps", "2", "--quiet", "-o", out.to_str().unwrap()]);
     assert!(ok, "{err}");
     let whole = t0.elapsed().as_millis() as u64;
-    for delay_ms in (1..=12).map(|i| whole * i / 10).chain([2 * whole, 3 * whole]) {
+    let delays: Vec<u64> = (1..=12).map(|i| whole * i / 10).chain([2, 3, 6, 12].map(|f| f * whole)).collect();
+    for &delay_ms in &delays {
         std::fs::write(&out, &old).unwrap();
         let mut child = Command::new(env!("CARGO_BIN_EXE_mofusion"))
             .args(["generate", "--seconds", "60", "--steps", "2", "--quiet", "-o"])
@@ -835,7 +838,10 @@ fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
             new_seen += 1;
         }
     }
-    println!("a run takes {whole} ms; killed 14 times: the old file {old_seen} times, the complete new one {new_seen}");
+    println!(
+        "a run takes {whole} ms; killed {} times: the old file {old_seen} times, the complete new one {new_seen}",
+        delays.len()
+    );
     assert!(old_seen > 0 && new_seen > 0, "the kills missed one side of the write: old {old_seen}, new {new_seen}");
     // a killed write may leave its temporary file; the next write to the same output clears
     // every one whose process is gone
