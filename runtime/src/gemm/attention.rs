@@ -86,7 +86,18 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
             for p in 0..kt_panels {
                 let cols = nr.min(keys - p * nr);
                 let c = s_ptr.wrapping_add(s0 * keys + p * nr);
-                let tile = Tile { c, rs: keys, cs: 1, rows: sr, cols, add: false, scale: core::ptr::null(), skip };
+                let tile = Tile {
+                    c,
+                    rs: keys,
+                    cs: 1,
+                    rows: sr,
+                    cols,
+                    add: false,
+                    scale: core::ptr::null(),
+                    skip,
+                    phase: 0,
+                    every: 1,
+                };
                 // SAFETY: the strip holds mr × dh floats (rows of q, or packed), the panel
                 // dh × nr, and the tile lies inside the block's scores
                 unsafe { kernel(&strip, kt_buf[p * dh * nr..].as_ptr(), dh, &tile) };
@@ -111,7 +122,18 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
                 for p in 0..v_panels {
                     let cols = nv.min(dh - p * nv);
                     let c = out_ptr.wrapping_add((r0 + s0) * dh + p * nv);
-                    let tile = Tile { c, rs: dh, cs: 1, rows: sr, cols, add: kb > 0, scale: core::ptr::null(), skip };
+                    let tile = Tile {
+                        c,
+                        rs: dh,
+                        cs: 1,
+                        rows: sr,
+                        cols,
+                        add: kb > 0,
+                        scale: core::ptr::null(),
+                        skip,
+                        phase: 0,
+                        every: 1,
+                    };
                     // SAFETY: the strip holds mr × kc floats, the panel's rows k0.. hold
                     // kc × nv, and the tile lies inside out (queries × dh, checked above)
                     unsafe { pv_kernel(&strip, v_buf[p * keys * nv + k0 * nv..].as_ptr(), kc, &tile) };

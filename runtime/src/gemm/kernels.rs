@@ -45,6 +45,13 @@ pub struct Strip {
 /// the f32 ones). The f32 kernels skip their first `skip` rows of sums (`skip + rows ≤ MR`): a
 /// short last strip read in place from `MR − rows` rows earlier, instead of packed (the q16
 /// kernels quantise every strip, so theirs is always 0).
+///
+/// The f32 kernels prefetch the panel after their own (the next in a packed matrix's
+/// stream) while they multiply, one panel row in `every` from row `phase` (`phase < every`): the
+/// strips of one panel, numbered `phase = 0..every`, fetch the next panel once between them
+/// at a steady rate over the panel's whole time, not all of it during the first strip
+/// (`--example gemm_shapes` with `COLD_MB=64`, 15 × 256 × 256 f32: 66–73 → 73–78 GFLOP/s;
+/// int8 panels, a quarter the bytes, gained nothing from a prefetch and have none).
 pub struct Tile {
     pub c: *mut f32,
     pub rs: usize,
@@ -54,6 +61,8 @@ pub struct Tile {
     pub add: bool,
     pub scale: *const f32,
     pub skip: usize,
+    pub phase: usize,
+    pub every: usize,
 }
 
 /// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
@@ -159,17 +168,22 @@ pub mod x86 {
                 const H: usize = NR / $lanes;
                 let mut acc: [[$vec; H]; MR] = [[$zero(); H]; MR];
                 let mut a = s.a;
-                // the panel after this one (the next in a packed matrix's stream), fetched
-                // while this one is multiplied: a matrix read once per product otherwise
-                // waits on memory at every panel's first strip
+                // the panel after this one, fetched while this one is multiplied (see
+                // `Tile`): a matrix read once per product otherwise waits on memory at every
+                // panel's first strip
                 let next = b.wrapping_add(kc * NR) as *const i8;
+                let mut due = t.phase;
                 for p in 0..kc {
                     let bp = b.add(p * NR);
-                    let mut line = 0;
-                    while line < NR * core::mem::size_of::<$t>() {
-                        _mm_prefetch::<_MM_HINT_T0>(next.wrapping_add(p * NR * core::mem::size_of::<$t>() + line));
-                        line += 64;
+                    if due == 0 {
+                        let mut line = 0;
+                        while line < NR * core::mem::size_of::<$t>() {
+                            _mm_prefetch::<_MM_HINT_T0>(next.wrapping_add(p * NR * core::mem::size_of::<$t>() + line));
+                            line += 64;
+                        }
+                        due = t.every;
                     }
+                    due -= 1;
                     let mut bv: [$vec; H] = [$zero(); H];
                     for (h, v) in bv.iter_mut().enumerate() {
                         *v = $load(bp.add(h * $lanes));

@@ -70,7 +70,7 @@ impl Out {
     fn tile(self, i0: usize, j0: usize, rows: usize, cols: usize, add: bool, scale: *const f32) -> Tile {
         // (i0, j0) is inside C (the callers' bounds checks), so the offset stays in it
         let c = self.ptr.wrapping_add(i0 * self.rs + j0 * self.cs);
-        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale, skip: 0 }
+        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale, skip: 0, phase: 0, every: 1 }
     }
 }
 
@@ -188,7 +188,11 @@ fn block_mixed<T: KernelFor>(
             for s in 0..plan.count() {
                 let (i0, sr) = (rows.start + plan.above(s), plan.height(s));
                 let strip = Strip { a: a.data[a.offset + i0 * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 };
-                let tile = out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null());
+                let tile = Tile {
+                    phase: s,
+                    every: plan.count(),
+                    ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null())
+                };
                 let kernel = if s < plan.bigs { big } else { small };
                 // SAFETY: the strip's sr rows × kc columns lie in A (checked above), the panel
                 // holds kc × nr elements, and the tile lies inside C and belongs to this task
@@ -405,7 +409,12 @@ fn block<T: KernelFor>(
                 } else {
                     (Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }, 0)
                 };
-                let tile = Tile { skip, ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null()) };
+                let tile = Tile {
+                    skip,
+                    phase: s,
+                    every: strips,
+                    ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null())
+                };
                 // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
                 // inside it by the bounds check; packed: written above), the panel kc × nr
                 // elements, and the tile lies inside C and belongs to this task alone
