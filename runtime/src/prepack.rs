@@ -11,7 +11,7 @@ use crate::model::Model;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Context, MatMut, MatRef, NoProbe, Plan, Scalar};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::Mutex;
 
 /// A weight matrix as the layers address it: the stored tensor's first element, the view's
@@ -45,12 +45,15 @@ pub struct Packs {
 }
 
 impl Packs {
-    /// The matrices `model`'s denoiser multiplies by, packed for `isa`.
+    /// The matrices `model`'s denoiser multiplies by, packed for `isa`, their elements in
+    /// one block of huge pages ([`Packed::all_in_arena`]).
     pub fn new(model: &Model, isa: Isa) -> Packs {
-        let mut map = HashMap::new();
-        for (b, k, n) in used_weights(model) {
-            map.entry(Key::of(&b, k, n)).or_insert_with(|| Packed::new(isa, &b, k, n));
-        }
+        // each matrix once (a layer may be recorded more than once), all in one arena
+        let mut seen = HashSet::new();
+        let mut list = used_weights(model);
+        list.retain(|(b, k, n)| seen.insert(Key::of(b, *k, *n)));
+        let packed = Packed::all_in_arena(isa, &list);
+        let map = list.iter().zip(packed).map(|((b, k, n), p)| (Key::of(b, *k, *n), p)).collect();
         Packs { isa: Some(isa), map }
     }
 

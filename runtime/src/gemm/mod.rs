@@ -10,6 +10,7 @@
 //! bounds the difference). int8 weights take the [`q16`] product instead (activations
 //! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
+pub mod arena;
 mod attention;
 mod attention_lanes;
 mod elementwise;

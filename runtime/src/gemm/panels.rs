@@ -1,6 +1,7 @@
 //! B's panels: `NR` columns × a k block, p-major (`[kc, NR]`), zero past the last column;
 //! packed per use from a strided view, or once at load ([`Packed`]) in the stored type.
 
+use super::arena::{self, Arena, Buf};
 use super::isa::Isa;
 use super::kernels::Elem;
 use super::KC;
@@ -9,6 +10,7 @@ use half::f16;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::tensor::Weight;
 use mofusion_core::MatRef;
+use std::sync::Arc;
 
 /// Where a product's B panels come from.
 pub trait Panels<T: Elem>: Sync {
@@ -82,20 +84,20 @@ pub struct Packed {
 
 #[derive(Debug)]
 pub enum PackedData {
-    F32(Vec<f32>),
-    F16(Vec<f16>),
+    F32(Buf<f32>),
+    F16(Buf<f16>),
     /// int8 in pairs for the [`super::q16`] kernels (`[k blocks][panels][kc rounded up to
     /// even][nr]`), with the per-channel scales padded to whole panels.
     Q16 {
-        q: Vec<i8>,
+        q: Buf<i8>,
         scale: Vec<f32>,
     },
 }
 
-fn pack_all<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize) -> Vec<T> {
+/// `b` packed into `out` (`panels · k · nr` elements).
+fn pack_into<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize, out: &mut [T]) {
     let panels = n.div_ceil(nr);
     let src = Strided { data, offset: b.offset, rs: b.rs, cs: b.cs, n, nr };
-    let mut out = vec![T::ZERO; panels * k * nr];
     for k0 in (0..k).step_by(KC) {
         let kc = KC.min(k - k0);
         for panel in 0..panels {
@@ -105,24 +107,86 @@ fn pack_all<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize) -
             src.panel(panel, k0, kc, buf);
         }
     }
-    out
 }
 
 impl Packed {
-    /// `b` (`k × n`) packed for `isa`'s kernels.
+    /// Elements of `b`'s packed copy for `isa` (int8: the pairs, not the scales) and their
+    /// size in bytes.
+    fn elements(isa: Isa, b: &WeightMat, k: usize, n: usize) -> (usize, usize) {
+        let cols = n.div_ceil(isa.nr()) * isa.nr();
+        match b.weight {
+            Weight::F32(_) => (cols * k, 4),
+            Weight::F16(_) => (cols * k, 2),
+            Weight::I8 { .. } => (cols * 2 * k.div_ceil(2), 1),
+        }
+    }
+
+    /// `b` (`k × n`) packed for `isa`'s kernels, in its own memory.
     pub fn new(isa: Isa, b: &WeightMat, k: usize, n: usize) -> Packed {
-        let nr = isa.nr();
+        let (count, _) = Self::elements(isa, b, k, n);
         let data = match b.weight {
-            Weight::F32(d) => PackedData::F32(pack_all(d, b, k, n, nr)),
-            Weight::F16(d) => PackedData::F16(pack_all(d, b, k, n, nr)),
+            Weight::F32(d) => {
+                let mut v = vec![0.0; count];
+                pack_into(d, b, k, n, isa.nr(), &mut v);
+                PackedData::F32(Buf::Own(v))
+            }
+            Weight::F16(d) => {
+                let mut v = vec![f16::ZERO; count];
+                pack_into(d, b, k, n, isa.nr(), &mut v);
+                PackedData::F16(Buf::Own(v))
+            }
             Weight::I8 { q, scale } => {
-                let mut s = scale[..n].to_vec();
-                s.resize(n.div_ceil(nr) * nr, 0.0);
-                let src = super::q16::Strided { q, scale, offset: b.offset, rs: b.rs, cs: b.cs, k, n, nr };
-                PackedData::Q16 { q: super::q16::pack_all(&src), scale: s }
+                let mut v = vec![0; count];
+                Self::pack_q16(isa, q, scale, b, k, n, &mut v);
+                PackedData::Q16 { q: Buf::Own(v), scale: Self::scales(isa, scale, n) }
             }
         };
         Packed { isa, k, n, data }
+    }
+
+    /// Every matrix of `list` (`(b, k, n)`) packed for `isa`, their elements in one
+    /// [`Arena`] (huge pages where the system gives them): [`Packed::new`]'s values.
+    pub fn all_in_arena(isa: Isa, list: &[(WeightMat, usize, usize)]) -> Vec<Packed> {
+        let sizes: Vec<(usize, usize)> = list.iter().map(|(b, k, n)| Self::elements(isa, b, *k, *n)).collect();
+        let (at, len) = arena::layout(sizes.iter().map(|&(count, size)| count * size));
+        let mut memory = Arena::new(len);
+        for ((&(ref b, k, n), &(count, _)), &at) in list.iter().zip(&sizes).zip(&at) {
+            match b.weight {
+                Weight::F32(d) => pack_into(d, b, k, n, isa.nr(), memory.slice_mut(at, count)),
+                Weight::F16(d) => pack_into(d, b, k, n, isa.nr(), memory.slice_mut(at, count)),
+                Weight::I8 { q, scale } => Self::pack_q16(isa, q, scale, b, k, n, memory.slice_mut(at, count)),
+            }
+        }
+        let memory = Arc::new(memory);
+        list.iter()
+            .zip(&sizes)
+            .zip(&at)
+            .map(|((&(ref b, k, n), &(count, _)), &at)| {
+                let arena = memory.clone();
+                let data = match b.weight {
+                    Weight::F32(_) => PackedData::F32(Buf::Shared { arena, at, count }),
+                    Weight::F16(_) => PackedData::F16(Buf::Shared { arena, at, count }),
+                    Weight::I8 { scale, .. } => {
+                        PackedData::Q16 { q: Buf::Shared { arena, at, count }, scale: Self::scales(isa, scale, n) }
+                    }
+                };
+                Packed { isa, k, n, data }
+            })
+            .collect()
+    }
+
+    /// int8 `b` packed into `out` in the q16 kernels' pairs.
+    fn pack_q16(isa: Isa, q: &[i8], scale: &[f32], b: &WeightMat, k: usize, n: usize, out: &mut [i8]) {
+        let nr = isa.nr();
+        let src = super::q16::Strided { q, scale, offset: b.offset, rs: b.rs, cs: b.cs, k, n, nr };
+        super::q16::pack_into(&src, out);
+    }
+
+    /// int8 B's column scales padded with zeros to whole panels.
+    fn scales(isa: Isa, scale: &[f32], n: usize) -> Vec<f32> {
+        let mut s = scale[..n].to_vec();
+        s.resize(n.div_ceil(isa.nr()) * isa.nr(), 0.0);
+        s
     }
 
     /// Bytes held.
@@ -202,4 +266,51 @@ pub fn pack_strip<'p>(
     }
     // SAFETY: the loops wrote all mr·kc elements (MaybeUninit<f32> has f32's layout)
     unsafe { &*(buf as *const [MaybeUninit<f32>] as *const [f32]) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn same(a: &PackedData, b: &PackedData) -> bool {
+        match (a, b) {
+            (PackedData::F32(x), PackedData::F32(y)) => x.iter().map(|v| v.to_bits()).eq(y.iter().map(|v| v.to_bits())),
+            (PackedData::F16(x), PackedData::F16(y)) => x.iter().map(|v| v.to_bits()).eq(y.iter().map(|v| v.to_bits())),
+            (PackedData::Q16 { q: x, scale: s }, PackedData::Q16 { q: y, scale: t }) => **x == **y && s == t,
+            _ => false,
+        }
+    }
+
+    /// Matrices of every weight type, odd k and n (padded panels, an odd int8 pair) and a
+    /// strided view, packed one by one and all into one arena: the same elements.
+    #[test]
+    fn an_arena_holds_what_each_matrix_packs_alone() {
+        let f: Vec<f32> = (0..300 * 37).map(|i| (i as f32 * 0.37).sin()).collect();
+        let h: Vec<f16> = f.iter().map(|&v| f16::from_f32(v)).collect();
+        let q: Vec<i8> = (0..300 * 37).map(|i| (i * 7 % 255) as i8).collect();
+        let scale: Vec<f32> = (0..300).map(|i| 1.0 + i as f32).collect();
+        let row = |weight, rs, cs| WeightMat { weight, offset: 0, rs, cs };
+        let list = [
+            (row(Weight::F32(&f), 37, 1), 300, 37),
+            (row(Weight::I8 { q: &q, scale: &scale }, 1, 37), 37, 299),
+            (row(Weight::F16(&h), 37, 1), 257, 19),
+            (row(Weight::F32(&f), 1, 37), 37, 300),
+            (row(Weight::I8 { q: &q, scale: &scale }, 37, 1), 299, 37),
+        ];
+        for isa in [Isa::Portable, Isa::detect()] {
+            let together = Packed::all_in_arena(isa, &list);
+            assert_eq!(together.len(), list.len());
+            for ((b, k, n), p) in list.iter().zip(&together) {
+                let alone = Packed::new(isa, b, *k, *n);
+                assert!(matches!(
+                    p.data,
+                    PackedData::F32(Buf::Shared { .. })
+                        | PackedData::F16(Buf::Shared { .. })
+                        | PackedData::Q16 { q: Buf::Shared { .. }, .. }
+                ));
+                assert!((p.k, p.n, p.bytes()) == (*k, *n, alone.bytes()), "{k} x {n}");
+                assert!(same(&p.data, &alone.data), "{k} x {n} on {isa:?}");
+            }
+        }
+    }
 }

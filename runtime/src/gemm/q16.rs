@@ -492,11 +492,11 @@ impl PairPanels for InPlace<'_> {
     }
 }
 
-/// `q` (`k × n` int8 through strides) packed as [`InPlace`] panels for tiles `nr` wide.
-pub fn pack_all(src: &Strided) -> Vec<i8> {
+/// `q` (`k × n` int8 through strides) packed as [`InPlace`] panels for tiles `nr` wide into
+/// `out` (`panels · 2⌈k/2⌉ · nr` int8).
+pub fn pack_into(src: &Strided, out: &mut [i8]) {
     let (k, n, nr) = (src.k, src.n, src.nr);
     let panels = n.div_ceil(nr);
-    let mut out = vec![0i8; panels * 2 * k.div_ceil(2) * nr];
     for k0 in (0..k).step_by(super::KC) {
         let kc = super::KC.min(k - k0);
         for panel in 0..panels {
@@ -507,7 +507,6 @@ pub fn pack_all(src: &Strided) -> Vec<i8> {
             src.panel(panel, k0, kc, buf);
         }
     }
-    out
 }
 
 #[cfg(test)]
