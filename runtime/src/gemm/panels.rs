@@ -110,8 +110,8 @@ fn pack_into<T: Elem>(data: &[T], b: &WeightMat, k: usize, n: usize, nr: usize, 
 }
 
 impl Packed {
-    /// Elements of `b`'s packed copy for `isa` (int8: the pairs, not the scales) and their
-    /// size in bytes.
+    /// Elements of `b`'s packed copy for `isa` (int8: the pairs, not the scales) and one
+    /// element's bytes.
     fn elements(isa: Isa, b: &WeightMat, k: usize, n: usize) -> (usize, usize) {
         let cols = n.div_ceil(isa.nr()) * isa.nr();
         match b.weight {
