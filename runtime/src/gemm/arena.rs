@@ -1,6 +1,6 @@
 //! One block of memory for all of a model's packed matrices ([`Arena`]), 2 MB-aligned and
-//! advised to Linux as transparent huge pages, and the buffer a packed matrix keeps its
-//! elements in ([`Buf`]: its own vector, or its bytes of an arena).
+//! advised to Linux as transparent huge pages, and a packed matrix's view of its bytes in
+//! one ([`Buf`]).
 //!
 //! A denoiser step streams every weight of the model once (30 MB for `small` in f32): in
 //! 4 KB pages each page is a TLB miss (the second-level TLB maps 8 MB) and the hardware
@@ -123,36 +123,32 @@ fn advise_huge(ptr: *mut u8, len: usize) {
 #[cfg(not(target_os = "linux"))]
 fn advise_huge(_ptr: *mut u8, _len: usize) {}
 
-/// A packed matrix's elements: its own vector, or `count` elements of a shared [`Arena`]
-/// from byte `at`.
-pub enum Buf<T> {
-    Own(Vec<T>),
-    Shared { arena: Arc<Arena>, at: usize, count: usize },
+/// A packed matrix's elements: `count` elements of T from byte `at` of a shared [`Arena`].
+pub struct Buf<T> {
+    pub arena: Arc<Arena>,
+    pub at: usize,
+    pub count: usize,
+    pub elem: core::marker::PhantomData<T>,
 }
 
 impl<T: Pod> Deref for Buf<T> {
     type Target = [T];
 
     fn deref(&self) -> &[T] {
-        match self {
-            Buf::Own(v) => v,
-            Buf::Shared { arena, at, count } => arena.slice(*at, *count),
-        }
+        self.arena.slice(self.at, self.count)
     }
 }
 
 impl<T> core::fmt::Debug for Buf<T> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Buf::Own(v) => write!(f, "Own({} elements)", v.len()),
-            Buf::Shared { at, count, .. } => write!(f, "Shared({count} elements at byte {at})"),
-        }
+        write!(f, "Buf({} elements at byte {})", self.count, self.at)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::marker::PhantomData;
 
     #[test]
     fn regions_are_aligned_and_disjoint() {
@@ -171,10 +167,9 @@ mod tests {
         a.slice_mut::<f32>(64, 3).copy_from_slice(&[1.0, -2.0, 3.5]);
         a.slice_mut::<i8>(3 * HUGE_PAGE + 96, 4).copy_from_slice(&[1, -1, 127, -128]);
         let shared = Arc::new(a);
-        let b: Buf<f32> = Buf::Shared { arena: shared.clone(), at: 64, count: 3 };
+        let b: Buf<f32> = Buf { arena: shared.clone(), at: 64, count: 3, elem: PhantomData };
         assert_eq!(&*b, &[1.0, -2.0, 3.5]);
-        let q: Buf<i8> = Buf::Shared { arena: shared, at: 3 * HUGE_PAGE + 96, count: 4 };
+        let q: Buf<i8> = Buf { arena: shared, at: 3 * HUGE_PAGE + 96, count: 4, elem: PhantomData };
         assert_eq!(&*q, &[1, -1, 127, -128]);
-        assert_eq!(&*Buf::Own(vec![5i8]), &[5]);
     }
 }

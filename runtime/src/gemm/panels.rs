@@ -121,31 +121,14 @@ impl Packed {
         }
     }
 
-    /// `b` (`k × n`) packed for `isa`'s kernels, in its own memory.
+    /// `b` (`k × n`) packed for `isa`'s kernels, in an arena of its own.
     pub fn new(isa: Isa, b: &WeightMat, k: usize, n: usize) -> Packed {
-        let (count, _) = Self::elements(isa, b, k, n);
-        let data = match b.weight {
-            Weight::F32(d) => {
-                let mut v = vec![0.0; count];
-                pack_into(d, b, k, n, isa.nr(), &mut v);
-                PackedData::F32(Buf::Own(v))
-            }
-            Weight::F16(d) => {
-                let mut v = vec![f16::ZERO; count];
-                pack_into(d, b, k, n, isa.nr(), &mut v);
-                PackedData::F16(Buf::Own(v))
-            }
-            Weight::I8 { q, scale } => {
-                let mut v = vec![0; count];
-                Self::pack_q16(isa, q, scale, b, k, n, &mut v);
-                PackedData::Q16 { q: Buf::Own(v), scale: Self::scales(isa, scale, n) }
-            }
-        };
-        Packed { isa, k, n, data }
+        let mut one = Self::all_in_arena(isa, &[(*b, k, n)]);
+        one.pop().expect("one matrix packed")
     }
 
     /// Every matrix of `list` (`(b, k, n)`) packed for `isa`, their elements in one
-    /// [`Arena`] (huge pages where the system gives them): [`Packed::new`]'s values.
+    /// [`Arena`] (huge pages where the system gives them).
     pub fn all_in_arena(isa: Isa, list: &[(WeightMat, usize, usize)]) -> Vec<Packed> {
         let sizes: Vec<(usize, usize)> = list.iter().map(|(b, k, n)| Self::elements(isa, b, *k, *n)).collect();
         let (at, len) = arena::layout(sizes.iter().map(|&(count, size)| count * size));
@@ -164,11 +147,12 @@ impl Packed {
             .map(|((&(ref b, k, n), &(count, _)), &at)| {
                 let arena = memory.clone();
                 let data = match b.weight {
-                    Weight::F32(_) => PackedData::F32(Buf::Shared { arena, at, count }),
-                    Weight::F16(_) => PackedData::F16(Buf::Shared { arena, at, count }),
-                    Weight::I8 { scale, .. } => {
-                        PackedData::Q16 { q: Buf::Shared { arena, at, count }, scale: Self::scales(isa, scale, n) }
-                    }
+                    Weight::F32(_) => PackedData::F32(Buf { arena, at, count, elem: core::marker::PhantomData }),
+                    Weight::F16(_) => PackedData::F16(Buf { arena, at, count, elem: core::marker::PhantomData }),
+                    Weight::I8 { scale, .. } => PackedData::Q16 {
+                        q: Buf { arena, at, count, elem: core::marker::PhantomData },
+                        scale: Self::scales(isa, scale, n),
+                    },
                 };
                 Packed { isa, k, n, data }
             })
@@ -302,12 +286,6 @@ mod tests {
             assert_eq!(together.len(), list.len());
             for ((b, k, n), p) in list.iter().zip(&together) {
                 let alone = Packed::new(isa, b, *k, *n);
-                assert!(matches!(
-                    p.data,
-                    PackedData::F32(Buf::Shared { .. })
-                        | PackedData::F16(Buf::Shared { .. })
-                        | PackedData::Q16 { q: Buf::Shared { .. }, .. }
-                ));
                 assert!((p.k, p.n, p.bytes()) == (*k, *n, alone.bytes()), "{k} x {n}");
                 assert!(same(&p.data, &alone.data), "{k} x {n} on {isa:?}");
             }
