@@ -52,7 +52,9 @@ fn products(c: &mut Criterion) {
             let packed = Packed::new(isa, &b, k, n);
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm-packed/{wt}/{}-{threads}/{m}x{k}x{n}", isa.name()), |bench| {
-                bench.iter(|| gemm_packed(&pool, m, MatRef::rows(&x, k), &packed, MatMut::rows(&mut out, n), false))
+                bench.iter(|| {
+                    gemm_packed(&pool, m, MatRef::rows(&x, k), &packed, MatMut::rows(&mut out, n), false, None)
+                })
             });
         }
     }

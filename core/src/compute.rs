@@ -135,6 +135,25 @@ pub trait Compute: Sync {
         }
     }
 
+    /// [`Compute::gemm_weight`], then `bias` (`[n]`) added to every row of C: the bits of
+    /// the product and then that pass (`c = (c + a·b) + bias`), which a backend may fold into
+    /// its product's last write of C.
+    #[allow(clippy::too_many_arguments)]
+    fn gemm_weight_bias(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: WeightMat,
+        bias: &[f32],
+        c: MatMut,
+        accumulate: bool,
+    ) {
+        self.gemm_weight(m, k, n, a, b, MatMut { data: &mut *c.data, ..c }, accumulate);
+        add_bias(m, n, bias, c);
+    }
+
     /// Call `f(i, chunk)` for each `chunk`-long piece `i` of `data` (the last may be shorter),
     /// in any order and on any thread.
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
@@ -177,6 +196,23 @@ pub trait Compute: Sync {
     /// must be those of its own products and activation run one after another.
     fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
         attention_head_unfused(self, head, scores, out);
+    }
+}
+
+/// `c ← c + bias` on every one of C's `m` rows (`bias` `[n]`), element by element (a row
+/// at a time when its elements are contiguous, so the loop vectorises).
+pub fn add_bias(m: usize, n: usize, bias: &[f32], c: MatMut) {
+    let bias = &bias[..n];
+    if n == 0 {
+        return;
+    }
+    for i in 0..m {
+        let row = c.offset + i * c.rs;
+        if c.cs == 1 {
+            c.data[row..row + n].iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+        } else {
+            bias.iter().enumerate().for_each(|(j, b)| c.data[row + j * c.cs] += b);
+        }
     }
 }
 

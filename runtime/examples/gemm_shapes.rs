@@ -49,6 +49,7 @@ fn main() {
                     b,
                     MatMut::rows(&mut c, n),
                     false,
+                    None,
                 );
             }
             let dt = t0.elapsed().as_secs_f64() / reps as f64;

@@ -62,6 +62,21 @@ impl Compute for Timed<'_> {
         let f = 2.0 * (m * k * n) as f64;
         self.time(|| format!("weight {m}x{k}x{n}"), f, || self.inner.gemm_weight(m, k, n, a, b, c, acc));
     }
+    fn gemm_weight_bias(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: WeightMat,
+        bias: &[f32],
+        c: MatMut,
+        acc: bool,
+    ) {
+        let f = 2.0 * (m * k * n) as f64;
+        let key = || format!("weight {m}x{k}x{n}");
+        self.time(key, f, || self.inner.gemm_weight_bias(m, k, n, a, b, bias, c, acc));
+    }
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         let len = data.len();
         self.time(|| format!("chunks {len}/{chunk}"), 0.0, || self.inner.for_each_chunk(data, chunk, f));

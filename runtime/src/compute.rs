@@ -44,7 +44,7 @@ impl Threaded {
         self.isa
     }
 
-    pub(crate) fn pool(&self) -> &Pool {
+    pub fn pool(&self) -> &Pool {
         &self.pool
     }
 
@@ -82,7 +82,21 @@ impl Compute for Threaded {
         c: MatMut,
         accumulate: bool,
     ) {
-        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
+        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, None);
+    }
+
+    fn gemm_weight_bias(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: mofusion_core::compute::WeightMat,
+        bias: &[f32],
+        c: MatMut,
+        accumulate: bool,
+    ) {
+        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, Some(bias));
     }
 
     fn activation(&self, f: Activation, xs: &mut [f32]) {

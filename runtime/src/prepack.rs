@@ -141,8 +141,26 @@ impl Compute for Prepared<'_> {
 
     fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
         match self.packs.get(self.threaded.isa(), &b, k, n) {
-            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate),
+            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate, None),
             None => self.threaded.gemm_weight(m, k, n, a, b, c, accumulate),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn gemm_weight_bias(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: WeightMat,
+        bias: &[f32],
+        c: MatMut,
+        accumulate: bool,
+    ) {
+        match self.packs.get(self.threaded.isa(), &b, k, n) {
+            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate, Some(bias)),
+            None => self.threaded.gemm_weight_bias(m, k, n, a, b, bias, c, accumulate),
         }
     }
 

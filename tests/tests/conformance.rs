@@ -316,6 +316,48 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
     println!("int8 weights × 16-bit activations against the scalar loop: worst NMSE {worst_q16:.2e}");
 }
 
+/// A product with a bias (a Linear's) on every backend, B packed per use and packed at load,
+/// every weight type, one and three k blocks and k = 0, with and without accumulate: the bits
+/// of the same product followed by the bias pass (`add_bias`, the trait's default), which the
+/// kernels fold into their last write of C (seen failing with the bias added on every k block,
+/// and with it added to C before the product).
+#[test]
+fn a_product_with_a_bias_has_the_bits_of_the_product_then_the_bias() {
+    use mofusion_core::compute::add_bias;
+    use mofusion_runtime::gemm::{gemm_packed, Packed};
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    for (m, k, n) in [(15, 256, 40), (38, 640, 33), (1, 0, 17), (120, 70, 64)] {
+        let x = values(m * k, 7);
+        let w32 = values(n * k, 8);
+        let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
+        let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
+        let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
+        let bias = values(n, 10);
+        for (name, cx) in backends() {
+            for w in [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }] {
+                for accumulate in [false, true] {
+                    let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
+                    let what = format!("{name}, {} weights, {m}×{k}×{n}, accumulate {accumulate}", w.dtype());
+                    let mut want = values(m * n, 9);
+                    cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut want, n), accumulate);
+                    add_bias(m, n, &bias, MatMut::rows(&mut want, n));
+                    let mut got = values(m * n, 9);
+                    cx.gemm_weight_bias(m, k, n, MatRef::rows(&x, k), b, &bias, MatMut::rows(&mut got, n), accumulate);
+                    assert!(bits(&got) == bits(&want), "{what}: not the bits of the product then the bias");
+                    let packed = Packed::new(cx.isa(), &b, k, n);
+                    let mut got = values(m * n, 9);
+                    let c = MatMut::rows(&mut got, n);
+                    gemm_packed(cx.pool(), m, MatRef::rows(&x, k), &packed, c, accumulate, Some(&bias));
+                    assert!(
+                        bits(&got) == bits(&want),
+                        "{what}, packed at load: not the bits of the product then the bias"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn chunked_loops_cover_every_chunk_once() {
     for (name, cx) in backends() {

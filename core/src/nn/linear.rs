@@ -33,11 +33,10 @@ impl<'w> Linear<'w> {
         let (i, o) = (self.input, self.output);
         let y = &mut y[..rows * o];
         let w = WeightMat { weight: self.weight, offset: 0, rs: 1, cs: i };
-        cx.gemm_weight(rows, i, o, MatRef::rows(&x[..rows * i], i), w, MatMut::rows(y, o), accumulate);
-        if let Some(b) = self.bias {
-            for row in y.chunks_exact_mut(o) {
-                row.iter_mut().zip(b).for_each(|(v, b)| *v += b);
-            }
+        let (a, c) = (MatRef::rows(&x[..rows * i], i), MatMut::rows(y, o));
+        match self.bias {
+            Some(b) => cx.gemm_weight_bias(rows, i, o, a, w, b, c, accumulate),
+            None => cx.gemm_weight(rows, i, o, a, w, c, accumulate),
         }
     }
 }

@@ -97,6 +97,7 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
                     skip,
                     phase: 0,
                     every: 1,
+                    bias: core::ptr::null(),
                 };
                 // SAFETY: the strip holds mr × dh floats (rows of q, or packed), the panel
                 // dh × nr, and the tile lies inside the block's scores
@@ -133,6 +134,7 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
                         skip,
                         phase: 0,
                         every: 1,
+                        bias: core::ptr::null(),
                     };
                     // SAFETY: the strip holds mr × kc floats, the panel's rows k0.. hold
                     // kc × nv, and the tile lies inside out (queries × dh, checked above)

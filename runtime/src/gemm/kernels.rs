@@ -52,6 +52,10 @@ pub struct Strip {
 /// at a steady rate over the panel's whole time, not all of it during the first strip
 /// (`--example gemm_shapes` with `COLD_MB=64`, 15 × 256 × 256 f32: 66–73 → 73–78 GFLOP/s;
 /// int8 panels, a quarter the bytes, gained nothing from a prefetch and have none).
+///
+/// `bias`, when not null, holds a value per tile column added to each element last (after C
+/// when `add`): a Linear's bias, on its product's last k block, the rounding the separate
+/// pass over C made (`c = (c + acc) + b`), without the pass.
 pub struct Tile {
     pub c: *mut f32,
     pub rs: usize,
@@ -63,6 +67,7 @@ pub struct Tile {
     pub skip: usize,
     pub phase: usize,
     pub every: usize,
+    pub bias: *const f32,
 }
 
 /// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
@@ -79,7 +84,8 @@ unsafe fn write_out<const NR: usize>(acc: &[[f32; NR]], t: &Tile) {
     for (r, row) in acc.iter().enumerate().take(t.rows) {
         for (j, &sum) in row.iter().enumerate().take(t.cols) {
             let d = t.c.add(r * t.rs + j * t.cs);
-            *d = if t.add { *d + sum } else { sum };
+            let v = if t.add { *d + sum } else { sum };
+            *d = if t.bias.is_null() { v } else { v + *t.bias.add(j) };
         }
     }
 }
@@ -196,11 +202,20 @@ pub mod x86 {
                     }
                     a = a.add(s.ps);
                 }
-                if t.cols == NR && t.cs == 1 {
+                if t.cols == NR && t.cs == 1 && t.bias.is_null() {
                     for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
                         for (h, &sum) in acc_r.iter().enumerate() {
                             let d = t.c.add(r * t.rs + h * $lanes);
                             $storeu(d, if t.add { $add($loadu(d), sum) } else { sum });
+                        }
+                    }
+                } else if t.cols == NR && t.cs == 1 {
+                    let bias: [$vec; H] = core::array::from_fn(|h| $loadu(t.bias.add(h * $lanes)));
+                    for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
+                        for (h, &sum) in acc_r.iter().enumerate() {
+                            let d = t.c.add(r * t.rs + h * $lanes);
+                            let v = if t.add { $add($loadu(d), sum) } else { sum };
+                            $storeu(d, $add(v, bias[h]));
                         }
                     }
                 } else {

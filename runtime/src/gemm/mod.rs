@@ -4,7 +4,8 @@
 //! splitting the output (never the k axis).
 //!
 //! Element (i, j) is Σ over k blocks of [`KC`], each block a chain of fused multiply-adds in p
-//! order from zero, added to C in block order: `c = ((c₀ + s₀) + s₁) + …`. The same bits for
+//! order from zero, added to C in block order: `c = ((c₀ + s₀) + s₁) + …`, then a bias when
+//! the product has one, added by the last block's write: `(… + s_last) + b`. The same bits for
 //! 1, 2 or 64 threads and for every instruction set; within `KC` of its own rounding of the
 //! scalar reference, which multiplies and adds in separate roundings (the conformance suite
 //! bounds the difference). int8 weights take the [`q16`] product instead (activations
@@ -48,12 +49,14 @@ const TASKS_PER_THREAD: usize = 2;
 /// Below this many multiply-adds a product runs on the calling thread.
 const PARALLEL_WORK: usize = 1 << 17;
 
-/// C's pointer, shared by the tasks that write its disjoint tiles.
+/// C's pointer, shared by the tasks that write its disjoint tiles, and the bias of its
+/// columns (null: none), added by a product's last k block.
 #[derive(Clone, Copy)]
 struct Out {
     ptr: *mut f32,
     rs: usize,
     cs: usize,
+    bias: *const f32,
 }
 // SAFETY: each task writes a distinct set of (i, j) (its row block × its column panels), and
 // the caller's bounds check proved every (i, j) in range lies inside C.
@@ -61,9 +64,28 @@ unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
 
 impl Out {
+    /// C without a bias (read by `bias` columns, `n` of them), at `c`.
+    fn new(c: MatMut, bias: Option<&[f32]>, n: usize) -> Out {
+        if let Some(b) = bias {
+            assert!(b.len() >= n, "gemm: a bias of {} for {n} columns", b.len());
+        }
+        let bias = bias.map_or(core::ptr::null(), <[f32]>::as_ptr);
+        Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs, bias }
+    }
+
     /// The same C from `by` elements further on (a term's first row).
     fn shifted(self, by: usize) -> Out {
         Out { ptr: self.ptr.wrapping_add(by), ..self }
+    }
+
+    /// The same C, its bias added only by the k block starting at `k0` when it is the last
+    /// of `k`.
+    fn for_block(self, k0: usize, k: usize) -> Out {
+        if k0 + KC >= k {
+            self
+        } else {
+            Out { bias: core::ptr::null(), ..self }
+        }
     }
 
     /// The `rows × cols` tile of C at `(i0, j0)`, added into when `add`, with int8 column
@@ -71,7 +93,8 @@ impl Out {
     fn tile(self, i0: usize, j0: usize, rows: usize, cols: usize, add: bool, scale: *const f32) -> Tile {
         // (i0, j0) is inside C (the callers' bounds checks), so the offset stays in it
         let c = self.ptr.wrapping_add(i0 * self.rs + j0 * self.cs);
-        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale, skip: 0, phase: 0, every: 1 }
+        let bias = if self.bias.is_null() { self.bias } else { self.bias.wrapping_add(j0) };
+        Tile { c, rs: self.rs, cs: self.cs, rows, cols, add, scale, skip: 0, phase: 0, every: 1, bias }
     }
 }
 
@@ -79,11 +102,12 @@ impl Out {
 #[allow(clippy::too_many_arguments)]
 pub fn sgemm(pool: &Pool, isa: Isa, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
     check_gemm(m, k, n, &a, &b, &c);
-    run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate);
+    run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate, None);
 }
 
 /// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel),
-/// packed as it is used.
+/// packed as it is used; then `bias` (`[n]`) added to every row when given, as a pass over C
+/// would add it (the kernels add it with the last k block).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_weight(
     pool: &Pool,
@@ -95,22 +119,24 @@ pub fn gemm_weight(
     b: WeightMat,
     c: MatMut,
     accumulate: bool,
+    bias: Option<&[f32]>,
 ) {
     check_gemm_weight(m, k, n, &a, &b, &c);
     let nr = isa.nr();
     let (offset, rs, cs) = (b.offset, b.rs, b.cs);
     match b.weight {
-        Weight::F32(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate),
-        Weight::F16(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate),
+        Weight::F32(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate, bias),
+        Weight::F16(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate, bias),
         Weight::I8 { q, scale } => {
-            run_q16(pool, isa, m, k, n, a, &q16::Strided { q, scale, offset, rs, cs, k, n, nr }, c, accumulate)
+            let b = q16::Strided { q, scale, offset, rs, cs, k, n, nr };
+            run_q16(pool, isa, m, k, n, a, &b, c, accumulate, bias)
         }
     }
 }
 
-/// [`sgemm`] with B packed at load (`b.k × b.n`): the same bits as [`gemm_weight`] on the
-/// matrix it was packed from.
-pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accumulate: bool) {
+/// [`sgemm`] with B packed at load (`b.k × b.n`), then `bias` as in [`gemm_weight`]: the same
+/// bits as [`gemm_weight`] on the matrix it was packed from.
+pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accumulate: bool, bias: Option<&[f32]>) {
     let (k, n, isa) = (b.k, b.n, b.isa);
     if m > 0 && n > 0 {
         assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
@@ -119,14 +145,14 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
     let nr = isa.nr();
     match &b.data {
         PackedData::F32(data) => {
-            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate)
+            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate, bias)
         }
         PackedData::F16(data) => {
-            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate)
+            run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate, bias)
         }
         PackedData::Q16 { q, scale } => {
             let b = q16::InPlace { data: q, scale, panels: n.div_ceil(nr), nr };
-            run_q16(pool, isa, m, k, n, a, &b, c, accumulate)
+            run_q16(pool, isa, m, k, n, a, &b, c, accumulate, bias)
         }
     }
 }
@@ -183,6 +209,7 @@ fn block_mixed<T: KernelFor>(
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
         let add = accumulate || kb > 0;
+        let out = out.for_block(k0, k);
         for panel in panels.clone() {
             let j0 = panel * nr;
             let bp = b.panel(panel, k0, kc, bbuf);
@@ -203,7 +230,8 @@ fn block_mixed<T: KernelFor>(
     }
 }
 
-/// C's elements of `rows × panels` set to zero (a product with k = 0), unless `accumulate`.
+/// C's elements of `rows × panels` set to zero (a product with k = 0), unless `accumulate`,
+/// then the bias added.
 fn zero(
     out: Out,
     rows: core::ops::Range<usize>,
@@ -212,11 +240,13 @@ fn zero(
     n: usize,
     accumulate: bool,
 ) {
-    if !accumulate {
-        for i in rows {
-            for j in panels.start * nr..(panels.end * nr).min(n) {
-                // SAFETY: (i, j) is inside C (see `Out`)
-                unsafe { *out.ptr.add(i * out.rs + j * out.cs) = 0.0 };
+    for i in rows {
+        for j in panels.start * nr..(panels.end * nr).min(n) {
+            // SAFETY: (i, j) is inside C (see `Out`), j inside the bias when there is one
+            unsafe {
+                let d = out.ptr.add(i * out.rs + j * out.cs);
+                let v = if accumulate { *d } else { 0.0 };
+                *d = if out.bias.is_null() { v } else { v + *out.bias.add(j) };
             }
         }
     }
@@ -233,11 +263,12 @@ fn run<T: KernelFor>(
     b: &dyn Panels<T>,
     c: MatMut,
     accumulate: bool,
+    bias: Option<&[f32]>,
 ) {
     if m == 0 || n == 0 {
         return;
     }
-    let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
+    let out = Out::new(c, bias, n);
     let mr = isa.mr_for(m);
     split(pool, isa, mr, m, k, n, &|rows, panels| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
 }
@@ -254,11 +285,12 @@ fn run_q16(
     b: &dyn q16::PairPanels,
     c: MatMut,
     accumulate: bool,
+    bias: Option<&[f32]>,
 ) {
     if m == 0 || n == 0 {
         return;
     }
-    let out = Out { ptr: c.data.as_mut_ptr().wrapping_add(c.offset), rs: c.rs, cs: c.cs };
+    let out = Out::new(c, bias, n);
     // tasks take rows (whole strips, in as many tasks as the threads take evenly, each at most
     // a row block), every column panel, so each row is quantised by one task only; when the
     // rows split unevenly (15 rows in 5-row strips: 10 + 5), each thread takes column panels
@@ -328,6 +360,7 @@ fn block_q16(
         let kc = KC.min(k - k0);
         let per_row = 2 * kc.div_ceil(2);
         let add = accumulate || kb > 0;
+        let out = out.for_block(k0, k);
         for s in 0..plan.count() {
             let (r0, h) = (rows.start + above(s), height(s));
             let r = r0..(r0 + h).min(rows.end);
@@ -387,6 +420,7 @@ fn block<T: KernelFor>(
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
         let add = accumulate || kb > 0;
+        let out = out.for_block(k0, k);
         let packed_from = if short_in_place {
             strips
         } else if in_place {

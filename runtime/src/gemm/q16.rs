@@ -134,7 +134,8 @@ unsafe fn write_out<const NR: usize>(acc: &[[i32; NR]], t: &Tile, sa: *const f32
         for (j, &sum) in row.iter().enumerate().take(t.cols) {
             let v = (sum as f32 * *t.scale.add(j)) * *sa.add(r);
             let d = t.c.add(r * t.rs + j * t.cs);
-            *d = if t.add { *d + v } else { v };
+            let v = if t.add { *d + v } else { v };
+            *d = if t.bias.is_null() { v } else { v + *t.bias.add(j) };
         }
     }
 }
@@ -196,13 +197,23 @@ pub mod x86 {
                         }
                     }
                 }
-                if t.cols == NR && t.cs == 1 {
+                if t.cols == NR && t.cs == 1 && t.bias.is_null() {
                     for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
                         let s = $set1ps(*sa.add(r));
                         for (h, &sum) in acc_r.iter().enumerate() {
                             let v = $mul($mul($cvt(sum), $loadps(t.scale.add(h * $lanes))), s);
                             let d = t.c.add(r * t.rs + h * $lanes);
                             $storeps(d, if t.add { $add($loadps(d), v) } else { v });
+                        }
+                    }
+                } else if t.cols == NR && t.cs == 1 {
+                    for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
+                        let s = $set1ps(*sa.add(r));
+                        for (h, &sum) in acc_r.iter().enumerate() {
+                            let v = $mul($mul($cvt(sum), $loadps(t.scale.add(h * $lanes))), s);
+                            let d = t.c.add(r * t.rs + h * $lanes);
+                            let v = if t.add { $add($loadps(d), v) } else { v };
+                            $storeps(d, $add(v, $loadps(t.bias.add(h * $lanes))));
                         }
                     }
                 } else {

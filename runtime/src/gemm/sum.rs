@@ -97,7 +97,7 @@ pub fn gemm_weight_sum<'a>(
     let threads = if work < PARALLEL_WORK { 1 } else { pool.threads() };
     // bands of whole strips, one per thread
     let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
-    let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1 };
+    let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1, bias: core::ptr::null() };
     // int8 taps of one convolution: the input quantised once for all taps
     let q16: [Option<&dyn q16::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
         Some(TermB::Q16(b)) => Some(b as &dyn q16::PairPanels),
