@@ -170,6 +170,15 @@ pub trait Compute: Sync {
         }
     }
 
+    /// [`Compute::gemm_weight_sum`] after every row of C (`[rows, n]` row-major, all of `c`)
+    /// is set to `bias` (`[n]`), or has it added when `accumulate`: a convolution's bias and
+    /// taps in one call, whose bias a backend may write inside its parallel job (the bits of
+    /// [`set_bias_rows`] and then the sum).
+    fn gemm_weight_sum_bias(&self, k: usize, n: usize, terms: &[Term], bias: &[f32], accumulate: bool, c: &mut [f32]) {
+        set_bias_rows(bias, accumulate, c);
+        self.gemm_weight_sum(k, n, terms, c);
+    }
+
     /// `f(i, [a_i, b_i, c_i])` for each item `i < items`, where `x_i` is the `i`-th `len`-long
     /// piece of each `(x, len)` of `bufs` (each at least `items · len` long), in any order and
     /// on any thread: the items of a batched call side by side. Each item's result must not
@@ -196,6 +205,17 @@ pub trait Compute: Sync {
     /// must be those of its own products and activation run one after another.
     fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
         attention_head_unfused(self, head, scores, out);
+    }
+}
+
+/// Every `bias.len()`-long row of `c` set to `bias`, or `bias` added to it when `accumulate`.
+pub fn set_bias_rows(bias: &[f32], accumulate: bool, c: &mut [f32]) {
+    for row in c.chunks_exact_mut(bias.len().max(1)) {
+        if accumulate {
+            row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+        } else {
+            row.copy_from_slice(bias);
+        }
     }
 }
 

@@ -87,6 +87,12 @@ impl Compute for Timed<'_> {
         let key = || format!("conv {}taps {m}x{k}x{n}", terms.len());
         self.time(key, f, || self.inner.gemm_weight_sum(k, n, terms, c));
     }
+    fn gemm_weight_sum_bias(&self, k: usize, n: usize, terms: &[Term], bias: &[f32], acc: bool, c: &mut [f32]) {
+        let f: f64 = terms.iter().map(|t| 2.0 * (t.m * k * n) as f64).sum();
+        let m = terms.first().map_or(0, |t| t.m);
+        let key = || format!("conv {}taps {m}x{k}x{n}", terms.len());
+        self.time(key, f, || self.inner.gemm_weight_sum_bias(k, n, terms, bias, acc, c));
+    }
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.inner.for_each_item(items, bufs, f);
     }

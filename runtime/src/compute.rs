@@ -114,7 +114,19 @@ impl Compute for Threaded {
     }
 
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, c);
+        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, None, c);
+    }
+
+    fn gemm_weight_sum_bias(
+        &self,
+        k: usize,
+        n: usize,
+        terms: &[mofusion_core::compute::Term],
+        bias: &[f32],
+        accumulate: bool,
+        c: &mut [f32],
+    ) {
+        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, Some((bias, accumulate)), c);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

@@ -187,7 +187,21 @@ impl Compute for Prepared<'_> {
 
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), c);
+        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), None, c);
+    }
+
+    fn gemm_weight_sum_bias(
+        &self,
+        k: usize,
+        n: usize,
+        terms: &[mofusion_core::compute::Term],
+        bias: &[f32],
+        accumulate: bool,
+        c: &mut [f32],
+    ) {
+        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
+        let packed = |b: &WeightMat| self.packs.get(isa, b, k, n);
+        gemm::gemm_weight_sum(pool, isa, k, n, terms, &packed, Some((bias, accumulate)), c);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

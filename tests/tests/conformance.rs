@@ -438,6 +438,7 @@ fn taps_case(rows: usize, k: usize, n: usize) {
     let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();
     let q: Vec<i8> = w32.iter().map(|&v| (v * 127.0).round() as i8).collect();
     let scale: Vec<f32> = (0..n).map(|j| 0.01 + j as f32 * 1e-3).collect();
+    let bias = values(n, 14);
     for w in [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }] {
         let terms: Vec<Term> = (0..taps)
             .map(|tap| {
@@ -459,6 +460,24 @@ fn taps_case(rows: usize, k: usize, n: usize) {
             let mut summed = values(rows * n, 13);
             cx.gemm_weight_sum(k, n, &terms, &mut summed);
             assert_eq!(summed, one_by_one, "{name}, {} weights, {rows}×{k}×{n}", w.dtype());
+            // with the convolution's bias set (or added) first: by each task for its part of C,
+            // the bits of the bias pass and then the sum; with no term, the bias alone
+            for (accumulate, terms) in [(false, &terms[..]), (true, &terms[..]), (false, &terms[..0])] {
+                let mut want = values(rows * n, 13);
+                mofusion_core::compute::set_bias_rows(&bias, accumulate, &mut want);
+                cx.gemm_weight_sum(k, n, terms, &mut want);
+                let mut got = values(rows * n, 13);
+                cx.gemm_weight_sum_bias(k, n, terms, &bias, accumulate, &mut got);
+                let what = format!(
+                    "{name}, {} weights, {rows}×{k}×{n}, {} terms, accumulate {accumulate}",
+                    w.dtype(),
+                    terms.len()
+                );
+                assert!(
+                    got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{what}: not the bits of the bias, then the sum"
+                );
+            }
         }
     }
 }

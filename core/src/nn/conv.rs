@@ -52,15 +52,9 @@ impl<'w> Conv1d<'w> {
         let (i, o, k, s, p) = (self.input, self.output, self.kernel, self.stride, self.pad);
         let out_frames = self.output_frames(frames);
         let y = &mut y[..out_frames * o];
-        if accumulate {
-            for row in y.chunks_exact_mut(o) {
-                row.iter_mut().zip(self.bias).for_each(|(v, b)| *v += b);
-            }
-        } else {
-            fill_bias(y, self.bias);
-        }
         // one term per tap (output frame t reads input frame t·s + tap − p), all taps in one
-        // call (in calls of MAX_TERMS for a kernel longer than any config allows)
+        // call (in calls of MAX_TERMS for a kernel longer than any config allows), the first
+        // call setting (or adding) the bias first
         let none = Term {
             m: 0,
             a: MatRef { data: x, offset: 0, rs: 0, cs: 0 },
@@ -69,6 +63,15 @@ impl<'w> Conv1d<'w> {
         };
         let mut terms = [none; MAX_TERMS];
         let mut count = 0;
+        let mut biased = false;
+        let sum = |cx: &dyn Compute, terms: &[Term], biased: &mut bool, y: &mut [f32]| {
+            if *biased {
+                cx.gemm_weight_sum(i, o, terms, y);
+            } else {
+                cx.gemm_weight_sum_bias(i, o, terms, self.bias, accumulate, y);
+                *biased = true;
+            }
+        };
         for tap in 0..k {
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
             if frames + p < tap + 1 {
@@ -80,7 +83,7 @@ impl<'w> Conv1d<'w> {
                 continue;
             }
             if count == MAX_TERMS {
-                cx.gemm_weight_sum(i, o, &terms, y);
+                sum(cx, &terms, &mut biased, y);
                 count = 0;
             }
             let a = MatRef { data: x, offset: (lo * s + tap - p) * i, rs: s * i, cs: 1 };
@@ -88,7 +91,7 @@ impl<'w> Conv1d<'w> {
             terms[count] = Term { m: hi - lo + 1, a, b, c_row0: lo };
             count += 1;
         }
-        cx.gemm_weight_sum(i, o, &terms[..count], y);
+        sum(cx, &terms[..count], &mut biased, y);
     }
 }
 

@@ -72,7 +72,8 @@ impl<'a> TermB<'a> {
 }
 
 /// `C ← C + Σ A_t·B_t` (C `[rows, n]` row-major), B of each term packed at load when
-/// `packed` has it.
+/// `packed` has it; with `bias` `(b, accumulate)` every row of C first set to `b` (or `b`
+/// added to it when `accumulate`), each task its own part of C before its products.
 pub fn gemm_weight_sum<'a>(
     pool: &Pool,
     isa: Isa,
@@ -80,6 +81,7 @@ pub fn gemm_weight_sum<'a>(
     n: usize,
     terms: &[Term<'a>],
     packed: &dyn Fn(&WeightMat<'a>) -> Option<&'a Packed>,
+    bias: Option<(&[f32], bool)>,
     c: &mut [f32],
 ) {
     assert!(terms.len() <= MAX_TERMS, "gemm_weight_sum: {} terms", terms.len());
@@ -89,7 +91,13 @@ pub fn gemm_weight_sum<'a>(
     if n == 0 {
         return;
     }
+    if let Some((b, _)) = bias {
+        assert!(b.len() >= n && c.len().is_multiple_of(n), "gemm_weight_sum: a bias of {} for {n} columns", b.len());
+    }
     let rows = terms.iter().map(|t| t.c_row0 + t.m).max().unwrap_or(0);
+    // C's rows past every term's (none for a convolution, which its centre tap covers) take
+    // the bias with the last band or with every column group
+    let all_rows = if bias.is_some() { rows.max(c.len() / n) } else { rows };
     let work: usize = terms.iter().map(|t| t.m * k.max(1) * n).sum();
     let bs: [Option<TermB>; MAX_TERMS] =
         core::array::from_fn(|i| terms.get(i).map(|t| TermB::new(isa, &t.b, k, n, packed(&t.b))));
@@ -98,6 +106,16 @@ pub fn gemm_weight_sum<'a>(
     // bands of whole strips, one per thread
     let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
     let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1, bias: core::ptr::null() };
+    let first = |rows: Range<usize>, cols: Range<usize>| {
+        if let Some((b, accumulate)) = bias {
+            set_bias(out, b, accumulate, rows, cols);
+        }
+    };
+    let band_rows = |band: Range<usize>| if band.end == rows { band.start..all_rows } else { band };
+    let nr = isa.nr();
+    if rows == 0 {
+        return first(0..all_rows, 0..n);
+    }
     // int8 taps of one convolution: the input quantised once for all taps
     let q16: [Option<&dyn q16::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
         Some(TermB::Q16(b)) => Some(b as &dyn q16::PairPanels),
@@ -118,11 +136,13 @@ pub fn gemm_weight_sum<'a>(
             let per = panels.div_ceil(threads);
             pool.run(panels.div_ceil(per), &|task| {
                 let cols = task * per..((task + 1) * per).min(panels);
+                first(0..all_rows, cols.start * nr..(cols.end * nr).min(n));
                 add_band(isa, mr, terms, taps, bs, out, 0..rows, cols, k, n);
             });
         } else {
             pool.run(rows.div_ceil(per), &|task| {
                 let band = task * per..((task + 1) * per).min(rows);
+                first(band_rows(band.clone()), 0..n);
                 add_band(isa, mr, terms, taps, bs, out, band, 0..panels, k, n);
             });
         }
@@ -132,6 +152,7 @@ pub fn gemm_weight_sum<'a>(
         let per = panels.div_ceil(threads);
         pool.run(panels.div_ceil(per), &|task| {
             let cols = task * per..((task + 1) * per).min(panels);
+            first(0..all_rows, cols.start * nr..(cols.end * nr).min(n));
             for (t, b) in terms.iter().zip(bs.iter().flatten()) {
                 b.add(isa, mr, &t.a, out.shifted(t.c_row0 * n), 0..t.m, cols.clone(), k, n);
             }
@@ -140,6 +161,7 @@ pub fn gemm_weight_sum<'a>(
     }
     pool.run(rows.div_ceil(per), &|task| {
         let band = task * per..((task + 1) * per).min(rows);
+        first(band_rows(band.clone()), 0..n);
         for (t, b) in terms.iter().zip(bs.iter().flatten()) {
             let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
             if lo < hi {
@@ -148,4 +170,20 @@ pub fn gemm_weight_sum<'a>(
             }
         }
     });
+}
+
+/// C's `rows × cols` (C `[_, n]` row-major, at `out`) set to the bias of their columns, or the
+/// bias added when `accumulate`.
+fn set_bias(out: Out, bias: &[f32], accumulate: bool, rows: Range<usize>, cols: Range<usize>) {
+    let bias = &bias[cols.clone()];
+    for i in rows {
+        // SAFETY: row i's columns `cols` lie inside C (the caller's rows and columns are C's)
+        // and belong to this task alone
+        let row = unsafe { core::slice::from_raw_parts_mut(out.ptr.add(i * out.rs + cols.start), cols.len()) };
+        if accumulate {
+            row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+        } else {
+            row.copy_from_slice(bias);
+        }
+    }
 }
