@@ -3,7 +3,7 @@
 //! Each kernel tap is one strided matrix product over the frames it reaches, so zero padding
 //! costs nothing and no im2col buffer is needed.
 
-use crate::compute::{Compute, MatMut, MatRef, Term, WeightMat, MAX_TERMS};
+use crate::compute::{set_bias_rows, Compute, MatMut, MatRef, Term, WeightMat, MAX_TERMS};
 use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
@@ -18,12 +18,6 @@ pub struct Conv1d<'w> {
     pub kernel: usize,
     pub stride: usize,
     pub pad: usize,
-}
-
-fn fill_bias(y: &mut [f32], bias: &[f32]) {
-    for row in y.chunks_exact_mut(bias.len()) {
-        row.copy_from_slice(bias);
-    }
 }
 
 impl<'w> Conv1d<'w> {
@@ -133,7 +127,7 @@ impl<'w> ConvTranspose1d<'w> {
         let (i, o, k, s, p) = (self.input, self.output, self.kernel, self.stride, self.pad);
         let out_frames = self.output_frames(frames);
         let y = &mut y[..out_frames * o];
-        fill_bias(y, self.bias);
+        set_bias_rows(self.bias, false, y);
         for tap in 0..k {
             // input frame n writes output frame n·s + tap − p
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
