@@ -208,14 +208,14 @@ pub trait Compute: Sync {
     }
 }
 
-/// Every `bias.len()`-long row of `c` set to `bias`, or `bias` added to it when `accumulate`.
+/// Every `bias.len()`-long row of `c` set to `bias`, or `bias` added to it ([`add_bias`])
+/// when `accumulate`.
 pub fn set_bias_rows(bias: &[f32], accumulate: bool, c: &mut [f32]) {
-    for row in c.chunks_exact_mut(bias.len().max(1)) {
-        if accumulate {
-            row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
-        } else {
-            row.copy_from_slice(bias);
-        }
+    let n = bias.len().max(1);
+    if accumulate {
+        add_bias(c.len() / n, bias.len(), bias, MatMut::rows(c, n));
+    } else {
+        c.chunks_exact_mut(n).for_each(|row| row.copy_from_slice(bias));
     }
 }
 

@@ -134,16 +134,48 @@ pub struct Prepared<'a> {
     pub packs: &'a Packs,
 }
 
+impl Prepared<'_> {
+    /// A weight product (then `bias`), B read in place when packed.
+    #[allow(clippy::too_many_arguments)]
+    fn weight_product(
+        &self,
+        m: usize,
+        k: usize,
+        n: usize,
+        a: MatRef,
+        b: WeightMat,
+        bias: Option<&[f32]>,
+        c: MatMut,
+        accumulate: bool,
+    ) {
+        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
+        match self.packs.get(isa, &b, k, n) {
+            Some(p) => gemm::gemm_packed(pool, m, a, p, c, accumulate, bias),
+            None => gemm::gemm_weight(pool, isa, m, k, n, a, b, c, accumulate, bias),
+        }
+    }
+
+    /// A sum of products (after `bias`), each B read in place when packed.
+    fn sum(
+        &self,
+        k: usize,
+        n: usize,
+        terms: &[mofusion_core::compute::Term],
+        bias: Option<(&[f32], bool)>,
+        c: &mut [f32],
+    ) {
+        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
+        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), bias, c);
+    }
+}
+
 impl Compute for Prepared<'_> {
     fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
         self.threaded.gemm(m, k, n, a, b, c, accumulate);
     }
 
     fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
-        match self.packs.get(self.threaded.isa(), &b, k, n) {
-            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate, None),
-            None => self.threaded.gemm_weight(m, k, n, a, b, c, accumulate),
-        }
+        self.weight_product(m, k, n, a, b, None, c, accumulate);
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -158,10 +190,7 @@ impl Compute for Prepared<'_> {
         c: MatMut,
         accumulate: bool,
     ) {
-        match self.packs.get(self.threaded.isa(), &b, k, n) {
-            Some(p) => gemm::gemm_packed(self.threaded.pool(), m, a, p, c, accumulate, Some(bias)),
-            None => self.threaded.gemm_weight_bias(m, k, n, a, b, bias, c, accumulate),
-        }
+        self.weight_product(m, k, n, a, b, Some(bias), c, accumulate);
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
@@ -186,8 +215,7 @@ impl Compute for Prepared<'_> {
     }
 
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), None, c);
+        self.sum(k, n, terms, None, c);
     }
 
     fn gemm_weight_sum_bias(
@@ -199,9 +227,7 @@ impl Compute for Prepared<'_> {
         accumulate: bool,
         c: &mut [f32],
     ) {
-        let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        let packed = |b: &WeightMat| self.packs.get(isa, b, k, n);
-        gemm::gemm_weight_sum(pool, isa, k, n, terms, &packed, Some((bias, accumulate)), c);
+        self.sum(k, n, terms, Some((bias, accumulate)), c);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

@@ -64,7 +64,7 @@ unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
 
 impl Out {
-    /// C without a bias (read by `bias` columns, `n` of them), at `c`.
+    /// C at `c`, with `bias` (at least `n` values, one a column) when given.
     fn new(c: MatMut, bias: Option<&[f32]>, n: usize) -> Out {
         if let Some(b) = bias {
             assert!(b.len() >= n, "gemm: a bias of {} for {n} columns", b.len());

@@ -9,7 +9,7 @@ use super::{block, block_q16, q16, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
 use crate::pool::Pool;
 use core::ops::Range;
 use half::f16;
-use mofusion_core::compute::{check_gemm_weight, Term, WeightMat, MAX_TERMS};
+use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Term, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
@@ -180,10 +180,6 @@ fn set_bias(out: Out, bias: &[f32], accumulate: bool, rows: Range<usize>, cols: 
         // SAFETY: row i's columns `cols` lie inside C (the caller's rows and columns are C's)
         // and belong to this task alone
         let row = unsafe { core::slice::from_raw_parts_mut(out.ptr.add(i * out.rs + cols.start), cols.len()) };
-        if accumulate {
-            row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
-        } else {
-            row.copy_from_slice(bias);
-        }
+        set_bias_rows(bias, accumulate, row);
     }
 }
