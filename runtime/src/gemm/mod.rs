@@ -46,8 +46,12 @@ const MR_MAX: usize = 12;
 const NR_MAX: usize = 32;
 /// Tasks a product is cut into per thread, for balance.
 const TASKS_PER_THREAD: usize = 2;
-/// Below this many multiply-adds a product runs on the calling thread.
-const PARALLEL_WORK: usize = 1 << 17;
+/// Below this many multiply-adds a product runs on the calling thread. 2¹⁵: the 2-thread
+/// step's 30×64×64 and 60×32×32 products (2–4 µs each) gain more from a second thread than
+/// the hand-off costs when the threads share an L3 (`small-none` int8 2.525 → 2.500 ms, f32
+/// 3.360 → 3.315 ms, medians of 8 and 6 alternating runs against 2¹⁷, `--example
+/// core_latency` at 75 ns around each pair; at 384–467 ns 3.620 → 3.625 ms).
+const PARALLEL_WORK: usize = 1 << 15;
 
 /// C's pointer, shared by the tasks that write its disjoint tiles, and the bias of its
 /// columns (null: none), added by a product's last k block.
