@@ -37,11 +37,36 @@ impl Key {
     }
 }
 
+/// A [`Key`]'s hash: each word folded in by a rotation, an exclusive or and a multiply. std's
+/// SipHash of the six words (keyed against hostile input, which a model's own addresses are
+/// not) was most of the lookup every product makes on the calling thread, ~1 % of that
+/// thread's time on 2 threads (`perf`): `small-none` int8 2.485 → 2.460 ms, f32 3.270 →
+/// 3.250 ms (medians of 8 and 6 alternating runs, `core_latency` at 75 ns around each pair).
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl std::hash::Hasher for KeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        bytes.iter().for_each(|&b| self.write_u64(b as u64));
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type KeyMap = HashMap<Key, Packed, std::hash::BuildHasherDefault<KeyHasher>>;
+
 /// Every weight matrix of one model, packed for one instruction set.
 #[derive(Debug, Default)]
 pub struct Packs {
     isa: Option<Isa>,
-    map: HashMap<Key, Packed>,
+    map: KeyMap,
 }
 
 impl Packs {
@@ -250,5 +275,39 @@ impl Backend for Threaded {
 impl Backend for Scalar {
     fn for_model<'a>(&'a self, _model: &'a Model) -> Box<dyn Compute + 'a> {
         Box::new(Scalar)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::hash::BuildHasher;
+
+    #[test]
+    fn every_word_of_a_key_reaches_its_hash() {
+        // a layer's matrix and its neighbours: each field moved by one, and the taps of one
+        // convolution (offset 0..5, the same tensor), must not share a hash with it
+        let base = Key { ptr: 0x7f3a_1c40_2000, offset: 0, rs: 5, cs: 1280, k: 256, n: 256 };
+        let mut keys = vec![base];
+        for f in 0..6 {
+            for d in [1usize, 4, 1 << 20] {
+                let mut k = base;
+                let field = match f {
+                    0 => &mut k.ptr,
+                    1 => &mut k.offset,
+                    2 => &mut k.rs,
+                    3 => &mut k.cs,
+                    4 => &mut k.k,
+                    _ => &mut k.n,
+                };
+                *field = field.wrapping_add(d);
+                keys.push(k);
+            }
+        }
+        let hasher = std::hash::BuildHasherDefault::<KeyHasher>::default();
+        let mut hashes: Vec<u64> = keys.iter().map(|k| hasher.hash_one(k)).collect();
+        hashes.sort_unstable();
+        hashes.dedup();
+        assert_eq!(hashes.len(), keys.len(), "keys that differ in one word share a hash");
     }
 }
