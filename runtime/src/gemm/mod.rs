@@ -326,9 +326,12 @@ fn run_q16(
 }
 
 /// Whether a split whose largest share is `largest` of `total` (rows or column panels) keeps
-/// `threads` threads more than a fifth apart from an even share.
+/// `threads` threads more than a tenth apart from an even share. (A fifth let 30 rows go as
+/// 18 and 12 rather than by columns: with a tenth, `small-none` on 2 threads int8 2.535 →
+/// 2.515 ms, f32 3.335 → 3.280 ms, medians of 6 alternating runs with `core_latency` at 75 ns
+/// around each pair.)
 fn uneven(threads: usize, largest: usize, total: usize) -> bool {
-    5 * largest * threads > 6 * total
+    10 * largest * threads > 11 * total
 }
 
 /// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.
