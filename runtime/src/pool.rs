@@ -5,9 +5,15 @@
 //! The caller takes part in its own job. A job started from inside a job (a product inside a
 //! parallel attention head), or while another thread's job holds the pool, runs on the calling
 //! thread alone: the partition never changes a result, only who computes it.
+//!
+//! A job's hand-offs go through one atomic word, without a lock: the submitter publishes it,
+//! a worker joins and finishes it, the submitter closes it (a lock taken and released twice
+//! on each side, as before, made each job cost 0.44 µs over its work with the two vCPUs on
+//! one core complex and 1.0 µs across two; now 0.25 and 0.5 µs, `--example pool_bench`, tasks
+//! of 1.6 µs). Locks and condvars remain for sleeping only.
 
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::cell::{Cell, UnsafeCell};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, TryLockError};
 use std::thread::JoinHandle;
 
@@ -20,50 +26,74 @@ thread_local! {
     static IN_JOB: Cell<bool> = const { Cell::new(false) };
 }
 
-/// A job: `f(i)` for every i below `tasks`, claimed one at a time from `next`.
-struct Job {
-    f: *const (dyn Fn(usize) + Sync),
-    tasks: usize,
+/// The job word's fields: the job's number in the high 32 bits, then whether workers may
+/// still join it, how many did and how many of those have finished (16 bits each, more than
+/// [`MAX_THREADS`]).
+const GEN_SHIFT: u32 = 32;
+const OPEN: u64 = 1 << 31;
+const ENTERED: u64 = 1 << 16;
+const FINISHED: u64 = 1;
+const COUNT: u64 = 0x7fff;
+
+fn generation(w: u64) -> u64 {
+    w >> GEN_SHIFT
+}
+fn entered(w: u64) -> u64 {
+    (w / ENTERED) & COUNT
+}
+fn finished(w: u64) -> u64 {
+    w & COUNT
 }
 
-struct State {
-    /// Bumped for every job; a worker runs each generation at most once.
-    generation: u64,
-    job: Option<Job>,
-    /// Workers inside the current job.
-    busy: usize,
-    stop: bool,
+/// What the threads of a job share, on one cache line: a job's hand-offs are the line's
+/// trips between the cores (the submitter publishes, a worker joins and finishes, the
+/// submitter closes), each a few tens of ns on one core complex and ~200 ns across two.
+#[repr(align(128))]
+struct Line {
+    /// The job word (see [`GEN_SHIFT`]): published by the submitter, joined and finished by
+    /// workers with compare-and-swap and add, closed by the submitter once every worker that
+    /// joined has finished. A worker reads the job only after its join succeeded, and a job is
+    /// replaced only after it was closed, so no worker ever reads a job that is not live.
+    word: AtomicU64,
+    /// The next task to claim.
+    next: AtomicUsize,
+    /// The live job: `f(i)` for every i below `tasks` (written by the submitter between a close
+    /// and the next publish, while no worker can join).
+    f: UnsafeCell<*const (dyn Fn(usize) + Sync)>,
+    tasks: UnsafeCell<usize>,
 }
-
-// SAFETY: `Job::f` points to a `Sync` closure that the submitting thread keeps alive until
-// every worker has left the job (`busy == 0`, checked under the lock before `job` is cleared).
-unsafe impl Send for State {}
 
 struct Shared {
-    state: Mutex<State>,
+    line: Line,
+    /// Sleepers' lock and their condvars: workers sleep on `wake` after [`SPIN`] rounds with
+    /// no job, a submitter on `done` after as many waiting for its workers. Each sleeper
+    /// counts itself in `sleeping` / `submitter_sleeps` and looks at the word once more
+    /// under the lock; the other side changes the word, then looks at the count, and takes
+    /// the lock to signal only when someone sleeps (a notify is a system call even with no
+    /// waiter, two per job).
+    sleep: Mutex<()>,
     wake: Condvar,
     done: Condvar,
-    next: AtomicUsize,
-    /// `State::generation` and `State::busy`, readable without the lock: workers spin on the
-    /// first and the submitter on the second for [`SPIN`] rounds before sleeping on a condvar
-    /// (a product is ~100 µs; a futex wake-up costs tens of µs, which made 2 threads slower
-    /// than 1 on the shipped model).
-    published: AtomicU64,
-    active: AtomicUsize,
-    /// Workers asleep on `wake`, and whether a submitter sleeps on `done` (each changed under
-    /// the state lock before sleeping): the condvars are signalled only when someone sleeps
-    /// (a notify is a system call even with no waiter, two per job).
     sleeping: AtomicUsize,
     submitter_sleeps: AtomicUsize,
+    stop: AtomicBool,
 }
 
-/// Spin rounds (`spin_loop` hints) before a thread sleeps: some tens of µs.
+// SAFETY: the job's fields are written only by the thread holding `Pool::submit` while the
+// word is closed, and read only by a worker whose join of the word that published them
+// succeeded (see `Line::word`); the closure is `Sync` and outlives the job
+unsafe impl Sync for Shared {}
+unsafe impl Send for Shared {}
+
+/// Spin rounds (`spin_loop` hints) before a thread sleeps: some tens of µs (a product is
+/// ~100 µs; a futex wake-up costs tens of µs, which made 2 threads slower than 1 on the
+/// shipped model).
 const SPIN: usize = 4000;
 
 pub struct Pool {
     shared: Arc<Shared>,
     /// Serialises submitters; a second submitter runs its job alone.
-    submit: Mutex<()>,
+    submit: Mutex<u64>,
     workers: Vec<JoinHandle<()>>,
     threads: usize,
 }
@@ -74,7 +104,7 @@ impl std::fmt::Debug for Pool {
     }
 }
 
-fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
@@ -83,15 +113,20 @@ impl Pool {
     /// [`MAX_THREADS`]).
     pub fn new(threads: usize) -> Pool {
         let threads = threads.clamp(1, MAX_THREADS);
+        let nothing: &(dyn Fn(usize) + Sync) = &|_| {};
         let shared = Arc::new(Shared {
-            state: Mutex::new(State { generation: 0, job: None, busy: 0, stop: false }),
+            line: Line {
+                word: AtomicU64::new(0),
+                next: AtomicUsize::new(0),
+                f: UnsafeCell::new(nothing as *const _),
+                tasks: UnsafeCell::new(0),
+            },
+            sleep: Mutex::new(()),
             wake: Condvar::new(),
             done: Condvar::new(),
-            next: AtomicUsize::new(0),
-            published: AtomicU64::new(0),
-            active: AtomicUsize::new(0),
             sleeping: AtomicUsize::new(0),
             submitter_sleeps: AtomicUsize::new(0),
+            stop: AtomicBool::new(false),
         });
         // every worker is running when `new` returns, so a thread's start-up (std allocates
         // for it on the new thread) never lands inside a caller's first generation
@@ -111,7 +146,7 @@ impl Pool {
             })
             .collect();
         started.wait();
-        Pool { shared, submit: Mutex::new(()), workers, threads }
+        Pool { shared, submit: Mutex::new(0), workers, threads }
     }
 
     pub fn threads(&self) -> usize {
@@ -123,50 +158,65 @@ impl Pool {
         if tasks <= 1 || self.threads == 1 || IN_JOB.with(Cell::get) {
             return (0..tasks).for_each(f);
         }
-        let _submitter = match self.submit.try_lock() {
+        let mut generation = match self.submit.try_lock() {
             Ok(g) => g,
             Err(TryLockError::Poisoned(e)) => e.into_inner(),
             Err(TryLockError::WouldBlock) => return (0..tasks).for_each(f),
         };
         let s = &*self.shared;
-        s.next.store(0, Ordering::SeqCst);
-        {
-            let mut st = lock(&s.state);
-            // SAFETY (lifetime): the pointer is cleared below, after every worker has left
+        let line = &s.line;
+        *generation += 1;
+        let gen = *generation & 0xffff_ffff;
+        // SAFETY: the word is closed (the last job's close, or never opened): no worker can
+        // join, so none reads these; the pointer's lifetime ends with this call, after the
+        // close below
+        unsafe {
             let f: *const (dyn Fn(usize) + Sync) = f;
-            let f: *const (dyn Fn(usize) + Sync + 'static) = unsafe { std::mem::transmute(f) };
-            st.job = Some(Job { f, tasks });
-            st.generation += 1;
-            s.published.store(st.generation, Ordering::Release);
+            *line.f.get() =
+                std::mem::transmute::<*const (dyn Fn(usize) + Sync), *const (dyn Fn(usize) + Sync + 'static)>(f);
+            *line.tasks.get() = tasks;
         }
-        // a worker about to sleep checked the generation under the lock: it either counted
-        // itself asleep before the job was published (seen here) or saw the job
+        line.next.store(0, Ordering::Relaxed);
+        line.word.store(gen << GEN_SHIFT | OPEN, Ordering::SeqCst);
+        // a worker about to sleep counted itself, then looked at the word under the lock:
+        // either it saw the job or it is counted here
         if s.sleeping.load(Ordering::SeqCst) > 0 {
+            let _g = lock(&s.sleep);
             s.wake.notify_all();
         }
         IN_JOB.with(|j| j.set(true));
-        claim(s, f, tasks);
+        claim(line, f, tasks);
         IN_JOB.with(|j| j.set(false));
-        for _ in 0..SPIN {
-            if s.active.load(Ordering::Acquire) == 0 {
-                break;
+        // close the job once every worker that joined has finished (their C writes are seen
+        // through the word: released by their finish, acquired here)
+        let mut spins = 0;
+        loop {
+            let w = line.word.load(Ordering::Acquire);
+            if entered(w) == finished(w) {
+                if line.word.compare_exchange(w, gen << GEN_SHIFT, Ordering::AcqRel, Ordering::Acquire).is_ok() {
+                    break;
+                }
+                continue;
             }
-            std::hint::spin_loop();
-        }
-        let mut st = lock(&s.state);
-        while st.busy > 0 {
+            if spins < SPIN {
+                spins += 1;
+                std::hint::spin_loop();
+                continue;
+            }
+            let g = lock(&s.sleep);
             s.submitter_sleeps.store(1, Ordering::SeqCst);
-            st = s.done.wait(st).unwrap_or_else(|e| e.into_inner());
+            let w = line.word.load(Ordering::SeqCst);
+            let g = if entered(w) != finished(w) { s.done.wait(g).unwrap_or_else(|e| e.into_inner()) } else { g };
             s.submitter_sleeps.store(0, Ordering::SeqCst);
+            drop(g);
         }
-        st.job = None;
     }
 }
 
 /// Run tasks until none is left.
-fn claim(s: &Shared, f: &(dyn Fn(usize) + Sync), tasks: usize) {
+fn claim(line: &Line, f: &(dyn Fn(usize) + Sync), tasks: usize) {
     loop {
-        let i = s.next.fetch_add(1, Ordering::SeqCst);
+        let i = line.next.fetch_add(1, Ordering::Relaxed);
         if i >= tasks {
             return;
         }
@@ -174,48 +224,77 @@ fn claim(s: &Shared, f: &(dyn Fn(usize) + Sync), tasks: usize) {
     }
 }
 
-fn worker(s: &Shared) {
-    IN_JOB.with(|j| j.set(true));
-    let mut seen = 0u64;
+/// The job word once it differs from a word of generation `seen`: spinning, then asleep;
+/// None when the pool stops.
+fn next_word(s: &Shared, seen: u64) -> Option<u64> {
+    let line = &s.line;
     loop {
         for _ in 0..SPIN {
-            if s.published.load(Ordering::Acquire) != seen {
-                break;
+            let w = line.word.load(Ordering::Acquire);
+            if generation(w) != seen {
+                return Some(w);
             }
             std::hint::spin_loop();
         }
-        let mut st = lock(&s.state);
-        while st.generation == seen && !st.stop {
-            s.sleeping.fetch_add(1, Ordering::SeqCst);
-            st = s.wake.wait(st).unwrap_or_else(|e| e.into_inner());
-            s.sleeping.fetch_sub(1, Ordering::SeqCst);
+        let g = lock(&s.sleep);
+        s.sleeping.fetch_add(1, Ordering::SeqCst);
+        let w = line.word.load(Ordering::SeqCst);
+        let g = if generation(w) == seen && !s.stop.load(Ordering::SeqCst) {
+            s.wake.wait(g).unwrap_or_else(|e| e.into_inner())
+        } else {
+            g
+        };
+        s.sleeping.fetch_sub(1, Ordering::SeqCst);
+        drop(g);
+        if s.stop.load(Ordering::SeqCst) {
+            return None;
         }
-        if st.stop {
-            return;
-        }
-        seen = st.generation;
-        let Some(job) = st.job.as_ref() else { continue };
-        let (f, tasks) = (job.f, job.tasks);
-        st.busy += 1;
-        s.active.fetch_add(1, Ordering::AcqRel);
-        drop(st);
-        // SAFETY: the submitter keeps the closure alive while `busy > 0`
-        claim(s, unsafe { &*f }, tasks);
-        let mut st = lock(&s.state);
-        st.busy -= 1;
-        s.active.fetch_sub(1, Ordering::AcqRel);
-        // the submitter sets its flag under the lock before sleeping, so with the lock held
-        // here it is either asleep (flag set) or will see busy = 0 before it would sleep
-        if st.busy == 0 && s.submitter_sleeps.load(Ordering::SeqCst) != 0 {
-            s.done.notify_all();
+    }
+}
+
+fn worker(s: &Shared) {
+    IN_JOB.with(|j| j.set(true));
+    let line = &s.line;
+    let mut seen = 0u64;
+    while let Some(mut w) = next_word(s, seen) {
+        // join while the job is open (a failed swap: another worker joined or finished, or
+        // the job closed; look again)
+        loop {
+            if w & OPEN == 0 {
+                seen = generation(w);
+                break;
+            }
+            match line.word.compare_exchange_weak(w, w + ENTERED, Ordering::AcqRel, Ordering::Acquire) {
+                Ok(_) => {
+                    seen = generation(w);
+                    // SAFETY: joined: the job is live until this worker finishes (see `Line`)
+                    let (f, tasks) = unsafe { (&**line.f.get(), *line.tasks.get()) };
+                    claim(line, f, tasks);
+                    line.word.fetch_add(FINISHED, Ordering::SeqCst);
+                    if s.submitter_sleeps.load(Ordering::SeqCst) != 0 {
+                        let _g = lock(&s.sleep);
+                        s.done.notify_all();
+                    }
+                    break;
+                }
+                Err(now) => {
+                    if generation(now) != generation(w) {
+                        break;
+                    }
+                    w = now;
+                }
+            }
         }
     }
 }
 
 impl Drop for Pool {
     fn drop(&mut self) {
-        lock(&self.shared.state).stop = true;
-        self.shared.wake.notify_all();
+        self.shared.stop.store(true, Ordering::SeqCst);
+        {
+            let _g = lock(&self.shared.sleep);
+            self.shared.wake.notify_all();
+        }
         for w in self.workers.drain(..) {
             let _ = w.join();
         }
@@ -241,6 +320,27 @@ mod tests {
         }
         assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 50));
         assert_eq!(Pool::new(0).threads(), 1);
+    }
+
+    #[test]
+    fn back_to_back_short_jobs_each_run_their_own_tasks_once() {
+        // workers join, finish and miss jobs of a few tasks while the next is published: a
+        // worker running a closed job's closure (or the next job's with the old count) would
+        // add to the wrong job's counts or past its tasks
+        for threads in [2, 3] {
+            let pool = Pool::new(threads);
+            for job in 0..20_000usize {
+                let tasks = 2 + job % 4;
+                let hits: [AtomicUsize; 6] = Default::default();
+                pool.run(tasks, &|i| {
+                    hits[i].fetch_add(job + 1, Ordering::Relaxed);
+                });
+                for (i, h) in hits.iter().enumerate() {
+                    let want = if i < tasks { job + 1 } else { 0 };
+                    assert_eq!(h.load(Ordering::Relaxed), want, "job {job}, task {i}, {threads} threads");
+                }
+            }
+        }
     }
 
     #[test]
