@@ -2,7 +2,8 @@
 //! `vpmaddwd` (the int8 kernels' 16-bit multiply-add, 16 multiply-adds each), `vpmaddubsw`
 //! (8-bit activations' multiply-add, 32 each), `vfmadd231ps` (the f32 kernels', 8 each) and
 //! `vpaddd` a round, timed over 10⁸ rounds; the FMA round (two a cycle on every AVX2 core)
-//! gives the clock, and so the others' rate a cycle.
+//! gives the clock, and so the others' rate a cycle; then 6 `vfmadd231ps` and 6 `vpmaddwd` in
+//! one round (do they share pipes?).
 //!
 //! `cargo run --release -p mofusion-runtime --example port_bench`
 
@@ -42,6 +43,30 @@ fn main() {
             }
         };
     }
+    // SAFETY: as in `round`
+    let mixed = || unsafe {
+        for _ in 0..ROUNDS {
+            core::arch::asm!(
+                "vfmadd231ps ymm0, ymm12, ymm13",
+                "vpmaddwd ymm1, ymm12, ymm13",
+                "vfmadd231ps ymm2, ymm12, ymm13",
+                "vpmaddwd ymm3, ymm12, ymm13",
+                "vfmadd231ps ymm4, ymm12, ymm13",
+                "vpmaddwd ymm5, ymm12, ymm13",
+                "vfmadd231ps ymm6, ymm12, ymm13",
+                "vpmaddwd ymm7, ymm12, ymm13",
+                "vfmadd231ps ymm8, ymm12, ymm13",
+                "vpmaddwd ymm9, ymm12, ymm13",
+                "vfmadd231ps ymm10, ymm12, ymm13",
+                "vpmaddwd ymm11, ymm12, ymm13",
+                out("ymm0") _, out("ymm1") _, out("ymm2") _, out("ymm3") _,
+                out("ymm4") _, out("ymm5") _, out("ymm6") _, out("ymm7") _,
+                out("ymm8") _, out("ymm9") _, out("ymm10") _, out("ymm11") _,
+                out("ymm12") _, out("ymm13") _,
+                options(nomem, nostack, preserves_flags)
+            );
+        }
+    };
     let time = |f: &dyn Fn()| {
         let t0 = Instant::now();
         f();
@@ -63,6 +88,13 @@ fn main() {
         println!("12 × {name}: {ns:.2} ns a round → {per_cycle:.2} a cycle{rate}");
     }
     println!("vfmadd231ps: 2.00 a cycle (16 multiply-adds a cycle)");
+    // whether the integer multiply-add has a pipe of its own or takes one of the FMAs'
+    let ns = time(&mixed);
+    let cycles = ns * ghz;
+    println!(
+        "6 × vfmadd231ps + 6 × vpmaddwd: {ns:.2} ns a round → {cycles:.2} cycles ({:.0} multiply-adds a cycle)",
+        (6.0 * 8.0 + 6.0 * 16.0) / cycles
+    );
 }
 
 #[cfg(not(target_arch = "x86_64"))]
