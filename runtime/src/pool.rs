@@ -326,8 +326,9 @@ mod tests {
     fn back_to_back_short_jobs_each_run_their_own_tasks_once() {
         // workers join, finish and miss jobs of a few tasks while the next is published: a
         // worker running a closed job's closure (or the next job's with the old count) would
-        // add to the wrong job's counts or past its tasks
-        for threads in [2, 3] {
+        // add to the wrong job's counts or past its tasks (8 threads on fewer cores: workers
+        // descheduled after joining, which the caller must wait for)
+        for threads in [2, 3, 8] {
             let pool = Pool::new(threads);
             for job in 0..20_000usize {
                 let tasks = 2 + job % 4;
