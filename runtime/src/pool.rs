@@ -27,8 +27,8 @@ thread_local! {
 }
 
 /// The job word's fields: the job's number in the high 32 bits, then whether workers may
-/// still join it, how many did and how many of those have finished (16 bits each, more than
-/// [`MAX_THREADS`]).
+/// still join it (bit 31), how many did (bits 16–30) and how many of those have finished
+/// (bits 0–14): counts up to 32 767, far above [`MAX_THREADS`].
 const GEN_SHIFT: u32 = 32;
 const OPEN: u64 = 1 << 31;
 const ENTERED: u64 = 1 << 16;
