@@ -55,12 +55,12 @@ struct Line {
     /// joined has finished. A worker reads the job only after its join succeeded, and a job is
     /// replaced only after it was closed, so no worker ever reads a job that is not live.
     word: AtomicU64,
-    /// The next task to claim.
-    next: AtomicUsize,
-    /// The live job: `f(i)` for every i below `tasks` (written by the submitter between a close
-    /// and the next publish, while no worker can join).
+    /// The live job's tasks not yet claimed, `front..back`: the front in the low 32 bits,
+    /// `back + BACK_BIAS` in the high 32 (see [`claim`]).
+    ends: AtomicU64,
+    /// The live job's closure (written by the submitter between a close and the next publish,
+    /// while no worker can join).
     f: UnsafeCell<*const (dyn Fn(usize) + Sync)>,
-    tasks: UnsafeCell<usize>,
 }
 
 struct Shared {
@@ -115,12 +115,7 @@ impl Pool {
         let threads = threads.clamp(1, MAX_THREADS);
         let nothing: &(dyn Fn(usize) + Sync) = &|_| {};
         let shared = Arc::new(Shared {
-            line: Line {
-                word: AtomicU64::new(0),
-                next: AtomicUsize::new(0),
-                f: UnsafeCell::new(nothing as *const _),
-                tasks: UnsafeCell::new(0),
-            },
+            line: Line { word: AtomicU64::new(0), ends: AtomicU64::new(0), f: UnsafeCell::new(nothing as *const _) },
             sleep: Mutex::new(()),
             wake: Condvar::new(),
             done: Condvar::new(),
@@ -140,7 +135,7 @@ impl Pool {
                     .spawn(move || {
                         started.wait();
                         drop(started);
-                        worker(&s)
+                        worker(&s, i)
                     })
                     .expect("spawning a worker thread")
             })
@@ -158,6 +153,12 @@ impl Pool {
         if tasks <= 1 || self.threads == 1 || IN_JOB.with(Cell::get) {
             return (0..tasks).for_each(f);
         }
+        if tasks > MAX_TASKS {
+            // the task numbers must fit `Line::ends`' halves
+            return (0..tasks).step_by(MAX_TASKS).for_each(|start| {
+                self.run(MAX_TASKS.min(tasks - start), &|i| f(start + i));
+            });
+        }
         let mut generation = match self.submit.try_lock() {
             Ok(g) => g,
             Err(TryLockError::Poisoned(e)) => e.into_inner(),
@@ -174,9 +175,8 @@ impl Pool {
             let f: *const (dyn Fn(usize) + Sync) = f;
             *line.f.get() =
                 std::mem::transmute::<*const (dyn Fn(usize) + Sync), *const (dyn Fn(usize) + Sync + 'static)>(f);
-            *line.tasks.get() = tasks;
         }
-        line.next.store(0, Ordering::Relaxed);
+        line.ends.store(((tasks as u64) + BACK_BIAS) << 32, Ordering::Relaxed);
         line.word.store(gen << GEN_SHIFT | OPEN, Ordering::SeqCst);
         // a worker about to sleep counted itself, then looked at the word under the lock:
         // either it saw the job or it is counted here
@@ -185,7 +185,7 @@ impl Pool {
             s.wake.notify_all();
         }
         IN_JOB.with(|j| j.set(true));
-        claim(line, f, tasks);
+        claim(line, f, false);
         IN_JOB.with(|j| j.set(false));
         // close the job once every worker that joined has finished (their C writes are seen
         // through the word: released by their finish, acquired here)
@@ -213,14 +213,30 @@ impl Pool {
     }
 }
 
-/// Run tasks until none is left.
-fn claim(line: &Line, f: &(dyn Fn(usize) + Sync), tasks: usize) {
+/// Added to `Line::ends`' back: the one thread that claims from the back stops at its first
+/// failed claim, which leaves the back at most one below the front.
+const BACK_BIAS: u64 = 1 << 16;
+/// The most tasks one job of the pool takes (`run` cuts a larger one into jobs this long).
+const MAX_TASKS: usize = 1 << 31;
+
+/// Runs tasks until none is left, claimed from the front (the caller, and the workers after
+/// the first) or from the back (the first worker), each claim one atomic add to `ends` (a
+/// claim that finds the front at the back has claimed nothing). So with two threads the
+/// caller runs a prefix of every job's tasks and the worker the rest: a product cut into row
+/// bands in order ([`crate::gemm`]) keeps each band on the thread that wrote its rows the
+/// product before.
+fn claim(line: &Line, f: &(dyn Fn(usize) + Sync), from_back: bool) {
     loop {
-        let i = line.next.fetch_add(1, Ordering::Relaxed);
-        if i >= tasks {
+        let w = if from_back {
+            line.ends.fetch_sub(1 << 32, Ordering::Relaxed)
+        } else {
+            line.ends.fetch_add(1, Ordering::Relaxed)
+        };
+        let (front, back) = ((w & 0xffff_ffff) + BACK_BIAS, w >> 32);
+        if front >= back {
             return;
         }
-        f(i);
+        f((if from_back { back - 1 } else { front } - BACK_BIAS) as usize);
     }
 }
 
@@ -252,7 +268,7 @@ fn next_word(s: &Shared, seen: u64) -> Option<u64> {
     }
 }
 
-fn worker(s: &Shared) {
+fn worker(s: &Shared, index: usize) {
     IN_JOB.with(|j| j.set(true));
     let line = &s.line;
     let mut seen = 0u64;
@@ -268,8 +284,8 @@ fn worker(s: &Shared) {
                 Ok(_) => {
                     seen = generation(w);
                     // SAFETY: joined: the job is live until this worker finishes (see `Line`)
-                    let (f, tasks) = unsafe { (&**line.f.get(), *line.tasks.get()) };
-                    claim(line, f, tasks);
+                    let f = unsafe { &**line.f.get() };
+                    claim(line, f, index == 1);
                     line.word.fetch_add(FINISHED, Ordering::SeqCst);
                     if s.submitter_sleeps.load(Ordering::SeqCst) != 0 {
                         let _g = lock(&s.sleep);
@@ -341,6 +357,35 @@ mod tests {
                     assert_eq!(h.load(Ordering::Relaxed), want, "job {job}, task {i}, {threads} threads");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn with_two_threads_the_caller_runs_a_prefix_of_each_job_and_the_worker_the_rest() {
+        // the caller claims from the front and the worker from the back; task 0 waits for
+        // another task to finish, so the worker takes part in every job (a claim from the wrong
+        // end, or one counter for both, interleaves the two threads' tasks)
+        let pool = Pool::new(2);
+        let caller = std::thread::current().id();
+        for job in 0..500usize {
+            let tasks = 2 + job % 40;
+            let mine: Vec<AtomicBool> = (0..tasks).map(|_| AtomicBool::new(false)).collect();
+            let others = AtomicUsize::new(0);
+            pool.run(tasks, &|i| {
+                mine[i].store(std::thread::current().id() == caller, Ordering::Relaxed);
+                if i == 0 {
+                    let t0 = std::time::Instant::now();
+                    while others.load(Ordering::Acquire) == 0 {
+                        assert!(t0.elapsed().as_secs() < 20, "job {job}: no other task ran");
+                        std::thread::yield_now();
+                    }
+                } else {
+                    others.fetch_add(1, Ordering::Release);
+                }
+            });
+            let split = mine.iter().take_while(|m| m.load(Ordering::Relaxed)).count();
+            assert!(mine[split..].iter().all(|m| !m.load(Ordering::Relaxed)), "job {job}: interleaved");
+            assert!(split < tasks && !mine[tasks - 1].load(Ordering::Relaxed), "job {job}: the worker ran none");
         }
     }
 

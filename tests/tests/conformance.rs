@@ -153,6 +153,9 @@ fn cases() -> Vec<Case> {
         (38, 70, 50),
         (16, 300, 17),
         (20, 9, 64),
+        // two threads' row bands: 30 rows as 15 + 15 in strips of 5 (AVX2), 304 as 156 + 148
+        // (each band more than one row block)
+        (30, 64, 40),
     ];
     for (i, &(m, k, n)) in sizes.iter().enumerate() {
         for flags in 0..4u32 {

@@ -105,7 +105,7 @@ impl Isa {
     }
 
     /// Rows of the shorter tile, where the instruction set has one.
-    fn mr_short(self) -> Option<usize> {
+    pub(crate) fn mr_short(self) -> Option<usize> {
         match self {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => Some(kernels::x86::AVX512_MR_SHORT),

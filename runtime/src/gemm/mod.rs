@@ -161,8 +161,15 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
     }
 }
 
-/// Cuts C into tasks (a row block × a group of column panels) and runs `block(rows, panels)`
-/// for each on the pool; one task when the product is small or the pool has one thread.
+/// Cuts C into tasks and runs `block(rows, panels, mr)` for each on the pool (rows at most a
+/// row block of `mr`-row strips); one task when the product is small or the pool has one
+/// thread. Each thread takes a band of C's rows when the rows split evenly into whole strips
+/// (of `mr` rows, or of the shorter tile), the band cut into [`TASKS_PER_THREAD`] column groups
+/// in band order: the pool's first thread takes tasks from the front and the second from the
+/// back, so a thread writes the rows it wrote in the product before, which the next product
+/// reads (across two core complexes a row written by the other core costs ~5 µs more a
+/// 120 × 64 × 64 product, `--example split_locality`). Otherwise (15 rows as 10 + 5) every
+/// row block is cut into column groups, more of them than threads.
 fn split(
     pool: &Pool,
     isa: Isa,
@@ -170,21 +177,43 @@ fn split(
     m: usize,
     k: usize,
     n: usize,
-    block: &(dyn Fn(core::ops::Range<usize>, core::ops::Range<usize>) + Sync),
+    block: &(dyn Fn(core::ops::Range<usize>, core::ops::Range<usize>, usize) + Sync),
 ) {
+    let col_panels = n.div_ceil(isa.nr());
+    let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
+    if let Some((mr, per)) = bands(isa, mr, m, threads) {
+        let groups = TASKS_PER_THREAD.min(col_panels);
+        let per_group = col_panels.div_ceil(groups);
+        let mc = mr * MC_STRIPS;
+        return pool.run(threads * groups, &|t: usize| {
+            let (band, g) = (t / groups, t % groups);
+            let panels = g * per_group..((g + 1) * per_group).min(col_panels);
+            for r0 in (band * per..((band + 1) * per).min(m)).step_by(mc) {
+                block(r0..(r0 + mc).min((band + 1) * per).min(m), panels.clone(), mr);
+            }
+        });
+    }
     let mc = mr * MC_STRIPS;
     let row_blocks = m.div_ceil(mc);
-    let col_panels = n.div_ceil(isa.nr());
-    let groups = if m * n * k.max(1) < PARALLEL_WORK || pool.threads() == 1 {
-        1
-    } else {
-        (pool.threads() * TASKS_PER_THREAD).div_ceil(row_blocks).max(pool.threads()).clamp(1, col_panels)
-    };
+    let groups = (threads * TASKS_PER_THREAD).div_ceil(row_blocks).max(threads).clamp(1, col_panels);
     let per_group = col_panels.div_ceil(groups);
     pool.run(row_blocks * groups, &|t: usize| {
         let (rb, g) = (t / groups, t % groups);
-        block(rb * mc..(rb * mc + mc).min(m), g * per_group..((g + 1) * per_group).min(col_panels));
+        block(rb * mc..(rb * mc + mc).min(m), g * per_group..((g + 1) * per_group).min(col_panels), mr);
     });
+}
+
+/// The strip height and rows a band of [`split`] takes, when `m` rows split into `threads`
+/// bands of whole strips (of `mr` rows, else of the shorter tile) within a tenth of an even
+/// share ([`uneven`]); None for one thread.
+fn bands(isa: Isa, mr: usize, m: usize, threads: usize) -> Option<(usize, usize)> {
+    if threads < 2 {
+        return None;
+    }
+    [Some(mr), isa.mr_short()].into_iter().flatten().find_map(|mr| {
+        let per = m.div_ceil(mr).div_ceil(threads) * mr;
+        (m.div_ceil(per) == threads && !uneven(threads, per, m)).then_some((mr, per))
+    })
 }
 
 /// [`block`] for rows read in place in strips of two heights ([`Isa::mixed_strips`]), which
@@ -274,7 +303,7 @@ fn run<T: KernelFor>(
     }
     let out = Out::new(c, bias, n);
     let mr = isa.mr_for(m);
-    split(pool, isa, mr, m, k, n, &|rows, panels| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
+    split(pool, isa, mr, m, k, n, &|rows, panels, mr| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
 }
 
 /// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`q16`]).
@@ -469,4 +498,25 @@ fn block<T: KernelFor>(
 /// The bytes a [`Packed`] copy of every listed weight takes (for reporting).
 pub fn packed_bytes<'a>(packs: impl IntoIterator<Item = &'a Packed>) -> usize {
     packs.into_iter().map(Packed::bytes).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row bands of the small model's products on two threads, AVX2's tiles (6 rows, 5 in
+    /// the shorter): even splits by rows, the deep levels' 15 and 13 rows by columns.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn products_take_row_bands_where_the_rows_split_evenly() {
+        let isa = Isa::Avx2;
+        let two = |m| bands(isa, isa.mr_for(m), m, 2);
+        assert_eq!(two(120), Some((6, 60)));
+        assert_eq!(two(60), Some((6, 30)));
+        assert_eq!(two(30), Some((5, 15)), "18 + 12 in strips of 6, so 15 + 15 in strips of 5");
+        assert_eq!(two(304), Some((6, 156)), "156 + 148: within a tenth");
+        assert_eq!(two(15), None, "10 + 5");
+        assert_eq!(two(13), None);
+        assert_eq!(bands(isa, 6, 120, 1), None);
+    }
 }
