@@ -270,9 +270,9 @@ fn attention_heads_give_the_bits_of_their_three_calls() {
 fn weight_products_of_every_type_match_the_scalar_reference() {
     // one odd k block and three (k = 640: a conv of 128 channels × 5 taps); 15 rows on 2
     // threads: uneven bands of strips, so the threads split the columns (int8: each quantises
-    // every row)
+    // every row); 30 rows: bands of 15 in strips of the shorter tile (AVX2)
     let mut worst_q16 = 0.0f64;
-    for (m, k, n) in [(37, 33, 21), (70, 640, 40), (15, 320, 64)] {
+    for (m, k, n) in [(37, 33, 21), (70, 640, 40), (15, 320, 64), (30, 320, 40)] {
         let x = values(m * k, 7);
         let w32 = values(n * k, 8); // a Linear weight [out = n, in = k]: B(p, j) = w[j·k + p]
         let w16: Vec<f16> = w32.iter().map(|&v| f16::from_f32(v)).collect();

@@ -326,8 +326,10 @@ fn run_q16(
     let out = Out::new(c, bias, n);
     // tasks take rows (whole strips, in as many tasks as the threads take evenly, each at most
     // a row block), every column panel, so each row is quantised by one task only; when the
-    // rows split unevenly (15 rows in 5-row strips: 10 + 5), each thread takes column panels
-    // over every row instead, quantising every row itself (the same values: the same bits)
+    // rows split unevenly, a band a thread in strips of the shorter tile where those split
+    // them evenly ([`bands`]: 30 rows as 15 + 15), else (15 rows in 5-row strips: 10 + 5) each
+    // thread takes column panels over every row, quantising every row itself (the same
+    // values: the same bits)
     let mr = isa.mr_for(m);
     let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
     let strips = m.div_ceil(mr);
@@ -335,10 +337,17 @@ fn run_q16(
     let mc = strips.div_ceil(tasks) * mr;
     let panels = n.div_ceil(isa.nr());
     let row_tasks = m.div_ceil(mc);
-    if threads > 1
-        && uneven(threads, row_tasks.div_ceil(threads) * mc, m)
-        && !uneven(threads, panels.div_ceil(threads), panels)
-    {
+    let uneven_rows = threads > 1 && uneven(threads, row_tasks.div_ceil(threads) * mc, m);
+    if let Some((mr, per)) = bands(isa, mr, m, threads).filter(|_| uneven_rows) {
+        let block = mr * MC_STRIPS;
+        return pool.run(threads, &|t: usize| {
+            let band = t * per..((t + 1) * per).min(m);
+            for r0 in band.clone().step_by(block) {
+                block_q16(isa, mr, &a, b, out, r0..(r0 + block).min(band.end), 0..panels, k, n, accumulate);
+            }
+        });
+    }
+    if uneven_rows && !uneven(threads, panels.div_ceil(threads), panels) {
         let per = panels.div_ceil(threads);
         let block = mr * MC_STRIPS;
         pool.run(panels.div_ceil(per), &|t: usize| {
