@@ -186,10 +186,11 @@ fn split(
         let per_group = col_panels.div_ceil(groups);
         let mc = mr * MC_STRIPS;
         return pool.run(threads * groups, &|t: usize| {
-            let (band, g) = (t / groups, t % groups);
-            let panels = g * per_group..((g + 1) * per_group).min(col_panels);
-            for r0 in (band * per..((band + 1) * per).min(m)).step_by(mc) {
-                block(r0..(r0 + mc).min((band + 1) * per).min(m), panels.clone(), mr);
+            let (b, g) = (t / groups, t % groups);
+            let (band, panels) =
+                (b * per..((b + 1) * per).min(m), g * per_group..((g + 1) * per_group).min(col_panels));
+            for r0 in band.clone().step_by(mc) {
+                block(r0..(r0 + mc).min(band.end), panels.clone(), mr);
             }
         });
     }
