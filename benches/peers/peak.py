@@ -1,4 +1,4 @@
-"""The machine's f32 peak as the README states it: a 2048² sgemm in PyTorch (MKL/oneDNN),
+"""The machine's f32 peak as docs/PERFORMANCE.md states it: a 2048² sgemm in PyTorch (MKL/oneDNN),
 median of 10, on 1 and 2 threads.
 
     python benches/peers/peak.py

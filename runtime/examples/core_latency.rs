@@ -2,7 +2,7 @@
 //! threads hand a counter to each other through an atomic in its own line, 200 000 round
 //! trips a run, the median of 9 runs. Threads on one core complex (a shared L3) take ~100 ns;
 //! on two complexes, or two sockets, several times that, and every product whose output the
-//! other thread reads next pays it per line (the 2-thread step follows it: README).
+//! other thread reads next pays it per line (the 2-thread step follows it: docs/PERFORMANCE.md).
 //!
 //! `cargo run --release -p mofusion-runtime --example core_latency`
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -101,7 +101,7 @@ fn loud_diffs(got: &[f32], want: &[f32]) -> (f64, f64, f64) {
 }
 
 /// The f32 front end (feature `f32-fft`: microfft, f32 window, bands and log) on the same
-/// 16 kHz cases as the f64 path: its error against librosa, stated in the README next to the
+/// 16 kHz cases as the f64 path: its error against librosa, stated in docs/FIRMWARE.md next to the
 /// f64 path's. The weak bands of pure tones (far below the peak) are where f32 rounding
 /// shows; within 60 dB of the peak it stays close.
 #[test]

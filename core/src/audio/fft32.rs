@@ -1,7 +1,7 @@
 //! The f32 power spectrum through `microfft` (no_std, f32 only), for targets without f64
 //! hardware (feature `f32-fft`). Its rounding, ≈2e-6 of a window's energy per bin, is what
 //! [`super::fft`] avoids: it lifts the weakest mel bands of a pure tone well away from
-//! librosa in log power (the error is measured and stated in the README, next to the f64
+//! librosa in log power (the error is measured and stated in docs/FIRMWARE.md, next to the f64
 //! path's), while music's loud bands stay close.
 
 use microfft::Complex32;
