@@ -153,7 +153,7 @@ def dump_checkpoint(args):
                          seed, context.double() if context.numel() else None,
                          mask if context.numel() else None)
         model.float()
-        motion = to_positions(traj[-1], mean.double(), std.double(), cfg["joints"])
+        motion = to_positions(traj[-1], mean.double(), std.double(), cfg["joints"], cfg.get("representation"))
         return ({"ddim20.motion": motion.float().contiguous(), "stats.mean": mean.float().contiguous(),
                  "stats.std": std.float().contiguous()}, {"seed": seed, "ddim_steps": 20})
 

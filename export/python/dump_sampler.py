@@ -107,7 +107,7 @@ def main():
         if known is not None:
             known = (known[0].float().double(), known[1])  # the runtime gets the f32 values
         traj, ts = sample(model, cfg, frames, method, seed, context, mask, guidance, known)
-        motion = to_positions(traj[-1], stats["stats.mean"].double(), stats["stats.std"].double(), cfg["joints"])
+        motion = to_positions(traj[-1], stats["stats.mean"].double(), stats["stats.std"].double(), cfg["joints"], cfg.get("representation"))
         tensors = {
             "trajectory": traj.float().contiguous(),
             "timesteps": torch.tensor(ts, dtype=torch.float32),

@@ -26,14 +26,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--data", required=True)
+    p.add_argument("--data", required=True, help="folders of BVH files, comma-separated")
     p.add_argument("--text-encoder", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--model", default=os.path.join(ROOT, "tests/data/reference/tiny-text.safetensors"),
                    help="any text model with 384 input features (the bank is read back, the model unused)")
     p.add_argument("--exe", default=os.path.join(ROOT, "target/release/mofusion-export"))
     a = p.parse_args()
-    clips = load_bvh_folder(a.data, BANDAI_21["names"], 30.0)
+    clips = [c for folder in a.data.split(",") for c in load_bvh_folder(folder, BANDAI_21["names"], 30.0)]
     pairs = sorted({(c["content"], c["style"]) for c in clips})
     pairs += sorted({(MIRRORED_CONTENT[c], s) for c, s in pairs if c in MIRRORED_CONTENT} - set(pairs))
     everything = sorted({s for c, st in pairs for s in sentences(c, st)})

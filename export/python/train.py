@@ -36,13 +36,15 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from mofusion_ref import MoFusionUNet  # noqa: E402
 from mofusion_ref.bandai_text import MIRRORED_CONTENT, sentences  # noqa: E402
 from mofusion_ref.config import BANDAI_21, named_config  # noqa: E402
+from mofusion_ref import representation  # noqa: E402
 from mofusion_ref.data import canonical, load_bvh_folder, mirror, to_channels  # noqa: E402
 from mofusion_ref.rest_pose import rest_offsets  # noqa: E402
 from mofusion_ref.prediction import target, x0_and_eps  # noqa: E402
 
-# Held out from training for evaluation: one clip of each 15-style content (a style it is
-# seen with elsewhere), plus a second walk.
-HELD_OUT = [
+# Held out from training for evaluation. Dataset-1: one clip of each 15-style content (a style
+# it is seen with elsewhere), plus a second walk. Dataset-2 (`held_out`): the last take of
+# every content × style, which the other takes of the same pair are seen with.
+HELD_OUT_1 = [
     "dataset-1_bow_sad_001", "dataset-1_bye_proud_001", "dataset-1_byebye_feminine_001",
     "dataset-1_dash_old_001", "dataset-1_guide_active_001", "dataset-1_run_happy_001",
     "dataset-1_walk_angry_002", "dataset-1_walk_giant_002", "dataset-1_walk-back_childish_001",
@@ -50,9 +52,28 @@ HELD_OUT = [
 ]
 
 
+HELD_OUT = HELD_OUT_1  # the card scripts of the dataset-1 models
+
+
+def held_out(clips):
+    """Names of the held-out clips among `clips`: HELD_OUT_1, and the highest-numbered take of
+    each dataset-2 content × style that has more than one."""
+    out = {c["name"] for c in clips if c["name"] in HELD_OUT_1}
+    takes = {}
+    for c in clips:
+        if c["name"].startswith("dataset-2_"):
+            takes.setdefault((c["content"], c["style"]), []).append(c["name"])
+    for names in takes.values():
+        if len(names) > 1:
+            out.add(max(names))
+    return out
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", required=True, help="folder of BVH files (Bandai-Namco layout)")
+    p.add_argument("--data", required=True, help="folders of BVH files (Bandai-Namco layout), comma-separated")
+    p.add_argument("--representation", choices=["root-positions", "root-velocity"], default="root-velocity",
+                   help="motion channels (docs/MODEL.md): today's absolute root, or velocity + heading + contacts")
     p.add_argument("--out", required=True)
     p.add_argument("--conditioning", choices=["none", "text", "audio"], default="text")
     p.add_argument("--features", help="text features (text_features.py) for --conditioning text, "
@@ -78,6 +99,8 @@ def parse_args(argv=None):
     p.add_argument("--lambda-a", type=float, default=1.0)
     p.add_argument("--lambda-m", type=float, default=1.0)
     p.add_argument("--lambda-v", type=float, default=10.0)
+    # foot-contact consistency: a contact joint the model calls planted does not move (m^2 per frame^2)
+    p.add_argument("--lambda-fc", type=float, default=100.0)
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -97,6 +120,12 @@ def make_config(a, stats_channels):
     cfg["diffusion"]["prediction"] = a.prediction
     cfg["level0_skip"] = not a.no_level0_skip
     cfg["diffusion"]["cond_dropout"] = a.cond_dropout
+    if a.representation == "root-velocity":
+        names = cfg["skeleton"]["names"]
+        cfg["representation"] = {"kind": "root-velocity",
+                                 "hips": [names.index("UpperLeg_L"), names.index("UpperLeg_R")],
+                                 "contacts": [names.index(n) for n in representation.CONTACT_JOINTS]}
+        cfg["channels"] = representation.channels_of(cfg)
     assert cfg["channels"] == stats_channels
     return cfg
 
@@ -104,13 +133,19 @@ def make_config(a, stats_channels):
 class Windows:
     """Random training windows [window, C] in normalised channels, with their condition."""
 
-    def __init__(self, clips, window, skeleton, rng, texts=None):
+    def __init__(self, clips, window, skeleton, rng, texts=None, contacts=None):
         """`texts`: text features by sentence, or [`MusicFeatures`] (then the condition of a
-        window is its clip's music over the window's time)."""
+        window is its clip's music over the window's time). `contacts`: the contact joints'
+        indices for `root-velocity` channels (each clip then has its labels, "contacts"), or
+        None for `root-positions`."""
         self.clips, self.window, self.rng, self.texts = clips, window, rng, texts
         names = skeleton["names"]
         self.lh, self.rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
         self.mirror_map = skeleton["mirror"]
+        self.contacts = contacts
+        if contacts is not None:
+            # a mirrored window's contact columns follow its joints
+            self.contact_mirror = [contacts.index(self.mirror_map[j]) for j in contacts]
         lengths = np.array([max(len(c["positions"]) - window + 1, 1) for c in clips], float)
         self.weights = lengths / lengths.sum()  # every window start equally likely
 
@@ -118,6 +153,16 @@ class Windows:
         pos = clip["positions"][start:start + self.window]
         if len(pos) < self.window:  # a short clip holds its last pose
             pos = np.concatenate([pos, np.repeat(pos[-1:], self.window - len(pos), 0)])
+        if self.contacts is not None:
+            con = clip["contacts"][start:start + self.window]
+            if len(con) < self.window:
+                con = np.concatenate([con, np.repeat(con[-1:], self.window - len(con), 0)])
+            end = start + self.window
+            nxt = clip["positions"][end] if end < len(clip["positions"]) else None
+            if mirrored:
+                pos, con = mirror(pos, self.mirror_map), con[:, self.contact_mirror]
+                nxt = None if nxt is None else mirror(nxt[None], self.mirror_map)[0]
+            return representation.encode(pos, con, self.lh, self.rh, nxt)
         w = canonical(pos, self.lh, self.rh)
         if mirrored:
             w = mirror(w, self.mirror_map)
@@ -199,6 +244,8 @@ class Kinematics:
     def __init__(self, cfg, mean, std):
         sk = cfg["skeleton"]
         self.J = cfg["joints"]
+        rep = cfg.get("representation", {"kind": "root-positions"})
+        self.contacts = rep.get("contacts")
         self.mean, self.std = mean, std
         self.child = torch.arange(1, self.J)
         self.parent = torch.tensor(sk["parents"][1:])
@@ -207,6 +254,8 @@ class Kinematics:
         self.mirror_bone = torch.tensor([mirror_[j] - 1 for j in range(1, self.J)])
 
     def positions(self, x):
+        if self.contacts is not None:
+            return representation.decode(x * self.std + self.mean, self.J, len(self.contacts))[0]
         m = (x * self.std + self.mean).view(x.shape[0], x.shape[1], self.J, 3)
         root = m[:, :, :1]
         return torch.cat([root, m[:, :, 1:] + root], dim=2)
@@ -222,7 +271,15 @@ class Kinematics:
         l_m = ((p - q) ** 2).sum(-1).mean(dim=(1, 2))
         dv = (p[:, 1:] - p[:, :-1]) - (q[:, 1:] - q[:, :-1])
         l_v = (dv ** 2).sum(-1).mean(dim=(1, 2))
-        return l_s, l_a, l_m, l_v
+        l_fc = torch.zeros_like(l_v)
+        if self.contacts is not None:
+            # EDGE's foot-contact term: where the model's own x0_hat calls a joint planted, its
+            # velocity is pushed to zero (the mask is not differentiated)
+            planted = (representation.decode(x0_hat * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5)
+            foot = p[:, :, self.contacts]
+            fv = ((foot[:, 1:] - foot[:, :-1]) ** 2).sum(-1)
+            l_fc = (fv * planted[:, :-1].detach()).mean(dim=(1, 2))
+        return l_s, l_a, l_m, l_v, l_fc
 
 
 def lr_at(step, a):
@@ -240,11 +297,12 @@ def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
     pred = a.prediction
     l_da = ((out - target(pred, x0, eps, ab)) ** 2).mean(dim=(1, 2))
     x0_hat, _ = x0_and_eps(pred, out, x_t, ab)
-    l_s, l_a, l_m, l_v = kin.losses(x0_hat, x0)
-    kinematic = l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v
+    l_s, l_a, l_m, l_v, l_fc = kin.losses(x0_hat, x0)
+    kinematic = l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v + a.lambda_fc * l_fc
     w = 0.0 if a.no_kinematic else ab[:, 0, 0]
     total = (l_da + w * kinematic).mean()
-    parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean()}
+    parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean(),
+             "l_fc": l_fc.mean()}
     return total, parts, l_da
 
 
@@ -253,21 +311,32 @@ def main(argv=None):
     torch.set_num_threads(a.threads)
     os.makedirs(a.out, exist_ok=True)
     names = BANDAI_21["names"]
-    clips = [c for c in load_bvh_folder(a.data, names, 30.0)]
-    train = [c for c in clips if c["name"] not in HELD_OUT]
-    held = [c for c in clips if c["name"] in HELD_OUT]
-    assert len(held) == len(HELD_OUT), "a held-out clip is missing from --data"
+    clips = [c for folder in a.data.split(",") for c in load_bvh_folder(folder, names, 30.0)]
+    held_names = held_out(clips)
+    train = [c for c in clips if c["name"] not in held_names]
+    held = [c for c in clips if c["name"] in held_names]
+    if any(c["name"].startswith("dataset-1_") for c in clips):
+        assert set(HELD_OUT_1) <= held_names, "a held-out clip of dataset-1 is missing from --data"
+    contacts = None
+    if a.representation == "root-velocity":
+        contacts = [names.index(n) for n in representation.CONTACT_JOINTS]
+        planted = representation.planted_heights(train, contacts)
+        for c in clips:
+            c["contacts"] = representation.contact_labels(c["positions"], contacts, planted, 30.0)
     texts = {"text": lambda: load_features(a.features), "audio": lambda: MusicFeatures(a.features),
              "none": lambda: None}[a.conditioning]()
 
     # statistics of the training windows (both mirror images), seeded
     stat_rng = np.random.default_rng(12345)
-    sampler = Windows(train, a.window, BANDAI_21, stat_rng)
+    sampler = Windows(train, a.window, BANDAI_21, stat_rng, contacts=contacts)
     sample = np.stack([sampler.window_of(c, s, m) for c in train
                        for s in range(0, max(len(c["positions"]) - a.window, 0) + 1, 15) for m in (0, 1)])
     flat = sample.reshape(-1, sample.shape[-1])
     mean = torch.tensor(flat.mean(0), dtype=torch.float32)
-    std = torch.tensor(np.maximum(flat.std(0), 1e-2), dtype=torch.float32)
+    # a floor keeps near-constant channels from being blown up; per-frame root velocities and
+    # heading changes are small numbers by nature and get a lower one
+    floor = 1e-2 if contacts is None else 1e-3
+    std = torch.tensor(np.maximum(flat.std(0), floor), dtype=torch.float32)
     cfg = make_config(a, flat.shape[-1])
     cfg["skeleton"]["offsets"] = rest_offsets(clips, cfg["skeleton"])  # the BVH writer's rest pose
     with open(os.path.join(a.out, "config.json"), "w") as f:
@@ -287,7 +356,7 @@ def main(argv=None):
 
     data_rng = np.random.default_rng(a.seed)
     gen = torch.Generator().manual_seed(a.seed)
-    windows = Windows(train, a.window, BANDAI_21, data_rng, texts)
+    windows = Windows(train, a.window, BANDAI_21, data_rng, texts, contacts)
     step, best, elapsed_before = 0, float("inf"), 0.0
     last = os.path.join(a.out, "last.pt")
     if a.resume and os.path.exists(last):
@@ -305,7 +374,7 @@ def main(argv=None):
 
     # fixed held-out windows and noise, for the validation loss by t
     val_rng = np.random.default_rng(999)
-    val_windows = Windows(held, a.window, BANDAI_21, val_rng, texts)
+    val_windows = Windows(held, a.window, BANDAI_21, val_rng, texts, contacts)
     val = [val_windows.draw() for _ in range(64)]
     val_x0 = (torch.tensor(np.stack([v[0] for v in val]), dtype=torch.float32) - mean) / std
     val_sent = [v[1] for v in val]
@@ -323,7 +392,8 @@ def main(argv=None):
     new_log = not (a.resume and os.path.exists(log_path))
     log = open(log_path, "w" if new_log else "a", newline="")
     writer = csv.writer(log)
-    cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "val", "val_t0", "val_t250", "val_t500", "val_t750", "val_l_s", "val_l_m"]
+    cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0", "val_t250",
+            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc"]
     if new_log:
         writer.writerow(cols)
     start = time.time()
@@ -365,9 +435,9 @@ def main(argv=None):
             v, vparts, bins = validate()
             minutes = (elapsed_before + time.time() - start) / 60
             writer.writerow([step, f"{minutes:.2f}", f"{lr_at(step, a):.3g}"]
-                            + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v")]
+                            + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc")]
                             + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
-                            + [f"{vparts['l_s'].item():.4g}", f"{vparts['l_m'].item():.4g}"])
+                            + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")])
             log.flush()
             print(f"step {step} {minutes:.1f} min loss {running['loss'] / n:.4f} val {v:.4f} "
                   + " ".join(f"{k}={bins[k]:.3f}" for k in bins), flush=True)

@@ -19,6 +19,15 @@ VERBS = {
     "kick": "kicks",
     "slash": "slashes with a sword",
     "dance-short": "dances",
+    # dataset-2
+    "walk-turn-left": "walks and turns left",
+    "walk-turn-right": "walks and turns right",
+    "wave-both-hands": "waves both hands",
+    "wave-left-hand": "waves the left hand",
+    "wave-right-hand": "waves the right hand",
+    "raise-up-both-hands": "raises both hands",
+    "raise-up-left-hand": "raises the left hand",
+    "raise-up-right-hand": "raises the right hand",
 }
 
 # style: (adverbial phrase, adjective phrase for "a … person")
@@ -38,10 +47,17 @@ STYLES = {
     "musical": ("like a musical performer", "a theatrical"),
     "giant": ("like a giant", "a giant"),
     "chimpira": ("like a thug", "a thuggish"),
+    # dataset-2 (its `normal`, `active` and `feminine` are dataset-1's)
+    "elderly": ("like an elderly person", "an elderly"),
+    "exhausted": ("exhaustedly", "an exhausted"),
+    "masculine": ("in a masculine way", "a masculine"),
+    "youthful": ("youthfully", "a youthful"),
 }
 
 # Mirroring a clip (augmentation) turns these contents into each other.
-MIRRORED_CONTENT = {"walk-left": "walk-right", "walk-right": "walk-left"}
+_PAIRS = [("walk-left", "walk-right"), ("walk-turn-left", "walk-turn-right"),
+          ("wave-left-hand", "wave-right-hand"), ("raise-up-left-hand", "raise-up-right-hand")]
+MIRRORED_CONTENT = {**{a: b for a, b in _PAIRS}, **{b: a for a, b in _PAIRS}}
 
 
 def sentences(content, style):

@@ -15,6 +15,7 @@ import glob
 import json
 import os
 import pickle
+import re
 
 import numpy as np
 
@@ -43,7 +44,9 @@ def _labels(root):
         if not os.path.exists(path):
             return None
         with open(path) as f:
-            out[key] = [line.strip().replace("dataset-1_", "") for line in f if line.strip()]
+            # names carry the data set's prefix (`dataset-1_walk`, `dataset-2_walk`): the bare
+            # name is the label, so both sets share their common contents and styles
+            out[key] = [re.sub(r"^dataset-\d+_", "", line.strip()) for line in f if line.strip()]
     return out
 
 

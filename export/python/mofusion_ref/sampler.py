@@ -89,9 +89,15 @@ def sample(model, cfg, frames, method, seed, context=None, mask=None, guidance=1
     return torch.stack(traj), ts
 
 
-def to_positions(x0, mean, std, joints):
-    """Normalised [frames, C] -> absolute joint positions [frames, J, 3] in metres: joint 0 is
-    the root's position, the others are stored relative to it."""
+def to_positions(x0, mean, std, joints, representation=None):
+    """Normalised [frames, C] -> absolute joint positions [frames, J, 3] in metres. For
+    `root-positions` (the default) joint 0 is the root's position, the others are stored
+    relative to it; `root-velocity` is integrated from the origin facing +z
+    (representation.decode)."""
+    if representation is not None and representation["kind"] == "root-velocity":
+        from .representation import decode
+
+        return decode((x0 * std + mean)[None], joints, len(representation["contacts"]))[0][0]
     m = (x0 * std + mean).view(-1, joints, 3)
     root = m[:, :1, :]
     return torch.cat([root, m[:, 1:, :] + root], dim=1)
