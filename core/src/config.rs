@@ -83,6 +83,35 @@ pub enum BetaSchedule {
     Linear,
 }
 
+/// How a frame of motion is laid out in channels (`docs/MODEL.md`, "Motion channels").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(rename_all = "kebab-case"))]
+pub enum RepresentationKind {
+    /// The root's position, then every other joint relative to it: 3J channels.
+    #[default]
+    RootPositions,
+    /// The root's planar velocity and heading change in its own heading frame and its
+    /// height, every other joint relative to the root in that frame, then one contact channel
+    /// per contact joint: 4 + 3(J−1) + K channels.
+    RootVelocity,
+}
+
+/// The most contact joints a `root-velocity` representation may name.
+pub const MAX_CONTACTS: usize = 8;
+
+/// `representation.*` (absent: `root-positions`).
+#[derive(Clone, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
+pub struct Representation {
+    pub kind: RepresentationKind,
+    /// The left and right hip joints whose line gives a frame's heading (`root-velocity`).
+    #[cfg_attr(feature = "serde", serde(default, skip_serializing_if = "Option::is_none"))]
+    pub hips: Option<[usize; 2]>,
+    /// The joints whose floor contact the model predicts (`root-velocity`), in channel order.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub contacts: heapless::Vec<usize, MAX_CONTACTS>,
+}
+
 /// `diffusion.*`
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
@@ -101,8 +130,11 @@ pub struct DiffusionConfig {
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(Serialize, Deserialize), serde(deny_unknown_fields))]
 pub struct Config {
-    /// Motion channels C = 3 × joints.
+    /// Motion channels C: 3J for `root-positions`, 4 + 3(J−1) + K for `root-velocity`.
     pub channels: usize,
+    /// The layout of the channels.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub representation: Representation,
     /// Width of level 0 and of the time embedding.
     pub dim: usize,
     /// Level widths are `dim × mults[l]`; `mults.len()` levels, `mults.len() - 1` downsamplings.
@@ -174,9 +206,19 @@ impl Config {
         self.dim * self.mults[level]
     }
 
-    /// Joints J = C / 3.
+    /// Joints J: C / 3, or (C − 4 − K) / 3 + 1 for `root-velocity`.
     pub fn joints(&self) -> usize {
-        self.channels / 3
+        match self.representation.kind {
+            RepresentationKind::RootPositions => self.channels / 3,
+            RepresentationKind::RootVelocity => {
+                self.channels.saturating_sub(4 + self.representation.contacts.len()) / 3 + 1
+            }
+        }
+    }
+
+    /// The contact joints whose channels the model predicts (none for `root-positions`).
+    pub fn contacts(&self) -> &[usize] {
+        &self.representation.contacts
     }
 
     /// The frame count must be a multiple of this (2^(L−1)).
@@ -235,6 +277,7 @@ impl Config {
         let _ = encoder.push_str("all-MiniLM-L6-v2");
         Config {
             channels: 63,
+            representation: Representation::default(),
             dim: 8,
             mults,
             kernel: 5,
@@ -267,8 +310,43 @@ impl Config {
     /// Check every field; the error names the first one out of range.
     pub fn validate(&self) -> Result<(), Error> {
         let c = self.channels;
-        if c == 0 || !c.is_multiple_of(3) || c > 3 * 1024 {
-            return Err(bad("channels", "must be 3 × joints, 1 to 1024 joints", c as f64));
+        let rep = &self.representation;
+        match rep.kind {
+            RepresentationKind::RootPositions => {
+                if c == 0 || !c.is_multiple_of(3) || c > 3 * 1024 {
+                    return Err(bad("channels", "must be 3 × joints, 1 to 1024 joints", c as f64));
+                }
+                if rep.hips.is_some() || !rep.contacts.is_empty() {
+                    return Err(bad("representation", "root-positions has no hips or contacts", 0.0));
+                }
+            }
+            RepresentationKind::RootVelocity => {
+                let k = rep.contacts.len();
+                let rest = c.checked_sub(4 + k);
+                if rest.is_none_or(|r| r < 3 || !r.is_multiple_of(3) || r > 3 * 1023) {
+                    return Err(bad(
+                        "channels",
+                        "root-velocity needs 4 + 3 × (joints − 1) + contacts channels, 2 to 1024 joints",
+                        c as f64,
+                    ));
+                }
+                let joints = self.joints();
+                let Some([l, r]) = rep.hips else {
+                    return Err(bad("representation.hips", "root-velocity needs the left and right hip joints", 0.0));
+                };
+                if l == 0 || r == 0 || l >= joints || r >= joints || l == r {
+                    return Err(bad("representation.hips", "must be two different non-root joints", l.max(r) as f64));
+                }
+                for (i, &j) in rep.contacts.iter().enumerate() {
+                    if j >= joints || rep.contacts[..i].contains(&j) {
+                        return Err(bad(
+                            "representation.contacts",
+                            "must be different joints of the skeleton",
+                            j as f64,
+                        ));
+                    }
+                }
+            }
         }
         if self.dim < 4 || !self.dim.is_multiple_of(2) || self.dim > 8192 {
             return Err(bad("dim", "must be even and in 4..=8192", self.dim as f64));

@@ -7,7 +7,8 @@ use super::json::{JsonError, Value};
 use crate::audio::mel::{LogFloor, PadMode, Slaney, Window};
 use crate::audio::MelConfig;
 use crate::config::{
-    BetaSchedule, Conditioning, ConditioningConfig, Config, DiffusionConfig, Prediction, TextConfig, MAX_LEVELS,
+    BetaSchedule, Conditioning, ConditioningConfig, Config, DiffusionConfig, Prediction, Representation,
+    RepresentationKind, TextConfig, MAX_CONTACTS, MAX_LEVELS,
 };
 use crate::error::Error;
 
@@ -97,6 +98,48 @@ fn conditioning(v: Value) -> Result<ConditioningConfig, Error> {
         context_dim: context.take("conditioning.context_dim")?,
         tokens_per_second: tps.take("conditioning.tokens_per_second")?,
     })
+}
+
+/// Joint indices of a JSON array, at most `N`.
+fn indices<const N: usize>(path: &'static str, v: Value) -> Result<heapless::Vec<usize, N>, Error> {
+    let mut out = heapless::Vec::new();
+    v.items(|x| {
+        let j = int(path, x)?;
+        out.push(j).or(wrong(path, "has more entries than this runtime supports"))
+    })
+    .map_err(|e: Error| match e {
+        Error::File { .. } => Error::Config { field: path, reason: "must be an array of joint indices", value: 0.0 },
+        e => e,
+    })?;
+    Ok(out)
+}
+
+fn representation(v: Value) -> Result<Representation, Error> {
+    let mut r = Representation::default();
+    let mut kind = Slot(None);
+    let fields =
+        [("kind", "representation.kind"), ("hips", "representation.hips"), ("contacts", "representation.contacts")];
+    each(v, "representation", &fields, &[], |p, x| {
+        match p {
+            "representation.kind" => {
+                kind.0 = Some(
+                    [RepresentationKind::RootPositions, RepresentationKind::RootVelocity]
+                        [one_of(p, x, &["root-positions", "root-velocity"])?],
+                )
+            }
+            "representation.hips" => {
+                let h = indices::<2>(p, x)?;
+                if h.len() != 2 {
+                    return wrong(p, "must be [left, right]");
+                }
+                r.hips = Some([h[0], h[1]]);
+            }
+            _ => r.contacts = indices::<MAX_CONTACTS>(p, x)?,
+        }
+        Ok(())
+    })?;
+    r.kind = kind.take("representation.kind")?;
+    Ok(r)
 }
 
 fn diffusion(v: Value) -> Result<DiffusionConfig, Error> {
@@ -226,7 +269,7 @@ pub fn from_json(json: &[u8]) -> Result<Config, Error> {
         value: e.at as f64,
     })?;
     let mut c = Config::tiny(Conditioning::None);
-    let mut seen = [false; 15];
+    let mut seen = [false; 16];
     let fields = [
         ("channels", "channels"),
         ("dim", "dim"),
@@ -243,9 +286,11 @@ pub fn from_json(json: &[u8]) -> Result<Config, Error> {
         ("audio", "audio"),
         ("text", "text"),
         ("diffusion", "diffusion"),
+        ("representation", "representation"),
     ];
     c.level0_skip = false;
     seen[6] = true; // level0_skip defaults to false
+    seen[15] = true; // representation defaults to root-positions
     each(v, "(top level)", &fields, &FILE_KEYS, |p, x| {
         let i = fields.iter().position(|(_, q)| *q == p).unwrap_or(0);
         seen[i] = true;
@@ -278,7 +323,8 @@ pub fn from_json(json: &[u8]) -> Result<Config, Error> {
             11 => c.conditioning = conditioning(x)?,
             12 => c.audio = audio(x)?,
             13 => c.text = text(x)?,
-            _ => c.diffusion = diffusion(x)?,
+            14 => c.diffusion = diffusion(x)?,
+            _ => c.representation = representation(x)?,
         }
         Ok(())
     })?;
