@@ -19,6 +19,9 @@ pub const INT8_VS_REFERENCE: Tolerance = Tolerance { name: "int8 weights vs PyTo
 /// A whole sampler trajectory (every intermediate x_t and the final motion) against the
 /// float64 PyTorch sampler fed the same noise.
 pub const SAMPLER_VS_REFERENCE: Tolerance = Tolerance { name: "sampler vs PyTorch float64", nmse: 1e-8 };
+/// Motion channels ↔ positions (`mofusion_core::motion`) against the numpy/PyTorch float64
+/// reference of `mofusion_ref/representation.py`: f32 rounding only.
+pub const MOTION_CHANNELS_VS_REFERENCE: Tolerance = Tolerance { name: "motion channels vs float64", nmse: 1e-10 };
 /// all-MiniLM-L6-v2's token features with int8 weights: its outlier channels put per-channel
 /// int8 at 5e-3 NMSE (`tests/tests/text_encoder.rs`), far from the denoiser's 5e-4.
 pub const MINILM_INT8: Tolerance = Tolerance { name: "MiniLM int8 vs transformers", nmse: 1e-2 };

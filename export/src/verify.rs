@@ -7,7 +7,7 @@ use crate::convert::WeightType;
 use crate::tolerance::{for_weight_type, WeightTolerance};
 use crate::vectors::Vectors;
 use mofusion_core::diffusion::{sample, Method, NoTrace, Sampling};
-use mofusion_core::motion::to_positions;
+use mofusion_core::motion::decode;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Context, Plan, Probe, Rng, Spacing};
 use mofusion_runtime::{Model, Threaded};
@@ -243,8 +243,9 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
             };
             let mut x = vec![0.0f32; frames * cfg.channels];
             sample(&unet, cx, &mut ws, frames, &s, &mut Rng::new(seed), &mut x, &mut NoTrace)?;
-            let mut p = vec![0.0f32; x.len()];
-            to_positions(&x, model.stats_mean(), model.stats_std(), &mut p)?;
+            let mut p = vec![0.0f32; frames * 3 * cfg.joints()];
+            let mut contacts = vec![0.0f32; frames * cfg.contacts().len()];
+            decode(cfg, &x, model.stats_mean(), model.stats_std(), &mut p, &mut contacts)?;
             if want.len() != p.len() {
                 return Err(VerifyError::Shape { what: "ddim20.motion".into(), got: p.len(), want: want.len() });
             }

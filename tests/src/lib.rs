@@ -11,13 +11,20 @@ pub fn reference_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/reference")
 }
 
+/// The committed motion-channel vectors (`export/python/dump_representation.py`).
+pub fn representation_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/representation")
+}
+
 /// The committed sampler vectors (`export/python/dump_sampler.py`).
 pub fn sampler_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sampler")
 }
 
 /// The one table of named tolerances, NMSE and max-abs, and the layer-collecting probe.
-pub use mofusion_export::tolerance::{max_abs, nmse, Tolerance, F32_VS_REFERENCE, SAMPLER_VS_REFERENCE};
+pub use mofusion_export::tolerance::{
+    max_abs, nmse, Tolerance, F32_VS_REFERENCE, MOTION_CHANNELS_VS_REFERENCE, SAMPLER_VS_REFERENCE,
+};
 pub use mofusion_export::vectors::Vectors;
 pub use mofusion_export::verify::Collect;
 

@@ -311,7 +311,7 @@ fn stream_chunks_of_the_trained_model_join_without_a_seam() {
         positions.extend_from_slice(&chunk[..r.len() * c]);
     }
     assert_eq!(starts, vec![0, 39, 69, 99, 129]);
-    let out = Motion { fps: 30.0, frames: 159, joints: c / 3, positions };
+    let out = Motion { fps: 30.0, frames: 159, joints: c / 3, positions, contact_joints: vec![], contacts: vec![] };
     let mut all: Vec<f32> = (2..159).map(|f| velocity_change(&out, f)).collect();
     all.sort_by(f32::total_cmp);
     let p95 = all[all.len() * 95 / 100];

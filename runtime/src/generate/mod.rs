@@ -10,8 +10,9 @@ pub use windows::{windows, Window, Windows};
 
 use crate::model::Model;
 use crate::prepack::Backend;
+use mofusion_core::config::RepresentationKind;
 use mofusion_core::diffusion::{sample, Known, Sampling, Trace};
-use mofusion_core::motion::{channel_mask, from_positions, to_positions, Heading};
+use mofusion_core::motion::{decode, encode, Heading};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
@@ -52,16 +53,20 @@ pub struct Generator<'m> {
     window: usize,
     overlap: usize,
     max_frames: usize,
-    // reused per call
+    // reused per call: a window's channels `[frames, C]`, positions `[frames, J, 3]`,
+    // joint mask `[frames, J]` and contacts `[frames, K]`; the whole motion's likewise
     x: Vec<f32>,
     window_pos: Vec<f32>,
+    window_joints: Vec<bool>,
     window_x0: Vec<f32>,
     window_mask: Vec<bool>,
+    window_contacts: Vec<f32>,
     motion_pos: Vec<f32>,
-    motion_mask: Vec<bool>,
+    motion_joints: Vec<bool>,
     output: Vec<f32>,
-    /// The hip joints a window's facing is measured from (the first left/right pair among
-    /// the root's children), if the skeleton has one.
+    contacts: Vec<f32>,
+    /// The hip joints a window's facing is measured from (the representation's, or the first
+    /// left/right pair among the root's children), if the skeleton has one.
     hips: Option<(usize, usize)>,
 }
 
@@ -88,7 +93,10 @@ impl<'m> Generator<'m> {
         let plan = plan(cfg, window, guided)?;
         let unet = model.unet()?;
         let sk = &model.config.file.skeleton;
-        let hips = (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j]));
+        let hips = match cfg.representation.hips {
+            Some([l, r]) => Some((l, r)),
+            None => (1..sk.parents.len()).find(|&j| sk.parents[j] == 0 && sk.mirror[j] > j).map(|j| (j, sk.mirror[j])),
+        };
         Ok(Generator {
             model,
             cx: cx.for_model(model),
@@ -100,11 +108,14 @@ impl<'m> Generator<'m> {
             max_frames,
             x: Vec::new(),
             window_pos: Vec::new(),
+            window_joints: Vec::new(),
             window_x0: Vec::new(),
             window_mask: Vec::new(),
+            window_contacts: Vec::new(),
             motion_pos: Vec::new(),
-            motion_mask: Vec::new(),
+            motion_joints: Vec::new(),
             output: Vec::new(),
+            contacts: Vec::new(),
             hips,
         })
     }
@@ -116,10 +127,20 @@ impl<'m> Generator<'m> {
 
     /// Bytes held: the workspace and the motion buffers' reserved room.
     pub fn memory_bytes(&self) -> usize {
-        let floats = [&self.buf, &self.x, &self.window_pos, &self.window_x0, &self.motion_pos, &self.output];
+        let floats = [
+            &self.buf,
+            &self.x,
+            &self.window_pos,
+            &self.window_x0,
+            &self.window_contacts,
+            &self.motion_pos,
+            &self.output,
+            &self.contacts,
+        ];
         4 * floats.iter().map(|v| v.capacity()).sum::<usize>()
             + self.window_mask.capacity()
-            + self.motion_mask.capacity()
+            + self.window_joints.capacity()
+            + self.motion_joints.capacity()
     }
 
     pub fn window_frames(&self) -> usize {
@@ -141,9 +162,17 @@ impl<'m> Generator<'m> {
         progress: &mut dyn FnMut(Progress),
     ) -> Result<Motion, GenerateError> {
         let cfg = self.model.core_config();
-        let mut positions = vec![0.0f32; req.frames.saturating_mul(cfg.channels).min(self.max_frames * cfg.channels)];
+        let pc = 3 * cfg.joints();
+        let mut positions = vec![0.0f32; req.frames.saturating_mul(pc).min(self.max_frames * pc)];
         self.generate_into(req, &mut positions, progress)?;
-        Ok(Motion { fps: cfg.fps, frames: req.frames, joints: cfg.joints(), positions })
+        Ok(Motion {
+            fps: cfg.fps,
+            frames: req.frames,
+            joints: cfg.joints(),
+            positions,
+            contact_joints: cfg.contacts().to_vec(),
+            contacts: self.contacts.clone(),
+        })
     }
 
     /// [`Generator::generate_with`] into `out` (`[frames, joints, 3]`, metres, exactly that
@@ -155,11 +184,11 @@ impl<'m> Generator<'m> {
         progress: &mut dyn FnMut(Progress),
     ) -> Result<(), GenerateError> {
         let mut st = self.begin(req)?;
-        let c = self.model.core_config().channels;
-        if out.len() != req.frames * c {
+        let j = self.model.core_config().joints();
+        if out.len() != req.frames * 3 * j {
             return refuse(
                 "out",
-                format!("{} values; {} frames of {} joints need {}", out.len(), req.frames, c / 3, req.frames * c),
+                format!("{} values; {} frames of {j} joints need {}", out.len(), req.frames, req.frames * 3 * j),
             );
         }
         while st.next < st.windows.count() {
@@ -171,16 +200,26 @@ impl<'m> Generator<'m> {
 
     /// Room for requests of up to `frames` frames, so that later calls allocate nothing.
     pub fn reserve(&mut self, frames: usize) {
-        let c = self.model.core_config().channels;
-        let n = self.window * c;
-        for v in [&mut self.x, &mut self.window_pos, &mut self.window_x0] {
-            v.reserve(n.saturating_sub(v.len()));
-        }
-        self.window_mask.reserve(n.saturating_sub(self.window_mask.len()));
-        for v in [&mut self.motion_pos, &mut self.output] {
-            v.reserve((frames * c).saturating_sub(v.len()));
-        }
-        self.motion_mask.reserve((frames * c).saturating_sub(self.motion_mask.len()));
+        let cfg = self.model.core_config();
+        let (c, j, k, w) = (cfg.channels, cfg.joints(), cfg.contacts().len(), self.window);
+        let grow = |v: &mut Vec<f32>, n: usize| v.reserve(n.saturating_sub(v.len()));
+        grow(&mut self.x, w * c);
+        grow(&mut self.window_x0, w * c);
+        grow(&mut self.window_pos, w * 3 * j);
+        grow(&mut self.window_contacts, w * k);
+        grow(&mut self.motion_pos, frames * 3 * j);
+        grow(&mut self.output, frames * 3 * j);
+        grow(&mut self.contacts, frames * k);
+        self.window_mask.reserve((w * c).saturating_sub(self.window_mask.len()));
+        self.window_joints.reserve((w * j).saturating_sub(self.window_joints.len()));
+        self.motion_joints.reserve((frames * j).saturating_sub(self.motion_joints.len()));
+    }
+
+    /// The contact channels of the last motion generated, `[frames, K]` for the contact
+    /// joints of `Config::contacts` (1 planted, 0 not: the model's value, unrounded); empty
+    /// for a model without them.
+    pub fn contacts(&self) -> &[f32] {
+        &self.contacts
     }
 
     /// The most frames one chunk of a [`Stream`] can hold (the window).
@@ -199,7 +238,7 @@ impl<'m> Generator<'m> {
     /// Check `req` and prepare its known parts and the output.
     pub(crate) fn begin(&mut self, req: &Request) -> Result<StreamState, GenerateError> {
         let cfg = self.model.core_config();
-        let (c, joints) = (cfg.channels, cfg.joints());
+        let (pc, joints) = (3 * cfg.joints(), cfg.joints());
         let frames = req.frames;
         if frames == 0 {
             return refuse("frames", "a motion needs at least one frame");
@@ -217,7 +256,9 @@ impl<'m> Generator<'m> {
         self.prepare_known(req, frames, joints)?;
         // the motion in metres, absolute, filled window by window
         self.output.clear();
-        self.output.resize(frames * c, 0.0);
+        self.output.resize(frames * pc, 0.0);
+        self.contacts.clear();
+        self.contacts.resize(frames * cfg.contacts().len(), 0.0);
         let windows = Windows { frames, window: self.window, overlap: self.overlap, multiple: cfg.frame_multiple() };
         Ok(StreamState { rng: Rng::new(req.seed), next: 0, emitted: 0, windows })
     }
@@ -230,7 +271,8 @@ impl<'m> Generator<'m> {
         progress: &mut dyn FnMut(Progress),
     ) -> Result<(), GenerateError> {
         let cfg = self.model.core_config();
-        let c = cfg.channels;
+        let (c, joints, k) = (cfg.channels, cfg.joints(), cfg.contacts().len());
+        let pc = 3 * joints;
         let (mean, std) = (self.model.stats_mean(), self.model.stats_std());
         let cx = &*self.cx;
         let plan = self.plan.clone();
@@ -241,56 +283,73 @@ impl<'m> Generator<'m> {
         };
         let wi = st.next;
         let w = st.windows.get(wi);
-        let (n, len) = (w.padded * c, w.len * c);
         // known parts of this window in metres: the request's, then the held overlap
         self.window_pos.clear();
-        self.window_pos.resize(n, 0.0);
-        self.window_mask.clear();
-        self.window_mask.resize(n, false);
-        let range = w.start * c..w.start * c + len;
-        self.window_pos[..len].copy_from_slice(&self.motion_pos[range.clone()]);
-        self.window_mask[..len].copy_from_slice(&self.motion_mask[range.clone()]);
+        self.window_pos.resize(w.padded * pc, 0.0);
+        self.window_joints.clear();
+        self.window_joints.resize(w.padded * joints, false);
+        let range = w.start * pc..(w.start + w.len) * pc;
+        self.window_pos[..w.len * pc].copy_from_slice(&self.motion_pos[range.clone()]);
+        self.window_joints[..w.len * joints]
+            .copy_from_slice(&self.motion_joints[w.start * joints..(w.start + w.len) * joints]);
         // the overlap with the previous window: its first half is held by the mask (and kept
         // as the previous window made it), its second half generated anew and cross-faded from
         // the previous window's frames
         let hold = w.held.div_ceil(2);
         if hold > 0 {
-            let held = w.start * c..(w.start + hold) * c;
-            self.window_pos[..hold * c].copy_from_slice(&self.output[held]);
-            self.window_mask[..hold * c].fill(true);
+            self.window_pos[..hold * pc].copy_from_slice(&self.output[w.start * pc..(w.start + hold) * pc]);
+            self.window_joints[..hold * joints].fill(true);
         }
-        // the model knows windows that start at the origin facing +z: move the known frames
-        // there (from the first frame whose root is known), and the result back
-        let heading = heading_of_window(&self.window_pos, &self.window_mask, self.hips, c, w.len);
-        if let Some(h) = &heading {
-            h.to_local(&mut self.window_pos[..len]);
-        }
-        let any_known = self.window_mask.iter().any(|&m| m);
-        self.window_x0.clear();
-        self.window_x0.resize(n, 0.0);
-        if any_known {
-            from_positions(&self.window_pos, mean, std, &mut self.window_x0)?;
-            for (x, &m) in self.window_x0.iter_mut().zip(&self.window_mask) {
-                if !m {
-                    *x = 0.0;
-                }
+        // where the window's known frames stand in the world
+        let mut anchor = anchor_of_window(&self.window_pos, &self.window_joints, self.hips, joints, w.len);
+        let velocity = cfg.representation.kind == RepresentationKind::RootVelocity;
+        if let (false, Some((_, h))) = (velocity, &mut anchor) {
+            // root positions with unknown hips: the window is only translated
+            if h.angle.is_nan() {
+                h.angle = 0.0;
             }
         }
+        if let (false, Some((_, h))) = (velocity, &anchor) {
+            // root positions: the model knows windows that start at the origin facing +z, so
+            // the known frames move there and the result back
+            h.to_local(&mut self.window_pos[..w.len * pc]);
+        }
+        self.window_x0.clear();
+        self.window_x0.resize(w.padded * c, 0.0);
+        self.window_mask.clear();
+        self.window_mask.resize(w.padded * c, false);
+        encode(cfg, &self.window_pos, &self.window_joints, mean, std, &mut self.window_x0, &mut self.window_mask)?;
+        let any_known = self.window_mask.iter().any(|&m| m);
         set_condition(&self.unet, cx, &mut ws, req, &w, cfg)?;
         let known = any_known.then(|| Known { x0: &self.window_x0, mask: &self.window_mask });
         let s = Sampling { method: req.method, guidance: req.guidance, known };
         self.x.clear();
-        self.x.resize(n, 0.0);
+        self.x.resize(w.padded * c, 0.0);
         let windows = st.windows.count();
         let mut trace = Reporter(|step| progress(Progress { window: wi, windows, step, steps }));
         sample(&self.unet, cx, &mut ws, w.padded, &s, &mut st.rng, &mut self.x, &mut trace)?;
-        let new = &mut self.window_pos[..len];
-        to_positions(&self.x[..len], mean, std, new)?;
-        if let Some(h) = &heading {
-            h.to_world(new);
+        self.window_contacts.clear();
+        self.window_contacts.resize(w.len * k, 0.0);
+        let new = &mut self.window_pos[..w.len * pc];
+        decode(cfg, &self.x[..w.len * c], mean, std, new, &mut self.window_contacts)?;
+        match (velocity, &anchor) {
+            (false, Some((_, h))) => h.to_world(new),
+            // root velocity: the window was integrated from the origin facing +z; move it so
+            // that its anchor frame stands where the known one does
+            (true, Some((f, h))) => {
+                let frame = &new[f * pc..(f + 1) * pc];
+                let own = match self.hips {
+                    Some((l, r)) => Heading::of(frame, l, r),
+                    None => Heading { x: frame[0] as f64, z: frame[2] as f64, angle: 0.0 },
+                };
+                let to = if h.angle.is_nan() { Heading { angle: own.angle, ..*h } } else { *h };
+                own.to_local(new);
+                to.to_world(new);
+            }
+            (_, None) => {}
         }
         let blend = w.held - hold;
-        for (f, (o, n)) in self.output[range].chunks_exact_mut(c).zip(new.chunks_exact(c)).enumerate() {
+        for (f, (o, n)) in self.output[range].chunks_exact_mut(pc).zip(new.chunks_exact(pc)).enumerate() {
             if f < hold {
                 // held: already handed out by a stream, kept as it was
                 continue;
@@ -304,6 +363,8 @@ impl<'m> Generator<'m> {
                 o.copy_from_slice(n);
             }
         }
+        let first = hold.min(w.len);
+        self.contacts[(w.start + first) * k..(w.start + w.len) * k].copy_from_slice(&self.window_contacts[first * k..]);
         st.next += 1;
         Ok(())
     }
@@ -342,8 +403,8 @@ impl<'m> Generator<'m> {
         let c = 3 * joints;
         self.motion_pos.clear();
         self.motion_pos.resize(frames * c, 0.0);
-        self.motion_mask.clear();
-        self.motion_mask.resize(frames * c, false);
+        self.motion_joints.clear();
+        self.motion_joints.resize(frames * joints, false);
         let Some(k) = req.known else { return Ok(()) };
         if k.mask.len() != frames * joints {
             return refuse(
@@ -373,30 +434,30 @@ impl<'m> Generator<'m> {
                 );
             }
         }
-        channel_mask(k.mask, joints, &mut self.motion_mask)?;
+        self.motion_joints.copy_from_slice(k.mask);
         // unknown entries may hold anything: keep the known ones only
-        for ((p, &v), &m) in self.motion_pos.iter_mut().zip(k.positions).zip(&self.motion_mask) {
-            *p = if m { v } else { 0.0 };
+        for ((p, &v), i) in self.motion_pos.iter_mut().zip(k.positions).zip(0..) {
+            *p = if k.mask[i / 3] { v } else { 0.0 };
         }
         Ok(())
     }
 }
 
-/// The heading of the window's first frame whose root is known (`window_pos`, metres):
-/// position and facing when both hips are known there too, position alone otherwise;
-/// `None` when nothing is known (the model's own frame).
-fn heading_of_window(
+/// The window's first frame whose root is known (`pos` metres, `known` `[frames, J]`) and
+/// its heading there: position and facing when both hips are known too, else position alone
+/// (the angle NaN for "unknown"); `None` when nothing is known (the model's own frame).
+fn anchor_of_window(
     pos: &[f32],
-    mask: &[bool],
+    known: &[bool],
     hips: Option<(usize, usize)>,
-    c: usize,
+    joints: usize,
     len: usize,
-) -> Option<Heading> {
-    let f = (0..len).find(|&f| mask[f * c])?;
-    let frame = &pos[f * c..(f + 1) * c];
+) -> Option<(usize, Heading)> {
+    let f = (0..len).find(|&f| known[f * joints])?;
+    let frame = &pos[f * 3 * joints..(f + 1) * 3 * joints];
     match hips {
-        Some((l, r)) if mask[f * c + 3 * l] && mask[f * c + 3 * r] => Some(Heading::of(frame, l, r)),
-        _ => Some(Heading { x: frame[0] as f64, z: frame[2] as f64, angle: 0.0 }),
+        Some((l, r)) if known[f * joints + l] && known[f * joints + r] => Some((f, Heading::of(frame, l, r))),
+        _ => Some((f, Heading { x: frame[0] as f64, z: frame[2] as f64, angle: f64::NAN })),
     }
 }
 

@@ -93,6 +93,11 @@ pub struct Motion {
     pub joints: usize,
     /// `[frames, joints, 3]`
     pub positions: Vec<f32>,
+    /// The joints whose floor contact the model predicts (none for models without contact
+    /// channels), and per frame their contact values `[frames, contact_joints.len()]`: near 1
+    /// planted, near 0 not.
+    pub contact_joints: Vec<usize>,
+    pub contacts: Vec<f32>,
 }
 
 impl Motion {
