@@ -7,10 +7,10 @@
 //! thread alone: the partition never changes a result, only who computes it.
 //!
 //! A job's hand-offs go through one atomic word, without a lock: the submitter publishes it,
-//! a worker joins and finishes it, the submitter closes it (a lock taken and released twice
-//! on each side, as before, made each job cost 0.44 µs over its work with the two vCPUs on
-//! one core complex and 1.0 µs across two; now 0.25 and 0.5 µs, `--example pool_bench`, tasks
-//! of 1.6 µs). Locks and condvars remain for sleeping only.
+//! a worker joins and finishes it, the submitter closes it: each is one cache-line trip
+//! between the cores, where a lock taken and released on each side costs several
+//! (`--example pool_bench` measures a job's own cost). Locks and condvars remain for
+//! sleeping only.
 
 use std::cell::{Cell, UnsafeCell};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};

@@ -38,10 +38,9 @@ impl Key {
 }
 
 /// A [`Key`]'s hash: each word folded in by a rotation, an exclusive or and a multiply. std's
-/// SipHash of the six words (keyed against hostile input, which a model's own addresses are
-/// not) was most of the lookup every product makes on the calling thread, ~1 % of that
-/// thread's time on 2 threads (`perf`): `small-none` int8 2.485 → 2.460 ms, f32 3.270 →
-/// 3.250 ms (medians of 8 and 6 alternating runs, `core_latency` at 75 ns around each pair).
+/// SipHash is keyed against hostile input, which a model's own addresses are not, and its
+/// cost was most of the lookup every product makes on the calling thread (a serial part of
+/// a threaded step).
 #[derive(Default)]
 struct KeyHasher(u64);
 

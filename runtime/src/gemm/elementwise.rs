@@ -2,9 +2,9 @@
 //! set: the same per-element IEEE arithmetic (Rust never contracts it into fused multiply-adds),
 //! so the same bits as the core's baseline build, 16 or 8 lanes at a time instead of 4. The
 //! norms' √ is std's (the instruction, VEX-encoded in these functions): libm's, which the
-//! no_std core calls, is inline assembly of legacy-SSE `sqrtsd`, which inside AVX code took
-//! ~110 ns a call here (LayerNorm of 15 × 128: 3.0 → 1.4 µs, `--example norm_bench`). Both are
-//! IEEE's correctly rounded √: the same bits.
+//! no_std core calls, is inline assembly of legacy-SSE `sqrtsd`, which inside AVX code stalls
+//! on the switch between SSE and AVX state (`--example norm_bench` shows it). Both are IEEE's
+//! correctly rounded √: the same bits.
 
 use super::Isa;
 use mofusion_core::nn::{Activation, GroupNorm, GroupStats};

@@ -50,8 +50,8 @@ pub struct Strip {
 /// stream) while they multiply, one panel row in `every` from row `phase` (`phase < every`): the
 /// strips of one panel, numbered `phase = 0..every`, fetch the next panel once between them
 /// at a steady rate over the panel's whole time, not all of it during the first strip
-/// (`--example gemm_shapes` with `COLD_MB=64`, 15 × 256 × 256 f32: 66–73 → 73–78 GFLOP/s;
-/// int8 panels, a quarter the bytes, gained nothing from a prefetch and have none).
+/// (`COLD_MB=64 --example gemm_shapes` measures it on matrices that do not fit in cache).
+/// int8 panels, a quarter the bytes, gain nothing from a prefetch and have none.
 ///
 /// `bias`, when not null, holds a value per tile column added to each element last (after C
 /// when `add`): a Linear's bias, on its product's last k block, the rounding the separate

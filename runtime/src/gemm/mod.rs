@@ -46,11 +46,10 @@ const MR_MAX: usize = 12;
 const NR_MAX: usize = 32;
 /// Tasks a product is cut into per thread, for balance.
 const TASKS_PER_THREAD: usize = 2;
-/// Below this many multiply-adds a product runs on the calling thread. 2¹⁵: the 2-thread
-/// step's 30×64×64 and 60×32×32 products (2–4 µs each) gain more from a second thread than
-/// the hand-off costs when the threads share an L3 (`small-none` int8 2.525 → 2.500 ms, f32
-/// 3.360 → 3.315 ms, medians of 8 and 6 alternating runs against 2¹⁷, `--example
-/// core_latency` at 75 ns around each pair; at 384–467 ns 3.620 → 3.625 ms).
+/// Below this many multiply-adds a product runs on the calling thread. 2¹⁵: the small
+/// models' 30×64×64 and 60×32×32 products (a few µs each) gain more from a second thread
+/// than the hand-off costs when the threads share an L3, and lose nothing when they do not
+/// (docs/PERFORMANCE.md, "Two threads on a shared host").
 const PARALLEL_WORK: usize = 1 << 15;
 
 /// C's pointer, shared by the tasks that write its disjoint tiles, and the bias of its
@@ -365,10 +364,9 @@ fn run_q16(
 }
 
 /// Whether a split whose largest share is `largest` of `total` (rows or column panels) keeps
-/// `threads` threads more than a tenth apart from an even share. (A fifth let 30 rows go as
-/// 18 and 12 rather than by columns: with a tenth, `small-none` on 2 threads int8 2.535 →
-/// 2.515 ms, f32 3.335 → 3.280 ms, medians of 6 alternating runs with `core_latency` at 75 ns
-/// around each pair.)
+/// `threads` threads more than a tenth apart from an even share: a looser bound (a fifth) let
+/// 30 rows go as 18 and 12, where one thread waits for the other's longer share, rather than
+/// by columns.
 fn uneven(threads: usize, largest: usize, total: usize) -> bool {
     10 * largest * threads > 11 * total
 }
