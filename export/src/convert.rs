@@ -12,33 +12,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// How weight matrices and kernels are stored; biases, norms and statistics stay f32.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum WeightType {
-    F32,
-    F16,
-    /// Symmetric int8, one f32 scale per output channel.
-    Int8,
-}
-
-impl WeightType {
-    pub fn parse(s: &str) -> Option<WeightType> {
-        match s {
-            "f32" => Some(WeightType::F32),
-            "f16" => Some(WeightType::F16),
-            "int8" => Some(WeightType::Int8),
-            _ => None,
-        }
-    }
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            WeightType::F32 => "f32",
-            WeightType::F16 => "f16",
-            WeightType::Int8 => "int8",
-        }
-    }
-}
+pub use crate::quantise::WeightType;
 
 #[derive(Debug)]
 pub enum ConvertError {
@@ -366,7 +340,7 @@ fn check_aligned(bytes: &[u8]) -> Result<(), ConvertError> {
 /// Write `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// failed run leaves nothing behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ConvertError> {
-    mofusion_runtime::fsutil::write_atomic(path, bytes)
+    mofusion_runtime::io::atomic::write_atomic(path, bytes)
         .map_err(|e| ConvertError::Io { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
 }
 

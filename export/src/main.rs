@@ -215,7 +215,7 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
             ))
         }
         Command::PromptBank { model, text_encoder, prompts, output } => {
-            let text = mofusion_runtime::text::TextModel::load(&text_encoder)
+            let text = mofusion_runtime::model::text_encoder::TextModel::load(&text_encoder)
                 .map_err(|e| format!("{}: {e}", text_encoder.display()))?;
             let list = read_text(&prompts, MAX_TEXT_FILE)?;
             let list = mofusion_export::prompt_bank::read_prompts(list.as_bytes())

@@ -2,7 +2,7 @@
 //! device with no text encoder can still be told `--prompt "walk happily"`.
 
 use mofusion_runtime::model::prompt_tensor;
-use mofusion_runtime::text::TextModel;
+use mofusion_runtime::model::text_encoder::TextModel;
 use mofusion_runtime::{Model, Threaded};
 use safetensors::tensor::TensorView;
 use safetensors::SafeTensors;

@@ -2,7 +2,33 @@
 //! channel, the scale either max-abs (no clipping) or the clip that minimises the channel's
 //! squared rounding-plus-clipping error; chosen tensors (name prefixes) kept in f16.
 
-use crate::convert::WeightType;
+/// How weight matrices and kernels are stored; biases, norms and statistics stay f32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightType {
+    F32,
+    F16,
+    /// Symmetric int8, one f32 scale per output channel.
+    Int8,
+}
+
+impl WeightType {
+    pub fn parse(s: &str) -> Option<WeightType> {
+        match s {
+            "f32" => Some(WeightType::F32),
+            "f16" => Some(WeightType::F16),
+            "int8" => Some(WeightType::Int8),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WeightType::F32 => "f32",
+            WeightType::F16 => "f16",
+            WeightType::Int8 => "int8",
+        }
+    }
+}
 
 /// How an int8 channel's scale is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

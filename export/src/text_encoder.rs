@@ -7,7 +7,7 @@ use crate::convert::{encode, serialize, ConvertError, Converted, WeightType};
 use crate::spec::Spec;
 use mofusion_core::tensor::SpecRecorder;
 use mofusion_core::text::{TextArch, TextEncoder, TextEncoderConfig};
-use mofusion_runtime::text::{TextModel, TextModelConfig};
+use mofusion_runtime::model::text_encoder::{TextModel, TextModelConfig};
 use std::collections::BTreeMap;
 
 type Tensors = BTreeMap<String, (Vec<usize>, Vec<f32>)>;

@@ -12,21 +12,21 @@ pub enum Activation<'a> {
     Mish,
     Gelu,
     QuickGelu,
-    /// [`super::attention::softmax_rows`] over `keys`-long rows (row i is query i).
+    /// [`super::softmax::softmax_rows`] over `keys`-long rows (row i is query i).
     Softmax {
         keys: usize,
         scale: f32,
         key_bias: Option<&'a [f32]>,
         causal: bool,
     },
-    /// [`super::LayerNorm::rows_in_place`] over rows of its width.
-    LayerNorm(super::LayerNorm<'a>),
+    /// [`super::norm::LayerNorm::rows_in_place`] over rows of its width.
+    LayerNorm(super::norm::LayerNorm<'a>),
     /// A convolution block's output pass over rows of the norm's channels: each row
-    /// normalised by [`super::GroupNorm::apply`] with `stats`, then Mish, then `add` (one
+    /// normalised by [`super::norm::GroupNorm::apply`] with `stats`, then Mish, then `add` (one
     /// value per channel) added when given.
     GroupNormMish {
-        norm: super::GroupNorm<'a>,
-        stats: &'a super::GroupStats,
+        norm: super::norm::GroupNorm<'a>,
+        stats: &'a super::norm::GroupStats,
         add: Option<&'a [f32]>,
     },
 }
@@ -39,7 +39,7 @@ impl Activation<'_> {
     }
 
     /// [`Activation::apply`] with `sqrt` for LayerNorm's √ (a correctly rounded one: the same
-    /// bits; see [`super::GroupNorm::stats_by`]).
+    /// bits; see [`super::norm::GroupNorm::stats_by`]).
     #[inline(always)]
     pub fn apply_by(self, xs: &mut [f32], sqrt: impl Fn(f64) -> f64) {
         match self {
@@ -47,7 +47,7 @@ impl Activation<'_> {
             Activation::Gelu => gelu(xs),
             Activation::QuickGelu => quick_gelu(xs),
             Activation::Softmax { keys, scale, key_bias, causal } => {
-                super::attention::softmax_rows(xs, keys, scale, key_bias, causal)
+                super::softmax::softmax_rows(xs, keys, scale, key_bias, causal)
             }
             Activation::LayerNorm(norm) => norm.rows_in_place_by(xs, sqrt),
             Activation::GroupNormMish { norm, stats, add } => {

@@ -1,9 +1,7 @@
 //! GroupNorm and LayerNorm, with f64 statistics (biased variance, as PyTorch).
 
-use crate::compute::Compute;
 use crate::error::join;
 use crate::error::Error;
-use crate::nn::Activation;
 use crate::tensor::{f32_tensor, WeightSource};
 
 /// `torch.nn.GroupNorm(groups, channels)` over `[frames, channels]`: each group of
@@ -115,18 +113,6 @@ impl<'w> LayerNorm<'w> {
         let weight = f32_tensor(src, &join(prefix, "weight"), &[width])?;
         let bias = f32_tensor(src, &join(prefix, "bias"), &[width])?;
         Ok(LayerNorm { weight, bias, eps })
-    }
-
-    /// `x` `[rows, width]` → `y` `[rows, width]`, rows in parallel on `cx` (each chunk copied,
-    /// then normalised in place by [`Activation::LayerNorm`], which a backend may compile for
-    /// wider vectors).
-    pub fn forward(&self, cx: &dyn Compute, x: &[f32], rows: usize, y: &mut [f32]) {
-        let w = self.weight.len();
-        let per = super::rows_per_chunk(rows, w);
-        cx.for_each_chunk(&mut y[..rows * w], per * w, &|i, yc| {
-            yc.copy_from_slice(&x[i * per * w..i * per * w + yc.len()]);
-            cx.activation(Activation::LayerNorm(*self), yc);
-        });
     }
 
     /// Each `width`-long row of `y` normalised in place: mean and variance in float64 over
