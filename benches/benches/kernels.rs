@@ -11,8 +11,8 @@ use mofusion_core::compute::WeightMat;
 use mofusion_core::nn::{attend, attention_scratch, Conv1d};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{Compute, MatMut, MatRef, Method, Scalar, Spacing};
-use mofusion_runtime::gemm::{gemm_packed, Isa, Packed};
-use mofusion_runtime::pool::Pool;
+use mofusion_runtime::engine::gemm::{gemm_packed, Isa, Packed};
+use mofusion_runtime::engine::pool::Pool;
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use std::path::Path;
 

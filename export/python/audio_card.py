@@ -77,7 +77,7 @@ def main():
                  "shuffled": "generated vs another clip's music (baseline)"}[k]
         print(f"| {label} | {v[:, 0].mean():.4f} | {v[:, 1].mean():.4f} |")
     print("\nkinematics:", {k: round(float(np.mean([m[k] for m in kin])), 3)
-                            for k in ("bone_std_mm", "foot_skating_m_s", "jitter_m_s3")})
+                            for k in ("bone_std_mm", "foot_slide_cm", "jitter_m_s3")})
 
 
 if __name__ == "__main__":

@@ -114,13 +114,13 @@ def main():
             print(label, json.dumps({**e["mean"], **e["set"]}), f"{wall / (k * len(prompts)):.2f} s", flush=True)
     print(f"\n{windows} real windows of {FRAMES} frames from {len(HELD_OUT)} held-out clips; "
           f"{a.samples} samples per sentence ({a.ddpm_samples} for DDPM), {a.threads} thread(s)\n")
-    print("| | FID_k | FID_g | Diversity_k | Diversity_g | Multimodality_k | bone-length std (mm) | foot skating (m/s) | jitter (m/s³) | s per 4 s motion |")
+    print("| | FID_k | FID_g | Diversity_k | Diversity_g | Multimodality_k | bone-length std (mm) | foot slide (cm a step) | jitter (m/s³) | s per 4 s motion |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for label, m, s, sec in rows:
         mm = f"{s['multimodality_k']:.2f}" if "multimodality_k" in s else "–"
         t = f"{sec:.2f}" if sec is not None else ""
         print(f"| {label} | {s['fid_k']:.2f} | {s['fid_g']:.2f} | {s['diversity_k']:.2f} | {s['diversity_g']:.2f} | {mm} | "
-              f"{m['bone_std_mm']:.2f} | {m['foot_skating_m_s']:.3f} | {m['jitter_m_s3']:.0f} | {t} |")
+              f"{m['bone_std_mm']:.2f} | {m['foot_slide_cm']:.2f} | {m['jitter_m_s3']:.0f} | {t} |")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 //! The `.npy` reader.
 #![no_main]
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
-    let _ = mofusion_runtime::npy::decode(data);
+    let _ = mofusion_runtime::io::npy::decode(data);
 });

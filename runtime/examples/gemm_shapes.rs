@@ -2,8 +2,8 @@
 //! (cycling through 32 MB of matrices, as a step does; `COLD_MB=N` for N MB: 256 is past this
 //! machine's 32 MB L3, as the `paper` model's weights are); `INT8=1` for int8 weights.
 //! `cargo run --release -p mofusion-runtime --example gemm_shapes [THREADS [M,K,N ...]]`
-use mofusion::gemm::{self, Isa, Packed};
-use mofusion::pool::Pool;
+use mofusion::engine::gemm::{self, Isa, Packed};
+use mofusion::engine::pool::Pool;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::{MatMut, MatRef, Weight};
 use std::time::Instant;

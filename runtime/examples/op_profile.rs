@@ -4,8 +4,8 @@
 //!
 //! `cargo run --release -p mofusion-runtime --example op_profile -- MODEL [FRAMES] [STEPS] [THREADS]`
 
-use mofusion::compute::Threaded;
-use mofusion::prepack::Backend;
+use mofusion::engine::threaded::Threaded;
+use mofusion::Backend;
 use mofusion::Model;
 use mofusion_core::compute::{Term, WeightMat};
 use mofusion_core::nn::Activation;

@@ -1,7 +1,7 @@
 //! A pool job's overhead: `pool.run(tasks, ..)` per job, with empty tasks and with tasks of
 //! a fixed amount of arithmetic (about 1 and 4 µs each on one core), against that work alone.
 //! `cargo run --release -p mofusion-runtime --example pool_bench [THREADS]`
-use mofusion::pool::Pool;
+use mofusion::engine::pool::Pool;
 use std::hint::black_box;
 use std::time::Instant;
 

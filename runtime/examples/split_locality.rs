@@ -5,8 +5,8 @@
 //! `cargo run --release -p mofusion-runtime --example split_locality [M C LAYERS]`
 //! (default 120 64 20: the small model's 120-frame products); read it beside
 //! `--example core_latency`, which tells whether the two vCPUs share an L3.
-use mofusion::gemm::{self, Isa, Packed};
-use mofusion::pool::Pool;
+use mofusion::engine::gemm::{self, Isa, Packed};
+use mofusion::engine::pool::Pool;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::{MatMut, MatRef, Weight};
 use std::time::Instant;

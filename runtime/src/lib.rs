@@ -1,33 +1,22 @@
-//! `mofusion-runtime`: MoFusion models on CPU threads. Loads and validates model files,
-//! supplies the threaded [`Threaded`] backend and the [`Generator`]. The `mofusion` command
-//! line lives beside it in `src/cli/` and `src/main.rs`.
+//! `mofusion-runtime`: MoFusion models on CPU threads. Loads and validates model files
+//! (`model`), runs them on the threaded SIMD engine (`engine`), generates motion of any length
+//! and streams it (`generate`), reads and writes audio, motion and BVH (`io`), measures
+//! (`eval`) and draws (`render`) it, and offers all of it to C (`capi`). The `mofusion`
+//! command line lives beside it in `src/cli/` and `src/main.rs`.
 
-pub mod audio;
-pub mod bvh;
 pub mod capi;
-pub mod compute;
-pub mod config;
+pub mod engine;
 pub mod error;
 pub mod eval;
-pub mod flops;
-pub mod fsutil;
-pub mod gemm;
 pub mod generate;
+pub mod io;
 pub mod model;
-pub mod motion_io;
-pub mod npy;
-pub mod pool;
-pub mod prepack;
 pub mod render;
-pub mod resample;
-pub mod store;
-pub mod text;
-pub mod video;
-pub mod viewer;
 
-pub use compute::Threaded;
-pub use config::ModelConfig;
+pub use engine::Threaded;
 pub use error::LoadError;
-pub use generate::{Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Motion, Progress, Request};
+pub use generate::{
+    Backend, Condition, GenerateError, Generator, GeneratorOptions, KnownMotion, Motion, Progress, Request,
+};
+pub use model::config::ModelConfig;
 pub use model::Model;
-pub use prepack::Backend;

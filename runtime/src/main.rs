@@ -49,7 +49,8 @@ enum Command {
     Render(render::RenderArgs),
     /// How fast a model runs here: step p50/p95, whole generations, real-time factor.
     Bench(bench::BenchArgs),
-    /// Kinematic plausibility of motions: bone-length std, asymmetry, foot skating, jitter.
+    /// What a motion looks like: bone-length std, asymmetry, foot slide per contact step, jitter
+    /// of the root and the limbs, speed, lean, hand and foot lift; BAS; FID against real motion.
     Eval(eval::EvalArgs),
 }
 
@@ -70,9 +71,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 }
                 None => mofusion_core::audio::MelConfig::MOFUSION,
             };
-            let a = mofusion::audio::decode_file(&audio).map_err(|e| format!("{}: {e}", audio.display()))?;
-            let (mel, frames) = mofusion::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
-            mofusion::npy::write(&output, &[frames, cfg.n_mels], &mel)
+            let a = mofusion::io::audio::decode_file(&audio).map_err(|e| format!("{}: {e}", audio.display()))?;
+            let (mel, frames) =
+                mofusion::io::audio::log_mel(&a, cfg).map_err(|e| format!("{}: {e}", audio.display()))?;
+            mofusion::io::npy::write(&output, &[frames, cfg.n_mels], &mel)
                 .map_err(|e| Failure::Run(format!("cannot write {}: {e}", output.display())))?;
             println!(
                 "{}: {frames} frames × {} bands from {:.2} s at {} Hz ({} channels)",

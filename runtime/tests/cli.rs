@@ -97,7 +97,7 @@ fn generate_writes_a_motion_npy_and_is_reproducible() {
         assert!(stdout.contains("50 frames (1.67 s at 30 fps), 21 joints"), "{stdout}");
     }
     let bytes = std::fs::read(&a).unwrap();
-    let (shape, values) = mofusion::npy::decode(&bytes).unwrap();
+    let (shape, values) = mofusion::io::npy::decode(&bytes).unwrap();
     assert_eq!(shape, vec![50, 21, 3]);
     assert!(values.iter().all(|v| v.is_finite()));
     assert_eq!(bytes, std::fs::read(&b).unwrap());
@@ -146,7 +146,7 @@ fn generate_dances_to_a_music_file() {
     assert!(ok, "{err}");
     // 0.5 s of music → 15 frames at 30 fps
     assert!(stdout.contains("15 frames (0.50 s at 30 fps)"), "{stdout}");
-    let (shape, _) = mofusion::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
+    let (shape, _) = mofusion::io::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(shape, vec![15, 21, 3]);
     let none = reference("tiny-none.safetensors");
     let (ok, _, err) = mofusion(&[
@@ -170,7 +170,7 @@ fn mel_writes_the_frames_of_a_music_file() {
     assert!(ok, "{err}");
     // 0.5 s at 44.1 kHz → 8000 samples at 16 kHz → 1 + 8000/512 = 16 frames
     assert!(stdout.contains("16 frames × 80 bands from 0.50 s at 44100 Hz (1 channels)"), "{stdout}");
-    let (shape, _) = mofusion::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
+    let (shape, _) = mofusion::io::npy::decode(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(shape, vec![16, 80]);
     let bad = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/audio-files/nan-float.wav");
     let (ok, _, err) = mofusion(&["mel", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]);
@@ -233,7 +233,7 @@ fn render_draws_a_figure_that_moves_over_the_floor() {
     let dir = std::env::temp_dir().join(format!("mofusion-cli-render-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let motion = dir.join("walk.npy");
-    mofusion::npy::write(&motion, &[30, 21, 3], &walking_figure(30)).unwrap();
+    mofusion::io::npy::write(&motion, &[30, 21, 3], &walking_figure(30)).unwrap();
     let gif_path = dir.join("walk.gif");
     let model = reference("tiny-none.safetensors");
     // `mofusion render MOTION --model tiny-none -o OUT EXTRA…`
@@ -279,7 +279,7 @@ fn render_draws_a_figure_that_moves_over_the_floor() {
     let (ok, _, err) = render(&motion, "x.png", &[]);
     assert!(!ok && err.contains("must be a .gif"), "{err}");
     let wrong = dir.join("wrong.npy");
-    mofusion::npy::write(&wrong, &[2, 5, 3], &[0.0; 30]).unwrap();
+    mofusion::io::npy::write(&wrong, &[2, 5, 3], &[0.0; 30]).unwrap();
     let bad = dir.join("bad.gif");
     let (ok, _, err) = render(&wrong, bad.to_str().unwrap(), &[]);
     assert!(!ok && err.contains("expected [frames, 21, 3]"), "{err}");
@@ -303,7 +303,7 @@ fn generate_without_a_model_uses_the_shipped_one_and_without_a_prompt_the_null_c
     let (ok, out, err) = run(&bow);
     assert!(ok, "{err}");
     assert!(out.contains("16 frames") && out.contains("× real time"), "{out}");
-    let (shape, values) = mofusion::npy::decode(&std::fs::read(&a).unwrap()).unwrap();
+    let (shape, values) = mofusion::io::npy::decode(&std::fs::read(&a).unwrap()).unwrap();
     assert_eq!(shape, vec![16, 21, 3]);
     assert!(values.iter().all(|v| v.is_finite()));
     // --json: the summary as one JSON object
@@ -337,7 +337,7 @@ fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
         let (ok, _, err) = gen(p);
         assert!(ok, "{}: {err}", p.display());
     }
-    let (_, values) = mofusion::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    let (_, values) = mofusion::io::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
     let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!((j["frames"].as_u64(), j["joints"].as_u64(), j["fps"].as_f64()), (Some(8), Some(21), Some(30.0)));
     assert_eq!(j["names"][0], "Hips");
@@ -368,7 +368,7 @@ fn motions_are_written_as_npy_json_or_csv_and_bad_outputs_are_refused_first() {
         many.to_str().unwrap(),
     ]);
     assert!(ok && out.contains("3 samples × 8 frames"), "{out}{err}");
-    let (shape, all) = mofusion::npy::decode(&std::fs::read(&many).unwrap()).unwrap();
+    let (shape, all) = mofusion::io::npy::decode(&std::fs::read(&many).unwrap()).unwrap();
     assert_eq!(shape, vec![3, 8, 21, 3]);
     let n = 8 * 21 * 3;
     assert_eq!(&all[..n], &values[..]);
@@ -417,8 +417,8 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
     // the BVH read back through forward kinematics is the generated motion, within 1 mm
     let loaded = Model::load(&model).unwrap();
     let sk = &loaded.config.file.skeleton;
-    let back = mofusion::motion_io::read(&bvh, sk, 30.0, mofusion::bvh::Units::Auto).unwrap();
-    let (_, generated) = mofusion::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    let back = mofusion::io::motion::read(&bvh, sk, 30.0, mofusion::io::bvh::Units::Auto).unwrap();
+    let (_, generated) = mofusion::io::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
     assert_eq!(back.len(), generated.len());
     let worst = back
         .chunks_exact(3)
@@ -460,8 +460,8 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
         ["generate", m, "--frames", "30", "--steps", "2", "--known", bvh.to_str().unwrap(), "--forecast", "10", "-o"];
     let (code, _, err) = shipped(&[&args[..], &[cont.to_str().unwrap()]].concat());
     assert_eq!(code, 0, "{err}");
-    let (_, seed) = mofusion::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
-    let (_, got) = mofusion::npy::decode(&std::fs::read(&cont).unwrap()).unwrap();
+    let (_, seed) = mofusion::io::npy::decode(&std::fs::read(&npy).unwrap()).unwrap();
+    let (_, got) = mofusion::io::npy::decode(&std::fs::read(&cont).unwrap()).unwrap();
     let worst = seed[..10 * 63].iter().zip(&got[..10 * 63]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
     assert!(worst < 0.02, "held frames moved by {worst} m");
     std::fs::remove_dir_all(&dir).unwrap();
@@ -639,7 +639,7 @@ fn mp4_needs_ffmpeg_and_says_so() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("an .mp4 needs ffmpeg on the PATH, and there is none"));
     assert!(!mp4.exists());
-    if mofusion::video::ffmpeg().is_some() {
+    if mofusion::render::video::ffmpeg().is_some() {
         let (code, _, err) = shipped(&["render", npy.to_str().unwrap(), "-o", mp4.to_str().unwrap()]);
         assert_eq!(code, 0, "{err}");
         assert_eq!(&std::fs::read(&mp4).unwrap()[4..8], b"ftyp", "an MP4 file");
@@ -723,7 +723,7 @@ fn a_bvh_for_a_model_without_rest_offsets_takes_the_motions_bones_and_says_so() 
         err.contains("the model's skeleton has no rest offsets; the BVH's are the motion's mean bone lengths"),
         "{err}"
     );
-    let b = mofusion::bvh::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let b = mofusion::io::bvh::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!((b.names.len(), b.frames), (21, 8));
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -807,7 +807,7 @@ fn the_music_model_dances_to_a_click_track() {
 fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
     let dir = temp_dir("killed");
     let out = dir.join("motion.npy");
-    let old = mofusion::npy::encode(&[1, 1, 3], &[1.0, 2.0, 3.0]);
+    let old = mofusion::io::npy::encode(&[1, 1, 3], &[1.0, 2.0, 3.0]);
     let (mut old_seen, mut new_seen) = (0, 0);
     // how long a whole run takes, then kills spread over it and past its end (up to 12 runs'
     // time: on a loaded machine a run took over 3× the first one's time, so no kill landed
@@ -832,7 +832,7 @@ fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
         if now == old {
             old_seen += 1;
         } else {
-            let (shape, values) = mofusion::npy::decode(&now).expect("a complete .npy");
+            let (shape, values) = mofusion::io::npy::decode(&now).expect("a complete .npy");
             assert_eq!(shape, vec![1800, 21, 3], "killed after {delay_ms} ms");
             assert!(values.iter().all(|v| v.is_finite()));
             new_seen += 1;

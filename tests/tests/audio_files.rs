@@ -3,7 +3,7 @@
 //! broken ones.
 
 use mofusion_core::audio::MelConfig;
-use mofusion_runtime::audio::{decode_file, log_mel, AudioError};
+use mofusion_runtime::io::audio::{decode_file, log_mel, AudioError};
 use std::path::{Path, PathBuf};
 
 fn file(name: &str) -> PathBuf {
@@ -137,7 +137,7 @@ fn wav(rate: u32, samples: usize) -> Vec<u8> {
 /// decoded, resampled and turned into mel before the 10-minute cap).
 #[test]
 fn rates_and_lengths_are_bounded_before_decoding() {
-    use mofusion_runtime::audio::decode;
+    use mofusion_runtime::io::audio::decode;
     let started = std::time::Instant::now();
     for (rate, want) in [
         (0, "sample rate 0 Hz"),

@@ -1,12 +1,12 @@
-//! BVH reading and writing (`runtime/src/bvh/`): the reader against the PyTorch side's
+//! BVH reading and writing (`runtime/src/io/bvh/`): the reader against the PyTorch side's
 //! forward kinematics (`export/python/make_bvh_fixture.py`: every rotation order, position
 //! channels on some joints, cm, 60 fps), the writer's round trip (to 1 mm, exactly with
 //! per-joint translations; rigid skeletons rotation-only), bad files named, and the Bandai
 //! clips (opt-in: `MOFUSION_SHARED_DATA`).
 
-use mofusion_runtime::bvh::{self, rotation, BvhError, Units};
-use mofusion_runtime::config::Skeleton;
-use mofusion_runtime::motion_io;
+use mofusion_runtime::io::bvh::{self, rotation, BvhError, Units};
+use mofusion_runtime::io::motion as motion_io;
+use mofusion_runtime::model::config::Skeleton;
 use std::path::{Path, PathBuf};
 
 fn data(name: &str) -> PathBuf {

@@ -7,7 +7,7 @@
 //! so against `Scalar` they agree within [`FUSED_NMSE`]; against [`fused`], this file's loop
 //! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`), they agree bit for
 //! bit. int8 weights multiply activations quantised to 16 bits per row and k block
-//! (`runtime/src/gemm/q16.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
+//! (`runtime/src/engine/gemm/q16.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
 //! documented integer order, bit for bit.
 
 use half::f16;
@@ -15,8 +15,8 @@ use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::Activation;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
-use mofusion_runtime::gemm::q16::{MIN_MAX, QMAX};
-use mofusion_runtime::gemm::{Isa, KC};
+use mofusion_runtime::engine::gemm::q16::{MIN_MAX, QMAX};
+use mofusion_runtime::engine::gemm::{Isa, KC};
 use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{nmse, reference_dir, Vectors};
 
@@ -327,7 +327,7 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
 #[test]
 fn a_product_with_a_bias_has_the_bits_of_the_product_then_the_bias() {
     use mofusion_core::compute::add_bias;
-    use mofusion_runtime::gemm::{gemm_packed, Packed};
+    use mofusion_runtime::engine::gemm::{gemm_packed, Packed};
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
     for (m, k, n) in [(15, 256, 40), (38, 640, 33), (1, 0, 17), (120, 70, 64)] {
         let x = values(m * k, 7);

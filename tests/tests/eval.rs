@@ -12,20 +12,31 @@ fn kinematic_metrics_match_the_python_reference() {
     let sk = &model.config.file.skeleton;
     let rig = Rig::new(&sk.parents, &sk.mirror, &sk.names);
     assert_eq!(rig.feet, vec![15, 16, 19, 20]);
-    for case in ["wobbly", "short"] {
+    assert_eq!((rig.ankles.as_slice(), rig.hips, rig.neck), ([15, 19].as_slice(), Some([13, 17]), Some(3)));
+    for case in ["wobbly", "short", "stepping"] {
         let v = Vectors::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/eval/{case}.safetensors")))
             .unwrap();
         let fps: f64 = v.meta("fps").unwrap();
-        let k = kinematics(v.get("positions"), 21, fps, &rig);
+        let k = kinematics(v.get("positions"), 21, fps, &rig, None);
+        let s = k.signature;
         for (name, got) in [
             ("bone_std_mm", k.bone_std_mm),
             ("asymmetry_mm", k.asymmetry_mm),
-            ("foot_skating_m_s", k.foot_skating_m_s),
+            ("foot_slide_cm", k.foot_slide_cm),
+            ("foot_slide_worst_cm", k.foot_slide_worst_cm),
+            ("contact_steps", k.contact_steps as f64),
+            ("below_floor_cm", k.below_floor_cm),
             ("jitter_m_s3", k.jitter_m_s3),
+            ("jitter_root_m_s3", k.jitter_root_m_s3),
+            ("jitter_limbs_m_s3", k.jitter_limbs_m_s3),
+            ("speed_m_s", s.speed_m_s),
+            ("lean_deg", s.lean_deg),
+            ("hand_lift_m", s.hand_lift_m),
+            ("foot_lift_m", s.foot_lift_m),
         ] {
             let want: f64 = v.meta(name).unwrap();
-            // NMSE of a scalar: ((got − want) / want)²
-            let e = ((got - want) / want).powi(2);
+            // NMSE of a scalar: ((got − want) / want)², or the square itself where want is 0
+            let e = if want == 0.0 { got * got } else { ((got - want) / want).powi(2) };
             println!("{case} {name}: {got:.6} vs {want:.6} (NMSE {e:.1e})");
             assert!(e <= 1e-9, "{case} {name}: {got} vs {want}");
         }

@@ -6,7 +6,8 @@
 
 use mofusion_core::text::bpe::CLIP_MERGES;
 use mofusion_core::text::{Bpe, Merges, Vocab, WordPiece};
-use mofusion_runtime::{audio, bvh, npy, Model};
+use mofusion_runtime::io::{audio, bvh, npy};
+use mofusion_runtime::Model;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -202,7 +203,7 @@ fn text_encoder_files_and_rename_rules() {
     )
     .unwrap();
     campaign("text-encoder", &file.bytes, &|b| {
-        if let Ok(m) = mofusion_runtime::text::TextModel::from_bytes(b) {
+        if let Ok(m) = mofusion_runtime::model::text_encoder::TextModel::from_bytes(b) {
             let _ = m.encode_text(&mofusion_core::Scalar, "a person walks");
         }
     });

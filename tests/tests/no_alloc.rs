@@ -8,7 +8,7 @@
 
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, NoProbe, Plan, Scalar};
-use mofusion_runtime::gemm::Isa;
+use mofusion_runtime::engine::gemm::Isa;
 use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{reference_dir, TinyCase, Vectors};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -94,7 +94,7 @@ fn counter_sees_allocations_on_every_thread() {
         std::hint::black_box(v);
     });
     assert_eq!(n, 1);
-    let pool = mofusion_runtime::pool::Pool::new(4);
+    let pool = mofusion_runtime::engine::pool::Pool::new(4);
     let n = allocations_in(|| {
         pool.run(64, &|i| {
             std::hint::black_box(vec![i as u8; 16]);

@@ -6,7 +6,7 @@ use mofusion_export::checkpoint;
 use mofusion_export::convert::WeightType;
 use mofusion_export::prompt_bank::{add_prompt_bank, read_prompts};
 use mofusion_export::text_encoder::convert_text;
-use mofusion_runtime::text::{TextError, TextModel};
+use mofusion_runtime::model::text_encoder::{TextError, TextModel};
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_tests::{reference_dir, RawFile};
 use safetensors::tensor::Dtype;

@@ -3,7 +3,7 @@
 //! frames; a missing file is a failure. Unset, these tests check nothing and say so.
 
 use mofusion_core::audio::MelConfig;
-use mofusion_runtime::audio::{decode_file, log_mel};
+use mofusion_runtime::io::audio::{decode_file, log_mel};
 use std::path::PathBuf;
 
 fn shared(name: &str) -> Option<PathBuf> {

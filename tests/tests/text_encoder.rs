@@ -10,7 +10,7 @@ use mofusion_export::checkpoint;
 use mofusion_export::convert::WeightType;
 use mofusion_export::text_encoder::convert_text;
 use mofusion_export::tolerance::{for_weight_type, MINILM_INT8};
-use mofusion_runtime::text::TextModel;
+use mofusion_runtime::model::text_encoder::TextModel;
 use mofusion_runtime::Threaded;
 use mofusion_tests::{max_abs, nmse, Vectors, F32_VS_REFERENCE};
 use std::path::{Path, PathBuf};

@@ -4,8 +4,8 @@ use super::model::{mofusion_model, mofusion_text_encoder};
 use super::mofusion_status::*;
 use super::{fail, guard, non_null, non_null_mut, Failure};
 use crate::generate::StreamState;
-use crate::resample::Polyphase;
-use crate::text::TextModel;
+use crate::io::resample::Polyphase;
+use crate::model::text_encoder::TextModel;
 use crate::{Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_core::audio::{resampled_len, LogMel};
 use mofusion_core::Conditioning;
@@ -107,14 +107,14 @@ fn make(model: &mofusion_model, p: &mofusion_context_params) -> Result<Box<mofus
             format!("max_seconds {}: must be above 0 and at most {MOFUSION_MAX_SECONDS}", p.max_seconds),
         );
     }
-    if p.threads as usize > crate::pool::MAX_THREADS {
+    if p.threads as usize > crate::engine::pool::MAX_THREADS {
         return fail(
             MOFUSION_ERROR_INVALID_ARGUMENT,
-            format!("threads {}: at most {}", p.threads, crate::pool::MAX_THREADS),
+            format!("threads {}: at most {}", p.threads, crate::engine::pool::MAX_THREADS),
         );
     }
     let max_frames = ((p.max_seconds as f64 * cfg.fps).ceil() as usize).max(1);
-    let threads = if p.threads == 0 { crate::compute::default_threads() } else { p.threads as usize };
+    let threads = if p.threads == 0 { crate::engine::threaded::default_threads() } else { p.threads as usize };
     let threaded = Box::new(Threaded::new(threads));
     let options = GeneratorOptions {
         window_frames: (p.window_frames > 0).then_some(p.window_frames as usize),

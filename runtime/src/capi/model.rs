@@ -3,7 +3,7 @@
 use super::mofusion_status::{self, *};
 use super::{fail, guard, non_null, non_null_mut, Failure};
 use crate::error::LoadError;
-use crate::text::TextModel;
+use crate::model::text_encoder::TextModel;
 use crate::Model;
 use mofusion_core::Conditioning;
 use std::ffi::{c_char, CStr, CString};

@@ -67,7 +67,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     };
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let cfg = model.core_config();
-    let threads = a.threads.map_or_else(mofusion::compute::default_threads, |n| n as usize);
+    let threads = a.threads.map_or_else(mofusion::engine::threaded::default_threads, |n| n as usize);
     let threaded = Threaded::new(threads);
     let cx = threaded.for_model(&model);
     let cx = &*cx;
@@ -103,7 +103,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         Condition::None => 0,
     };
     let plan = Plan::new(cfg, window, tokens).and_then(Plan::with_frame_tables).map_err(|e| e.to_string())?;
-    let budget = mofusion::config::memory_budget();
+    let budget = mofusion::model::config::memory_budget();
     if plan.bytes() > budget {
         return Err(format!(
             "a {window}-frame step plans {:.1} GB of workspace, above the {:.1} GB budget (MOFUSION_MEMORY_BUDGET_MB raises it)",
@@ -136,7 +136,7 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     }
     step_ms.sort_by(f64::total_cmp);
     // the step's operations, counted once
-    let counter = mofusion::flops::CountFlops::new(cx);
+    let counter = mofusion::engine::flops::CountFlops::new(cx);
     unet.denoise(&counter, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
     let step_gflop = counter.flops() as f64 * 1e-9;
     // whole generations

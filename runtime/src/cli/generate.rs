@@ -2,7 +2,8 @@
 
 use super::Failure;
 use clap::Args;
-use mofusion::{audio, npy, Condition, Generator, GeneratorOptions, KnownMotion, Model, Request, Threaded};
+use mofusion::io::{audio, npy};
+use mofusion::{Condition, Generator, GeneratorOptions, KnownMotion, Model, Request, Threaded};
 use mofusion_core::{Method, Spacing};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -83,7 +84,7 @@ pub struct GenerateArgs {
     joints: Vec<usize>,
     /// Units of a BVH --known: auto (cm when bones are longer than 2 units), m or cm.
     #[arg(long, value_parser = super::units, default_value = "auto")]
-    bvh_units: mofusion::bvh::Units,
+    bvh_units: mofusion::io::bvh::Units,
     /// A `.bvh` output with rotations only (rest bone lengths; the file then gives the
     /// positions back only to within the motion's bone-length variation).
     #[arg(long)]
@@ -108,7 +109,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         Some(m) => PathBuf::from(m),
         None => super::default_model::find()?,
     };
-    mofusion::motion_io::check_output(&a.output)?;
+    mofusion::io::motion::check_output(&a.output)?;
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let fps = model.core_config().fps;
     let music = match &a.music {
@@ -156,7 +157,8 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
             req.condition = Condition::Text { features, tokens, mask: None };
         }
         (None, Some(text), Some(path)) => {
-            let enc = mofusion::text::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let enc =
+                mofusion::model::text_encoder::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
             let (f, tokens, cut) = enc.encode_text(mofusion::Threaded::global(), text).map_err(|e| e.to_string())?;
             if cut {
                 eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
@@ -183,7 +185,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let known = a
         .known
         .as_ref()
-        .map(|p| mofusion::motion_io::read(p, skeleton, fps, a.bvh_units))
+        .map(|p| mofusion::io::motion::read(p, skeleton, fps, a.bvh_units))
         .transpose()
         .map_err(|e| format!("--known: {e}"))?;
     let mask = match &known {
@@ -218,9 +220,9 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         None => Threaded::global(),
     };
     let mut generator = Generator::new(&model, compute, options).map_err(|e| e.to_string())?;
-    let bvh = mofusion::motion_io::BvhOptions { translations: !a.bvh_rigid };
+    let bvh = mofusion::io::motion::BvhOptions { translations: !a.bvh_rigid };
     let write = |path: &std::path::Path, m: &mofusion::Motion| -> Result<(), Failure> {
-        for w in mofusion::motion_io::write(path, m, skeleton, bvh).map_err(Failure::Run)? {
+        for w in mofusion::io::motion::write(path, m, skeleton, bvh).map_err(Failure::Run)? {
             if !a.quiet {
                 eprintln!("warning: {w}");
             }

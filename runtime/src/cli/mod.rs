@@ -9,8 +9,8 @@ pub mod progress;
 pub mod render;
 
 /// `--bvh-units`: auto, m or cm.
-pub fn units(name: &str) -> Result<mofusion::bvh::Units, String> {
-    use mofusion::bvh::Units;
+pub fn units(name: &str) -> Result<mofusion::io::bvh::Units, String> {
+    use mofusion::io::bvh::Units;
     match name {
         "auto" => Ok(Units::Auto),
         "m" => Ok(Units::Metres),

@@ -3,8 +3,10 @@
 
 use super::Failure;
 use clap::Args;
-use mofusion::render::{gif, Camera, Renderer};
-use mofusion::{fsutil, motion_io, Model};
+use mofusion::io::{atomic as fsutil, motion as motion_io};
+use mofusion::render::gif::gif;
+use mofusion::render::{Camera, Renderer};
+use mofusion::Model;
 use std::path::PathBuf;
 
 /// Example: `mofusion render walk.npy -o walk.gif` (the default model's skeleton), or
@@ -19,7 +21,7 @@ pub struct RenderArgs {
     motion: PathBuf,
     /// Units of a BVH motion: auto (cm when bones are longer than 2 units), m or cm.
     #[arg(long, value_parser = super::units, default_value = "auto")]
-    bvh_units: mofusion::bvh::Units,
+    bvh_units: mofusion::io::bvh::Units,
     /// The file to write: `.gif` (animated, or a strip), `.mp4` (needs ffmpeg on the PATH) or
     /// `.html` (a viewer: play, pause, scrub, orbit, speed; no network).
     #[arg(short, long)]
@@ -49,7 +51,7 @@ pub fn run(a: RenderArgs) -> Result<String, Failure> {
     if let Some(dir) = a.output.parent().filter(|d| !d.as_os_str().is_empty() && !d.is_dir()) {
         return Err(format!("{}: the folder {} does not exist", a.output.display(), dir.display()).into());
     }
-    if ext == "mp4" && mofusion::video::ffmpeg().is_none() {
+    if ext == "mp4" && mofusion::render::video::ffmpeg().is_none() {
         return Err("an .mp4 needs ffmpeg on the PATH, and there is none (write .gif or .html instead)".into());
     }
     if !(16..=2048).contains(&a.size) || a.strip > 32 {
@@ -68,12 +70,12 @@ pub fn run(a: RenderArgs) -> Result<String, Failure> {
     let r = Renderer::new(&positions, joints, &skeleton.parents, &skeleton.names, cam);
     let fps = model.core_config().fps;
     if ext == "mp4" {
-        mofusion::video::mp4(&r, fps, &a.output).map_err(Failure::Run)?;
+        mofusion::render::video::mp4(&r, fps, &a.output).map_err(Failure::Run)?;
         let bytes = std::fs::metadata(&a.output).map_or(0, |m| m.len());
         return Ok(format!("{}: {frames} frames of {joints} joints, {bytes} bytes\n", a.output.display()));
     }
     let bytes = if ext == "html" {
-        mofusion::viewer::html(&positions, joints, &skeleton.parents, &skeleton.names, fps).into_bytes()
+        mofusion::render::viewer::html(&positions, joints, &skeleton.parents, &skeleton.names, fps).into_bytes()
     } else {
         gif(&r, fps, a.strip).map_err(|e| Failure::Run(format!("GIF encoding: {e}")))?
     };

@@ -5,12 +5,11 @@
 //! Which matrices a model multiplies by (every Linear, every tap of every convolution) is
 //! learnt by one forward pass through a [`Compute`] that records them and computes nothing.
 
-use crate::compute::Threaded;
-use crate::gemm::{self, Isa, Packed};
-use crate::model::Model;
+use crate::engine::gemm::{self, Isa, Packed};
+use crate::engine::threaded::Threaded;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Conditioning, Context, MatMut, MatRef, NoProbe, Plan, Scalar};
+use mofusion_core::{Compute, Conditioning, Config, Context, MatMut, MatRef, NoProbe, Plan, Scalar, UNet};
 use std::collections::{HashMap, HashSet};
 use std::sync::Mutex;
 
@@ -69,12 +68,13 @@ pub struct Packs {
 }
 
 impl Packs {
-    /// The matrices `model`'s denoiser multiplies by, packed for `isa`, their elements in
-    /// one block of huge pages ([`Packed::all_in_arena`]).
-    pub fn new(model: &Model, isa: Isa) -> Packs {
+    /// The matrices `unet` multiplies by in a `window`-frame call, packed for `isa`, their
+    /// elements in one block of huge pages ([`Packed::all_in_arena`]). `owns` tells a
+    /// model's own tensors by address (a product by anything else is not a weight).
+    pub fn new(unet: &UNet, cfg: &Config, window: usize, owns: &dyn Fn(usize) -> bool, isa: Isa) -> Packs {
         // each matrix once (a layer may be recorded more than once), all in one arena
         let mut seen = HashSet::new();
-        let mut list = used_weights(model);
+        let mut list = used_weights(unet, cfg, window, owns);
         list.retain(|(b, k, n)| seen.insert(Key::of(b, *k, *n)));
         let packed = Packed::all_in_arena(isa, &list);
         let map = list.iter().zip(packed).map(|((b, k, n), p)| (Key::of(b, *k, *n), p)).collect();
@@ -126,12 +126,15 @@ impl Compute for Recorder<'_> {
 
 /// The weight matrices of one window-long denoiser call (with its context and, for a
 /// conditioned model, the null context), each with its `k × n`.
-fn used_weights(model: &Model) -> Vec<(WeightMat<'_>, usize, usize)> {
-    let cfg = model.core_config();
+fn used_weights<'w>(
+    unet: &UNet<'w>,
+    cfg: &Config,
+    window: usize,
+    owns: &dyn Fn(usize) -> bool,
+) -> Vec<(WeightMat<'w>, usize, usize)> {
     let m = cfg.frame_multiple();
-    let frames = (model.config.file.window_frames / m * m).max(m);
+    let frames = (window / m * m).max(m);
     let tokens = cfg.tokens_for(frames).max(1);
-    let Ok(unet) = model.unet() else { return Vec::new() };
     let Ok(plan) = Plan::sampling(cfg, frames, tokens, true) else { return Vec::new() };
     let mut buf = vec![0.0f32; plan.floats];
     let Ok(mut ws) = Workspace::new(plan, &mut buf) else { return Vec::new() };
@@ -148,7 +151,7 @@ fn used_weights(model: &Model) -> Vec<(WeightMat<'_>, usize, usize)> {
     let seen = rec.seen.into_inner().unwrap_or_else(|e| e.into_inner());
     // the model's own tensors only (a product by an activation, were a layer to make one,
     // is not a weight and would dangle once `buf` is gone)
-    seen.into_iter().filter(|(b, _, _)| model.holds(Key::of(b, 0, 0).ptr)).collect()
+    seen.into_iter().filter(|(b, _, _)| owns(Key::of(b, 0, 0).ptr)).collect()
 }
 
 /// [`Threaded`] with one model's packed weights: products by a packed matrix read it in
@@ -256,24 +259,6 @@ impl Compute for Prepared<'_> {
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.threaded.for_each_item(items, bufs, f);
-    }
-}
-
-/// A backend a [`crate::Generator`] runs on: given the model, the backend it should use
-/// (with the model's packed weights when it has kernels that read them).
-pub trait Backend: Compute {
-    fn for_model<'a>(&'a self, model: &'a Model) -> Box<dyn Compute + 'a>;
-}
-
-impl Backend for Threaded {
-    fn for_model<'a>(&'a self, model: &'a Model) -> Box<dyn Compute + 'a> {
-        Box::new(Prepared { threaded: self, packs: model.packs() })
-    }
-}
-
-impl Backend for Scalar {
-    fn for_model<'a>(&'a self, _model: &'a Model) -> Box<dyn Compute + 'a> {
-        Box::new(Scalar)
     }
 }
 

@@ -223,7 +223,7 @@ const MAX_TASKS: usize = 1 << 31;
 /// the first) or from the back (the first worker), each claim one atomic add to `ends` (a
 /// claim that finds the front at the back has claimed nothing). So with two threads the
 /// caller runs a prefix of every job's tasks and the worker the rest: a product cut into row
-/// bands in order ([`crate::gemm`]) keeps each band on the thread that wrote its rows the
+/// bands in order ([`crate::engine::gemm`]) keeps each band on the thread that wrote its rows the
 /// product before.
 fn claim(line: &Line, f: &(dyn Fn(usize) + Sync), from_back: bool) {
     loop {

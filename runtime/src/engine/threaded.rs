@@ -1,9 +1,9 @@
-//! The threaded backend: the allocation-free blocked product of [`crate::gemm`] and chunked
+//! The threaded backend: the allocation-free blocked product of [`crate::engine::gemm`] and chunked
 //! loops, both over the threads of a [`Pool`]. No product is split along k, so results do not
 //! depend on the thread count.
 
-use crate::gemm::Isa;
-use crate::pool::Pool;
+use crate::engine::gemm::Isa;
+use crate::engine::pool::Pool;
 use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::{Activation, GroupNorm, GroupStats};
 use mofusion_core::{Compute, MatMut, MatRef};
@@ -69,7 +69,7 @@ pub fn default_threads() -> usize {
 
 impl Compute for Threaded {
     fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        crate::gemm::sgemm(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
+        crate::engine::gemm::sgemm(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
     }
 
     fn gemm_weight(
@@ -82,7 +82,7 @@ impl Compute for Threaded {
         c: MatMut,
         accumulate: bool,
     ) {
-        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, None);
+        crate::engine::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, None);
     }
 
     fn gemm_weight_bias(
@@ -96,25 +96,25 @@ impl Compute for Threaded {
         c: MatMut,
         accumulate: bool,
     ) {
-        crate::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, Some(bias));
+        crate::engine::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, Some(bias));
     }
 
     fn activation(&self, f: Activation, xs: &mut [f32]) {
-        crate::gemm::activation(self.isa, f, xs);
+        crate::engine::gemm::activation(self.isa, f, xs);
     }
 
     fn group_stats(&self, norm: &GroupNorm, x: &[f32], frames: usize) -> GroupStats {
-        crate::gemm::group_stats(self.isa, norm, x, frames)
+        crate::engine::gemm::group_stats(self.isa, norm, x, frames)
     }
 
     fn attention_head(&self, head: AttentionHead, scores: &mut [f32], out: &mut [f32]) {
-        if !crate::gemm::attention_head(self.isa, &head, scores, out) {
+        if !crate::engine::gemm::attention_head(self.isa, &head, scores, out) {
             attention_head_unfused(self, head, scores, out);
         }
     }
 
     fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, None, c);
+        crate::engine::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, None, c);
     }
 
     fn gemm_weight_sum_bias(
@@ -126,7 +126,7 @@ impl Compute for Threaded {
         accumulate: bool,
         c: &mut [f32],
     ) {
-        crate::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, Some((bias, accumulate)), c);
+        crate::engine::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, Some((bias, accumulate)), c);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

@@ -6,41 +6,61 @@
 //!   time, averaged over bones, mm (the paper's skeleton consistency; 0 for a rigid rig);
 //! - left/right asymmetry: |length(b) − length(mirror b)| averaged over sided bones and
 //!   frames, mm;
-//! - foot skating: the mean horizontal speed of a foot joint in the frames it is in contact
-//!   (within [`CONTACT_M`] of the motion's lowest foot height), m/s;
-//! - jitter: the mean magnitude of the third time difference (jerk) over joints, m/s³.
+//! - foot slide: per contact step ([`super::contacts`]: height above the joint's planted
+//!   height and speed, with hysteresis) the foot joint's horizontal path, cm — the mean, the
+//!   worst and how many steps; and how far a foot joint goes below its planted height, cm;
+//! - jitter: the mean magnitude of the third time difference (jerk), m/s³, over every joint,
+//!   of the root alone, and of the other joints;
+//! - the kinematic signature ([`super::signature`]).
 
-/// A foot joint is in contact within this height of the motion's lowest foot position (m).
-pub const CONTACT_M: f64 = 0.05;
+use super::contacts;
+use super::signature::{signature, Signature};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Kinematics {
     pub bone_std_mm: f64,
     pub asymmetry_mm: f64,
-    pub foot_skating_m_s: f64,
+    /// Mean and worst slide of a contact step, cm (0 without steps), and the steps counted.
+    pub foot_slide_cm: f64,
+    pub foot_slide_worst_cm: f64,
+    pub contact_steps: usize,
+    pub below_floor_cm: f64,
     pub jitter_m_s3: f64,
+    pub jitter_root_m_s3: f64,
+    pub jitter_limbs_m_s3: f64,
+    pub signature: Signature,
 }
 
-/// The skeleton the metrics need: parents (−1 for the root), mirror map, foot joints.
+/// The skeleton the metrics need: parents (−1 for the root), mirror map, and joints by role,
+/// found by name (case-insensitive): feet (`foot`, `toe`, `ankle`), ankles (`foot`, `ankle`),
+/// hands (`hand`), the neck (`neck`), and the hips (the first left/right pair among the
+/// root's children).
 pub struct Rig<'a> {
     pub parents: &'a [i64],
     pub mirror: &'a [usize],
     pub feet: Vec<usize>,
+    pub ankles: Vec<usize>,
+    pub hands: Vec<usize>,
+    pub neck: Option<usize>,
+    pub hips: Option<[usize; 2]>,
 }
 
 impl<'a> Rig<'a> {
-    /// Feet are the joints whose names contain `foot`, `toe` or `ankle`.
     pub fn new(parents: &'a [i64], mirror: &'a [usize], names: &[String]) -> Rig<'a> {
-        let feet = names
-            .iter()
-            .enumerate()
-            .filter(|(_, n)| {
-                let n = n.to_ascii_lowercase();
-                n.contains("foot") || n.contains("toe") || n.contains("ankle")
-            })
-            .map(|(i, _)| i)
-            .collect();
-        Rig { parents, mirror, feet }
+        let lower: Vec<String> = names.iter().map(|n| n.to_ascii_lowercase()).collect();
+        let having = |keys: &[&str]| -> Vec<usize> {
+            (0..lower.len()).filter(|&j| keys.iter().any(|k| lower[j].contains(k))).collect()
+        };
+        let hips = (0..parents.len()).find(|&j| parents[j] == 0 && mirror.get(j).is_some_and(|&m| m != j));
+        Rig {
+            parents,
+            mirror,
+            feet: having(&["foot", "toe", "ankle"]),
+            ankles: having(&["foot", "ankle"]),
+            hands: having(&["hand"]),
+            neck: lower.iter().position(|n| n.contains("neck")),
+            hips: hips.map(|j| [j, mirror[j]]),
+        }
     }
 }
 
@@ -53,8 +73,10 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-/// The metrics of one motion at `fps`. Jitter needs 4 frames, skating 2 (else 0).
-pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig) -> Kinematics {
+/// The metrics of one motion at `fps`, the feet's planted heights `planted` (one per
+/// `rig.feet`; `None`: the motion's own, [`contacts::planted_heights`]). Jitter needs 4 frames
+/// (else 0).
+pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig, planted: Option<&[f64]>) -> Kinematics {
     let frames = p.len() / (3 * joints);
     let bones: Vec<usize> = (1..joints).filter(|&j| rig.parents[j] >= 0).collect();
     let length = |f: usize, j: usize| dist(at(p, joints, f, j), at(p, joints, f, rig.parents[j] as usize));
@@ -75,31 +97,52 @@ pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig) -> Kinematics {
         }
     }
     let asymmetry_mm = 1000.0 * asym / (sided.len() * frames).max(1) as f64;
-    // foot skating
-    let floor =
-        rig.feet.iter().flat_map(|&j| (0..frames).map(move |f| at(p, joints, f, j)[1])).fold(f64::INFINITY, f64::min);
-    let (mut skate, mut contacts) = (0.0, 0usize);
-    for &j in &rig.feet {
-        for f in 1..frames {
-            let (a, b) = (at(p, joints, f - 1, j), at(p, joints, f, j));
-            if b[1] <= floor + CONTACT_M {
-                skate += ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt() * fps;
-                contacts += 1;
-            }
+    let own;
+    let planted = match planted {
+        Some(h) => h,
+        None => {
+            own = contacts::planted_heights(&[p], joints, &rig.feet);
+            &own
         }
+    };
+    let labels = contacts::labels(p, joints, fps, &rig.feet, planted);
+    let slides: Vec<f64> = contacts::steps(&labels, rig.feet.len())
+        .into_iter()
+        .map(|s| contacts::slide_cm(p, joints, rig.feet[s.k], s))
+        .collect();
+    let foot_slide_cm = if slides.is_empty() { 0.0 } else { slides.iter().sum::<f64>() / slides.len() as f64 };
+    let foot_slide_worst_cm = slides.iter().copied().fold(0.0, f64::max);
+    let lowest = (0..frames)
+        .flat_map(|f| rig.feet.iter().zip(planted).map(move |(&j, &h)| at(p, joints, f, j)[1] - h))
+        .fold(f64::INFINITY, f64::min);
+    let below_floor_cm = (-100.0 * lowest).max(0.0);
+    // jitter: |p[f] − 3p[f−1] + 3p[f−2] − p[f−3]| · fps³, per joint
+    let jerk_of = |j: usize| -> f64 {
+        (3..frames)
+            .map(|f| {
+                let q =
+                    [at(p, joints, f, j), at(p, joints, f - 1, j), at(p, joints, f - 2, j), at(p, joints, f - 3, j)];
+                (0..3).map(|a| (q[0][a] - 3.0 * q[1][a] + 3.0 * q[2][a] - q[3][a]).powi(2)).sum::<f64>().sqrt()
+            })
+            .sum::<f64>()
+            * fps.powi(3)
+    };
+    let per_joint: Vec<f64> = (0..joints).map(jerk_of).collect();
+    let n = frames.saturating_sub(3) as f64;
+    let mean = |s: f64, count: f64| if count > 0.0 { s / count } else { 0.0 };
+    let jitter_m_s3 = mean(per_joint.iter().sum(), n * joints as f64);
+    let jitter_root_m_s3 = mean(per_joint[0], n);
+    let jitter_limbs_m_s3 = mean(per_joint[1..].iter().sum(), n * (joints - 1) as f64);
+    Kinematics {
+        bone_std_mm,
+        asymmetry_mm,
+        foot_slide_cm,
+        foot_slide_worst_cm,
+        contact_steps: slides.len(),
+        below_floor_cm,
+        jitter_m_s3,
+        jitter_root_m_s3,
+        jitter_limbs_m_s3,
+        signature: signature(p, joints, fps, rig),
     }
-    let foot_skating_m_s = if contacts > 0 { skate / contacts as f64 } else { 0.0 };
-    // jitter: |p[f] − 3p[f−1] + 3p[f−2] − p[f−3]| · fps³
-    let (mut jerk, mut n) = (0.0, 0usize);
-    for j in 0..joints {
-        for f in 3..frames {
-            let q = [at(p, joints, f, j), at(p, joints, f - 1, j), at(p, joints, f - 2, j), at(p, joints, f - 3, j)];
-            let d: f64 =
-                (0..3).map(|a| (q[0][a] - 3.0 * q[1][a] + 3.0 * q[2][a] - q[3][a]).powi(2)).sum::<f64>().sqrt();
-            jerk += d * fps.powi(3);
-            n += 1;
-        }
-    }
-    let jitter_m_s3 = if n > 0 { jerk / n as f64 } else { 0.0 };
-    Kinematics { bone_std_mm, asymmetry_mm, foot_skating_m_s, jitter_m_s3 }
 }

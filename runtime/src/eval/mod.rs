@@ -1,4 +1,5 @@
-//! What `mofusion eval` measures: per motion, kinematic plausibility ([`kinematics`]); for
+//! What `mofusion eval` measures: per motion, kinematic plausibility, foot contacts and the
+//! motion's signature ([`kinematics`], [`contacts`], [`signature`]); for
 //! sets of motions against a reference set, FID_k/FID_g, Diversity and Multimodality on
 //! AIST++'s kinetic and geometric features ([`features`], [`sets`]); against music, the
 //! Beat Alignment Score in its two published variants ([`beats`]). Each has a Python reference
@@ -6,8 +7,11 @@
 //! two together.
 
 pub mod beats;
+pub mod contacts;
 pub mod features;
 mod kinematics;
 pub mod sets;
+pub mod signature;
 
-pub use kinematics::{kinematics, Kinematics, Rig, CONTACT_M};
+pub use kinematics::{kinematics, Kinematics, Rig};
+pub use signature::Signature;

@@ -2,27 +2,21 @@
 //! in, a motion in metres out. Any length: padded to the U-Net's multiple and cropped, or cut
 //! into overlapping windows whose overlap the mask holds to the previous window's frames.
 
+mod backend;
 mod request;
 mod windows;
 
+pub use backend::Backend;
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use windows::{windows, Window, Windows};
 
 use crate::model::Model;
-use crate::prepack::Backend;
 use mofusion_core::config::RepresentationKind;
 use mofusion_core::diffusion::{sample, Known, Sampling, Trace};
 use mofusion_core::motion::{decode, encode, Heading};
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
-
-/// The workspace plan of a generator over `window` frames: a whole sampling run, with the
-/// frame-time tables (written once per generator, not by every block on every step). The
-/// model check at load sizes its memory budget by this plan too.
-pub(crate) fn plan(cfg: &Config, window: usize, guided: bool) -> Result<Plan, mofusion_core::Error> {
-    Plan::sampling(cfg, window, cfg.tokens_for(window), guided)?.with_frame_tables()
-}
 
 #[derive(Clone, Copy, Debug)]
 pub struct GeneratorOptions {
@@ -90,7 +84,7 @@ impl<'m> Generator<'m> {
         }
         let max_frames = options.max_frames.unwrap_or((600.0 * cfg.fps) as usize);
         let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
-        let plan = plan(cfg, window, guided)?;
+        let plan = Plan::generation(cfg, window, guided)?;
         let unet = model.unet()?;
         let sk = &model.config.file.skeleton;
         let hips = match cfg.representation.hips {

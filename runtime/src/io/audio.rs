@@ -214,8 +214,8 @@ pub fn log_mel(audio: &Audio, cfg: MelConfig) -> Result<(Vec<f32>, usize), Audio
     let x = if audio.sample_rate == cfg.sample_rate {
         &audio.samples
     } else {
-        resampled =
-            crate::resample::resample(&audio.samples, audio.sample_rate, cfg.sample_rate).map_err(AudioError::Mel)?;
+        resampled = crate::io::resample::resample(&audio.samples, audio.sample_rate, cfg.sample_rate)
+            .map_err(AudioError::Mel)?;
         &resampled
     };
     let mut mel = Box::new(LogMel::new(cfg).map_err(AudioError::Mel)?);

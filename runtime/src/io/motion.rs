@@ -1,13 +1,13 @@
 //! Motion files by extension. Written: `.npy` (float32 [frames, joints, 3]), `.json`
 //! (`{"fps", "frames", "joints", "names", "positions": [[[x, y, z], …], …]}`), `.csv`
 //! (`frame,joint,x,y,z` a row) and `.bvh` (the skeleton's rest offsets, rotations solved from
-//! the positions: [`crate::bvh::solve`]); metres, y up; always atomically. Read: `.npy` and
+//! the positions: [`crate::io::bvh::solve`]); metres, y up; always atomically. Read: `.npy` and
 //! `.bvh` (forward kinematics, cm or m, resampled to the model's frame rate).
 
-use crate::bvh::{self, Units};
-use crate::config::Skeleton;
-use crate::fsutil::write_atomic;
 use crate::generate::Motion;
+use crate::io::atomic::write_atomic;
+use crate::io::bvh::{self, Units};
+use crate::model::config::Skeleton;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -52,7 +52,7 @@ pub fn write(path: &Path, m: &Motion, skeleton: &Skeleton, opts: BvhOptions) -> 
     let names = &skeleton.names;
     let mut warnings = vec![];
     let bytes = match extension(path).as_str() {
-        "npy" => crate::npy::encode(&[m.frames, m.joints, 3], &m.positions),
+        "npy" => crate::io::npy::encode(&[m.frames, m.joints, 3], &m.positions),
         "json" => {
             let frames: Vec<Vec<[f32; 3]>> =
                 (0..m.frames).map(|f| (0..m.joints).map(|j| m.at(f, j)).collect()).collect();
@@ -121,7 +121,7 @@ pub fn resample(p: &[f64], joints: usize, fps_in: f64, fps_out: f64) -> Vec<f64>
 /// `generate --samples K` writes: K samples of one condition).
 pub fn read_samples(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<Vec<Vec<f32>>, String> {
     if extension(path) == "npy" {
-        let (shape, p) = crate::npy::read(path).map_err(|e| e.to_string())?;
+        let (shape, p) = crate::io::npy::read(path).map_err(|e| e.to_string())?;
         let joints = skeleton.names.len();
         if shape.len() == 4 && shape[0] > 0 && shape[1] > 0 && shape[2] == joints && shape[3] == 3 {
             if let Some(i) = p.iter().position(|v| !v.is_finite()) {
@@ -164,7 +164,7 @@ pub fn read(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<
     let joints = skeleton.names.len();
     let p = match extension(path).as_str() {
         "npy" => {
-            let (shape, p) = crate::npy::read(path).map_err(|e| e.to_string())?;
+            let (shape, p) = crate::io::npy::read(path).map_err(|e| e.to_string())?;
             if shape.len() != 3 || shape[1] != joints || shape[2] != 3 || shape[0] == 0 {
                 return Err(format!(
                     "{}: shape {shape:?}, expected [frames, {joints}, 3] for the model's skeleton",

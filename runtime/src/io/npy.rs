@@ -58,7 +58,7 @@ pub fn encode(shape: &[usize], values: &[f32]) -> Vec<u8> {
 
 /// Write atomically (`fsutil::write_atomic`): a failure leaves no half-written file.
 pub fn write(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), NpyError> {
-    crate::fsutil::write_atomic(path, &encode(shape, values))
+    crate::io::atomic::write_atomic(path, &encode(shape, values))
         .map_err(|e| NpyError::Io { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
 }
 

@@ -149,7 +149,7 @@ impl ModelConfig {
             ));
         }
         let c = &self.core;
-        let plan = crate::generate::plan(c, f.window_frames, true)?;
+        let plan = mofusion_core::Plan::generation(c, f.window_frames, true)?;
         let budget = memory_budget();
         if plan.bytes() > budget {
             return Err(field(

@@ -1,12 +1,16 @@
 //! A model file in memory: safetensors with the config in its metadata, every tensor checked
 //! against the config at load time.
 
-use crate::config::ModelConfig;
+pub mod config;
+pub mod tensors;
+pub mod text_encoder;
+
+use crate::engine::gemm::Isa;
+use crate::engine::packs::Packs;
 use crate::error::LoadError;
-use crate::gemm::Isa;
-use crate::prepack::Packs;
-use crate::store::TensorStore;
-pub use crate::store::{TensorEntry, SCALE_SUFFIX};
+use crate::model::tensors::TensorStore;
+pub use crate::model::tensors::{TensorEntry, SCALE_SUFFIX};
+use config::ModelConfig;
 use mofusion_core::tensor::f32_tensor;
 use mofusion_core::{Config, Error, UNet};
 use std::collections::BTreeMap;
@@ -180,12 +184,11 @@ impl Model {
     /// The denoiser's weight matrices packed for this CPU's fastest kernels ([`Isa::detect`]),
     /// packed at the first call.
     pub fn packs(&self) -> &Packs {
-        self.packs.get_or_init(|| Packs::new(self, Isa::detect()))
-    }
-
-    /// Whether `ptr` points into this model's tensors.
-    pub(crate) fn holds(&self, ptr: usize) -> bool {
-        self.store.holds(ptr)
+        self.packs.get_or_init(|| {
+            let Ok(unet) = self.unet() else { return Packs::default() };
+            let owns = |ptr| self.store.holds(ptr);
+            Packs::new(&unet, self.core_config(), self.config.file.window_frames, &owns, Isa::detect())
+        })
     }
 
     pub fn file_bytes(&self) -> usize {

@@ -2,9 +2,9 @@
 //! tensors named as `mofusion_core::text::encoder` documents (`mofusion-export text-encoder`
 //! writes them from a BERT or CLIP checkpoint).
 
-use crate::config::{join_json, split_parse};
 use crate::error::LoadError;
-use crate::store::{TensorEntry, TensorStore};
+use crate::model::config::{join_json, split_parse};
+use crate::model::tensors::{TensorEntry, TensorStore};
 use mofusion_core::text::bpe::CLIP_MERGES;
 use mofusion_core::text::{Bpe, Merges, TextArch, TextEncoder, TextEncoderConfig, Vocab, WordPiece};
 use serde::{Deserialize, Serialize};

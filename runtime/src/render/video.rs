@@ -1,7 +1,7 @@
 //! `mofusion render -o motion.mp4`: the GIF's frames, every one, piped as raw RGB to `ffmpeg`
 //! (H.264, yuv420p) when it is on the PATH; written beside the output and renamed into place.
 
-use crate::render::Renderer;
+use crate::render::gif::Renderer;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -142,7 +142,7 @@ pub mod x86 {
     macro_rules! lanes {
         ($feat:literal, $vec:ty, $l:expr, $qregs:expr, $keys:expr, $dims:expr, $zero:ident, $set1:ident, $load:ident,
          $store:ident, $fma:ident, $mul:ident, $add:ident, $sub:ident, $max:ident, $div:ident, $exp:path) => {
-            use crate::gemm::KC;
+            use crate::engine::gemm::KC;
             use core::arch::x86_64::*;
             use mofusion_core::compute::AttentionHead;
             use mofusion_core::nn::attention::LANES;

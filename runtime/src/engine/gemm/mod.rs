@@ -28,7 +28,7 @@ pub use isa::Isa;
 pub use panels::Packed;
 pub use sum::gemm_weight_sum;
 
-use crate::pool::Pool;
+use crate::engine::pool::Pool;
 use core::mem::MaybeUninit;
 use isa::{KernelFor, Strips};
 use kernels::{Strip, Tile};

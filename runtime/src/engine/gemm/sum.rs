@@ -6,7 +6,7 @@
 use super::panels::{InPlace, Packed, PackedData, Strided};
 use super::taps::{add_band, tap_rows};
 use super::{block, block_q16, q16, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
-use crate::pool::Pool;
+use crate::engine::pool::Pool;
 use core::ops::Range;
 use half::f16;
 use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Term, WeightMat, MAX_TERMS};

@@ -4,7 +4,7 @@
 //! on `<body>` (`data-frame`, `data-errors`: uncaught errors) for headless checks; the URL
 //! hash takes `t=SECONDS`, `paused`, `azimuth=`, `elevation=`.
 
-use crate::render::side;
+use crate::render::gif::side;
 
 const TEMPLATE: &str = include_str!("viewer.html");
 
