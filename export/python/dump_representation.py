@@ -2,13 +2,18 @@
 `tests/tests/representation.rs`: a made-up walk on the 21-joint rig (no licensed data), its
 channels, and their decoding.
 
-    python export/python/dump_representation.py --out tests/data/representation/walk.safetensors
+    python export/python/dump_representation.py --out tests/data/representation/walk.safetensors \
+        --model tests/data/representation/tiny-velocity.safetensors
 
 The walk: a root that steps along a curve, turns past ±π and sways sideways, joints at the
 rig's rest-like offsets swinging with it, contacts by the hysteresis labels. Tensors:
 `positions` [F, 21, 3] m, `contacts` [F, 4], `mean` / `std` [C], `channels` [F, C]
 (normalised), `decoded` [F, 21, 3] (`decode` of the f32 channels, float64). Metadata:
 `representation` (the config field).
+
+`--model` also writes a `tiny` text model on these channels (seeded weights as
+dump_reference.py's, x0-prediction with the level-0 skip, the walk's statistics) for the
+generator's tests: its motion is noise-shaped, its plumbing is what they check.
 """
 import argparse
 import json
@@ -65,6 +70,7 @@ def walk():
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", required=True)
+    ap.add_argument("--model", help="also write a tiny root-velocity text model here")
     a = ap.parse_args()
     names = BANDAI_21["names"]
     lh, rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
@@ -83,6 +89,24 @@ def main():
                "channels": xn.contiguous(), "decoded": f32(decoded[0].numpy())}, a.out,
               metadata={"representation": json.dumps(rep)})
     print(f"{a.out}: {FRAMES} frames, {x.shape[1]} channels, contact fraction {con.mean():.2f}")
+    if a.model:
+        write_tiny_model(a.model, rep, mean, std)
+
+
+def write_tiny_model(path, rep, mean, std):
+    from dump_reference import seeded_model
+    from mofusion_ref.config import named_config
+
+    cfg = named_config("tinyskip", "text")
+    cfg["name"] = "tiny-velocity"
+    cfg["representation"] = rep
+    cfg["channels"] = R.channels_of(cfg)
+    model = seeded_model(cfg, 4321)
+    tensors = {k: v.detach().float().contiguous() for k, v in model.state_dict().items()}
+    tensors["stats.mean"] = torch.tensor(mean, dtype=torch.float32)
+    tensors["stats.std"] = torch.tensor(std, dtype=torch.float32)
+    save_file(tensors, path, metadata={"config": json.dumps(cfg)})
+    print(f"{path}: {sum(p.numel() for p in model.parameters())} parameters, {cfg['channels']} channels")
 
 
 if __name__ == "__main__":

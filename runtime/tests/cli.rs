@@ -858,3 +858,25 @@ fn a_generate_killed_mid_write_leaves_the_old_file_or_the_new_one() {
     assert!(left.is_empty(), "temporary files left: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A model with contact channels writes them beside the motion: NAME.contacts.npy.
+#[test]
+fn the_cli_writes_the_contacts_beside_the_motion() {
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/representation");
+    let dir = std::env::temp_dir().join(format!("mofusion-contacts-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("walk.npy");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_mofusion"))
+        .arg("generate")
+        .arg(models.join("tiny-velocity.safetensors"))
+        .args(["--frames", "40", "--steps", "4", "--quiet", "-o"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let bytes = std::fs::read(dir.join("walk.contacts.npy")).unwrap();
+    let (shape, values) = mofusion::io::npy::decode(&bytes).unwrap();
+    assert_eq!(shape, [40, 4]);
+    assert!(values.iter().all(|v| v.is_finite()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -26,7 +26,8 @@ pub struct GenerateArgs {
     model: Option<String>,
     /// Where to write the motion, metres, y up, by extension: `.npy` (float32 [frames, joints,
     /// 3]), `.json`, `.csv` (frame, joint, x, y, z) or `.bvh` (rotations solved from the
-    /// positions on the model's rest skeleton).
+    /// positions on the model's rest skeleton). A model with contact channels also writes
+    /// NAME.contacts.npy beside it (float32 [frames, contact joints]; above 0.5: planted).
     #[arg(short, long)]
     output: PathBuf,
     /// Length in seconds (at the model's fps).
@@ -232,7 +233,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let start = Instant::now();
     // K samples from seeds seed … seed + K − 1: one `.npy` of [K, frames, joints, 3], or
     // NAME-i.ext for the other formats
-    let mut all = Vec::new();
+    let (mut all, mut all_contacts) = (Vec::new(), Vec::new());
     let mut motion = None;
     let k = a.samples as usize;
     let mut bar = super::progress::Bar::new(!a.quiet);
@@ -240,6 +241,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         if k > 1 {
             if is_npy(&a.output) {
                 all.extend_from_slice(&m.positions);
+                all_contacts.extend_from_slice(&m.contacts);
             } else {
                 write(&numbered(&a.output, i), &m)?;
             }
@@ -273,6 +275,11 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     if k == 1 {
         write(&a.output, &motion)?;
     } else if is_npy(&a.output) {
+        if !motion.contact_joints.is_empty() {
+            let side = mofusion::io::motion::contacts_path(&a.output);
+            npy::write(&side, &[k, motion.frames, motion.contact_joints.len()], &all_contacts)
+                .map_err(|e| Failure::Run(format!("cannot write {}: {e}", side.display())))?;
+        }
         npy::write(&a.output, &[k, motion.frames, motion.joints, 3], &all)
             .map_err(|e| Failure::Run(format!("cannot write {}: {e}", a.output.display())))?;
     }

@@ -9,7 +9,7 @@ use crate::io::atomic::write_atomic;
 use crate::io::bvh::{self, Units};
 use crate::model::config::Skeleton;
 use std::fmt::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The formats `write` knows, by extension.
 pub const EXTENSIONS: [&str; 4] = ["npy", "json", "csv", "bvh"];
@@ -56,9 +56,15 @@ pub fn write(path: &Path, m: &Motion, skeleton: &Skeleton, opts: BvhOptions) -> 
         "json" => {
             let frames: Vec<Vec<[f32; 3]>> =
                 (0..m.frames).map(|f| (0..m.joints).map(|j| m.at(f, j)).collect()).collect();
-            let v = serde_json::json!({
+            let mut v = serde_json::json!({
                 "fps": m.fps, "frames": m.frames, "joints": m.joints, "names": names, "positions": frames,
             });
+            if !m.contact_joints.is_empty() {
+                let k = m.contact_joints.len();
+                v["contact_joints"] =
+                    m.contact_joints.iter().map(|&j| names.get(j).cloned().unwrap_or_default()).collect();
+                v["contacts"] = m.contacts.chunks(k).map(|c| c.to_vec()).collect();
+            }
             v.to_string().into_bytes()
         }
         "bvh" => {
@@ -93,8 +99,21 @@ pub fn write(path: &Path, m: &Motion, skeleton: &Skeleton, opts: BvhOptions) -> 
             s.into_bytes()
         }
     };
+    // the contacts first: a failed motion write then leaves no motion beside stale contacts
+    if !m.contact_joints.is_empty() {
+        let side = contacts_path(path);
+        let c = crate::io::npy::encode(&[m.frames, m.contact_joints.len()], &m.contacts);
+        write_atomic(&side, &c).map_err(|e| format!("cannot write {}: {e}", side.display()))?;
+    }
     write_atomic(path, &bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     Ok(warnings)
+}
+
+/// Where the contacts of a motion written to `path` go: `NAME.contacts.npy` beside it
+/// (float32 `[frames, contact joints]`, the model's contact channels: above 0.5 planted).
+pub fn contacts_path(path: &Path) -> PathBuf {
+    let stem = path.file_stem().map_or_else(|| "motion".into(), |s| s.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}.contacts.npy"))
 }
 
 /// Linear interpolation in time, `[frames, J, 3]` at `fps_in` → at `fps_out` (as

@@ -4,6 +4,7 @@
 //! fields are refused by name.
 
 use crate::error::LoadError;
+use mofusion_core::config::RepresentationKind;
 use mofusion_core::Config;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -170,8 +171,14 @@ impl ModelConfig {
         let s = &self.file.skeleton;
         let j = self.file.joints;
         let bad = |reason: String| Err(LoadError::Skeleton { reason });
-        if self.core.channels != 3 * j {
-            return bad(format!("channels {} is not 3 × joints ({j})", self.core.channels));
+        let (want, layout) = match self.core.representation.kind {
+            RepresentationKind::RootPositions => (3 * j, "3 × joints"),
+            RepresentationKind::RootVelocity => {
+                (4 + 3 * j.saturating_sub(1) + self.core.contacts().len(), "4 + 3 × (joints − 1) + contacts")
+            }
+        };
+        if self.core.channels != want {
+            return bad(format!("channels {} is not {layout} ({want} for {j} joints)", self.core.channels));
         }
         if s.names.len() != j || s.parents.len() != j || s.mirror.len() != j {
             return bad(format!(
