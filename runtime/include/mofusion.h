@@ -309,6 +309,14 @@ void mofusion_text_encoder_free(struct mofusion_text_encoder *encoder);
 // Seed 0, 5 s, DDIM-20 with η 0, no guidance, no condition, nothing known.
 struct mofusion_request mofusion_default_request(void);
 
+// [`mofusion_default_request`] with the sampler `model` recommends (its file's `sampler`:
+// steps, η, guidance; DDIM-20, η 0, no guidance when the file has none) into `*out`.
+// Guidance above 1 needs a context made with `guidance` set.
+//
+// # Safety
+// `model` NULL or valid; `out` NULL or writable.
+enum mofusion_status mofusion_model_default_request(const struct mofusion_model *model, struct mofusion_request *out);
+
 // Generate the motion `request` asks for into `out` (`out_len` floats; the motion is
 // `[frames, joints, 3]`, metres, y up) and its frame count into `*frames_out` (may be NULL).
 // Allocates nothing (except for `MOFUSION_CONDITION_TEXT`, whose tokenizer does). Ends a

@@ -275,3 +275,33 @@ fn a_tensor_named_twice_is_refused_by_name() {
     let (_, m) = message(Model::from_bytes(&file));
     assert_eq!(m, "not a valid safetensors model file: tensor `time_mlp.1.bias` appears twice in the header");
 }
+
+/// A file's recommended sampler is read back as written, defaults to DDIM-20 without one, and
+/// a sampler the model cannot run is refused by name.
+#[test]
+fn the_recommended_sampler_is_read_and_checked() {
+    let m = load(&tiny_audio()).unwrap();
+    assert_eq!(m.config.sampler(), mofusion_runtime::model::config::Sampler { steps: 20, eta: 0.0, guidance: 1.0 });
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["sampler"] = json!({"steps": 4, "guidance": 2.5});
+    raw.set_config(&cfg);
+    let m = load(&raw).unwrap();
+    assert_eq!(m.config.sampler(), mofusion_runtime::model::config::Sampler { steps: 4, eta: 0.0, guidance: 2.5 });
+    for (sampler, want) in [
+        (json!({"steps": 0}), "config field `sampler.steps`: 0 is not in 1..=1000 (the diffusion steps)"),
+        (json!({"steps": 4, "eta": 2.0}), "config field `sampler.eta`: 2 is not in 0..=1"),
+        (
+            json!({"steps": 4, "guidance": -1.0}),
+            "config field `sampler.guidance`: -1 is not a weight in 0..=100 (1 for a model without conditioning)",
+        ),
+        (
+            json!({"steps": 4, "sigma": 1.0}),
+            "config field `sampler.sigma`: unknown field `sigma`, expected one of `steps`, `eta`, `guidance`",
+        ),
+    ] {
+        cfg["sampler"] = sampler;
+        raw.set_config(&cfg);
+        assert_eq!(message(load(&raw)).1, want);
+    }
+}

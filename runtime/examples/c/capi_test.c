@@ -157,6 +157,14 @@ int main(int argc, char **argv) {
     /* requests */
     size_t per_frame = info.joints * 3, cap = 181 * per_frame, frames = 0;
     float *a = malloc(cap * sizeof(float)), *b = malloc(cap * sizeof(float));
+    /* the model's own sampler: the shipped file names none, so DDIM-20, eta 0, no guidance */
+    mofusion_request advised;
+    EXPECT_STATUS(mofusion_model_default_request(NULL, &advised), MOFUSION_ERROR_NULL_POINTER, "`model` is NULL");
+    OK(mofusion_model_default_request(text, &advised));
+    if (advised.steps != 20 || advised.eta != 0.0f || advised.guidance != 1.0f || advised.seconds != 5.0) {
+        fprintf(stderr, "FAIL: the advised request is DDIM-%u eta %g guidance %g\n", advised.steps, advised.eta, advised.guidance);
+        return 1;
+    }
     mofusion_request r = mofusion_default_request();
     r.steps = steps;
     r.seed = 9;

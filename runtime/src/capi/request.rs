@@ -84,6 +84,31 @@ pub extern "C" fn mofusion_default_request() -> mofusion_request {
     }
 }
 
+/// [`mofusion_default_request`] with the sampler `model` recommends (its file's `sampler`:
+/// steps, η, guidance; DDIM-20, η 0, no guidance when the file has none) into `*out`.
+/// Guidance above 1 needs a context made with `guidance` set.
+///
+/// # Safety
+/// `model` NULL or valid; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_default_request(
+    model: *const super::model::mofusion_model,
+    out: *mut mofusion_request,
+) -> super::mofusion_status {
+    super::guard(|| {
+        let m = &super::non_null(model, "model")?.model;
+        let out = super::non_null_mut(out, "out")?;
+        let advice = m.config.sampler();
+        *out = mofusion_request {
+            steps: advice.steps,
+            eta: advice.eta,
+            guidance: advice.guidance,
+            ..mofusion_default_request()
+        };
+        Ok(())
+    })
+}
+
 /// A NUL-terminated UTF-8 string field.
 unsafe fn text_field<'a>(p: *const c_char, what: &str) -> Result<&'a str, Failure> {
     if p.is_null() {

@@ -1,6 +1,6 @@
 //! `mofusion bench`: how fast a model runs here: one denoiser step (p50, p95 of repeated
-//! calls) and whole generations at DDIM S = 10, 20, 50 with and without guidance (median of
-//! `--repeat` runs), with frames per second, real-time factor, threads, weight types,
+//! calls) and whole generations with the model's recommended sampler, then DDIM S = 10, 20,
+//! 50 with and without guidance (median of `--repeat` runs), with frames per second, real-time factor, threads, weight types,
 //! workspace bytes and the CPU features the kernels can use.
 
 use super::Failure;
@@ -144,27 +144,33 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     let mut gen = Generator::new(&model, &threaded, GeneratorOptions { guidance: guided, ..Default::default() })
         .map_err(|e| e.to_string())?;
     let mut runs = vec![];
+    // the model's recommended sampler first, then DDIM-10/20/50 with and without guidance
+    let advice = model.config.sampler();
+    let mut plans = vec![(advice.steps, advice.eta, advice.guidance, true)];
     for s in [10u32, 20, 50] {
         for w in if guided { vec![1.0f32, 2.5] } else { vec![1.0] } {
-            let mut req = Request::new(frames);
-            req.method = Method::Ddim { steps: s, eta: 0.0, spacing: Spacing::Trailing };
-            req.guidance = w;
-            req.condition = condition;
-            let mut times = vec![];
-            for r in 0..a.repeat {
-                req.seed = r as u64;
-                let t0 = Instant::now();
-                gen.generate(&req).map_err(|e| e.to_string())?;
-                times.push(t0.elapsed().as_secs_f64());
+            if (s, 0.0, w) != (advice.steps, advice.eta, advice.guidance) {
+                plans.push((s, 0.0, w, false));
             }
-            times.sort_by(f64::total_cmp);
-            let median = times[times.len() / 2];
-            let seconds = frames as f64 / cfg.fps;
-            runs.push(
-                json!({"steps": s, "guidance": w, "seconds": median, "frames_per_second": frames as f64 / median,
-                             "real_time_factor": seconds / median}),
-            );
         }
+    }
+    for (s, eta, w, recommended) in plans {
+        let mut req = Request::new(frames);
+        req.method = Method::Ddim { steps: s, eta, spacing: Spacing::Trailing };
+        req.guidance = w;
+        req.condition = condition;
+        let mut times = vec![];
+        for r in 0..a.repeat {
+            req.seed = r as u64;
+            let t0 = Instant::now();
+            gen.generate(&req).map_err(|e| e.to_string())?;
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let median = times[times.len() / 2];
+        let seconds = frames as f64 / cfg.fps;
+        runs.push(json!({"steps": s, "eta": eta, "guidance": w, "recommended": recommended, "seconds": median,
+                       "frames_per_second": frames as f64 / median, "real_time_factor": seconds / median}));
     }
     let mut types: Vec<String> = model.tensors().values().map(|t| t.dtype.clone()).collect();
     types.sort();
@@ -206,12 +212,13 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     for r in report["generations"].as_array().into_iter().flatten() {
         let _ = writeln!(
             s,
-            "  DDIM-{:<2} guidance {:<3}: {:8.1} ms, {:8.0} frames/s, {:6.1}× real time",
+            "  DDIM-{:<2} guidance {:<3}: {:8.1} ms, {:8.0} frames/s, {:6.1}× real time{}",
             r["steps"],
             r["guidance"].as_f64().unwrap_or(1.0),
             r["seconds"].as_f64().unwrap_or(0.0) * 1e3,
             r["frames_per_second"].as_f64().unwrap_or(0.0),
-            r["real_time_factor"].as_f64().unwrap_or(0.0)
+            r["real_time_factor"].as_f64().unwrap_or(0.0),
+            if r["recommended"].as_bool() == Some(true) { " (the model's recommended sampler)" } else { "" }
         );
     }
     Ok(s)

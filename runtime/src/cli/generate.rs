@@ -38,21 +38,22 @@ pub struct GenerateArgs {
     frames: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// DDIM steps (ignored with --ddpm).
-    #[arg(long, default_value_t = 50)]
-    steps: u32,
-    /// DDIM η: 0 deterministic, 1 DDPM-like.
-    #[arg(long, default_value_t = 0.0)]
-    eta: f32,
+    /// DDIM steps (ignored with --ddpm; default: the model file's recommended sampler, else 20).
+    #[arg(long)]
+    steps: Option<u32>,
+    /// DDIM η: 0 deterministic, 1 DDPM-like (default: the model's recommendation, else 0).
+    #[arg(long)]
+    eta: Option<f32>,
     /// DDIM timestep spacing: linspace, leading or trailing.
     #[arg(long, value_parser = spacing, default_value = "trailing")]
     spacing: Spacing,
     /// Ancestral DDPM over all T steps instead of DDIM.
     #[arg(long)]
     ddpm: bool,
-    /// Classifier-free guidance weight.
-    #[arg(long, default_value_t = 1.0)]
-    guidance: f32,
+    /// Classifier-free guidance weight (default: the model's recommendation, else 1: none; 1
+    /// without a condition).
+    #[arg(long)]
+    guidance: Option<f32>,
     /// Conditioning features, float32 `.npy` [tokens, features]: log-mel frames for an audio
     /// model, text-encoder token features for a text model.
     #[arg(long, conflicts_with = "music")]
@@ -133,10 +134,12 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         (None, None, Some((_, _, seconds))) => ((seconds * fps).floor() as usize).max(1),
         (None, None, None) => return Err("give the length with --seconds or --frames".into()),
     };
+    let advice = model.config.sampler();
     let mut req = Request::new(frames);
     req.seed = a.seed;
-    req.guidance = a.guidance;
-    req.method = if a.ddpm { Method::Ddpm } else { Method::Ddim { steps: a.steps, eta: a.eta, spacing: a.spacing } };
+    req.guidance = a.guidance.unwrap_or(advice.guidance);
+    let (steps, eta) = (a.steps.unwrap_or(advice.steps), a.eta.unwrap_or(advice.eta));
+    req.method = if a.ddpm { Method::Ddpm } else { Method::Ddim { steps, eta, spacing: a.spacing } };
     let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
     if let Some((shape, values)) = &condition {
         if shape.len() != 2 {
@@ -170,9 +173,10 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         _ if a.condition.is_none() && model.core_config().conditioning.kind == mofusion_core::Conditioning::Text => {
             // no prompt: the null condition condition-dropout trained (zero features; every
             // token embeds alike, so one token stands for any number)
-            if a.guidance != 1.0 {
+            if a.guidance.is_some_and(|g| g != 1.0) {
                 return Err("--guidance needs a condition (--prompt, --text or --condition)".into());
             }
+            req.guidance = 1.0;
             text_features = vec![0.0; model.core_config().conditioning.input_dim];
             req.condition = Condition::Text { features: &text_features, tokens: 1, mask: None };
             if !a.quiet {
@@ -211,7 +215,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     if let (Some(positions), Some(mask)) = (&known, &mask) {
         req.known = Some(KnownMotion { positions, mask });
     }
-    let options = GeneratorOptions { guidance: a.guidance != 1.0, ..Default::default() };
+    let options = GeneratorOptions { guidance: req.guidance != 1.0, ..Default::default() };
     let threads;
     let compute: &Threaded = match a.threads {
         Some(n) => {

@@ -52,6 +52,15 @@ pub fn report(model: &Model, path: &str, frames: usize) -> Result<String, mofusi
         d.beta_end,
         d.prediction.as_str()
     );
+    let advice = model.config.sampler();
+    let _ = writeln!(
+        s,
+        "sampler      DDIM-{}, η {}, guidance {} ({})",
+        advice.steps,
+        advice.eta,
+        advice.guidance,
+        if f.sampler.is_some() { "the file's recommendation" } else { "the default: the file names none" }
+    );
     let _ =
         writeln!(s, "parameters   {} (denoiser), plus mean/std of {} channels", group(model.parameters()), c.channels);
     let mut types: BTreeMap<&str, (usize, usize)> = BTreeMap::new();

@@ -5,7 +5,7 @@
 
 use crate::error::LoadError;
 use mofusion_core::config::RepresentationKind;
-use mofusion_core::Config;
+use mofusion_core::{Conditioning, Config};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
@@ -47,10 +47,37 @@ pub struct FileFields {
     /// (`[tokens, conditioning.input_dim]` text-encoder features), for devices with no encoder.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub prompts: Vec<String>,
+    /// How the model is meant to be sampled (what its card measured); absent in older files,
+    /// which then get [`Sampler::default`]. The CLI, the C API and `bench` start from it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampler: Option<Sampler>,
 }
 
-const FILE_KEYS: [&str; 7] =
-    ["format_version", "architecture", "name", "joints", "window_frames", "skeleton", "prompts"];
+const FILE_KEYS: [&str; 8] =
+    ["format_version", "architecture", "name", "joints", "window_frames", "skeleton", "prompts", "sampler"];
+
+/// A model's recommended sampler: DDIM with `steps` steps, `eta`, trailing spacing, and the
+/// guidance weight `guidance` (1: none).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Sampler {
+    pub steps: u32,
+    #[serde(default)]
+    pub eta: f32,
+    #[serde(default = "no_guidance")]
+    pub guidance: f32,
+}
+
+fn no_guidance() -> f32 {
+    1.0
+}
+
+impl Default for Sampler {
+    /// DDIM-20, η 0, no guidance: what every model before the field was measured with.
+    fn default() -> Sampler {
+        Sampler { steps: 20, eta: 0.0, guidance: 1.0 }
+    }
+}
 
 /// Joint names, parent indices (−1 for the root, joint 0), left/right mirror indices and
 /// the rest pose.
@@ -142,6 +169,7 @@ impl ModelConfig {
         }
         self.core.validate()?;
         self.check_skeleton()?;
+        self.check_sampler()?;
         let multiple = self.core.frame_multiple();
         if f.window_frames == 0 || !f.window_frames.is_multiple_of(multiple) || f.window_frames > 100_000 {
             return Err(field(
@@ -162,6 +190,31 @@ impl ModelConfig {
                     plan.bytes() as f64 / 1e9,
                     budget as f64 / 1e9
                 ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The model's recommended sampler, or the default for a file without one.
+    pub fn sampler(&self) -> Sampler {
+        self.file.sampler.unwrap_or_default()
+    }
+
+    fn check_sampler(&self) -> Result<(), LoadError> {
+        let Some(s) = self.file.sampler else { return Ok(()) };
+        let t = self.core.diffusion.steps;
+        if s.steps == 0 || s.steps > t {
+            return Err(field("sampler.steps", format!("{} is not in 1..={t} (the diffusion steps)", s.steps)));
+        }
+        if !(0.0..=1.0).contains(&s.eta) {
+            return Err(field("sampler.eta", format!("{} is not in 0..=1", s.eta)));
+        }
+        if !(0.0..=100.0).contains(&s.guidance)
+            || (s.guidance != 1.0 && self.core.conditioning.kind == Conditioning::None)
+        {
+            return Err(field(
+                "sampler.guidance",
+                format!("{} is not a weight in 0..=100 (1 for a model without conditioning)", s.guidance),
             ));
         }
         Ok(())
