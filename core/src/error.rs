@@ -56,6 +56,10 @@ pub enum Error {
     BufferLength { what: &'static str, expected: usize, found: usize },
     /// A value is NaN or infinite.
     NonFinite { what: &'static str, index: usize },
+    /// A finite value beyond what a model can take (`limit` in magnitude).
+    Magnitude { what: &'static str, index: usize, value: f32, limit: f32 },
+    /// The sampler's motion stopped being finite at step `step` (timestep `t`).
+    Diverged { step: usize, t: u32 },
     /// The timestep is outside `0..steps`.
     Timestep { t: u32, steps: u32 },
     /// The context is missing, empty, all masked, or given to a model without conditioning.
@@ -95,6 +99,14 @@ impl fmt::Display for Error {
             Error::NonFinite { what, index } => {
                 write!(f, "{what} holds a NaN or infinite value at index {index}")
             }
+            Error::Magnitude { what, index, value, limit } => {
+                write!(f, "{what} holds {value:e} at index {index}, beyond ±{limit:e}: not a value a model takes")
+            }
+            Error::Diverged { step, t } => write!(
+                f,
+                "the motion is no longer finite after sampler step {step} (t = {t}): the request's numbers \
+                 (condition, guidance, η, known motion) are beyond what the model can take"
+            ),
             Error::Timestep { t, steps } => {
                 write!(f, "timestep {t} is outside 0..{steps}")
             }
@@ -110,6 +122,16 @@ impl fmt::Display for Error {
 pub fn check_finite(what: &'static str, xs: &[f32]) -> Result<(), Error> {
     match xs.iter().position(|x| !x.is_finite()) {
         Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+/// Fail with [`Error::NonFinite`] or [`Error::Magnitude`] at the first value of `xs` that is
+/// not finite or whose magnitude exceeds `limit`.
+pub fn check_bounded(what: &'static str, xs: &[f32], limit: f32) -> Result<(), Error> {
+    check_finite(what, xs)?;
+    match xs.iter().position(|x| x.abs() > limit) {
+        Some(index) => Err(Error::Magnitude { what, index, value: xs[index], limit }),
         None => Ok(()),
     }
 }

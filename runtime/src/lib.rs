@@ -11,6 +11,7 @@ pub mod eval;
 pub mod generate;
 pub mod io;
 pub mod model;
+pub mod read;
 pub mod render;
 
 pub use engine::Threaded;

@@ -112,7 +112,7 @@ fn generate_refuses_bad_requests_and_writes_nothing() {
     let o = out.to_str().unwrap();
     for (model, args, want) in [
         (&none, vec!["--frames", "16", "--steps", "0"], "request `steps`: must be in 1..=T"),
-        (&none, vec!["--frames", "16", "--eta", "-1"], "request `eta`: must be finite and at least 0"),
+        (&none, vec!["--frames", "16", "--eta", "-1"], "request `eta`: must be in 0..=1 (0 deterministic, 1 DDPM-like; above 1 the step's variance exceeds its budget)"),
         (&none, vec!["--seconds", "-2"], "--seconds -2: must be a positive number"),
         (&audio, vec!["--frames", "16"], "request `condition`: this model takes a condition of kind `audio`"),
     ] {
@@ -878,5 +878,38 @@ fn the_cli_writes_the_contacts_beside_the_motion() {
     let (shape, values) = mofusion::io::npy::decode(&bytes).unwrap();
     assert_eq!(shape, [40, 4]);
     assert!(values.iter().all(|v| v.is_finite()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Indices outside the motion are refused by name, not dropped (they were, silently).
+#[test]
+fn keyframes_joints_and_forecasts_outside_the_motion_are_refused() {
+    let dir = temp_dir("indices");
+    let none = reference("tiny-none.safetensors");
+    let known = dir.join("known.npy");
+    let (ok, _, err) = mofusion(&[
+        "generate",
+        none.to_str().unwrap(),
+        "--frames",
+        "60",
+        "--steps",
+        "2",
+        "-o",
+        known.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let out = dir.join("m.npy");
+    for (args, want) in [
+        (["--keyframes", "0,59,60,99999999999"], "--keyframes 60: the motion has frames 0..60 (60 frames)"),
+        (["--joints", "0,21,999"], "--joints 21: the model has joints 0..21 (21 joints)"),
+        (["--forecast", "61"], "--forecast 61: more seed frames than the motion's 60"),
+    ] {
+        let mut full = vec!["generate", none.to_str().unwrap(), "--frames", "60", "--known", known.to_str().unwrap()];
+        full.extend(args);
+        full.extend(["-o", out.to_str().unwrap()]);
+        let (ok, _, err) = mofusion(&full);
+        assert!(!ok && err.contains(want), "{args:?}: {err}");
+        assert!(!out.exists());
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -12,7 +12,7 @@ use super::schedule::Schedule;
 use super::timesteps::{check_steps, timestep, Spacing};
 use crate::compute::Compute;
 use crate::config::Conditioning;
-use crate::error::{check_finite, check_len, Error};
+use crate::error::{check_bounded, check_len, Error};
 use crate::plan::Workspace;
 use crate::probe::NoProbe;
 use crate::unet::{Item, UNet};
@@ -56,6 +56,13 @@ impl Trace for NoTrace {
     fn step(&mut self, _index: usize, _t: Option<u32>, _x: &[f32]) {}
 }
 
+/// The largest guidance weight: papers use 1–10; beyond 100 the difference of the two passes
+/// is amplified past anything the model has seen.
+pub const MAX_GUIDANCE: f32 = 100.0;
+/// The largest magnitude of a known value in normalised channels (a known motion is normalised
+/// by the data's statistics, so real motion lies within a few units).
+pub const MAX_KNOWN: f32 = 1e4;
+
 fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[f32]) -> Result<usize, Error> {
     let cfg = &unet.config;
     if ws.plan.regions.sampler == 0 {
@@ -68,14 +75,17 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
         Method::Ddpm => cfg.diffusion.steps,
         Method::Ddim { steps, eta, .. } => {
             check_steps(steps, cfg.diffusion.steps)?;
-            if !(eta.is_finite() && eta >= 0.0) {
-                return Err(Error::Request { field: "eta", reason: "must be finite and at least 0" });
+            if !(0.0..=1.0).contains(&eta) {
+                return Err(Error::Request {
+                    field: "eta",
+                    reason: "must be in 0..=1 (0 deterministic, 1 DDPM-like; above 1 the step's variance exceeds its budget)",
+                });
             }
             steps
         }
     };
-    if !s.guidance.is_finite() {
-        return Err(Error::Request { field: "guidance", reason: "must be a finite weight" });
+    if !(0.0..=MAX_GUIDANCE).contains(&s.guidance) {
+        return Err(Error::Request { field: "guidance", reason: "must be a weight in 0..=100 (1: none)" });
     }
     if s.guidance != 1.0 {
         if cfg.conditioning.kind == Conditioning::None {
@@ -88,7 +98,7 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
     if let Some(k) = &s.known {
         check_len("known motion", n, k.x0.len())?;
         check_len("known mask", n, k.mask.len())?;
-        check_finite("known motion", k.x0)?;
+        check_bounded("known motion", k.x0, MAX_KNOWN)?;
     }
     Ok(steps as usize)
 }
@@ -198,6 +208,9 @@ pub fn sample(
             // only the known values read this draw
             noise.fill_normal_where(z, k.mask);
             replace_known(x, k, z, a_p);
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Diverged { step: i, t });
         }
         trace.step(i + 1, prev, x);
     }

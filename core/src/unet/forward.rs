@@ -6,10 +6,14 @@ use super::layout::{Stage, StageKind};
 use super::{stage_prefix, Level, Resample, UNet};
 use crate::compute::Compute;
 use crate::config::Conditioning;
-use crate::error::{check_finite, check_len, join, Error};
+use crate::error::{check_bounded, check_finite, check_len, join, Error};
 use crate::nn::{add_sinusoidal, gelu, mish, sinusoidal};
 use crate::plan::{Parts, Workspace};
 use crate::probe::Probe;
+
+/// The largest magnitude a context feature may have. Text-encoder features are O(1) and
+/// log-mel values lie within about ±30; far larger values overflow the attention's scores.
+pub const MAX_FEATURE: f32 = 1e4;
 
 /// The conditioning of one generation.
 #[derive(Clone, Copy, Debug)]
@@ -68,7 +72,7 @@ impl<'w> UNet<'w> {
             (Some(_), Some(c)) => c,
         };
         check_len("context features", ctx.tokens * cfg.conditioning.input_dim, ctx.features.len())?;
-        check_finite("context features", ctx.features)?;
+        check_bounded("context features", ctx.features, MAX_FEATURE)?;
         self.prepare_slot(cx, ws, 0, ctx.tokens, Features::Given(ctx.features), ctx.mask, probe)
     }
 

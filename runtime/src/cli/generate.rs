@@ -204,6 +204,15 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
                 )
                 .into());
             }
+            if let Some(&f) = a.keyframes.iter().find(|&&f| f >= frames) {
+                return Err(format!("--keyframes {f}: the motion has frames 0..{frames} ({frames} frames)").into());
+            }
+            if let Some(&j) = a.joints.iter().find(|&&j| j >= joints) {
+                return Err(format!("--joints {j}: the model has joints 0..{joints} ({joints} joints)").into());
+            }
+            if let Some(n) = a.forecast.filter(|&n| n > frames) {
+                return Err(format!("--forecast {n}: more seed frames than the motion's {frames}").into());
+            }
             Some(match (a.forecast, a.keyframes.is_empty(), a.joints.is_empty()) {
                 (Some(k), true, true) => KnownMotion::forecast_mask(frames, joints, k),
                 (None, false, true) => KnownMotion::inbetween_mask(frames, joints, &a.keyframes),

@@ -18,6 +18,10 @@ use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Conditioning, Config, Context, NoProbe, Plan, Rng, UNet};
 use request::refuse;
 
+/// The largest joint coordinate a generated motion may have, metres: beyond it the sampler
+/// has left the data, and the motion is refused rather than written.
+pub const MAX_POSITION_M: f32 = 1e5;
+
 #[derive(Clone, Copy, Debug)]
 pub struct GeneratorOptions {
     /// Frames per window (default: the model's `window_frames`).
@@ -326,6 +330,8 @@ impl<'m> Generator<'m> {
         self.window_contacts.resize(w.len * k, 0.0);
         let new = &mut self.window_pos[..w.len * pc];
         decode(cfg, &self.x[..w.len * c], mean, std, new, &mut self.window_contacts)?;
+        // a finite x₀ far outside the data decodes to a motion no caller should be handed
+        mofusion_core::error::check_bounded("generated motion (metres)", new, MAX_POSITION_M)?;
         match (velocity, &anchor) {
             (false, Some((_, h))) => h.to_world(new),
             // root velocity: the window was integrated from the origin facing +z; move it so
@@ -422,6 +428,16 @@ impl<'m> Generator<'m> {
                     "known.positions",
                     format!(
                         "NaN or infinity at frame {}, joint {}, which the mask marks known",
+                        i / joints,
+                        i % joints
+                    ),
+                );
+            }
+            if m && k.positions[3 * i..3 * i + 3].iter().any(|v| v.abs() > MAX_POSITION_M) {
+                return refuse(
+                    "known.positions",
+                    format!(
+                        "a coordinate beyond ±{MAX_POSITION_M:e} m at frame {}, joint {}: not a motion",
                         i / joints,
                         i % joints
                     ),

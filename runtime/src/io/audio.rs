@@ -69,7 +69,8 @@ fn classify(e: SymphoniaError) -> AudioError {
 
 /// Decode a file; its extension is a hint to the format probe.
 pub fn decode_file(path: &Path) -> Result<Audio, AudioError> {
-    let bytes = std::fs::read(path).map_err(|e| AudioError::Io(format!("cannot read {}: {e}", path.display())))?;
+    let bytes = crate::read::read_capped(path, crate::read::MAX_AUDIO_BYTES)
+        .map_err(|e| AudioError::Io(format!("cannot read {}: {e}", path.display())))?;
     decode(bytes, path.extension().and_then(|e| e.to_str()))
 }
 

@@ -193,7 +193,10 @@ pub fn read(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<
             p
         }
         "bvh" => {
-            let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let bytes = crate::read::read_capped(path, crate::read::MAX_NPY_BYTES)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            let text = String::from_utf8(bytes)
+                .map_err(|_| format!("{}: a BVH is text; this is not UTF-8", path.display()))?;
             let b = bvh::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
             if b.frames == 0 {
                 return Err(format!("{}: the BVH has no frames", path.display()));

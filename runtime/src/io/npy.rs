@@ -113,7 +113,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), NpyError> {
 
 /// Read a float32 `.npy` file.
 pub fn read(path: &Path) -> Result<(Vec<usize>, Vec<f32>), NpyError> {
-    let bytes = std::fs::read(path)
+    let bytes = crate::read::read_capped(path, crate::read::MAX_NPY_BYTES)
         .map_err(|e| NpyError::Io { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
     decode(&bytes).map_err(|e| e.in_file(path))
 }

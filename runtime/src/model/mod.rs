@@ -20,6 +20,8 @@ use std::sync::OnceLock;
 /// Tensors outside the denoiser: the data statistics used to de-normalise the motion.
 pub const STATS_MEAN: &str = "stats.mean";
 pub const STATS_STD: &str = "stats.std";
+/// The largest magnitude of a motion statistic (metres, radians, contact values).
+pub const MAX_STAT: f32 = 1e4;
 
 /// The tensor of prompt-bank entry `i`.
 pub fn prompt_tensor(i: usize) -> String {
@@ -60,7 +62,8 @@ impl Model {
     /// Read and validate a model file.
     pub fn load(path: impl AsRef<Path>) -> Result<Model, LoadError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
+        let bytes = crate::read::read_capped(path, crate::read::MAX_MODEL_BYTES)
+            .map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
         Model::from_bytes(&bytes)
     }
 
@@ -130,6 +133,9 @@ impl Model {
                 index: i,
             }));
         }
+        // statistics far outside any motion's make the de-normalised output overflow
+        mofusion_core::error::check_bounded("stats.std", self.stats_std(), MAX_STAT)?;
+        mofusion_core::error::check_bounded("stats.mean", self.stats_mean(), MAX_STAT)?;
         Ok(())
     }
 

@@ -93,7 +93,8 @@ pub struct TextModel {
 impl TextModel {
     pub fn load(path: impl AsRef<Path>) -> Result<TextModel, LoadError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
+        let bytes = crate::read::read_capped(path, crate::read::MAX_MODEL_BYTES)
+            .map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
         TextModel::from_bytes(&bytes)
     }
 
