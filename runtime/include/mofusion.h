@@ -328,7 +328,9 @@ enum mofusion_status mofusion_model_default_request(const struct mofusion_model 
 // floats; `frames_out` NULL or writable.
 enum mofusion_status mofusion_generate(struct mofusion_context *ctx, const struct mofusion_request *request, float *out, size_t out_len, size_t *frames_out);
 
-// Begin generating `request` chunk by chunk on `ctx` (ending any stream under way). Each
+// Begin generating `request` chunk by chunk on `ctx`. The request is checked whole first
+// (steps, η, guidance, condition, known parts, length): a refused one leaves a stream under
+// way running; an accepted one ends it and starts anew at frame 0. Each
 // `mofusion_stream_next` then runs one window and hands out the frames that became final,
 // continuing the previous chunk through the overlap mask: together the chunks are, bit for
 // bit, the motion `mofusion_generate` gives. The request's `features` (if any) must stay
@@ -347,6 +349,25 @@ enum mofusion_status mofusion_stream_begin(struct mofusion_context *ctx, const s
 // `ctx` NULL or valid and not used by another thread during the call; `out` NULL or
 // `out_len` writable floats; `chunk` NULL or writable.
 enum mofusion_status mofusion_stream_next(struct mofusion_context *ctx, float *out, size_t out_len, struct mofusion_chunk *chunk);
+
+// Change the condition (prompt, text, music, features), the sampler (steps, η) and the
+// guidance of the stream under way on `ctx` from its next chunk on. The next window holds the
+// last frames already generated through the overlap mask, so the motion goes on from where it
+// is, without a jump. The stream's length, seed and known parts stay those of its
+// `mofusion_stream_begin` (`request`'s are not read). A refused change (a bad prompt, NaN
+// guidance, …) returns its status and leaves the stream running as it was. The request's
+// `features` (if any) must stay valid until the stream ends.
+//
+// # Safety
+// As for `mofusion_stream_begin`.
+enum mofusion_status mofusion_stream_change(struct mofusion_context *ctx, const struct mofusion_request *request);
+
+// End the stream under way on `ctx`, if any (its remaining frames are not generated). Safe to
+// call with no stream, or with `ctx` NULL.
+//
+// # Safety
+// `ctx` NULL or valid and not used by another thread during the call.
+void mofusion_stream_end(struct mofusion_context *ctx);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -8,6 +8,6 @@ pub mod schedule;
 pub mod timesteps;
 
 pub use rng::{NoiseSource, Rng};
-pub use sampler::{sample, Known, Method, NoTrace, Sampling, Trace};
+pub use sampler::{check_method, sample, Known, Method, NoTrace, Sampling, Trace};
 pub use schedule::Schedule;
 pub use timesteps::Spacing;

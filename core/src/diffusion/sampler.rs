@@ -63,15 +63,12 @@ pub const MAX_GUIDANCE: f32 = 100.0;
 /// by the data's statistics, so real motion lies within a few units).
 pub const MAX_KNOWN: f32 = 1e4;
 
-fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[f32]) -> Result<usize, Error> {
-    let cfg = &unet.config;
-    if ws.plan.regions.sampler == 0 {
-        return Err(Error::Request { field: "workspace", reason: "plan it with Plan::sampling, not Plan::new" });
-    }
-    unet.check_frames(ws, frames)?;
-    let n = frames * cfg.channels;
-    check_len("motion output", n, x.len())?;
-    let steps = match s.method {
+/// Whether `cfg` can be sampled by `method` with guidance weight `guidance` (steps in 1..=T,
+/// η in 0..=1, guidance in 0..=[`MAX_GUIDANCE`] and 1 for a model without conditioning); the
+/// number of steps it runs. A caller that validates a request before it runs (a stream that
+/// changes its request) asks this, as `sample` does.
+pub fn check_method(cfg: &crate::Config, method: Method, guidance: f32) -> Result<usize, Error> {
+    let steps = match method {
         Method::Ddpm => cfg.diffusion.steps,
         Method::Ddim { steps, eta, .. } => {
             check_steps(steps, cfg.diffusion.steps)?;
@@ -84,23 +81,33 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
             steps
         }
     };
-    if !(0.0..=MAX_GUIDANCE).contains(&s.guidance) {
+    if !(0.0..=MAX_GUIDANCE).contains(&guidance) {
         return Err(Error::Request { field: "guidance", reason: "must be a weight in 0..=100 (1: none)" });
     }
-    if s.guidance != 1.0 {
-        if cfg.conditioning.kind == Conditioning::None {
-            return Err(Error::Request { field: "guidance", reason: "a model without conditioning takes guidance 1" });
-        }
-        if ws.plan.slots < 2 {
-            return Err(Error::Request { field: "guidance", reason: "the workspace was planned without guidance" });
-        }
+    if guidance != 1.0 && cfg.conditioning.kind == Conditioning::None {
+        return Err(Error::Request { field: "guidance", reason: "a model without conditioning takes guidance 1" });
+    }
+    Ok(steps as usize)
+}
+
+fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[f32]) -> Result<usize, Error> {
+    let cfg = &unet.config;
+    if ws.plan.regions.sampler == 0 {
+        return Err(Error::Request { field: "workspace", reason: "plan it with Plan::sampling, not Plan::new" });
+    }
+    unet.check_frames(ws, frames)?;
+    let n = frames * cfg.channels;
+    check_len("motion output", n, x.len())?;
+    let steps = check_method(cfg, s.method, s.guidance)?;
+    if s.guidance != 1.0 && ws.plan.slots < 2 {
+        return Err(Error::Request { field: "guidance", reason: "the workspace was planned without guidance" });
     }
     if let Some(k) = &s.known {
         check_len("known motion", n, k.x0.len())?;
         check_len("known mask", n, k.mask.len())?;
         check_bounded("known motion", k.x0, MAX_KNOWN)?;
     }
-    Ok(steps as usize)
+    Ok(steps)
 }
 
 /// Run the sampler: `x` `[frames, channels]` receives the generated x₀ (normalised channels).

@@ -239,6 +239,48 @@ int main(int argc, char **argv) {
     EXPECT(memcmp(a, b, 150 * per_frame * sizeof(float)) == 0, "the stream's frames differ from the whole motion's");
     EXPECT_STATUS(mofusion_stream_next(ctx, b, cap, &c), MOFUSION_ERROR_STATE, "no stream under way");
 
+    /* steering: a refused begin or change leaves the stream running, bit for bit; a change
+       to another prompt goes on from the frames already made; mofusion_stream_end ends it */
+    OK(mofusion_stream_begin(ctx, &r));
+    mofusion_request bad = r;
+    bad.steps = 0;
+    EXPECT_STATUS(mofusion_stream_begin(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "steps");
+    bad = r;
+    bad.guidance = NAN;
+    EXPECT_STATUS(mofusion_stream_change(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "guidance");
+    bad = r;
+    bad.prompt = "a robot does the moonwalk";
+    EXPECT_STATUS(mofusion_stream_change(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "the prompt bank holds");
+    EXPECT_STATUS(mofusion_stream_change(NULL, &r), MOFUSION_ERROR_NULL_POINTER, "`ctx` is NULL");
+    got = 0;
+    for (;;) {
+        OK(mofusion_stream_next(ctx, b + got * per_frame, cap - got * per_frame, &c));
+        if (c.frames == 0) break;
+        got += c.frames;
+    }
+    EXPECT(got == 150 && memcmp(a, b, 150 * per_frame * sizeof(float)) == 0, "refused changes altered the stream");
+    const char *other = NULL;
+    OK(mofusion_model_prompt(text, 1, &other));
+    mofusion_request turn = r;
+    turn.prompt = other;
+    OK(mofusion_stream_begin(ctx, &r));
+    OK(mofusion_stream_next(ctx, b, cap, &c));
+    size_t first = c.frames;
+    OK(mofusion_stream_change(ctx, &turn));
+    got = first;
+    for (;;) {
+        OK(mofusion_stream_next(ctx, b + got * per_frame, cap - got * per_frame, &c));
+        if (c.frames == 0) break;
+        got += c.frames;
+    }
+    EXPECT(got == 150, "a changed stream gave %zu frames", got);
+    EXPECT(memcmp(a, b, first * per_frame * sizeof(float)) == 0, "the frames before the change moved");
+    EXPECT(memcmp(a, b, 150 * per_frame * sizeof(float)) != 0, "the change did not change the motion");
+    OK(mofusion_stream_begin(ctx, &r));
+    mofusion_stream_end(ctx);
+    mofusion_stream_end(NULL);
+    EXPECT_STATUS(mofusion_stream_next(ctx, b, cap, &c), MOFUSION_ERROR_STATE, "no stream under way");
+
     /* music from PCM: NaN refused, then a generation without allocating */
     mofusion_context_params mp = mofusion_context_default_params();
     mp.max_seconds = 6;

@@ -69,6 +69,29 @@ pub(crate) struct Inputs {
     pub mask: Vec<bool>,
 }
 
+/// The buffers a request's condition is computed into (PCM, mel, text features).
+pub(crate) struct ConditionBuffers {
+    pcm: Vec<f32>,
+    mel: Vec<f32>,
+    text_features: Vec<f32>,
+}
+
+impl Inputs {
+    /// The condition buffers, taken out (and left empty here).
+    pub fn take_condition_buffers(&mut self) -> ConditionBuffers {
+        ConditionBuffers {
+            pcm: std::mem::take(&mut self.pcm),
+            mel: std::mem::take(&mut self.mel),
+            text_features: std::mem::take(&mut self.text_features),
+        }
+    }
+
+    /// Put back buffers taken by [`Inputs::take_condition_buffers`].
+    pub fn restore_condition_buffers(&mut self, b: ConditionBuffers) {
+        (self.pcm, self.mel, self.text_features) = (b.pcm, b.mel, b.text_features);
+    }
+}
+
 /// A stream under way: where it is and its request (whose condition points into the
 /// context's buffers, the model, or the caller's memory).
 pub(crate) struct Active {

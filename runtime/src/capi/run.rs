@@ -88,7 +88,9 @@ pub struct mofusion_chunk {
     pub last: bool,
 }
 
-/// Begin generating `request` chunk by chunk on `ctx` (ending any stream under way). Each
+/// Begin generating `request` chunk by chunk on `ctx`. The request is checked whole first
+/// (steps, η, guidance, condition, known parts, length): a refused one leaves a stream under
+/// way running; an accepted one ends it and starts anew at frame 0. Each
 /// `mofusion_stream_next` then runs one window and hands out the frames that became final,
 /// continuing the previous chunk through the overlap mask: together the chunks are, bit for
 /// bit, the motion `mofusion_generate` gives. The request's `features` (if any) must stay
@@ -104,15 +106,35 @@ pub unsafe extern "C" fn mofusion_stream_begin(
     guard(|| {
         let ctx = non_null_mut(ctx, "ctx")?;
         let r = non_null(request, "request")?;
-        ctx.stream = None;
-        let mut req = ctx.inputs.request(r)?;
-        let state = ctx.generator.begin(&req).map_err(failure)?;
-        // the known parts are copied by `begin`; the condition lives in the context's buffers,
-        // the model, or (features) the caller's memory, all of which outlive the stream
-        req.known = None;
-        let request: Request<'static> = std::mem::transmute::<Request<'_>, Request<'static>>(req);
-        ctx.stream = Some(Active { state, request });
-        Ok(())
+        // a stream under way reads the condition buffers: the new request's go into fresh
+        // ones, and the old come back if it is refused (see `mofusion_stream_change`)
+        let saved = ctx.stream.is_some().then(|| ctx.inputs.take_condition_buffers());
+        let begun = match ctx.inputs.request(r) {
+            // `begin` refuses before it touches anything a running stream reads
+            Ok(mut req) => match ctx.generator.begin(&req) {
+                Ok(state) => {
+                    // the known parts are copied by `begin`; the condition lives in the
+                    // context's buffers, the model, or (features) the caller's memory, all of
+                    // which outlive the stream
+                    req.known = None;
+                    Ok((state, std::mem::transmute::<Request<'_>, Request<'static>>(req)))
+                }
+                Err(e) => Err(failure(e)),
+            },
+            Err(e) => Err(e),
+        };
+        match begun {
+            Ok((state, request)) => {
+                ctx.stream = Some(Active { state, request });
+                Ok(())
+            }
+            Err(e) => {
+                if let Some(b) = saved {
+                    ctx.inputs.restore_condition_buffers(b);
+                }
+                Err(e)
+            }
+        }
     })
 }
 
@@ -143,6 +165,8 @@ pub unsafe extern "C" fn mofusion_stream_next(
         }
         let out = std::slice::from_raw_parts_mut(out, out_len);
         match ctx.generator.next_chunk(&mut active.state, &active.request, out, &mut |_| {}) {
+            // a buffer too small is found before the window runs: the stream waits for a larger one
+            Err(e @ GenerateError::Request { field: "out", .. }) => Err(failure(e)),
             Ok(Some(range)) => {
                 *chunk = mofusion_chunk {
                     start: range.start,
@@ -161,4 +185,74 @@ pub unsafe extern "C" fn mofusion_stream_next(
             }
         }
     })
+}
+
+/// Change the condition (prompt, text, music, features), the sampler (steps, η) and the
+/// guidance of the stream under way on `ctx` from its next chunk on. The next window holds the
+/// last frames already generated through the overlap mask, so the motion goes on from where it
+/// is, without a jump. The stream's length, seed and known parts stay those of its
+/// `mofusion_stream_begin` (`request`'s are not read). A refused change (a bad prompt, NaN
+/// guidance, …) returns its status and leaves the stream running as it was. The request's
+/// `features` (if any) must stay valid until the stream ends.
+///
+/// # Safety
+/// As for `mofusion_stream_begin`.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_stream_change(
+    ctx: *mut mofusion_context,
+    request: *const mofusion_request,
+) -> mofusion_status {
+    guard(|| {
+        let ctx = non_null_mut(ctx, "ctx")?;
+        let r = non_null(request, "request")?;
+        let Some(active) = ctx.stream.as_ref() else {
+            return fail(MOFUSION_ERROR_STATE, "no stream under way on this context (mofusion_stream_begin)");
+        };
+        let frames = active.request.frames;
+        // the new condition is read at the stream's length (at most the context's max_seconds: a u32)
+        let r = mofusion_request {
+            frames: frames as u32,
+            known_positions: std::ptr::null(),
+            known_mask: std::ptr::null(),
+            ..*r
+        };
+        // the running request points into the context's condition buffers: the new condition
+        // goes into fresh ones, and the old are put back if the change is refused (moving a
+        // Vec keeps its heap buffer where it is, so the running request stays valid)
+        let saved = ctx.inputs.take_condition_buffers();
+        let checked = match ctx.inputs.request(&r) {
+            Ok(mut req) => {
+                req.known = None;
+                match ctx.generator.check_change(&active.request, &req) {
+                    Ok(()) => Ok(std::mem::transmute::<Request<'_>, Request<'static>>(req)),
+                    Err(e) => Err(failure(e)),
+                }
+            }
+            Err(e) => Err(e),
+        };
+        match checked {
+            Ok(req) => {
+                let active = ctx.stream.as_mut().expect("checked above");
+                active.request = Request { seed: active.request.seed, ..req };
+                drop(saved);
+                Ok(())
+            }
+            Err(e) => {
+                ctx.inputs.restore_condition_buffers(saved);
+                Err(e)
+            }
+        }
+    })
+}
+
+/// End the stream under way on `ctx`, if any (its remaining frames are not generated). Safe to
+/// call with no stream, or with `ctx` NULL.
+///
+/// # Safety
+/// `ctx` NULL or valid and not used by another thread during the call.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_stream_end(ctx: *mut mofusion_context) {
+    if let Some(ctx) = ctx.as_mut() {
+        ctx.stream = None;
+    }
 }

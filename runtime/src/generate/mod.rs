@@ -247,10 +247,7 @@ impl<'m> Generator<'m> {
                 format!("{frames} frames requested, the generator allows at most {}", self.max_frames),
             );
         }
-        if req.guidance != 1.0 && self.plan.slots < 2 {
-            return refuse("guidance", "this generator was made without guidance (or the model has no conditioning)");
-        }
-        self.check_condition(req, frames)?;
+        self.check_sampling(req, frames)?;
         self.prepare_known(req, frames, joints)?;
         // the motion in metres, absolute, filled window by window
         self.output.clear();
@@ -259,6 +256,22 @@ impl<'m> Generator<'m> {
         self.contacts.resize(frames * cfg.contacts().len(), 0.0);
         let windows = Windows { frames, window: self.window, overlap: self.overlap, multiple: cfg.frame_multiple() };
         Ok(StreamState { rng: Rng::new(req.seed), next: 0, emitted: 0, windows })
+    }
+
+    /// Everything of `req` the sampler will read, checked now rather than at its first window:
+    /// steps, η, guidance (and room for it), the condition.
+    fn check_sampling(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
+        mofusion_core::diffusion::check_method(self.model.core_config(), req.method, req.guidance)?;
+        if req.guidance != 1.0 && self.plan.slots < 2 {
+            return refuse("guidance", "this generator was made without guidance (or the model has no conditioning)");
+        }
+        self.check_condition(req, frames)
+    }
+
+    /// Whether a stream begun for `old` can go on with `new`'s condition and sampler from its
+    /// next window (the length, seed and known parts stay `old`'s: those frames are under way).
+    pub(crate) fn check_change(&self, old: &Request, new: &Request) -> Result<(), GenerateError> {
+        self.check_sampling(new, old.frames)
     }
 
     /// Run window `st.next` of the request `st` was begun for.
@@ -398,52 +411,18 @@ impl<'m> Generator<'m> {
         }
     }
 
-    /// The request's known parts in metres (unknown entries zero), for the whole motion.
+    /// The request's known parts in metres (unknown entries zero), for the whole motion; a
+    /// refused request changes nothing (a stream under way keeps its own).
     fn prepare_known(&mut self, req: &Request, frames: usize, joints: usize) -> Result<(), GenerateError> {
+        if let Some(k) = req.known {
+            check_known(&k, frames, joints)?;
+        }
         let c = 3 * joints;
         self.motion_pos.clear();
         self.motion_pos.resize(frames * c, 0.0);
         self.motion_joints.clear();
         self.motion_joints.resize(frames * joints, false);
         let Some(k) = req.known else { return Ok(()) };
-        if k.mask.len() != frames * joints {
-            return refuse(
-                "known.mask",
-                format!(
-                    "{} values; the motion [{frames} frames, {joints} joints] needs {}",
-                    k.mask.len(),
-                    frames * joints
-                ),
-            );
-        }
-        if k.positions.len() != frames * c {
-            return refuse(
-                "known.positions",
-                format!("{} values; the motion [{frames}, {joints}, 3] needs {}", k.positions.len(), frames * c),
-            );
-        }
-        for (i, &m) in k.mask.iter().enumerate() {
-            if m && k.positions[3 * i..3 * i + 3].iter().any(|v| !v.is_finite()) {
-                return refuse(
-                    "known.positions",
-                    format!(
-                        "NaN or infinity at frame {}, joint {}, which the mask marks known",
-                        i / joints,
-                        i % joints
-                    ),
-                );
-            }
-            if m && k.positions[3 * i..3 * i + 3].iter().any(|v| v.abs() > MAX_POSITION_M) {
-                return refuse(
-                    "known.positions",
-                    format!(
-                        "a coordinate beyond ±{MAX_POSITION_M:e} m at frame {}, joint {}: not a motion",
-                        i / joints,
-                        i % joints
-                    ),
-                );
-            }
-        }
         self.motion_joints.copy_from_slice(k.mask);
         // unknown entries may hold anything: keep the known ones only
         for ((p, &v), i) in self.motion_pos.iter_mut().zip(k.positions).zip(0..) {
@@ -451,6 +430,43 @@ impl<'m> Generator<'m> {
         }
         Ok(())
     }
+}
+
+/// Whether `k` fits a motion of `frames` × `joints` and holds only finite, bounded positions
+/// where its mask is set.
+fn check_known(k: &KnownMotion, frames: usize, joints: usize) -> Result<(), GenerateError> {
+    let c = 3 * joints;
+    if k.mask.len() != frames * joints {
+        return refuse(
+            "known.mask",
+            format!("{} values; the motion [{frames} frames, {joints} joints] needs {}", k.mask.len(), frames * joints),
+        );
+    }
+    if k.positions.len() != frames * c {
+        return refuse(
+            "known.positions",
+            format!("{} values; the motion [{frames}, {joints}, 3] needs {}", k.positions.len(), frames * c),
+        );
+    }
+    for (i, &m) in k.mask.iter().enumerate() {
+        if m && k.positions[3 * i..3 * i + 3].iter().any(|v| !v.is_finite()) {
+            return refuse(
+                "known.positions",
+                format!("NaN or infinity at frame {}, joint {}, which the mask marks known", i / joints, i % joints),
+            );
+        }
+        if m && k.positions[3 * i..3 * i + 3].iter().any(|v| v.abs() > MAX_POSITION_M) {
+            return refuse(
+                "known.positions",
+                format!(
+                    "a coordinate beyond ±{MAX_POSITION_M:e} m at frame {}, joint {}: not a motion",
+                    i / joints,
+                    i % joints
+                ),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The window's first frame whose root is known (`pos` metres, `known` `[frames, J]`) and
@@ -510,7 +526,17 @@ pub struct Stream<'g, 'm, 'a> {
     state: StreamState,
 }
 
-impl Stream<'_, '_, '_> {
+impl<'a> Stream<'_, '_, 'a> {
+    /// From the next window on, generate with `req`'s condition, sampler and guidance: the
+    /// next window holds the frames already generated through the overlap mask, so the motion
+    /// goes on from where it is (its length, seed and known parts stay the first request's).
+    /// A refused change leaves the stream as it was.
+    pub fn change(&mut self, req: Request<'a>) -> Result<(), GenerateError> {
+        self.generator.check_change(&self.req, &req)?;
+        self.req = Request { frames: self.req.frames, seed: self.req.seed, known: self.req.known, ..req };
+        Ok(())
+    }
+
     /// Run the next window and write the frames that became final into `out` (`[frames,
     /// joints, 3]`, at least [`Generator::max_chunk_frames`] frames long); returns their range
     /// in the whole motion, `None` once every frame has been handed out.
@@ -541,7 +567,8 @@ impl Generator<'_> {
         if st.next >= st.windows.count() {
             return Ok(None);
         }
-        let c = self.model.core_config().channels;
+        // output frames are [joints, 3] whatever the model's channels are
+        let c = 3 * self.model.core_config().joints();
         let end = st.windows.final_after(st.next);
         let need = (end - st.emitted) * c;
         if out.len() < need {
