@@ -34,13 +34,13 @@ fn steer(m: &Model, then: Option<(&[f32], usize, f32)>) -> (Vec<f32>, Vec<usize>
     let pc = 3 * m.core_config().joints();
     let mut chunk = vec![0.0f32; g.max_chunk_frames() * pc];
     let (mut positions, mut starts) = (Vec::new(), Vec::new());
-    let mut stream = g.stream(req.clone()).unwrap();
+    let mut stream = g.stream(req).unwrap();
     while let Some(r) = stream.next_chunk(&mut chunk).unwrap() {
         starts.push(r.start);
         positions.extend_from_slice(&chunk[..r.len() * pc]);
         if starts.len() == 2 {
             if let Some((features, tokens, guidance)) = then {
-                let mut next = req.clone();
+                let mut next = req;
                 next.condition = Condition::Text { features, tokens, mask: None };
                 next.guidance = guidance;
                 if let Err(e) = stream.change(next) {
@@ -90,8 +90,8 @@ fn a_refused_change_leaves_the_stream_as_it_was() {
     let mut g = Generator::new(&m, Threaded::global(), GeneratorOptions::default()).unwrap();
     let mut req = Request::new(60);
     req.condition = Condition::Text { features: walk, tokens, mask: None };
-    let mut stream = g.stream(req.clone()).unwrap();
-    let mut bad = req.clone();
+    let mut stream = g.stream(req).unwrap();
+    let mut bad = req;
     bad.method = Method::Ddim { steps: 0, eta: 0.0, spacing: Spacing::Trailing };
     assert_eq!(
         stream.change(bad).unwrap_err().to_string(),
