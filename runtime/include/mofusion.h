@@ -133,6 +133,22 @@ typedef struct mofusion_model_info {
   bool weights_in_place;
 } mofusion_model_info;
 
+// One joint of a model's skeleton (`mofusion_model_joint`).
+typedef struct mofusion_joint {
+  // The joint's name (NUL-terminated UTF-8), owned by the model: valid until
+  // `mofusion_model_free`.
+  const char *name;
+  // Its parent's index, −1 for the root (joint 0); every parent comes before its child.
+  int32_t parent;
+  // Its left/right counterpart's index (itself for a joint on the body's centre line).
+  uint32_t mirror;
+  // The rest pose: its offset from its parent, metres, y up, facing +z, with every rotation
+  // zero (the root's: its rest position). All zero when the file has no rest pose.
+  double rest_offset[3];
+  // Whether the model predicts this joint's floor contact (a contact channel).
+  bool contact;
+} mofusion_joint;
+
 // What a request is conditioned on (`mofusion_request::condition`).
 typedef uint32_t mofusion_condition;
 
@@ -286,6 +302,13 @@ void mofusion_model_free(struct mofusion_model *model);
 // # Safety
 // `model` NULL or valid; `out` NULL or writable.
 enum mofusion_status mofusion_model_get_info(const struct mofusion_model *model, struct mofusion_model_info *out);
+
+// Joint `index` of `model`'s skeleton into `*out`: name, parent, mirror, rest offset and
+// whether its contact is predicted (`index` below `mofusion_model_info.joints`).
+//
+// # Safety
+// `model` NULL or valid; `out` NULL or writable.
+enum mofusion_status mofusion_model_joint(const struct mofusion_model *model, size_t index, struct mofusion_joint *out);
 
 // The name of prompt-bank entry `index` into `*out`: a string owned by `model`, valid until
 // `mofusion_model_free(model)`.

@@ -137,6 +137,15 @@ int main(int argc, char **argv) {
     EXPECT(info.conditioning == MOFUSION_CONDITIONING_TEXT && minfo.conditioning == MOFUSION_CONDITIONING_AUDIO,
            "conditioning %u %u", info.conditioning, minfo.conditioning);
     EXPECT_STATUS(mofusion_model_get_info(NULL, &info), MOFUSION_ERROR_NULL_POINTER, "`model` is NULL");
+    /* the skeleton: names, parents, mirror, rest offsets */
+    mofusion_joint joint;
+    EXPECT_STATUS(mofusion_model_joint(text, info.joints, &joint), MOFUSION_ERROR_INVALID_ARGUMENT, "the skeleton has 21 joints");
+    OK(mofusion_model_joint(text, 0, &joint));
+    EXPECT(strcmp(joint.name, "Hips") == 0 && joint.parent == -1 && joint.mirror == 0 && joint.rest_offset[1] > 0.5,
+           "joint 0 is %s, parent %d, rest height %g", joint.name, joint.parent, joint.rest_offset[1]);
+    OK(mofusion_model_joint(text, 15, &joint));
+    EXPECT(strcmp(joint.name, "Foot_L") == 0 && joint.parent == 14 && joint.mirror == 19 && !joint.contact,
+           "joint 15 is %s, parent %d, mirror %u", joint.name, joint.parent, joint.mirror);
     const char *name = NULL;
     EXPECT_STATUS(mofusion_model_prompt(text, 100000, &name), MOFUSION_ERROR_INVALID_ARGUMENT, "the bank holds");
     OK(mofusion_model_prompt(text, 0, &name));

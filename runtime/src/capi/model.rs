@@ -13,6 +13,25 @@ use std::sync::Arc;
 pub struct mofusion_model {
     pub(crate) model: Arc<Model>,
     prompts: Vec<CString>,
+    joint_names: Vec<CString>,
+}
+
+/// One joint of a model's skeleton (`mofusion_model_joint`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct mofusion_joint {
+    /// The joint's name (NUL-terminated UTF-8), owned by the model: valid until
+    /// `mofusion_model_free`.
+    pub name: *const c_char,
+    /// Its parent's index, −1 for the root (joint 0); every parent comes before its child.
+    pub parent: i32,
+    /// Its left/right counterpart's index (itself for a joint on the body's centre line).
+    pub mirror: u32,
+    /// The rest pose: its offset from its parent, metres, y up, facing +z, with every rotation
+    /// zero (the root's: its rest position). All zero when the file has no rest pose.
+    pub rest_offset: [f64; 3],
+    /// Whether the model predicts this joint's floor contact (a contact channel).
+    pub contact: bool,
 }
 
 /// How to load a model.
@@ -102,7 +121,9 @@ fn finish_load(
         model.packs();
     }
     let prompts = model.config.file.prompts.iter().map(|p| CString::new(p.as_str()).unwrap_or_default()).collect();
-    *out = Box::into_raw(Box::new(mofusion_model { model: Arc::new(model), prompts }));
+    let joint_names =
+        model.config.file.skeleton.names.iter().map(|n| CString::new(n.as_str()).unwrap_or_default()).collect();
+    *out = Box::into_raw(Box::new(mofusion_model { model: Arc::new(model), prompts, joint_names }));
     Ok(())
 }
 
@@ -198,6 +219,38 @@ pub unsafe extern "C" fn mofusion_model_get_info(
             parameters: m.parameters() as u64,
             file_bytes: m.file_bytes() as u64,
             weights_in_place: m.in_place(),
+        };
+        Ok(())
+    })
+}
+
+/// Joint `index` of `model`'s skeleton into `*out`: name, parent, mirror, rest offset and
+/// whether its contact is predicted (`index` below `mofusion_model_info.joints`).
+///
+/// # Safety
+/// `model` NULL or valid; `out` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mofusion_model_joint(
+    model: *const mofusion_model,
+    index: usize,
+    out: *mut mofusion_joint,
+) -> mofusion_status {
+    guard(|| {
+        let m = non_null(model, "model")?;
+        let out = non_null_mut(out, "out")?;
+        let sk = &m.model.config.file.skeleton;
+        let Some(name) = m.joint_names.get(index) else {
+            return fail(
+                MOFUSION_ERROR_INVALID_ARGUMENT,
+                format!("joint {index}: the skeleton has {} joints", m.joint_names.len()),
+            );
+        };
+        *out = mofusion_joint {
+            name: name.as_ptr(),
+            parent: sk.parents[index] as i32,
+            mirror: sk.mirror[index] as u32,
+            rest_offset: sk.offsets.get(index).copied().unwrap_or([0.0; 3]),
+            contact: m.model.core_config().contacts().contains(&index),
         };
         Ok(())
     })
