@@ -1,6 +1,7 @@
 //! The motion channels of `docs/MODEL.md` ↔ absolute joint positions `[frames, J, 3]` in
 //! metres, for each representation a model may be trained on (`Config::representation`).
 
+pub mod foot_lock;
 mod heading;
 mod positions;
 mod velocity;

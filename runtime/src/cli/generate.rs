@@ -50,6 +50,14 @@ pub struct GenerateArgs {
     /// Ancestral DDPM over all T steps instead of DDIM.
     #[arg(long)]
     ddpm: bool,
+    /// Hold each foot still where it is planted (the model's predicted contacts, else contacts
+    /// detected on the motion), by IK on the leg blended over 5 frames. On by default for
+    /// `.bvh`; `--foot-lock` turns it on for the other formats.
+    #[arg(long, conflicts_with = "no_foot_lock")]
+    foot_lock: bool,
+    /// Write the motion as the model made it, feet unlocked (also for `.bvh`).
+    #[arg(long)]
+    no_foot_lock: bool,
     /// Classifier-free guidance weight (default: the model's recommendation, else 1: none; 1
     /// without a condition).
     #[arg(long)]
@@ -250,7 +258,12 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let mut motion = None;
     let k = a.samples as usize;
     let mut bar = super::progress::Bar::new(!a.quiet);
-    let mut keep = |i: usize, m: mofusion::Motion| -> Result<(), Failure> {
+    let is_bvh = a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
+    let lock = a.foot_lock || (is_bvh && !a.no_foot_lock);
+    let mut keep = |i: usize, mut m: mofusion::Motion| -> Result<(), Failure> {
+        if lock {
+            mofusion::generate::lock_feet(&mut m, skeleton).map_err(|e| Failure::Run(format!("foot lock: {e}")))?;
+        }
         if k > 1 {
             if is_npy(&a.output) {
                 all.extend_from_slice(&m.positions);

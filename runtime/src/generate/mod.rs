@@ -3,10 +3,12 @@
 //! into overlapping windows whose overlap the mask holds to the previous window's frames.
 
 mod backend;
+mod feet;
 mod request;
 mod windows;
 
 pub use backend::Backend;
+pub use feet::{lock_feet, BLEND_FRAMES};
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use windows::{windows, Window, Windows};
 
