@@ -263,10 +263,10 @@ impl<'m> Generator<'m> {
     /// Everything of `req` the sampler will read, checked now rather than at its first window:
     /// steps, η, guidance (and room for it), the condition.
     fn check_sampling(&self, req: &Request, frames: usize) -> Result<(), GenerateError> {
-        mofusion_core::diffusion::check_method(self.model.core_config(), req.method, req.guidance)?;
         if req.guidance != 1.0 && self.plan.slots < 2 {
             return refuse("guidance", "this generator was made without guidance (or the model has no conditioning)");
         }
+        mofusion_core::diffusion::check_method(self.model.core_config(), req.method, req.guidance)?;
         self.check_condition(req, frames)
     }
 

@@ -10,9 +10,12 @@ pub struct Window {
     pub held: usize,
 }
 
-/// Windows of at most `window` frames covering `frames`, each overlapping the previous one by
-/// `overlap` frames; lengths padded up to a multiple of `multiple` (computed, not stored, so
-/// a generation allocates nothing for them).
+/// Windows of `window` frames covering `frames`, each overlapping the previous one by `overlap`
+/// frames, except the last, which ends at the last frame and is as long as the others: it
+/// starts earlier and holds every frame it shares with the one before. (A short last window
+/// would ask the model for a whole motion in less time than it was trained on, and it makes
+/// one: a walk's last 3 s ran 35 % faster.) Lengths padded up to a multiple of `multiple`
+/// (computed, not stored, so a generation allocates nothing for them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Windows {
     pub frames: usize,
@@ -33,9 +36,18 @@ impl Windows {
 
     /// Window `i` (below [`Windows::count`]).
     pub fn get(&self, i: usize) -> Window {
-        let start = i * (self.window - self.overlap);
+        let step = self.window - self.overlap;
+        let regular = i * step;
+        let (start, held) = if i == 0 {
+            (0, 0)
+        } else if i + 1 == self.count() && self.frames - regular < self.window {
+            // the last window, moved back to full length: it holds what the previous made
+            let start = self.frames - self.window;
+            (start, (i - 1) * step + self.window - start)
+        } else {
+            (regular, self.overlap)
+        };
         let len = self.window.min(self.frames - start);
-        let held = if i == 0 { 0 } else { self.overlap };
         Window { start, len, padded: len.div_ceil(self.multiple) * self.multiple, held }
     }
 
@@ -65,7 +77,7 @@ mod tests {
     fn chunks_end_where_the_next_window_s_cross_fade_starts() {
         let w = Windows { frames: 360, window: 120, overlap: 30, multiple: 8 };
         let ends: Vec<usize> = (0..w.count()).map(|i| w.final_after(i)).collect();
-        assert_eq!(ends, vec![105, 195, 285, 360]);
+        assert_eq!(ends, vec![105, 195, 270, 360]);
     }
 
     #[test]
@@ -82,17 +94,18 @@ mod tests {
                 Window { start: 0, len: 120, padded: 120, held: 0 },
                 Window { start: 90, len: 120, padded: 120, held: 30 },
                 Window { start: 180, len: 120, padded: 120, held: 30 },
-                Window { start: 270, len: 90, padded: 96, held: 30 },
+                Window { start: 240, len: 120, padded: 120, held: 60 },
             ]
         );
         for f in [121, 200, 1000, 1001] {
             let w = windows(f, 120, 30, 8);
             assert_eq!(w.last().map(|l| l.start + l.len), Some(f));
-            assert!(w.iter().all(|x| x.len > x.held && x.padded <= 120));
-            // each window starts inside the previous one and reaches past it
-            assert!(w
-                .windows(2)
-                .all(|p| p[1].start == p[0].start + 90 && p[1].start + p[1].len > p[0].start + p[0].len));
+            // every window as long as the model's
+            assert!(w.iter().all(|x| x.len == 120 && x.len > x.held && x.padded == 120));
+            // each window starts inside the previous one, holds what they share, reaches past it
+            assert!(w.windows(2).all(|p| p[1].start > p[0].start
+                && p[1].held == p[0].start + p[0].len - p[1].start
+                && p[1].start + p[1].len > p[0].start + p[0].len));
         }
     }
 }
