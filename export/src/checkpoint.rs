@@ -47,6 +47,13 @@ pub enum CkptError {
         needs: usize,
         has: usize,
     },
+    /// A view with more elements than its storage (stride 0 or overlapping strides: a
+    /// broadcast), which the reader refuses rather than materialise.
+    Broadcast {
+        tensor: String,
+        elements: usize,
+        storage: usize,
+    },
     Safetensors(String),
 }
 
@@ -65,6 +72,11 @@ impl fmt::Display for CkptError {
             CkptError::Storage { tensor, needs, has } => {
                 write!(f, "tensor `{tensor}` reaches element {needs} of its storage, which holds {has} elements")
             }
+            CkptError::Broadcast { tensor, elements, storage } => write!(
+                f,
+                "tensor `{tensor}` is a view of {elements} elements over a storage of {storage} (a broadcast or \
+                 overlapping view, e.g. from expand()); weights are stored whole: save it with .contiguous()"
+            ),
             CkptError::Safetensors(e) => write!(f, "not a valid safetensors file: {e}"),
         }
     }
@@ -206,6 +218,11 @@ fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<CkptTensor, 
     if last > t.storage_numel {
         return Err(CkptError::Storage { tensor: name.into(), needs: last, has: t.storage_numel });
     }
+    // a view's elements are bounded by its storage's, which the file's bytes bound: stride 0
+    // would let a 2 KB file ask for gigabytes
+    if count > t.storage_numel {
+        return Err(CkptError::Broadcast { tensor: name.into(), elements: count, storage: t.storage_numel });
+    }
     let dtype = t.storage.dtype().to_string();
     let float =
         matches!(t.storage, StorageType::Float | StorageType::Half | StorageType::BFloat16 | StorageType::Double);
@@ -311,6 +328,41 @@ mod tests {
 #[cfg(test)]
 mod hostile {
     use super::*;
+
+    /// Views with more elements than their storage (the issue's 2 KB file of stride-0 views
+    /// asked for 7.7 GB): refused by name, nothing allocated for them.
+    #[test]
+    fn broadcast_views_are_refused_not_materialised() {
+        let storage = vec![0u8; 16];
+        let base = TensorRef {
+            storage: StorageType::Float,
+            key: "0".into(),
+            storage_numel: 4,
+            offset: 0,
+            shape: vec![1 << 27, 4],
+            stride: vec![0, 1],
+        };
+        let cases: [(Vec<usize>, Vec<usize>); 10] = [
+            (vec![1 << 27, 4], vec![0, 1]),
+            (vec![4, 1 << 27], vec![1, 0]),
+            (vec![5], vec![0]),
+            (vec![2, 2, 2], vec![0, 0, 1]),
+            (vec![8], vec![0]),
+            (vec![3, 2], vec![1, 1]),
+            (vec![2, 3], vec![1, 1]),
+            (vec![1 << 20, 1 << 20], vec![0, 0]),
+            (vec![4, 4], vec![0, 1]),
+            (vec![2, 4], vec![1, 0]),
+        ];
+        for (shape, stride) in cases {
+            let t = TensorRef { shape: shape.clone(), stride: stride.clone(), ..base.clone() };
+            let e = materialise("w", &t, &storage).unwrap_err();
+            assert!(matches!(e, CkptError::Broadcast { storage: 4, .. }), "{shape:?} {stride:?}: {e}");
+        }
+        // a view over part of its storage, or all of it transposed, is read
+        let t = TensorRef { shape: vec![2, 2], stride: vec![1, 2], ..base };
+        assert_eq!(materialise("w", &t, &storage).unwrap().shape, vec![2, 2]);
+    }
 
     #[test]
     fn overflowing_shapes_and_strides_are_errors_not_panics() {

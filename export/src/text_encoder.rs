@@ -150,16 +150,27 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
     Ok((out, config_of(TextArch::Clip, vs, ps[0], layers, ffn, 0, 1e-5)))
 }
 
-/// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text.
+/// The largest tokenizer text, read or inflated (CLIP's merges are 1.3 MB, MiniLM's
+/// vocabulary 0.2 MB): SECURITY.md's limit for text files.
+pub const MAX_TOKENIZER_BYTES: u64 = 16 << 20;
+
+/// Read a tokenizer file (`vocab.txt`, or CLIP's merges, gzipped or not) as text, at most
+/// [`MAX_TOKENIZER_BYTES`] on disk and inflated (checked while inflating: a 10 MB gzip can
+/// hold 10 GB).
 pub fn read_tokenizer(path: &std::path::Path) -> Result<String, ConvertError> {
     use std::io::Read;
     let io = |reason: String| ConvertError::Io { path: path.to_path_buf(), reason };
-    let bytes = std::fs::read(path).map_err(|e| io(format!("cannot read: {e}")))?;
+    let bytes =
+        mofusion_runtime::read::read_capped(path, MAX_TOKENIZER_BYTES).map_err(|e| io(format!("cannot read: {e}")))?;
     let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::GzDecoder::new(&bytes[..])
+            .take(MAX_TOKENIZER_BYTES + 1)
             .read_to_end(&mut out)
             .map_err(|e| io(format!("not a readable gzip file: {e}")))?;
+        if out.len() as u64 > MAX_TOKENIZER_BYTES {
+            return Err(io(format!("inflates to more than {MAX_TOKENIZER_BYTES} bytes: not a tokenizer file")));
+        }
         out
     } else {
         bytes
@@ -235,6 +246,35 @@ pub fn convert_text(
 
 #[cfg(test)]
 mod tests {
+
+    /// A gzip that inflates past the cap (the 10 MB that inflates to 10 GB) is refused
+    /// while inflating, holding at most the cap; one under it is read.
+    #[test]
+    fn a_gzip_bomb_is_refused_while_it_inflates() {
+        use std::io::Write;
+        let dir = std::env::temp_dir().join(format!("mofusion-gz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, size, ok) in
+            [("small", 1 << 20, true), ("bomb", (MAX_TOKENIZER_BYTES + 1) as usize, false), ("huge", 64 << 20, false)]
+        {
+            let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+            let line = b"the\n".repeat(1 << 16);
+            let mut left = size;
+            while left > 0 {
+                let n = left.min(line.len());
+                gz.write_all(&line[..n]).unwrap();
+                left -= n;
+            }
+            let path = dir.join(format!("{name}.gz"));
+            std::fs::write(&path, gz.finish().unwrap()).unwrap();
+            let r = read_tokenizer(&path);
+            assert_eq!(r.is_ok(), ok, "{name}: {:?}", r.as_ref().err().map(|e| e.to_string()));
+            if !ok {
+                assert!(r.unwrap_err().to_string().contains("inflates to more than 16777216 bytes"));
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
     use super::*;
 
     fn t(entries: &[(&str, Vec<usize>)]) -> Tensors {

@@ -192,6 +192,16 @@ impl Probe for Collect {
     }
 }
 
+/// The reference's timestep: one whole number in `0..steps` (NaN once became 0 and 1e30
+/// became 4294967295, and the run ended in a bare FAIL).
+fn timestep_of(t: &[f32], steps: u32) -> Result<u32, String> {
+    match t {
+        [v] if v.fract() == 0.0 && *v >= 0.0 && *v < steps as f32 => Ok(*v as u32),
+        [v] => Err(format!("input.t is {v}: a timestep is a whole number in 0..{steps}")),
+        _ => Err(format!("input.t holds {} values: a timestep is one number", t.len())),
+    }
+}
+
 /// Run `model` on the vectors at `path` and compare.
 pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
     let v = Vectors::read(path).map_err(VerifyError::Reference)?;
@@ -203,7 +213,8 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
     let cfg = model.core_config();
     let x_t = need("input.x_t")?;
     let frames = v.shape("input.x_t").first().copied().unwrap_or(0);
-    let t = need("input.t")?.first().copied().unwrap_or(0.0) as u32;
+    let t = timestep_of(need("input.t")?, cfg.diffusion.steps)
+        .map_err(|e| VerifyError::Reference(format!("{}: {e}", path.display())))?;
     let features = need("input.context")?;
     let tokens = v.shape("input.context").first().copied().unwrap_or(0);
     let mask: Vec<bool> = need("input.mask")?.iter().map(|&m| m != 0.0).collect();
@@ -272,4 +283,22 @@ fn motion_check(got: &[f32], want: &[f32]) -> MotionCheck {
     }
     let spread = (want.chunks_exact(3).map(|p| dist(p, &mean)).sum::<f64>() / joints).sqrt();
     MotionCheck { mpjpe_mm: 1000.0 * total / joints, spread_mm: 1000.0 * spread }
+}
+
+#[cfg(test)]
+mod timestep_tests {
+    #[test]
+    fn a_reference_timestep_is_a_whole_number_in_range() {
+        assert_eq!(super::timestep_of(&[17.0], 1000), Ok(17));
+        for (t, want) in [
+            (vec![f32::NAN], "input.t is NaN: a timestep is a whole number in 0..1000"),
+            (vec![1e30], "input.t is 1000000000000000000000000000000: a timestep is a whole number in 0..1000"),
+            (vec![1000.0], "input.t is 1000: a timestep is a whole number in 0..1000"),
+            (vec![-1.0], "input.t is -1: a timestep is a whole number in 0..1000"),
+            (vec![2.5], "input.t is 2.5: a timestep is a whole number in 0..1000"),
+            (vec![], "input.t holds 0 values: a timestep is one number"),
+        ] {
+            assert_eq!(super::timestep_of(&t, 1000).unwrap_err(), want);
+        }
+    }
 }
