@@ -56,6 +56,8 @@ pub enum Error {
     BufferLength { what: &'static str, expected: usize, found: usize },
     /// A value is NaN or infinite.
     NonFinite { what: &'static str, index: usize },
+    /// A tokenizer's vocabulary cannot be used.
+    Vocabulary { reason: &'static str },
     /// A finite value beyond what a model can take (`limit` in magnitude).
     Magnitude { what: &'static str, index: usize, value: f32, limit: f32 },
     /// The sampler's motion stopped being finite at step `step` (timestep `t`).
@@ -76,7 +78,12 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::Config { field, reason, value } => {
-                write!(f, "config field `{field}` = {value}: {reason}")
+                // 1e300 in full is 301 digits: large and tiny values in exponent form
+                if value.abs() >= 1e9 || (*value != 0.0 && value.abs() < 1e-4) {
+                    write!(f, "config field `{field}` = {value:e}: {reason}")
+                } else {
+                    write!(f, "config field `{field}` = {value}: {reason}")
+                }
             }
             Error::MissingTensor { name } => write!(f, "missing tensor `{name}`"),
             Error::TensorShape { name, expected, found } => {
@@ -102,6 +109,7 @@ impl fmt::Display for Error {
             Error::Magnitude { what, index, value, limit } => {
                 write!(f, "{what} holds {value:e} at index {index}, beyond ±{limit:e}: not a value a model takes")
             }
+            Error::Vocabulary { reason } => write!(f, "the vocabulary {reason}"),
             Error::Diverged { step, t } => write!(
                 f,
                 "the motion is no longer finite after sampler step {step} (t = {t}): the request's numbers \
@@ -142,5 +150,27 @@ pub fn check_len(what: &'static str, expected: usize, found: usize) -> Result<()
         Ok(())
     } else {
         Err(Error::BufferLength { what, expected, found })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Error;
+    use core::fmt::Write;
+
+    /// A config value of 1e300 printed in full was 301 digits: large and tiny values print in
+    /// exponent form, ordinary ones as they are.
+    #[test]
+    fn config_values_print_short() {
+        let mut s = heapless::String::<128>::new();
+        for (value, want) in [
+            (1e300, "config field `fps` = 1e300: must be in [1, 1000]"),
+            (1e-30, "config field `fps` = 1e-30: must be in [1, 1000]"),
+            (2000.0, "config field `fps` = 2000: must be in [1, 1000]"),
+        ] {
+            s.clear();
+            write!(s, "{}", Error::Config { field: "fps", reason: "must be in [1, 1000]", value }).unwrap();
+            assert_eq!(s.as_str(), want);
+        }
     }
 }

@@ -236,7 +236,10 @@ pub fn convert_text(
     let model = TextModel::from_bytes(&bytes).map_err(ConvertError::Config)?;
     if tokenizer.is_some() {
         // the tokenizer must load and give ids inside the vocabulary
-        let (ids, _) = model.tokenize("a person walks").map_err(|e| ConvertError::Tokenizer(e.to_string()))?;
+        // the runtime's message already names the tokenizer: said once
+        let (ids, _) = model
+            .tokenize("a person walks")
+            .map_err(|e| ConvertError::Tokenizer(e.to_string().trim_start_matches("tokenizer: ").to_string()))?;
         if ids.iter().any(|&i| i as usize >= config.vocab) {
             return Err(ConvertError::Tokenizer("it gives ids beyond the encoder's vocabulary".into()));
         }

@@ -95,7 +95,7 @@ fn structural_faults_are_named() {
     assert!(reason(&[1, 2, 3]).contains("shorter than a safetensors header length"));
     let mut huge = tiny_file(&pad(good), &data);
     huge[..8].copy_from_slice(&(1u64 << 40).to_le_bytes());
-    assert!(reason(&huge).contains("above 100 MB"));
+    assert!(reason(&huge).contains("declare more than 100 MB: not a safetensors file"));
     let mut past = tiny_file(&pad(good), &data);
     past[..8].copy_from_slice(&1000u64.to_le_bytes());
     assert!(reason(&past).contains("runs past the end"));

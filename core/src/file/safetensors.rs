@@ -94,7 +94,10 @@ impl<'a> SafeTensors<'a> {
         len8.copy_from_slice(&bytes[..8]);
         let n = u64::from_le_bytes(len8);
         if n > MAX_HEADER as u64 {
-            return file_err("the header length is above 100 MB", 0);
+            return file_err(
+                "the first 8 bytes, read as the header length, declare more than 100 MB: not a safetensors file, or a corrupt one",
+                0,
+            );
         }
         let n = n as usize;
         if 8 + n > bytes.len() {

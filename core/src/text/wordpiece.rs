@@ -62,7 +62,13 @@ impl<'v> Vocab<'v> {
     /// Index `text` into `index` (at least [`Vocab::size`] long); fails if a special token is missing.
     pub fn new(text: &'v str, index: &'v mut [u64]) -> Result<Vocab<'v>, Error> {
         let n = Vocab::size(text);
-        if index.len() < n || n == 0 || text.len() >= u32::MAX as usize {
+        if n == 0 {
+            return Err(Error::Vocabulary { reason: "is empty: a WordPiece vocabulary has one token a line" });
+        }
+        if text.len() >= u32::MAX as usize {
+            return Err(Error::Vocabulary { reason: "is 4 GB or more; its offsets are 32-bit" });
+        }
+        if index.len() < n {
             return Err(Error::BufferLength { what: "vocabulary index", expected: n, found: index.len() });
         }
         let mut offset = 0usize;
@@ -239,6 +245,14 @@ mod tests {
     use super::*;
 
     const VOCAB: &str = "[PAD]\n[UNK]\n[CLS]\n[SEP]\nwalk\n##ing\nhapp\n##ily\n,\n!\ncafe\na\n";
+
+    /// An empty vocabulary was "vocabulary index has 0 values, expected 0".
+    #[test]
+    fn an_empty_vocabulary_is_named_as_such() {
+        let mut index = [0u64; 4];
+        let e = Vocab::new("", &mut index).err().unwrap();
+        assert_eq!(e, Error::Vocabulary { reason: "is empty: a WordPiece vocabulary has one token a line" });
+    }
 
     #[test]
     fn splits_words_into_pieces() {

@@ -232,7 +232,11 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     if let (Some(positions), Some(mask)) = (&known, &mask) {
         req.known = Some(KnownMotion { positions, mask });
     }
-    let options = GeneratorOptions { guidance: req.guidance != 1.0, ..Default::default() };
+    // memory for this request, not for the model's longest window: a motion shorter than the
+    // window is one window of its own (padded) length either way, so the bits are the same
+    let multiple = model.core_config().frame_multiple();
+    let window = (frames < model.config.file.window_frames).then(|| frames.div_ceil(multiple) * multiple);
+    let options = GeneratorOptions { guidance: req.guidance != 1.0, window_frames: window, ..Default::default() };
     let threads;
     let compute: &Threaded = match a.threads {
         Some(n) => {

@@ -102,10 +102,8 @@ pub fn decode(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), NpyError> {
     };
     let data = &bytes[start + header_len..];
     if data.len() != bytes_needed {
-        return bad(format!(
-            "shape {shape:?} needs {bytes_needed} data bytes, the file has {} (truncated?)",
-            data.len()
-        ));
+        let why = if data.len() < bytes_needed { "truncated" } else { "extra bytes after the data" };
+        return bad(format!("shape {shape:?} needs {bytes_needed} data bytes, the file has {} ({why})", data.len()));
     }
     let values = data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     Ok((shape, values))
@@ -133,6 +131,15 @@ mod tests {
         assert_eq!(bytes[127], b'\n');
         assert_eq!(decode(&bytes).unwrap(), (vec![2, 3], vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]));
         assert_eq!(decode(&encode(&[4], &[1.0; 4])).unwrap().0, vec![4]);
+    }
+
+    #[test]
+    fn a_file_too_short_or_too_long_for_its_shape_says_which() {
+        let mut bytes = encode(&[2, 3], &[0.0; 6]);
+        bytes.extend_from_slice(&[0; 4]);
+        assert!(decode(&bytes).unwrap_err().to_string().ends_with("the file has 28 (extra bytes after the data)"));
+        bytes.truncate(bytes.len() - 8);
+        assert!(decode(&bytes).unwrap_err().to_string().ends_with("the file has 20 (truncated)"));
     }
 
     #[test]
