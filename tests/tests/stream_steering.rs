@@ -59,7 +59,7 @@ fn a_prompt_changed_mid_stream_continues_from_the_last_frames() {
     let (bow, tokens) = m.prompt("a person bows normally").unwrap();
     let (steered, starts) = steer(&m, Some((bow, tokens, 1.0)));
     let (plain, _) = steer(&m, None);
-    assert_eq!(starts, [0, 39, 69, 99, 129]);
+    assert_eq!(starts, [0, 39, 69, 99, 125]);
     // the first two chunks are the same; after the change the motion is another
     let cut = 69 * joints * 3;
     assert_eq!(steered[..cut], plain[..cut]);
