@@ -122,26 +122,8 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     mofusion::io::motion::check_output(&a.output)?;
     let model = Model::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let fps = model.core_config().fps;
-    let music = match &a.music {
-        None => None,
-        Some(p) => {
-            if model.core_config().conditioning.kind != mofusion_core::Conditioning::Audio {
-                return Err("--music: this model is not conditioned on audio".into());
-            }
-            let audio = audio::decode_file(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            let seconds = audio.samples.len() as f64 / audio.sample_rate as f64;
-            let (mel, tokens) =
-                audio::log_mel(&audio, model.core_config().audio).map_err(|e| format!("{}: {e}", p.display()))?;
-            Some((mel, tokens, seconds))
-        }
-    };
-    let frames = match (a.frames, a.seconds, &music) {
-        (Some(f), _, _) => f,
-        (None, Some(s), _) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
-        (None, Some(s), _) => return Err(format!("--seconds {s}: must be a positive number").into()),
-        (None, None, Some((_, _, seconds))) => ((seconds * fps).floor() as usize).max(1),
-        (None, None, None) => return Err("give the length with --seconds or --frames".into()),
-    };
+    let music = music_of(&a, &model)?;
+    let frames = length(&a, music.as_ref(), fps)?;
     let advice = model.config.sampler();
     let mut req = Request::new(frames);
     req.seed = a.seed;
@@ -195,40 +177,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     }
     let joints = model.core_config().joints();
     let skeleton = &model.config.file.skeleton;
-    let known = a
-        .known
-        .as_ref()
-        .map(|p| mofusion::io::motion::read(p, skeleton, fps, a.bvh_units))
-        .transpose()
-        .map_err(|e| format!("--known: {e}"))?;
-    let mask = match &known {
-        None => None,
-        Some(positions) => {
-            if positions.len() != frames * joints * 3 {
-                return Err(format!(
-                    "--known: {} frames, the motion is {frames} (give --frames {} or a matching --seconds)",
-                    positions.len() / (joints * 3),
-                    positions.len() / (joints * 3)
-                )
-                .into());
-            }
-            if let Some(&f) = a.keyframes.iter().find(|&&f| f >= frames) {
-                return Err(format!("--keyframes {f}: the motion has frames 0..{frames} ({frames} frames)").into());
-            }
-            if let Some(&j) = a.joints.iter().find(|&&j| j >= joints) {
-                return Err(format!("--joints {j}: the model has joints 0..{joints} ({joints} joints)").into());
-            }
-            if let Some(n) = a.forecast.filter(|&n| n > frames) {
-                return Err(format!("--forecast {n}: more seed frames than the motion's {frames}").into());
-            }
-            Some(match (a.forecast, a.keyframes.is_empty(), a.joints.is_empty()) {
-                (Some(k), true, true) => KnownMotion::forecast_mask(frames, joints, k),
-                (None, false, true) => KnownMotion::inbetween_mask(frames, joints, &a.keyframes),
-                (None, true, false) => KnownMotion::joint_mask(frames, joints, &a.joints),
-                _ => return Err("--known takes exactly one of --forecast, --keyframes, --joints".into()),
-            })
-        }
-    };
+    let (known, mask) = known_parts(&a, skeleton, fps, frames, joints)?.unzip();
     if let (Some(positions), Some(mask)) = (&known, &mask) {
         req.known = Some(KnownMotion { positions, mask });
     }
@@ -305,14 +254,98 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     if k == 1 {
         write(&a.output, &motion)?;
     } else if is_npy(&a.output) {
-        if !motion.contact_joints.is_empty() {
-            let side = mofusion::io::motion::contacts_path(&a.output);
-            npy::write(&side, &[k, motion.frames, motion.contact_joints.len()], &all_contacts)
-                .map_err(|e| Failure::Run(format!("cannot write {}: {e}", side.display())))?;
-        }
-        npy::write(&a.output, &[k, motion.frames, motion.joints, 3], &all)
-            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", a.output.display())))?;
+        write_samples(&a.output, &motion, k, &all, &all_contacts)?;
     }
+    Ok(summary(&a, &motion, k, fps, seconds))
+}
+
+/// Log-mel frames `[tokens, n_mels]`, their count and the music's length in seconds.
+type Music = (Vec<f32>, usize, f64);
+
+/// Known positions `[frames, joints, 3]` and their mask `[frames, joints]`.
+type Known = (Vec<f32>, Vec<bool>);
+
+/// The music of `--music`, as log-mel frames, their count and its length in seconds.
+fn music_of(a: &GenerateArgs, model: &Model) -> Result<Option<Music>, Failure> {
+    let Some(p) = &a.music else { return Ok(None) };
+    if model.core_config().conditioning.kind != mofusion_core::Conditioning::Audio {
+        return Err("--music: this model is not conditioned on audio".into());
+    }
+    let audio = audio::decode_file(p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let seconds = audio.samples.len() as f64 / audio.sample_rate as f64;
+    let (mel, tokens) =
+        audio::log_mel(&audio, model.core_config().audio).map_err(|e| format!("{}: {e}", p.display()))?;
+    Ok(Some((mel, tokens, seconds)))
+}
+
+/// Frames of the request: `--frames`, `--seconds`, or the music's length.
+fn length(a: &GenerateArgs, music: Option<&Music>, fps: f64) -> Result<usize, Failure> {
+    Ok(match (a.frames, a.seconds, music) {
+        (Some(f), _, _) => f,
+        (None, Some(s), _) if s.is_finite() && s > 0.0 => Request::frames_for(s, fps),
+        (None, Some(s), _) => return Err(format!("--seconds {s}: must be a positive number").into()),
+        (None, None, Some((_, _, seconds))) => ((seconds * fps).floor() as usize).max(1),
+        (None, None, None) => return Err("give the length with --seconds or --frames".into()),
+    })
+}
+
+/// `--known` and the mask its `--forecast`, `--keyframes` or `--joints` make, every index
+/// checked against the motion.
+fn known_parts(
+    a: &GenerateArgs,
+    skeleton: &mofusion::model::config::Skeleton,
+    fps: f64,
+    frames: usize,
+    joints: usize,
+) -> Result<Option<Known>, Failure> {
+    let Some(path) = &a.known else { return Ok(None) };
+    let positions =
+        mofusion::io::motion::read(path, skeleton, fps, a.bvh_units).map_err(|e| format!("--known: {e}"))?;
+    if positions.len() != frames * joints * 3 {
+        return Err(format!(
+            "--known: {} frames, the motion is {frames} (give --frames {} or a matching --seconds)",
+            positions.len() / (joints * 3),
+            positions.len() / (joints * 3)
+        )
+        .into());
+    }
+    if let Some(&f) = a.keyframes.iter().find(|&&f| f >= frames) {
+        return Err(format!("--keyframes {f}: the motion has frames 0..{frames} ({frames} frames)").into());
+    }
+    if let Some(&j) = a.joints.iter().find(|&&j| j >= joints) {
+        return Err(format!("--joints {j}: the model has joints 0..{joints} ({joints} joints)").into());
+    }
+    if let Some(n) = a.forecast.filter(|&n| n > frames) {
+        return Err(format!("--forecast {n}: more seed frames than the motion's {frames}").into());
+    }
+    let mask = match (a.forecast, a.keyframes.is_empty(), a.joints.is_empty()) {
+        (Some(k), true, true) => KnownMotion::forecast_mask(frames, joints, k),
+        (None, false, true) => KnownMotion::inbetween_mask(frames, joints, &a.keyframes),
+        (None, true, false) => KnownMotion::joint_mask(frames, joints, &a.joints),
+        _ => return Err("--known takes exactly one of --forecast, --keyframes, --joints".into()),
+    };
+    Ok(Some((positions, mask)))
+}
+
+/// K samples into one `.npy` of `[K, frames, joints, 3]` (and their contacts beside it).
+fn write_samples(
+    path: &std::path::Path,
+    m: &mofusion::Motion,
+    k: usize,
+    all: &[f32],
+    contacts: &[f32],
+) -> Result<(), Failure> {
+    if !m.contact_joints.is_empty() {
+        let side = mofusion::io::motion::contacts_path(path);
+        npy::write(&side, &[k, m.frames, m.contact_joints.len()], contacts)
+            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", side.display())))?;
+    }
+    npy::write(path, &[k, m.frames, m.joints, 3], all)
+        .map_err(|e| Failure::Run(format!("cannot write {}: {e}", path.display())))
+}
+
+/// What `generate` prints: the output, its length and the real-time factor (or as JSON).
+fn summary(a: &GenerateArgs, motion: &mofusion::Motion, k: usize, fps: f64, seconds: f64) -> String {
     let motion_seconds = k as f64 * motion.frames as f64 / fps;
     let rtf = motion_seconds / seconds.max(1e-9);
     if a.json {
@@ -326,15 +359,15 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
             "wall_seconds": seconds,
             "real_time_factor": rtf,
         });
-        return Ok(format!("{summary}\n"));
+        return format!("{summary}\n");
     }
     let samples = if k > 1 { format!("{k} samples × ") } else { String::new() };
-    Ok(format!(
+    format!(
         "{}: {samples}{} frames ({motion_seconds:.2} s at {fps} fps), {} joints, in {seconds:.2} s ({rtf:.1}× real time)\n",
         a.output.display(),
         motion.frames,
         motion.joints,
-    ))
+    )
 }
 
 fn is_npy(p: &std::path::Path) -> bool {
