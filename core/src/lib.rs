@@ -22,6 +22,7 @@ pub mod motion;
 pub mod nn;
 pub mod plan;
 pub mod probe;
+pub mod robot;
 pub mod tensor;
 pub mod text;
 pub mod unet;

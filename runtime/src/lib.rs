@@ -13,6 +13,7 @@ pub mod io;
 pub mod model;
 pub mod read;
 pub mod render;
+pub mod robot;
 
 pub use engine::Threaded;
 pub use error::LoadError;

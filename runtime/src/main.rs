@@ -3,7 +3,7 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::{bench, eval, generate, info, render, Failure};
+use cli::{bench, eval, generate, info, render, retarget, Failure};
 use mofusion::Model;
 use std::process::ExitCode;
 
@@ -52,6 +52,8 @@ enum Command {
     /// What a motion looks like: bone-length std, asymmetry, foot slide per contact step, jitter
     /// of the root and the limbs, speed, lean, hand and foot lift; BAS; FID against real motion.
     Eval(eval::EvalArgs),
+    /// A motion → a robot's joint trajectory (URDF; G1 and H1 built in) at its control rate.
+    Retarget(Box<retarget::RetargetArgs>),
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
@@ -100,6 +102,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Eval(args) => {
             print!("{}", eval::run(args)?);
+            Ok(())
+        }
+        Command::Retarget(args) => {
+            print!("{}", retarget::run(*args)?);
             Ok(())
         }
     }

@@ -7,6 +7,7 @@ pub mod generate;
 pub mod info;
 pub mod progress;
 pub mod render;
+pub mod retarget;
 
 /// `--bvh-units`: auto, m or cm.
 pub fn units(name: &str) -> Result<mofusion::io::bvh::Units, String> {

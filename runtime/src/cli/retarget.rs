@@ -1,0 +1,107 @@
+//! `mofusion retarget`: a motion → a robot's joint trajectory at its control rate.
+
+use super::Failure;
+use clap::Args;
+use mofusion::generate::lock_feet;
+use mofusion::io::{motion as motion_io, npy};
+use mofusion::robot::{planted, retarget, Mapping, RetargetOptions, Robot};
+use mofusion::{Model, Motion};
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Examples:\n  mofusion retarget walk.npy --robot g1 -o walk-g1.csv\n  mofusion retarget walk.npy --robot h1 -o walk-h1.json --rate 100\n  mofusion retarget walk.bvh --robot my_robot.urdf --map my_robot.map.json -o walk.npy --qpos"
+)]
+pub struct RetargetArgs {
+    /// A motion: float32 `.npy` [frames, joints, 3] (what `generate` writes; its
+    /// `NAME.contacts.npy` beside it is used when present) or a `.bvh` with the model's joints.
+    pub motion: PathBuf,
+    /// The robot: `g1` or `h1` (Unitree's, built in) or a URDF file.
+    #[arg(long)]
+    pub robot: String,
+    /// The mapping of the model's joints to the robot's bodies (JSON, docs/ROBOTS.md); built in
+    /// for g1 and h1.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// `.csv`, `.npy` (float32 [frames, columns]) or `.json`; columns named in docs/ROBOTS.md.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Control frames per second.
+    #[arg(long, default_value_t = 50.0)]
+    pub rate: f64,
+    /// Write MuJoCo's `qpos` (root position, quaternion w x y z, joints) without the time column.
+    #[arg(long)]
+    pub qpos: bool,
+    /// Do not lock the feet at their contacts before retargeting.
+    #[arg(long)]
+    pub no_foot_lock: bool,
+    /// The model whose skeleton the motion has (default: the shipped model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Units of a BVH motion: auto, m or cm.
+    #[arg(long, value_parser = super::units, default_value = "auto")]
+    pub bvh_units: mofusion::io::bvh::Units,
+}
+
+pub fn run(a: RetargetArgs) -> Result<String, Failure> {
+    motion_io::check_output(&a.output).map_err(Failure::Input)?;
+    let robot = Robot::open(&a.robot).map_err(|e| e.to_string())?;
+    let mapping = match &a.map {
+        Some(p) => Mapping::read(p).map_err(|e| e.to_string())?,
+        None => Mapping::built_in(&robot).ok_or_else(|| {
+            format!("robot `{}` has no built-in mapping: give one with --map (docs/ROBOTS.md)", robot.name)
+        })?,
+    };
+    let model_path = match &a.model {
+        Some(m) => m.clone(),
+        None => super::default_model::find()?,
+    };
+    let model = Model::load(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
+    let skeleton = &model.config.file.skeleton;
+    let fps = model.core_config().fps;
+    let mut motion = read_motion(&a.motion, &model, a.bvh_units)?;
+    if !a.no_foot_lock {
+        lock_feet(&mut motion, skeleton).map_err(|e| format!("foot lock: {e}"))?;
+    }
+    let planted = planted(&motion, skeleton);
+    let options = RetargetOptions { rate: a.rate };
+    let t =
+        retarget(&robot, &mapping, skeleton, &motion.positions, fps, &planted, &options).map_err(|e| e.to_string())?;
+    t.write(&a.output, a.qpos).map_err(Failure::Run)?;
+    let worst = t.rms.iter().fold(0.0f64, |m, &v| m.max(v));
+    let mean = t.rms.iter().sum::<f64>() / t.rms.len().max(1) as f64;
+    Ok(format!(
+        "{}: {} frames at {} Hz of {} ({} joints), scale {:.3}; targets missed by {:.1} mm rms (worst frame {:.1} mm)\n",
+        a.output.display(),
+        t.frames,
+        t.rate,
+        t.robot,
+        t.joint_names.len(),
+        t.scale,
+        mean * 1e3,
+        worst * 1e3
+    ))
+}
+
+/// The motion and, for an `.npy` with `NAME.contacts.npy` beside it, the model's contacts.
+fn read_motion(path: &Path, model: &Model, units: mofusion::io::bvh::Units) -> Result<Motion, Failure> {
+    let skeleton = &model.config.file.skeleton;
+    let fps = model.core_config().fps;
+    let joints = skeleton.names.len();
+    let positions = motion_io::read(path, skeleton, fps, units)?;
+    let frames = positions.len() / (3 * joints);
+    let contact_joints: Vec<usize> = model.core_config().representation.contacts.iter().copied().collect();
+    let side = motion_io::contacts_path(path);
+    let (contact_joints, contacts) = if !contact_joints.is_empty() && side.is_file() {
+        let (shape, c) = npy::read(&side).map_err(|e| format!("{}: {e}", side.display()))?;
+        if shape != [frames, contact_joints.len()] {
+            return Err(
+                format!("{}: shape {shape:?}, expected [{frames}, {}]", side.display(), contact_joints.len()).into()
+            );
+        }
+        (contact_joints, c)
+    } else {
+        (vec![], vec![])
+    };
+    Ok(Motion { fps, frames, joints, positions, contact_joints, contacts })
+}
