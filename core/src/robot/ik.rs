@@ -276,7 +276,7 @@ mod tests {
             Target { body: 2, point: [1.0, 0.0, 0.0], position: target, weight: 1.0 },
         ];
         let (mut root, mut q) = (Transform::IDENTITY, [0.0, 0.3]);
-        let options = Options { iterations: 50, ..Options::default() };
+        let options = Options { iterations: 50, posture: 0.0, ..Options::default() };
         let r = solve(&bodies, &targets, &lower, &upper, &[0.0, 0.3], &mut root, &mut q, &options, &mut work).unwrap();
         (q, r)
     }
