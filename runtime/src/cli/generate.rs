@@ -112,6 +112,16 @@ pub struct GenerateArgs {
     /// NAME-0.ext … NAME-(K−1).ext for .json and .csv.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     samples: u32,
+    /// Retarget to a robot (`g1`, `h1` or a URDF) and write its joint trajectory to -o
+    /// (`.csv`, `.npy`, `.json`; as `mofusion retarget`, feet locked unless --no-foot-lock).
+    #[arg(long)]
+    robot: Option<String>,
+    /// The mapping of the model's joints to the robot's bodies (built in for g1 and h1).
+    #[arg(long, requires = "robot")]
+    robot_map: Option<PathBuf>,
+    /// The robot's control rate, frames per second.
+    #[arg(long, requires = "robot", default_value_t = 50.0)]
+    rate: f64,
 }
 
 pub fn run(a: GenerateArgs) -> Result<String, Failure> {
@@ -212,7 +222,14 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let k = a.samples as usize;
     let mut bar = super::progress::Bar::new(!a.quiet);
     let is_bvh = a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
-    let lock = a.foot_lock || (is_bvh && !a.no_foot_lock);
+    let robot = match &a.robot {
+        Some(r) if k > 1 || is_bvh => {
+            return Err(format!("--robot {r}: one motion, written as .csv, .npy or .json").into());
+        }
+        Some(r) => Some(super::retarget::robot_and_mapping(r, a.robot_map.as_deref())?),
+        None => None,
+    };
+    let lock = a.foot_lock || ((is_bvh || robot.is_some()) && !a.no_foot_lock);
     let mut keep = |i: usize, mut m: mofusion::Motion| -> Result<(), Failure> {
         if lock {
             mofusion::generate::lock_feet(&mut m, skeleton).map_err(|e| Failure::Run(format!("foot lock: {e}")))?;
@@ -251,6 +268,10 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     bar.finish();
     let seconds = start.elapsed().as_secs_f64();
     let motion = motion.expect("at least one sample");
+    if let Some((robot, mapping)) = &robot {
+        let line = super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output)?;
+        return Ok(format!("{}{line}", summary(&a, &motion, k, fps, seconds)));
+    }
     if k == 1 {
         write(&a.output, &motion)?;
     } else if is_npy(&a.output) {

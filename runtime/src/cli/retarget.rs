@@ -43,44 +43,68 @@ pub struct RetargetArgs {
     pub bvh_units: mofusion::io::bvh::Units,
 }
 
-pub fn run(a: RetargetArgs) -> Result<String, Failure> {
-    motion_io::check_output(&a.output).map_err(Failure::Input)?;
-    let robot = Robot::open(&a.robot).map_err(|e| e.to_string())?;
-    let mapping = match &a.map {
+/// The robot of `--robot` and its mapping (`--map`, or the built-in one).
+pub fn robot_and_mapping(robot: &str, map: Option<&Path>) -> Result<(Robot, Mapping), Failure> {
+    let robot = Robot::open(robot).map_err(|e| e.to_string())?;
+    let mapping = match map {
         Some(p) => Mapping::read(p).map_err(|e| e.to_string())?,
         None => Mapping::built_in(&robot).ok_or_else(|| {
             format!("robot `{}` has no built-in mapping: give one with --map (docs/ROBOTS.md)", robot.name)
         })?,
     };
-    let model_path = match &a.model {
-        Some(m) => m.clone(),
-        None => super::default_model::find()?,
-    };
-    let model = Model::load(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
-    let skeleton = &model.config.file.skeleton;
-    let fps = model.core_config().fps;
-    let mut motion = read_motion(&a.motion, &model, a.bvh_units)?;
-    if !a.no_foot_lock {
-        lock_feet(&mut motion, skeleton).map_err(|e| format!("foot lock: {e}"))?;
-    }
-    let planted = planted(&motion, skeleton);
-    let options = RetargetOptions { rate: a.rate };
-    let t =
-        retarget(&robot, &mapping, skeleton, &motion.positions, fps, &planted, &options).map_err(|e| e.to_string())?;
-    t.write(&a.output, a.qpos).map_err(Failure::Run)?;
+    Ok((robot, mapping))
+}
+
+/// Retarget `motion` (feet already locked or not, as the caller chose) and write the
+/// trajectory to `output`; the summary line.
+pub fn write_trajectory(
+    robot: &Robot,
+    mapping: &Mapping,
+    skeleton: &mofusion::model::config::Skeleton,
+    motion: &Motion,
+    rate: f64,
+    qpos: bool,
+    output: &Path,
+) -> Result<String, Failure> {
+    let planted = planted(motion, skeleton);
+    let start = std::time::Instant::now();
+    let options = RetargetOptions { rate };
+    let t = retarget(robot, mapping, skeleton, &motion.positions, motion.fps, &planted, &options)
+        .map_err(|e| e.to_string())?;
+    let seconds = start.elapsed().as_secs_f64();
+    t.write(output, qpos).map_err(Failure::Run)?;
     let worst = t.rms.iter().fold(0.0f64, |m, &v| m.max(v));
     let mean = t.rms.iter().sum::<f64>() / t.rms.len().max(1) as f64;
     Ok(format!(
-        "{}: {} frames at {} Hz of {} ({} joints), scale {:.3}; targets missed by {:.1} mm rms (worst frame {:.1} mm)\n",
-        a.output.display(),
+        "{}: {} frames at {} Hz of {} ({} joints), scale {:.3}; targets missed by {:.1} mm rms (worst frame \
+         {:.1} mm); retargeted in {:.1} ms ({:.0} frames/s)\n",
+        output.display(),
         t.frames,
         t.rate,
         t.robot,
         t.joint_names.len(),
         t.scale,
         mean * 1e3,
-        worst * 1e3
+        worst * 1e3,
+        seconds * 1e3,
+        t.frames as f64 / seconds.max(1e-9)
     ))
+}
+
+pub fn run(a: RetargetArgs) -> Result<String, Failure> {
+    motion_io::check_output(&a.output).map_err(Failure::Input)?;
+    let (robot, mapping) = robot_and_mapping(&a.robot, a.map.as_deref())?;
+    let model_path = match &a.model {
+        Some(m) => m.clone(),
+        None => super::default_model::find()?,
+    };
+    let model = Model::load(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
+    let skeleton = &model.config.file.skeleton;
+    let mut motion = read_motion(&a.motion, &model, a.bvh_units)?;
+    if !a.no_foot_lock {
+        lock_feet(&mut motion, skeleton).map_err(|e| format!("foot lock: {e}"))?;
+    }
+    write_trajectory(&robot, &mapping, skeleton, &motion, a.rate, a.qpos, &a.output)
 }
 
 /// The motion and, for an `.npy` with `NAME.contacts.npy` beside it, the model's contacts.
