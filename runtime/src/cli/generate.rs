@@ -269,7 +269,8 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let seconds = start.elapsed().as_secs_f64();
     let motion = motion.expect("at least one sample");
     if let Some((robot, mapping)) = &robot {
-        let line = super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output)?;
+        let line =
+            super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output, None)?;
         return Ok(format!("{}{line}", summary(&a, &motion, k, fps, seconds)));
     }
     if k == 1 {

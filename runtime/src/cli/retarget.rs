@@ -38,6 +38,9 @@ pub struct RetargetArgs {
     /// The model whose skeleton the motion has (default: the shipped model).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// Also draw the robot's links: an HTML viewer (`.html`) or an animated GIF (`.gif`).
+    #[arg(long)]
+    pub view: Option<PathBuf>,
     /// Units of a BVH motion: auto, m or cm.
     #[arg(long, value_parser = super::units, default_value = "auto")]
     pub bvh_units: mofusion::io::bvh::Units,
@@ -65,6 +68,7 @@ pub fn write_trajectory(
     rate: f64,
     qpos: bool,
     output: &Path,
+    view: Option<&Path>,
 ) -> Result<String, Failure> {
     let planted = planted(motion, skeleton);
     let start = std::time::Instant::now();
@@ -73,6 +77,9 @@ pub fn write_trajectory(
         .map_err(|e| e.to_string())?;
     let seconds = start.elapsed().as_secs_f64();
     t.write(output, qpos).map_err(Failure::Run)?;
+    if let Some(v) = view {
+        write_view(robot, &t, v)?;
+    }
     let worst = t.rms.iter().fold(0.0f64, |m, &v| m.max(v));
     let mean = t.rms.iter().sum::<f64>() / t.rms.len().max(1) as f64;
     Ok(format!(
@@ -104,7 +111,25 @@ pub fn run(a: RetargetArgs) -> Result<String, Failure> {
     if !a.no_foot_lock {
         lock_feet(&mut motion, skeleton).map_err(|e| format!("foot lock: {e}"))?;
     }
-    write_trajectory(&robot, &mapping, skeleton, &motion, a.rate, a.qpos, &a.output)
+    write_trajectory(&robot, &mapping, skeleton, &motion, a.rate, a.qpos, &a.output, a.view.as_deref())
+}
+
+/// The robot's links as a stick figure: the HTML viewer (`.html`) or an animated GIF (`.gif`).
+fn write_view(robot: &Robot, t: &mofusion::robot::Trajectory, path: &Path) -> Result<(), Failure> {
+    let positions = t.body_positions(robot);
+    let bodies = robot.bodies.len();
+    let parents: Vec<i64> = robot.bodies.iter().map(|b| b.parent.map_or(-1, |p| p as i64)).collect();
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let bytes = match ext.as_str() {
+        "html" => mofusion::render::viewer::html(&positions, bodies, &parents, &robot.body_names, t.rate).into_bytes(),
+        "gif" => {
+            let cam = mofusion::render::Camera { azimuth: 35.0, elevation: 15.0, width: 256, height: 256 };
+            let r = mofusion::render::Renderer::new(&positions, bodies, &parents, &robot.body_names, cam);
+            mofusion::render::gif::gif(&r, t.rate, 0).map_err(|e| Failure::Run(format!("GIF encoding: {e}")))?
+        }
+        _ => return Err(format!("--view {}: an .html viewer or a .gif", path.display()).into()),
+    };
+    mofusion::io::atomic::write_atomic(path, &bytes).map_err(|e| Failure::Run(format!("{}: {e}", path.display())))
 }
 
 /// The motion and, for an `.npy` with `NAME.contacts.npy` beside it, the model's contacts.

@@ -8,7 +8,8 @@
 //! them as its URDF does).
 
 use super::Robot;
-use mofusion_core::robot::transform::quaternion;
+use mofusion_core::robot::kinematics::forward;
+use mofusion_core::robot::transform::{from_quaternion, quaternion};
 use mofusion_core::robot::Transform;
 use std::path::Path;
 
@@ -60,6 +61,22 @@ impl Trajectory {
     pub fn joints(&self, f: usize) -> &[f64] {
         let n = self.joint_names.len();
         &self.q[f * n..(f + 1) * n]
+    }
+
+    /// Every body's origin per frame, `[frames, bodies, 3]`, in the model's frame (y up, as
+    /// the renderer and viewer draw motions): the robot as a stick figure of its links.
+    pub fn body_positions(&self, robot: &Robot) -> Vec<f32> {
+        let mut poses = vec![Transform::IDENTITY; robot.bodies.len()];
+        let mut out = Vec::with_capacity(self.frames * robot.bodies.len() * 3);
+        for f in 0..self.frames {
+            let r = self.root[f];
+            let root = Transform { r: from_quaternion(&[r[3], r[4], r[5], r[6]]), t: [r[0], r[1], r[2]] };
+            forward(&robot.bodies, &root, self.joints(f), &mut poses).expect("a trajectory of this robot");
+            for p in &poses {
+                out.extend([p.t[1] as f32, p.t[2] as f32, p.t[0] as f32]);
+            }
+        }
+        out
     }
 
     pub fn columns(&self, qpos: bool) -> Vec<String> {
