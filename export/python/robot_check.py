@@ -181,10 +181,17 @@ def main():
     ap.add_argument("--mjcf", required=True)
     ap.add_argument("--urdf", required=True)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--require-within-limits", action="store_true",
+                    help="exit 1 unless every frame is inside the position and velocity limits and no planted foot is more than 1 cm off the floor")
     a = ap.parse_args()
+    bad = []
     for t in a.trajectory:
         r = check(t, a.mjcf, a.urdf)
         print(json.dumps({"trajectory": t, **r}) if a.json else f"{t}: {json.dumps(r, indent=1)}")
+        if r["position_limit_violations"] or r["velocity_limit_violations"] or r["contact_height_cm"]["worst"] > 1.0:
+            bad.append(t)
+    if a.require_within_limits and bad:
+        sys.exit(f"outside the limits or feet off the floor: {bad}")
 
 
 if __name__ == "__main__":
