@@ -73,6 +73,11 @@ typedef struct mofusion_context mofusion_context;
 // A loaded, validated model file (opaque). Read only: share it between threads freely.
 typedef struct mofusion_model mofusion_model;
 
+// A robot and the retargeting of one stream on it (opaque): the last control frame's
+// solution is kept from chunk to chunk. One stream at a time; not shared between threads
+// during a call.
+typedef struct mofusion_robot mofusion_robot;
+
 // A text encoder (opaque), for requests with `MOFUSION_CONDITION_TEXT`. Read only.
 typedef struct mofusion_text_encoder mofusion_text_encoder;
 
@@ -186,6 +191,18 @@ typedef struct mofusion_request {
   // known (with `known_positions`).
   const uint8_t *known_mask;
 } mofusion_request;
+
+// One of a robot's moving joints (`mofusion_robot_get_joint`).
+typedef struct mofusion_robot_joint {
+  // The URDF joint name (NUL-terminated), owned by the robot: valid until
+  // `mofusion_robot_free`.
+  const char *name;
+  // Position limits (rad, or m for a prismatic joint); ±infinity for a continuous joint.
+  double lower;
+  double upper;
+  // Velocity limit (rad/s or m/s): no control frame moves the joint faster.
+  double velocity;
+} mofusion_robot_joint;
 
 // One chunk of a stream (`mofusion_stream_next`).
 typedef struct mofusion_chunk {
@@ -339,6 +356,59 @@ struct mofusion_request mofusion_default_request(void);
 // # Safety
 // `model` NULL or valid; `out` NULL or writable.
 enum mofusion_status mofusion_model_default_request(const struct mofusion_model *model, struct mofusion_request *out);
+
+// Load a robot for `model`'s motion into `*out`: `robot` is `"g1"` or `"h1"` (built in) or a
+// URDF path; `mapping` a mapping-file path (`docs/ROBOTS.md`) or NULL for the built-in one;
+// `rate_hz` the control rate (1–1000); `max_chunk_frames` the longest chunk it will be given
+// (`mofusion_context_max_chunk_frames`). Every buffer is allocated here.
+//
+// # Safety
+// `model` NULL or valid; `robot` NULL or a NUL-terminated string; `mapping` NULL or a
+// NUL-terminated string; `out` NULL or writable.
+enum mofusion_status mofusion_robot_load(const struct mofusion_model *model, const char *robot, const char *mapping, double rate_hz, size_t max_chunk_frames, struct mofusion_robot **out);
+
+// Free a robot (NULL is fine).
+//
+// # Safety
+// `robot` NULL or from `mofusion_robot_load`, not used after.
+void mofusion_robot_free(struct mofusion_robot *robot);
+
+// The robot's moving joints (a control frame is 7 + this many doubles).
+//
+// # Safety
+// `robot` NULL (0) or valid.
+size_t mofusion_robot_joints(const struct mofusion_robot *robot);
+
+// The most control frames one chunk gives: `out` of `mofusion_robot_retarget` holds this
+// many × (7 + joints) doubles.
+//
+// # Safety
+// `robot` NULL (0) or valid.
+size_t mofusion_robot_max_frames(const struct mofusion_robot *robot);
+
+// Joint `index` of the robot into `*out` (its order is the control frame's).
+//
+// # Safety
+// `robot` NULL or valid; `out` NULL or writable.
+enum mofusion_status mofusion_robot_get_joint(const struct mofusion_robot *robot, size_t index, struct mofusion_robot_joint *out);
+
+// Retarget the stream chunk `chunk` (as `mofusion_stream_next` filled it) whose positions
+// are the `positions_len` floats at `positions` into control frames at `out` (`out_len`
+// doubles; `mofusion_robot_max_frames` × (7 + joints) suffice): each frame the root position
+// (m, z up, x forward), its unit quaternion `w x y z`, then the joint angles. The number of
+// frames written goes to `*frames_out`. Chunks must come in order from the stream's first;
+// `mofusion_robot_reset` before another stream. Allocates nothing.
+//
+// # Safety
+// `robot` NULL or valid; `chunk` NULL or valid; `positions` NULL or `positions_len` readable
+// floats; `out` NULL or `out_len` writable doubles; `frames_out` NULL or writable.
+enum mofusion_status mofusion_robot_retarget(struct mofusion_robot *robot, const struct mofusion_chunk *chunk, const float *positions, size_t positions_len, double *out, size_t out_len, size_t *frames_out);
+
+// Forget the last stream: the next chunk given must be a new stream's first.
+//
+// # Safety
+// `robot` NULL or valid.
+enum mofusion_status mofusion_robot_reset(struct mofusion_robot *robot);
 
 // Generate the motion `request` asks for into `out` (`out_len` floats; the motion is
 // `[frames, joints, 3]`, metres, y up) and its frame count into `*frames_out` (may be NULL).

@@ -12,11 +12,13 @@
 mod context;
 mod model;
 mod request;
+mod robot;
 mod run;
 
 pub use context::*;
 pub use model::*;
 pub use request::*;
+pub use robot::*;
 pub use run::*;
 
 use std::cell::RefCell;

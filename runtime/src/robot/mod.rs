@@ -7,11 +7,13 @@
 
 pub mod mapping;
 pub mod retarget;
+pub mod stream;
 pub mod trajectory;
 pub mod urdf;
 
 pub use mapping::Mapping;
 pub use retarget::{planted, retarget, Options as RetargetOptions, Retargeter};
+pub use stream::RobotStream;
 pub use trajectory::Trajectory;
 
 use mofusion_core::robot::Body;

@@ -41,8 +41,8 @@ impl Default for Options {
 }
 
 /// A retargeting in progress: the robot, its mapping, and the last frame's solution.
-pub struct Retargeter<'r> {
-    robot: &'r Robot,
+pub struct Retargeter {
+    robot: Robot,
     map: Bound,
     scale: f64,
     /// The human ankle's planted height (m, model frame) and each robot foot's (m).
@@ -52,6 +52,10 @@ pub struct Retargeter<'r> {
     upper: Vec<f64>,
     root: Transform,
     q: Vec<f64>,
+    /// This frame's bounds and the last frame's joints (kept to allocate nothing per frame).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    previous: Vec<f64>,
     started: bool,
     poses: Vec<Transform>,
     normal: Vec<f64>,
@@ -73,15 +77,15 @@ struct Node {
     parent: Option<(usize, f64)>,
 }
 
-impl<'r> Retargeter<'r> {
+impl Retargeter {
     /// `human_planted`: the height of the model's ankle joints when a foot is on the floor
     /// (m; a motion's own, see [`planted_ankle_height`]).
     pub fn new(
-        robot: &'r Robot,
+        robot: &Robot,
         mapping: &Mapping,
         skeleton: &Skeleton,
         human_planted: f64,
-    ) -> Result<Retargeter<'r>, RobotError> {
+    ) -> Result<Retargeter, RobotError> {
         let map = mapping.bind(robot, skeleton)?;
         let n = robot.joints.len();
         let rest_q = vec![0.0; n];
@@ -118,8 +122,12 @@ impl<'r> Retargeter<'r> {
         let upper = robot.joints.iter().map(|j| j.upper).collect();
         let (nodes, order) = placement_tree(&map, skeleton, &rest);
         let down = map.feet.iter().map(|f| vec![None; f.sole.len()]).collect();
+        let target_count = map.targets.len() + map.feet.iter().map(|f| f.sole.len()).sum::<usize>();
         Ok(Retargeter {
-            robot,
+            robot: robot.clone(),
+            lo: vec![0.0; n],
+            hi: vec![0.0; n],
+            previous: vec![0.0; n],
             map,
             scale,
             human_planted,
@@ -133,12 +141,22 @@ impl<'r> Retargeter<'r> {
             normal: vec![0.0; (6 + n) * (6 + n)],
             rhs: vec![0.0; 6 + n],
             locked: vec![false; n],
-            targets: Vec::new(),
+            targets: Vec::with_capacity(target_count),
             placed: vec![[0.0; 3]; nodes.len()],
             nodes,
             order,
             down,
         })
+    }
+
+    /// The model's ankle joints of the mapping's feet.
+    pub fn ankles(&self) -> Vec<usize> {
+        self.map.feet.iter().map(|f| f.ankle).collect()
+    }
+
+    /// Set the height of the model's ankles when planted (m), before the first frame.
+    pub fn set_human_planted(&mut self, height: f64) {
+        self.human_planted = height;
     }
 
     /// The human → robot scale in use.
@@ -213,8 +231,11 @@ impl<'r> Retargeter<'r> {
             }
         }
         let n = self.q.len();
-        let (mut lo, mut hi) = (self.lower.clone(), self.upper.clone());
-        let previous = self.q.clone();
+        self.lo.copy_from_slice(&self.lower);
+        self.hi.copy_from_slice(&self.upper);
+        self.previous.copy_from_slice(&self.q);
+        let facing = if self.started { 0.0 } else { self.facing(human) };
+        let (lo, hi, previous) = (&mut self.lo, &mut self.hi, &self.previous);
         let iterations = if self.started {
             // what each joint may move in `dt`, a hair inside so that rounding never crosses it
             for (j, joint) in self.robot.joints.iter().enumerate() {
@@ -225,7 +246,6 @@ impl<'r> Retargeter<'r> {
             ITERATIONS
         } else {
             let pelvis = self.targets[0].position;
-            let facing = self.facing(human);
             self.root = Transform { r: yaw(facing), t: [pelvis[0], pelvis[1], pelvis[2] - self.targets[0].point[2]] };
             for j in 0..n {
                 self.q[j] = 0.0f64.clamp(lo[j], hi[j]);
