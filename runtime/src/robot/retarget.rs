@@ -258,9 +258,9 @@ impl Retargeter {
         let report = solve(
             &self.robot.bodies,
             &self.targets,
-            &lo,
-            &hi,
-            &previous,
+            lo,
+            hi,
+            previous,
             &mut self.root,
             &mut self.q,
             &options,
