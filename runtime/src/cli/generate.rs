@@ -270,7 +270,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     let motion = motion.expect("at least one sample");
     if let Some((robot, mapping)) = &robot {
         let line =
-            super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output, None)?;
+            super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output, None, None)?;
         return Ok(format!("{}{line}", summary(&a, &motion, k, fps, seconds)));
     }
     if k == 1 {

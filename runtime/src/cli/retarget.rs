@@ -41,6 +41,10 @@ pub struct RetargetArgs {
     /// Also draw the robot's links: an HTML viewer (`.html`) or an animated GIF (`.gif`).
     #[arg(long)]
     pub view: Option<PathBuf>,
+    /// Also write the IK's targets per frame (JSON: bodies, points, positions, weights), to run
+    /// another solver on the same problem (`export/python/robot_peer.py`).
+    #[arg(long)]
+    pub targets: Option<PathBuf>,
     /// Units of a BVH motion: auto, m or cm.
     #[arg(long, value_parser = super::units, default_value = "auto")]
     pub bvh_units: mofusion::io::bvh::Units,
@@ -69,6 +73,7 @@ pub fn write_trajectory(
     qpos: bool,
     output: &Path,
     view: Option<&Path>,
+    targets: Option<&Path>,
 ) -> Result<String, Failure> {
     let planted = planted(motion, skeleton);
     let start = std::time::Instant::now();
@@ -79,6 +84,9 @@ pub fn write_trajectory(
     t.write(output, qpos).map_err(Failure::Run)?;
     if let Some(v) = view {
         write_view(robot, &t, v)?;
+    }
+    if let Some(p) = targets {
+        t.write_targets(p).map_err(Failure::Run)?;
     }
     let worst = t.rms.iter().fold(0.0f64, |m, &v| m.max(v));
     let mean = t.rms.iter().sum::<f64>() / t.rms.len().max(1) as f64;
@@ -111,7 +119,17 @@ pub fn run(a: RetargetArgs) -> Result<String, Failure> {
     if !a.no_foot_lock {
         lock_feet(&mut motion, skeleton).map_err(|e| format!("foot lock: {e}"))?;
     }
-    write_trajectory(&robot, &mapping, skeleton, &motion, a.rate, a.qpos, &a.output, a.view.as_deref())
+    write_trajectory(
+        &robot,
+        &mapping,
+        skeleton,
+        &motion,
+        a.rate,
+        a.qpos,
+        &a.output,
+        a.view.as_deref(),
+        a.targets.as_deref(),
+    )
 }
 
 /// The robot's links as a stick figure: the HTML viewer (`.html`) or an animated GIF (`.gif`).

@@ -427,6 +427,10 @@ pub fn retarget(
         }
         let (root, q, report) = r.frame(&human, &contact, dt)?;
         t.push(&root, q, report.rms, &feet);
+        if f == 0 {
+            t.target_points = r.targets().iter().map(|x| (robot.body_names[x.body].clone(), x.point)).collect();
+        }
+        t.targets.extend(r.targets().iter().map(|x| (x.position, x.weight)));
     }
     Ok(t)
 }

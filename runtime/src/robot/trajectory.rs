@@ -9,6 +9,7 @@
 
 use super::Robot;
 use mofusion_core::robot::kinematics::forward;
+use mofusion_core::robot::transform::Vec3;
 use mofusion_core::robot::transform::{from_quaternion, quaternion};
 use mofusion_core::robot::Transform;
 use std::path::Path;
@@ -30,6 +31,10 @@ pub struct Trajectory {
     /// The mapped feet's bodies, and per frame whether each was planted (`[frames, feet]`).
     pub feet: Vec<String>,
     pub planted: Vec<bool>,
+    /// The IK's targets: each one's body and point, and per frame each one's position and
+    /// weight (`[frames, targets]`) — what a peer solver is given to compare on.
+    pub target_points: Vec<(String, Vec3)>,
+    pub targets: Vec<(Vec3, f64)>,
 }
 
 impl Trajectory {
@@ -45,6 +50,8 @@ impl Trajectory {
             rms: Vec::new(),
             feet,
             planted: Vec::new(),
+            target_points: Vec::new(),
+            targets: Vec::new(),
         }
     }
 
@@ -61,6 +68,29 @@ impl Trajectory {
     pub fn joints(&self, f: usize) -> &[f64] {
         let n = self.joint_names.len();
         &self.q[f * n..(f + 1) * n]
+    }
+
+    /// The targets as JSON: `rate_hz`, `bodies`, `points` (m, in each body's frame) and per
+    /// frame `positions` (m, world) and `weights`.
+    pub fn write_targets(&self, path: &Path) -> Result<(), String> {
+        let k = self.target_points.len();
+        let frames: Vec<serde_json::Value> = (0..self.frames)
+            .map(|f| {
+                let row = &self.targets[f * k..(f + 1) * k];
+                serde_json::json!({
+                    "positions": row.iter().map(|(p, _)| p.to_vec()).collect::<Vec<_>>(),
+                    "weights": row.iter().map(|(_, w)| *w).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let v = serde_json::json!({
+            "robot": self.robot, "rate_hz": self.rate,
+            "bodies": self.target_points.iter().map(|(b, _)| b.clone()).collect::<Vec<_>>(),
+            "points": self.target_points.iter().map(|(_, p)| p.to_vec()).collect::<Vec<_>>(),
+            "frames": frames,
+        });
+        let bytes = serde_json::to_vec(&v).map_err(|e| e.to_string())?;
+        crate::io::atomic::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
     }
 
     /// Every body's origin per frame, `[frames, bodies, 3]`, in the model's frame (y up, as
