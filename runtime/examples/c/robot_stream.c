@@ -15,6 +15,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+
+static double now_ms(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
+}
 
 #define OK(call)                                                                                   \
     do {                                                                                           \
@@ -111,13 +118,17 @@ int main(int argc, char **argv) {
     size_t switch_frame[2] = {0, 0};
     OK(mofusion_stream_begin(ctx, &req));
     long chunk_allocations = 0;
+    double chunk_ms[64];
+    int chunks = 0;
     for (int i = 0;; i++) {
         mofusion_chunk c;
         OK(mofusion_stream_next(ctx, chunk, max_chunk * info.joints * 3, &c));
         if (c.frames == 0) break;
         size_t got = 0;
         allocations = 0;
+        double t0 = now_ms();
         COUNTED(mofusion_robot_retarget(robot, &c, chunk, c.frames * info.joints * 3, traj + frames * per, room, &got));
+        if (chunks < 64) chunk_ms[chunks++] = now_ms() - t0;
         chunk_allocations += allocations;
         EXPECT(frames * per + room <= cap, "trajectory buffer");
         frames += got;
@@ -156,6 +167,9 @@ int main(int argc, char **argv) {
             if (step[f] > at_switch[s]) at_switch[s] = step[f];
     printf("G1 at 50 Hz: %zu control frames of %zu joints from %u motion frames; 0 allocations per chunk\n", frames,
            n, req.frames);
+    qsort(chunk_ms, chunks, sizeof(double), by_value);
+    printf("retargeting a chunk: median %.2f ms, slowest %.2f ms\n", chunk_ms[chunks / 2],
+           chunk_ms[chunks - 1]);
     printf("joint-frames outside position limits %zu, over velocity limits %zu\n", outside, too_fast);
     printf("largest joint-angle step: p95 of the motion %.4f rad; at the changes %.4f and %.4f rad\n", p95,
            at_switch[0], at_switch[1]);
