@@ -307,4 +307,47 @@ mod tests {
             "a chain is deeper than 32 bodies"
         );
     }
+
+    /// A stand-in for the fuzz target where libFuzzer is not at hand: 3,000 seeded mutations
+    /// of G1's URDF (bytes changed, cut, repeated) each parse or are refused with a message,
+    /// never a panic.
+    #[test]
+    fn mutated_robot_files_parse_or_are_refused_never_panic() {
+        let base = include_str!("../../../robots/unitree_g1/g1_29dof_rev_1_0.urdf").as_bytes();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let (mut parsed, mut refused) = (0, 0);
+        for _ in 0..3000 {
+            let mut b = base.to_vec();
+            for _ in 0..1 + next() % 4 {
+                let at = (next() % b.len() as u64) as usize;
+                match next() % 3 {
+                    0 => b[at] = b"<>/=\"0.-e9 x"[(next() % 12) as usize],
+                    1 => b.truncate(at.max(1)),
+                    _ => {
+                        let end = (at + (next() % 200) as usize).min(b.len());
+                        let piece = b[at..end].to_vec();
+                        b.splice(at..at, piece);
+                    }
+                }
+            }
+            let Ok(text) = std::str::from_utf8(&b) else { continue };
+            match parse(text) {
+                Ok(r) => {
+                    assert!(r.bodies.len() <= MAX_LINKS);
+                    parsed += 1;
+                }
+                Err(e) => {
+                    assert!(!e.0.is_empty());
+                    refused += 1;
+                }
+            }
+        }
+        assert!(parsed > 0 && refused > 1000, "{parsed} parsed, {refused} refused");
+    }
 }
