@@ -107,6 +107,8 @@ def parse_args(argv=None):
     p.add_argument("--checkpoint-minutes", type=float, default=5.0)
     p.add_argument("--eval-every", type=int, default=1000)
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--init", help="start from a best.pt's EMA weights with a fresh optimizer and schedule: how a "
+                   "later sitting goes on from a committed checkpoint (models/candidates/) when OUT/last.pt is gone")
     return p.parse_args(argv)
 
 
@@ -369,6 +371,11 @@ def main(argv=None):
         gen.set_state(ck["gen"])
         windows.rng = data_rng
         print(f"resumed at step {step} ({elapsed_before / 60:.1f} min)")
+    elif a.init:
+        ck = torch.load(a.init, weights_only=False)
+        model.load_state_dict(ck["ema"])
+        ema.load_state_dict(ck["ema"])
+        print(f"initialised from {a.init} (its step {ck['step']}, held-out loss {ck['val']:.4f})")
     n_params = sum(p.numel() for p in model.parameters())
     print(f"{cfg['name']}: {n_params:,} parameters; {len(train)} training clips, {len(held)} held out")
 

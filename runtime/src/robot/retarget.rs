@@ -21,7 +21,7 @@ use mofusion_core::robot::kinematics::{forward, point_world};
 use mofusion_core::robot::transform::{add, heading, mat_vec, norm, scale, sub, yaw, Transform, Vec3};
 
 /// Weight of a planted foot's sole corners, and of a swinging foot's.
-const PLANTED_WEIGHT: f64 = 50.0;
+const PLANTED_WEIGHT: f64 = 150.0;
 const SWING_WEIGHT: f64 = 2.0;
 /// Gauss–Newton steps for the first frame (from the rest pose) and for every later one (from
 /// the last frame).
