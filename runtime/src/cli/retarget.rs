@@ -16,7 +16,7 @@ pub struct RetargetArgs {
     /// A motion: float32 `.npy` [frames, joints, 3] (what `generate` writes; its
     /// `NAME.contacts.npy` beside it is used when present) or a `.bvh` with the model's joints.
     pub motion: PathBuf,
-    /// The robot: `g1` or `h1` (Unitree's, built in) or a URDF file.
+    /// The robot: `g1` or `h1` (Unitree's, built in), a URDF file or an MJCF `.xml`.
     #[arg(long)]
     pub robot: String,
     /// The mapping of the model's joints to the robot's bodies (JSON, docs/ROBOTS.md); built in

@@ -6,6 +6,7 @@
 //! `docs/ROBOTS.md` documents the mapping file and the method.
 
 pub mod mapping;
+pub mod mjcf;
 pub mod retarget;
 pub mod stream;
 pub mod trajectory;
@@ -53,7 +54,7 @@ pub const BUILT_IN: [(&str, &str); 2] = [
 ];
 
 impl Robot {
-    /// A built-in robot by short name (`g1`, `h1`) or a URDF file.
+    /// A built-in robot by short name (`g1`, `h1`), a URDF file, or an MJCF file (`.xml`).
     pub fn open(name_or_path: &str) -> Result<Robot, RobotError> {
         match BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
             Some((n, text)) => urdf::parse(text).map_err(|e| RobotError::new(format!("built-in robot {n}: {}", e.0))),
@@ -61,13 +62,16 @@ impl Robot {
         }
     }
 
-    /// Read a URDF file (at most [`MAX_FILE_BYTES`], a regular file).
+    /// Read a URDF file, or an MJCF one (`.xml` with `<mujoco>`): at most [`MAX_FILE_BYTES`], a
+    /// regular file.
     pub fn read(path: &Path) -> Result<Robot, RobotError> {
         let bytes = crate::read::read_capped(path, MAX_FILE_BYTES)
             .map_err(|e| RobotError::new(format!("cannot read {}: {e}", path.display())))?;
         let text =
             String::from_utf8(bytes).map_err(|_| RobotError::new(format!("{}: not UTF-8 text", path.display())))?;
-        urdf::parse(&text).map_err(|e| RobotError::new(format!("{}: {}", path.display(), e.0)))
+        let mjcf = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("xml")) && text.contains("<mujoco");
+        let parsed = if mjcf { mjcf::parse(&text) } else { urdf::parse(&text) };
+        parsed.map_err(|e| RobotError::new(format!("{}: {}", path.display(), e.0)))
     }
 
     /// The body named `name`.
