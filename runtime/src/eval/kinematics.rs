@@ -14,6 +14,7 @@
 //! - the kinematic signature ([`super::signature`]).
 
 use super::contacts;
+use super::rig::Rig;
 use super::signature::{signature, Signature};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,39 +30,6 @@ pub struct Kinematics {
     pub jitter_root_m_s3: f64,
     pub jitter_limbs_m_s3: f64,
     pub signature: Signature,
-}
-
-/// The skeleton the metrics need: parents (−1 for the root), mirror map, and joints by role,
-/// found by name (case-insensitive): feet (`foot`, `toe`, `ankle`), ankles (`foot`, `ankle`),
-/// hands (`hand`), the neck (`neck`), and the hips (the first left/right pair among the
-/// root's children).
-pub struct Rig<'a> {
-    pub parents: &'a [i64],
-    pub mirror: &'a [usize],
-    pub feet: Vec<usize>,
-    pub ankles: Vec<usize>,
-    pub hands: Vec<usize>,
-    pub neck: Option<usize>,
-    pub hips: Option<[usize; 2]>,
-}
-
-impl<'a> Rig<'a> {
-    pub fn new(parents: &'a [i64], mirror: &'a [usize], names: &[String]) -> Rig<'a> {
-        let lower: Vec<String> = names.iter().map(|n| n.to_ascii_lowercase()).collect();
-        let having = |keys: &[&str]| -> Vec<usize> {
-            (0..lower.len()).filter(|&j| keys.iter().any(|k| lower[j].contains(k))).collect()
-        };
-        let hips = (0..parents.len()).find(|&j| parents[j] == 0 && mirror.get(j).is_some_and(|&m| m != j));
-        Rig {
-            parents,
-            mirror,
-            feet: having(&["foot", "toe", "ankle"]),
-            ankles: having(&["foot", "ankle"]),
-            hands: having(&["hand"]),
-            neck: lower.iter().position(|n| n.contains("neck")),
-            hips: hips.map(|j| [j, mirror[j]]),
-        }
-    }
 }
 
 fn at(p: &[f32], joints: usize, f: usize, j: usize) -> [f64; 3] {

@@ -10,8 +10,10 @@ pub mod beats;
 pub mod contacts;
 pub mod features;
 mod kinematics;
+mod rig;
 pub mod sets;
 pub mod signature;
 
-pub use kinematics::{kinematics, Kinematics, Rig};
+pub use kinematics::{kinematics, Kinematics};
+pub use rig::Rig;
 pub use signature::Signature;

@@ -2,7 +2,7 @@
 //! the root travels, how far the body leans into its facing direction, and how high the hands
 //! and feet rise. Each is compared with the real clips of the same content.
 
-use super::kinematics::Rig;
+use super::rig::Rig;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Signature {

@@ -2,7 +2,7 @@
 //! which bodies are the feet, and how the human is scaled to the robot. JSON, documented in
 //! `docs/ROBOTS.md`; the files for Unitree G1 and H1 ship in `robots/` and are built in.
 
-use super::{Robot, RobotError};
+use super::description::{Robot, RobotError};
 use crate::model::config::Skeleton;
 use mofusion_core::robot::transform::Vec3;
 use serde::Deserialize;
@@ -96,7 +96,7 @@ impl Mapping {
 
     /// Read a mapping file (at most 16 MB).
     pub fn read(path: &std::path::Path) -> Result<Mapping, RobotError> {
-        let bytes = crate::read::read_capped(path, super::MAX_FILE_BYTES)
+        let bytes = crate::read::read_capped(path, super::description::MAX_FILE_BYTES)
             .map_err(|e| RobotError::new(format!("cannot read {}: {e}", path.display())))?;
         let text =
             String::from_utf8(bytes).map_err(|_| RobotError::new(format!("{}: not UTF-8 text", path.display())))?;

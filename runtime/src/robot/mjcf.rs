@@ -6,7 +6,7 @@
 //! MJCF has no joint velocity limits: its joints get none (infinite), so the retargeter bounds
 //! them by their ranges only — give a URDF where the limits matter.
 
-use super::{Joint, Robot, RobotError, MAX_LINKS};
+use super::description::{Joint, Robot, RobotError, MAX_LINKS};
 use mofusion_core::robot::transform::{from_quaternion, mat_mul, norm, rot_axis, scale, Mat3, Vec3, IDENTITY};
 use mofusion_core::robot::{Body, JointKind, Transform};
 

@@ -12,9 +12,9 @@
 //!    from the last frame, with each joint bounded by its position limits and by what its
 //!    velocity limit allows in one control period; the root is a free 6-DoF pose.
 
+use super::description::{Robot, RobotError};
 use super::mapping::{Bound, Mapping};
 use super::trajectory::Trajectory;
-use super::{Robot, RobotError};
 use crate::model::config::Skeleton;
 use mofusion_core::robot::ik::{solve, Options as IkOptions, Report, Target, Work};
 use mofusion_core::robot::kinematics::{forward, point_world};

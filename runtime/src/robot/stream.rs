@@ -8,9 +8,9 @@
 //! the first chunk, and the last frame of each chunk takes its speed from the frame before it
 //! (the next is not there yet).
 
+use super::description::{Robot, RobotError};
 use super::mapping::Mapping;
 use super::retarget::Retargeter;
-use super::{Robot, RobotError};
 use crate::eval::contacts::{
     percentile, ENTER_HEIGHT_M, ENTER_SPEED_M_S, LEAVE_HEIGHT_M, LEAVE_SPEED_M_S, PLANTED_PERCENTILE,
 };

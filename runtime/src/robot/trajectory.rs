@@ -7,7 +7,7 @@
 //! `qpos` of a robot with a free base and its joints in the same order (the MJCF of G1 lists
 //! them as its URDF does).
 
-use super::Robot;
+use super::description::Robot;
 use mofusion_core::robot::kinematics::forward;
 use mofusion_core::robot::transform::Vec3;
 use mofusion_core::robot::transform::{from_quaternion, quaternion};

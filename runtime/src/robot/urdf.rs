@@ -8,7 +8,7 @@
 //! inertials and `<mimic>` are ignored (a mimic joint is retargeted as an independent one). A
 //! `floating` joint from an undeclared link (`world`) is dropped: its child is the base.
 
-use super::{Joint, Robot, RobotError, MAX_LINKS};
+use super::description::{Joint, Robot, RobotError, MAX_LINKS};
 use mofusion_core::robot::transform::{norm, scale, Vec3};
 use mofusion_core::robot::{Body, JointKind, Transform};
 use std::collections::HashMap;
