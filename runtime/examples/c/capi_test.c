@@ -48,22 +48,8 @@ static int failures = 0;
         }                                                                                      \
     } while (0)
 
+#include "count_allocations.h"
 #ifndef NO_COUNT
-static volatile int counting = 0;
-static long allocations = 0;
-static void note(void) {
-    if (counting) __atomic_fetch_add(&allocations, 1, __ATOMIC_SEQ_CST);
-}
-void *__real_malloc(size_t);
-void *__real_calloc(size_t, size_t);
-void *__real_realloc(void *, size_t);
-int __real_posix_memalign(void **, size_t, size_t);
-void *__real_aligned_alloc(size_t, size_t);
-void *__wrap_malloc(size_t n) { note(); return __real_malloc(n); }
-void *__wrap_calloc(size_t a, size_t b) { note(); return __real_calloc(a, b); }
-void *__wrap_realloc(void *p, size_t n) { note(); return __real_realloc(p, n); }
-int __wrap_posix_memalign(void **p, size_t a, size_t n) { note(); return __real_posix_memalign(p, a, n); }
-void *__wrap_aligned_alloc(size_t a, size_t n) { note(); return __real_aligned_alloc(a, n); }
 #define COUNT(what, call)                                                  \
     do {                                                                   \
         allocations = 0;                                                   \

@@ -41,32 +41,13 @@ static double now_ms(void) {
         }                                                   \
     } while (0)
 
-#ifndef NO_COUNT
-static volatile int counting = 0;
-static long allocations = 0;
-static void note(void) {
-    if (counting) __atomic_fetch_add(&allocations, 1, __ATOMIC_SEQ_CST);
-}
-void *__real_malloc(size_t);
-void *__real_calloc(size_t, size_t);
-void *__real_realloc(void *, size_t);
-int __real_posix_memalign(void **, size_t, size_t);
-void *__real_aligned_alloc(size_t, size_t);
-void *__wrap_malloc(size_t n) { note(); return __real_malloc(n); }
-void *__wrap_calloc(size_t a, size_t b) { note(); return __real_calloc(a, b); }
-void *__wrap_realloc(void *p, size_t n) { note(); return __real_realloc(p, n); }
-int __wrap_posix_memalign(void **p, size_t a, size_t n) { note(); return __real_posix_memalign(p, a, n); }
-void *__wrap_aligned_alloc(size_t a, size_t n) { note(); return __real_aligned_alloc(a, n); }
+#include "count_allocations.h"
 #define COUNTED(call)    \
     do {                 \
         counting = 1;    \
         OK(call);        \
         counting = 0;    \
     } while (0)
-#else
-static long allocations = 0;
-#define COUNTED(call) OK(call)
-#endif
 
 static int by_value(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;

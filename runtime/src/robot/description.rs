@@ -54,3 +54,21 @@ impl fmt::Display for RobotError {
 }
 
 impl std::error::Error for RobotError {}
+
+/// The most XML nodes a robot file may hold (G1's URDF has about 4,000).
+pub const MAX_XML_NODES: u32 = 1 << 20;
+
+/// A robot file's XML tree: no DTD (no entity expansion), at most [`MAX_XML_NODES`] nodes.
+pub fn xml(text: &str) -> Result<roxmltree::Document<'_>, RobotError> {
+    let options = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: MAX_XML_NODES };
+    roxmltree::Document::parse_with_options(text, options).map_err(|e| RobotError::new(format!("not XML: {e}")))
+}
+
+/// The document's top element, which must be `<tag>`.
+pub fn top<'a, 'i>(doc: &'a roxmltree::Document<'i>, tag: &str) -> Result<roxmltree::Node<'a, 'i>, RobotError> {
+    let root = doc.root_element();
+    if root.tag_name().name() != tag {
+        return Err(RobotError::new(format!("the top element is <{}>, not <{tag}>", root.tag_name().name())));
+    }
+    Ok(root)
+}

@@ -18,13 +18,8 @@ struct Settings {
 
 /// Parse MJCF text.
 pub fn parse(text: &str) -> Result<Robot, RobotError> {
-    let options = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: 1 << 20 };
-    let doc =
-        roxmltree::Document::parse_with_options(text, options).map_err(|e| RobotError::new(format!("not XML: {e}")))?;
-    let root = doc.root_element();
-    if root.tag_name().name() != "mujoco" {
-        return Err(RobotError::new(format!("the top element is <{}>, not <mujoco>", root.tag_name().name())));
-    }
+    let doc = super::description::xml(text)?;
+    let root = super::description::top(&doc, "mujoco")?;
     if let Some(n) = root
         .descendants()
         .find(|n| n.has_tag_name("default") || n.has_tag_name("include") || n.attribute("class").is_some())

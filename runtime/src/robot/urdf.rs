@@ -15,13 +15,8 @@ use std::collections::HashMap;
 
 /// Parse URDF text.
 pub fn parse(text: &str) -> Result<Robot, RobotError> {
-    let options = roxmltree::ParsingOptions { allow_dtd: false, nodes_limit: 1 << 20 };
-    let doc =
-        roxmltree::Document::parse_with_options(text, options).map_err(|e| RobotError::new(format!("not XML: {e}")))?;
-    let root = doc.root_element();
-    if root.tag_name().name() != "robot" {
-        return Err(RobotError::new(format!("the top element is <{}>, not <robot>", root.tag_name().name())));
-    }
+    let doc = super::description::xml(text)?;
+    let root = super::description::top(&doc, "robot")?;
     let name = root.attribute("name").unwrap_or("robot").to_string();
     let mut links: Vec<&str> = Vec::new();
     let mut index: HashMap<&str, usize> = HashMap::new();
