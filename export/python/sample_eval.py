@@ -53,9 +53,12 @@ def summarise(name, per_sentence):
     keys = ["slide_cm", "root_jitter", "limb_jitter", "bone_std_mm", "below_floor_cm"]
     print(f"\n{name}")
     for k in keys:
-        v = np.array([s[k] for s in per_sentence.values()])
-        worst = max(per_sentence, key=lambda s: per_sentence[s][k])
-        print(f"  {k:15s} mean {v.mean():8.2f}   worst {v.max():8.2f}  ({worst})")
+        # a sentence whose samples took no contact step has no slide (NaN): left out, and counted
+        have = {s: f[k] for s, f in per_sentence.items() if not np.isnan(f[k])}
+        v = np.array(list(have.values()))
+        worst = max(have, key=have.get)
+        none = len(per_sentence) - len(have)
+        print(f"  {k:15s} mean {v.mean():8.2f}   worst {v.max():8.2f}  ({worst})" + (f"  [{none} without any]" if none else ""))
 
 
 def score(motions):
