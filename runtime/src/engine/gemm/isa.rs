@@ -129,7 +129,10 @@ impl Isa {
     /// The int8 × 16-bit kernel for tiles of `mr` rows ([`Isa::mr_for`]; AVX-512 takes
     /// `vpdpwssd` when the CPU has VNNI: the same integers).
     pub fn kernel_q16(self, mr: usize) -> super::q16::KernelQ {
+        #[cfg(target_arch = "x86_64")]
         let short = Some(mr) == self.mr_short();
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = mr;
         match self {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => {
@@ -225,6 +228,9 @@ macro_rules! kernel_for {
     ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident, $avx2_short:ident) => {
         impl KernelFor for $t {
             fn kernel(isa: Isa, mr: usize) -> Kernel<$t> {
+                // the row count only picks between x86 kernels
+                #[cfg(not(target_arch = "x86_64"))]
+                let _ = mr;
                 match isa {
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx512 if mr == kernels::x86::AVX512_MR_SHORT => kernels::x86::$avx512_short,
