@@ -373,8 +373,16 @@ def main(argv=None):
         print(f"resumed at step {step} ({elapsed_before / 60:.1f} min)")
     elif a.init:
         ck = torch.load(a.init, weights_only=False)
-        model.load_state_dict(ck["ema"])
-        ema.load_state_dict(ck["ema"])
+        # best.pt carries the data statistics beside the weights; they must be the ones this
+        # run computed, or the weights would be read in another normalisation
+        init = {k: v.float() for k, v in ck["ema"].items()}
+        for k, ours in (("stats.mean", mean), ("stats.std", std)):
+            theirs = init.pop(k)
+            if not torch.allclose(theirs, ours, rtol=1e-3, atol=1e-3):
+                raise SystemExit(f"--init {a.init}: its {k} differs from this data's; same --data and "
+                                 "--representation as the run that wrote it?")
+        model.load_state_dict(init)
+        ema.load_state_dict(init)
         print(f"initialised from {a.init} (its step {ck['step']}, held-out loss {ck['val']:.4f})")
     n_params = sum(p.numel() for p in model.parameters())
     print(f"{cfg['name']}: {n_params:,} parameters; {len(train)} training clips, {len(held)} held out")
