@@ -42,47 +42,14 @@ pub struct EvalArgs {
     json: bool,
 }
 
-/// The per-motion figures, in the order they are printed and summed.
-const FIGURES: [&str; 13] = [
-    "bone_std_mm",
-    "asymmetry_mm",
-    "foot_slide_cm",
-    "foot_slide_worst_cm",
-    "contact_steps",
-    "below_floor_cm",
-    "jitter_m_s3",
-    "jitter_root_m_s3",
-    "jitter_limbs_m_s3",
-    "speed_m_s",
-    "lean_deg",
-    "hand_lift_m",
-    "foot_lift_m",
-];
-
 /// Figures whose worst motion is reported beside the mean (the largest is the worst).
 const WORST: [&str; 4] = ["bone_std_mm", "foot_slide_worst_cm", "below_floor_cm", "jitter_m_s3"];
 
 fn kin_json(k: &Kinematics) -> Value {
-    let s = &k.signature;
-    let values = [
-        k.bone_std_mm,
-        k.asymmetry_mm,
-        k.foot_slide_cm,
-        k.foot_slide_worst_cm,
-        k.contact_steps as f64,
-        k.below_floor_cm,
-        k.jitter_m_s3,
-        k.jitter_root_m_s3,
-        k.jitter_limbs_m_s3,
-        s.speed_m_s,
-        s.lean_deg,
-        s.hand_lift_m,
-        s.foot_lift_m,
-    ];
     // a figure the rig cannot give (no neck, no hands) is null, not NaN
     let mut j = json!({});
-    for (name, v) in FIGURES.iter().zip(values) {
-        j[*name] = if v.is_finite() { json!(v) } else { Value::Null };
+    for (name, v) in k.figures() {
+        j[name] = if v.is_finite() { json!(v) } else { Value::Null };
     }
     j
 }
@@ -112,7 +79,7 @@ fn row(j: &Value) -> String {
 /// standard deviation too.
 fn summary(rows: &[Value], spread: bool) -> Value {
     let mut out = json!({});
-    for key in FIGURES.iter().chain(["bas_aistpp", "bas_bailando"].iter()) {
+    for key in Kinematics::FIGURES.iter().chain(["bas_aistpp", "bas_bailando"].iter()) {
         let v: Vec<f64> = rows.iter().filter_map(|r| r[*key].as_f64()).collect();
         if v.is_empty() {
             continue;

@@ -32,6 +32,47 @@ pub struct Kinematics {
     pub signature: Signature,
 }
 
+impl Kinematics {
+    /// The figures' names, in the order `mofusion eval` prints and sums them (and its JSON keys).
+    pub const FIGURES: [&'static str; 13] = [
+        "bone_std_mm",
+        "asymmetry_mm",
+        "foot_slide_cm",
+        "foot_slide_worst_cm",
+        "contact_steps",
+        "below_floor_cm",
+        "jitter_m_s3",
+        "jitter_root_m_s3",
+        "jitter_limbs_m_s3",
+        "speed_m_s",
+        "lean_deg",
+        "hand_lift_m",
+        "foot_lift_m",
+    ];
+
+    /// Each figure by its name of [`Kinematics::FIGURES`]; one the rig cannot give (no neck,
+    /// no hands) is NaN.
+    pub fn figures(&self) -> [(&'static str, f64); 13] {
+        let s = &self.signature;
+        let values = [
+            self.bone_std_mm,
+            self.asymmetry_mm,
+            self.foot_slide_cm,
+            self.foot_slide_worst_cm,
+            self.contact_steps as f64,
+            self.below_floor_cm,
+            self.jitter_m_s3,
+            self.jitter_root_m_s3,
+            self.jitter_limbs_m_s3,
+            s.speed_m_s,
+            s.lean_deg,
+            s.hand_lift_m,
+            s.foot_lift_m,
+        ];
+        core::array::from_fn(|i| (Self::FIGURES[i], values[i]))
+    }
+}
+
 fn at(p: &[f32], joints: usize, f: usize, j: usize) -> [f64; 3] {
     let i = (f * joints + j) * 3;
     [p[i] as f64, p[i + 1] as f64, p[i + 2] as f64]
