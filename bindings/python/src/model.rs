@@ -49,16 +49,19 @@ pub fn options(model: &mofusion::Model, job: &Job) -> GeneratorOptions {
     GeneratorOptions { guidance: job.guidance != 1.0, window_frames: window, ..Default::default() }
 }
 
-/// Generate the whole motion of `job` (feet locked if asked).
-pub fn run(model: &mofusion::Model, engine: &Engine, job: &Job) -> Result<mofusion::Motion, (Kind, String)> {
+/// Generate the whole motion of `job` (feet locked if asked), and the seconds the runtime's
+/// `Generator::generate` took.
+pub fn run(model: &mofusion::Model, engine: &Engine, job: &Job) -> Result<(mofusion::Motion, f64), (Kind, String)> {
     let req = job.request(model).map_err(|e| (Kind::Prompt, e.to_string()))?;
     let mut g = Generator::new(model, engine.get(), options(model, job)).map_err(|e| (Kind::Request, e.to_string()))?;
+    let start = std::time::Instant::now();
     let mut m = g.generate(&req).map_err(|e| (Kind::Request, e.to_string()))?;
+    let seconds = start.elapsed().as_secs_f64();
     if job.foot_lock {
         mofusion::generate::lock_feet(&mut m, &model.config.file.skeleton)
             .map_err(|e| (Kind::Request, format!("foot lock: {e}")))?;
     }
-    Ok(m)
+    Ok((m, seconds))
 }
 
 #[pymethods]
@@ -241,8 +244,10 @@ impl Model {
         };
         let job = job(py, &self.model, args)?;
         let (model, engine) = (&self.model, &self.engine);
-        let m = py.detach(|| run(model, engine, &job)).map_err(|(k, e)| error(k, e))?;
-        Motion::from_runtime(py, m, self.model.clone())
+        let (m, seconds) = py.detach(|| run(model, engine, &job)).map_err(|(k, e)| error(k, e))?;
+        let mut motion = Motion::from_runtime(py, m, self.model.clone())?;
+        motion.generate_seconds = Some(seconds);
+        Ok(motion)
     }
 
     /// Generate a motion as a stream of chunks, each final as soon as it comes; the prompt
@@ -313,25 +318,44 @@ impl Model {
     }
 
     /// A motion of this model's skeleton from positions (to evaluate, write or retarget one
-    /// that was not generated, e.g. a real clip).
+    /// that was not generated, e.g. a real clip, or one a batch worker sent back).
     ///
     /// Args:
     ///     positions: float32 ``[frames, joints, 3]``, metres, y up, at the model's fps.
-    #[pyo3(signature = (positions))]
-    fn motion(&self, py: Python<'_>, positions: &Bound<'_, PyAny>) -> PyResult<Motion> {
+    ///     contacts: float32 ``[frames, contact joints]``, the model's contact values of the
+    ///         joints the model predicts contact for (default: none).
+    ///
+    /// Raises:
+    ///     InputError: an array's shape does not fit the model.
+    #[pyo3(signature = (positions, contacts = None))]
+    fn motion(
+        &self,
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        contacts: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Motion> {
         let (shape, values) = crate::request::floats(py, "positions", positions)?;
-        let joints = self.model.core_config().joints();
+        let cfg = self.model.core_config();
+        let joints = cfg.joints();
         if shape.len() != 3 || shape[1] != joints || shape[2] != 3 || shape[0] == 0 {
             return Err(error(Kind::Input, format!("positions: shape {shape:?}, expected [frames, {joints}, 3]")));
         }
-        let m = mofusion::Motion {
-            fps: self.model.core_config().fps,
-            frames: shape[0],
-            joints,
-            positions: values,
-            contact_joints: vec![],
-            contacts: vec![],
+        let frames = shape[0];
+        let (contact_joints, contacts) = match contacts {
+            None => (vec![], vec![]),
+            Some(c) => {
+                let k: Vec<usize> = cfg.representation.contacts.iter().copied().collect();
+                let (cshape, c) = crate::request::floats(py, "contacts", c)?;
+                if cshape != [frames, k.len()] {
+                    return Err(error(
+                        Kind::Input,
+                        format!("contacts: shape {cshape:?}, expected [{frames}, {}]", k.len()),
+                    ));
+                }
+                (if k.is_empty() { vec![] } else { k }, c)
+            }
         };
+        let m = mofusion::Motion { fps: cfg.fps, frames, joints, positions: values, contact_joints, contacts };
         Motion::from_runtime(py, m, self.model.clone())
     }
 

@@ -23,6 +23,10 @@ pub struct Motion {
     /// Frames per second.
     #[pyo3(get)]
     fps: f64,
+    /// Seconds the runtime's generator took to make it (None for a motion made from arrays):
+    /// the rest of `Model.generate`'s wall time is the Python call's own.
+    #[pyo3(get)]
+    pub generate_seconds: Option<f64>,
     pub model: Arc<mofusion::Model>,
 }
 
@@ -39,6 +43,7 @@ impl Motion {
             contacts: PyArray2::from_owned_array(py, contacts).unbind(),
             contact_joints: m.contact_joints,
             fps: m.fps,
+            generate_seconds: None,
             model,
         })
     }

@@ -114,6 +114,9 @@ fn music_mel(
         if shape.len() != 1 {
             return Err(error(Kind::Request, format!("music: shape {shape:?}, expected mono samples [n]")));
         }
+        if let Some(i) = samples.iter().position(|v| !v.is_finite()) {
+            return Err(error(Kind::Input, format!("music: NaN or infinite sample at {i}")));
+        }
         audio::Audio { sample_rate: rate, channels: 1, samples }
     };
     let seconds = clip.samples.len() as f64 / clip.sample_rate.max(1) as f64;
