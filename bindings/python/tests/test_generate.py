@@ -81,21 +81,26 @@ def test_a_stream_changes_its_prompt_without_a_jump(shipped):
 
 def test_the_gil_is_released_while_generating():
     model = mofusion.Model.load(SHIPPED, threads=1)
-    ticks, done = [0], threading.Event()
+    model.generate(prompt=WALK, seconds=1, steps=2)  # NumPy's C API imported (an import lets go of the GIL)
+    seen, done = [], threading.Event()
 
-    def count():
+    def watch():
         while not done.is_set():
-            ticks[0] += 1
+            seen.append(time.perf_counter())
 
-    t = threading.Thread(target=count)
+    t = threading.Thread(target=watch)
     t.start()
+    time.sleep(0.01)
     start = time.perf_counter()
-    model.generate(prompt=WALK, seconds=4, steps=20)
-    wall = time.perf_counter() - start
+    model.generate(prompt=WALK, seconds=8, steps=20)
+    end = time.perf_counter()
     done.set()
     t.join()
-    # a thread holding the GIL would have let the counter run only at its switch interval
-    assert ticks[0] > 20_000 * wall, (ticks[0], wall)
+    # how much of the call the watcher ran through (gaps under 1 ms): a call holding the GIL
+    # lets it run only at its edges, one releasing it all along (2 cores; half on one)
+    ticks = [s for s in seen if start < s < end]
+    ran = sum(b - a for a, b in zip(ticks, ticks[1:]) if b - a < 1e-3)
+    assert end - start > 0.05 and ran > 0.3 * (end - start), (end - start, ran)
 
 
 def test_eval_gives_the_figures_of_mofusion_eval(shipped, tmp_path):
