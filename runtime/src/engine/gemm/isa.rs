@@ -11,12 +11,14 @@ pub enum Isa {
     Avx512,
     /// AVX2 + FMA + F16C: a 6 × 16 tile (5 × 16 for short products).
     Avx2,
+    /// aarch64's NEON: a 6 × 16 tile of four-lane fused multiply-adds (f16 weights: portable).
+    Neon,
     /// Any CPU: a 4 × 16 tile of plain loops.
     Portable,
 }
 
 impl Isa {
-    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|portable` picks a
+    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|neon|portable` picks a
     /// slower one, for comparisons).
     pub fn detect() -> Isa {
         let best = Isa::available()[0];
@@ -28,13 +30,14 @@ impl Isa {
 
     /// Every instruction set this CPU can run, fastest first.
     pub fn available() -> Vec<Isa> {
-        [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.supported()).collect()
+        [Isa::Avx512, Isa::Avx2, Isa::Neon, Isa::Portable].into_iter().filter(|i| i.supported()).collect()
     }
 
     pub fn from_name(name: &str) -> Option<Isa> {
         match name.trim() {
             "avx512" => Some(Isa::Avx512),
             "avx2" => Some(Isa::Avx2),
+            "neon" => Some(Isa::Neon),
             "portable" => Some(Isa::Portable),
             _ => None,
         }
@@ -44,6 +47,7 @@ impl Isa {
         match self {
             Isa::Avx512 => "avx512",
             Isa::Avx2 => "avx2",
+            Isa::Neon => "neon",
             Isa::Portable => "portable",
         }
     }
@@ -62,7 +66,8 @@ impl Isa {
                     && std::arch::is_x86_feature_detected!("fma")
                     && std::arch::is_x86_feature_detected!("f16c")
             }
-            #[cfg(not(target_arch = "x86_64"))]
+            #[cfg(target_arch = "aarch64")]
+            Isa::Neon => std::arch::is_aarch64_feature_detected!("neon"),
             _ => false,
         }
     }
@@ -122,6 +127,8 @@ impl Isa {
             Isa::Avx512 => kernels::x86::AVX512_MR,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_MR,
+            #[cfg(target_arch = "aarch64")]
+            Isa::Neon => kernels::arm::NEON_MR,
             _ => kernels::PORTABLE_MR,
         }
     }
@@ -150,6 +157,8 @@ impl Isa {
             Isa::Avx2 if short => super::q16::x86::avx2_short,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => super::q16::x86::avx2,
+            #[cfg(target_arch = "aarch64")]
+            Isa::Neon => super::q16::arm::neon,
             _ => super::q16::portable,
         }
     }
@@ -178,6 +187,8 @@ impl Isa {
             Isa::Avx512 => kernels::x86::AVX512_NR,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_NR,
+            #[cfg(target_arch = "aarch64")]
+            Isa::Neon => kernels::arm::NEON_NR,
             _ => kernels::PORTABLE_NR,
         }
     }
@@ -225,7 +236,7 @@ pub trait KernelFor: Elem {
 }
 
 macro_rules! kernel_for {
-    ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident, $avx2_short:ident) => {
+    ($t:ty, $avx512:ident, $avx512_short:ident, $avx2:ident, $avx2_short:ident, $neon:expr) => {
         impl KernelFor for $t {
             fn kernel(isa: Isa, mr: usize) -> Kernel<$t> {
                 // the row count only picks between x86 kernels
@@ -240,6 +251,8 @@ macro_rules! kernel_for {
                     Isa::Avx2 if mr == kernels::x86::AVX2_MR_SHORT => kernels::x86::$avx2_short,
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => kernels::x86::$avx2,
+                    #[cfg(target_arch = "aarch64")]
+                    Isa::Neon => $neon,
                     _ => kernels::portable::<$t>,
                 }
             }
@@ -247,8 +260,15 @@ macro_rules! kernel_for {
     };
 }
 
-kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32, avx2_f32_short);
-kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16, avx2_f16_short);
+kernel_for!(f32, avx512_f32, avx512_f32_short, avx2_f32, avx2_f32_short, kernels::arm::neon_f32);
+kernel_for!(f16, avx512_f16, avx512_f16_short, avx2_f16, avx2_f16_short, neon_f16);
+
+/// NEON's f16 kernel: the portable one at NEON's tile (its f16 → f32 vector conversion is not
+/// in stable Rust).
+#[cfg(target_arch = "aarch64")]
+unsafe fn neon_f16(s: &kernels::Strip, b: *const f16, kc: usize, t: &kernels::Tile) {
+    kernels::tile_loop::<f16, { kernels::arm::NEON_MR }, { kernels::arm::NEON_NR }>(s, b, kc, t)
+}
 
 #[cfg(test)]
 mod tests {

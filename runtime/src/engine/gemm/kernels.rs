@@ -99,8 +99,15 @@ pub const PORTABLE_NR: usize = 16;
 /// # Safety
 /// See [`Kernel`].
 pub unsafe fn portable<T: Elem>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
-    const MR: usize = PORTABLE_MR;
-    const NR: usize = PORTABLE_NR;
+    tile_loop::<T, PORTABLE_MR, PORTABLE_NR>(s, b, kc, t)
+}
+
+/// The portable kernel's loops for any tile.
+///
+/// # Safety
+/// See [`Kernel`], for tiles of `MR × NR`.
+#[inline(always)]
+pub unsafe fn tile_loop<T: Elem, const MR: usize, const NR: usize>(s: &Strip, b: *const T, kc: usize, t: &Tile) {
     let mut acc = [[0.0f32; NR]; MR];
     for p in 0..kc {
         let bp = b.add(p * NR);
@@ -285,4 +292,63 @@ pub mod x86 {
     avx2!(avx2_f16, f16, load256_f16, AVX2_MR);
     avx2!(avx2_f32_short, f32, load256_f32, AVX2_MR_SHORT);
     avx2!(avx2_f16_short, f16, load256_f16, AVX2_MR_SHORT);
+}
+
+#[cfg(target_arch = "aarch64")]
+pub mod arm {
+    //! NEON (aarch64's baseline SIMD): a 6 × 16 tile of 24 four-lane accumulators, the A
+    //! values broadcast by `ld1r`, B's four vectors loaded once per k step; `fmla` is fused,
+    //! so each element's chain is the portable kernel's. f16 weights take the portable kernel
+    //! (Rust's f16 → f32 vector conversion is not stable yet).
+
+    use super::{write_out, Strip, Tile};
+    use core::arch::aarch64::*;
+
+    pub const NEON_MR: usize = 6;
+    pub const NEON_NR: usize = 16;
+    const H: usize = NEON_NR / 4;
+
+    /// # Safety
+    /// See [`super::Kernel`]; the CPU has NEON (every aarch64 CPU).
+    // constant-index loops move the sums out of the registers (see the spill below)
+    #[allow(clippy::needless_range_loop)]
+    #[target_feature(enable = "neon")]
+    pub unsafe fn neon_f32(s: &Strip, b: *const f32, kc: usize, t: &Tile) {
+        const MR: usize = NEON_MR;
+        const NR: usize = NEON_NR;
+        let mut acc = [[vdupq_n_f32(0.0); H]; MR];
+        let mut a = s.a;
+        for p in 0..kc {
+            let bp = b.add(p * NR);
+            let bv: [float32x4_t; H] = core::array::from_fn(|h| vld1q_f32(bp.add(4 * h)));
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let x = vld1q_dup_f32(a.add(r * s.rs));
+                for h in 0..H {
+                    acc_r[h] = vfmaq_f32(acc_r[h], x, bv[h]);
+                }
+            }
+            a = a.add(s.ps);
+        }
+        // the sums leave the registers once, by constant indices: an accumulator indexed at
+        // run time (the tile's rows) would be kept in memory, stored at every k step
+        let mut spill = [[0.0f32; NR]; MR];
+        for r in 0..MR {
+            for h in 0..H {
+                vst1q_f32(spill[r].as_mut_ptr().add(4 * h), acc[r][h]);
+            }
+        }
+        if t.cols == NR && t.cs == 1 {
+            for (r, row) in spill.iter().skip(t.skip).take(t.rows).enumerate() {
+                for h in 0..H {
+                    let sum = vld1q_f32(row.as_ptr().add(4 * h));
+                    let d = t.c.add(r * t.rs + 4 * h);
+                    let v = if t.add { vaddq_f32(vld1q_f32(d), sum) } else { sum };
+                    let v = if t.bias.is_null() { v } else { vaddq_f32(v, vld1q_f32(t.bias.add(4 * h))) };
+                    vst1q_f32(d, v);
+                }
+            }
+        } else {
+            write_out(&spill[t.skip..], t);
+        }
+    }
 }

@@ -161,6 +161,65 @@ pub unsafe fn portable(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &
     write_out(&acc, t, sa);
 }
 
+#[cfg(target_arch = "aarch64")]
+pub mod arm {
+    //! NEON, the f32 kernel's 6 × 16 tile: `ld2` splits each panel row into the pairs' first
+    //! and second weights, widened to i16; `smlal` by each row's two activations adds them to
+    //! i32 lanes. The sums are exact integers, so their order does not matter: the same bits
+    //! as every other kernel.
+
+    use super::super::kernels::arm::{NEON_MR, NEON_NR};
+    use super::{write_out, Tile};
+    use core::arch::aarch64::*;
+
+    /// # Safety
+    /// See [`super::KernelQ`]; the CPU has NEON (every aarch64 CPU).
+    // constant-index loops move the sums out of the registers (see the spill below)
+    #[allow(clippy::needless_range_loop)]
+    #[target_feature(enable = "neon")]
+    pub unsafe fn neon(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+        const MR: usize = NEON_MR;
+        const NR: usize = NEON_NR;
+        let mut acc = [[vdupq_n_s32(0); 4]; MR];
+        for p in 0..kc2 {
+            // 16 columns × (first, second) weight of pair p
+            let w = vld2q_s8(b.add(2 * p * NR));
+            let (f_lo, f_hi) = (vmovl_s8(vget_low_s8(w.0)), vmovl_high_s8(w.0));
+            let (s_lo, s_hi) = (vmovl_s8(vget_low_s8(w.1)), vmovl_high_s8(w.1));
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let ap = a.add(2 * (r * ars + p));
+                let (x0, x1) = (*ap, *ap.add(1));
+                acc_r[0] = vmlal_n_s16(vmlal_n_s16(acc_r[0], vget_low_s16(f_lo), x0), vget_low_s16(s_lo), x1);
+                acc_r[1] = vmlal_high_n_s16(vmlal_high_n_s16(acc_r[1], f_lo, x0), s_lo, x1);
+                acc_r[2] = vmlal_n_s16(vmlal_n_s16(acc_r[2], vget_low_s16(f_hi), x0), vget_low_s16(s_hi), x1);
+                acc_r[3] = vmlal_high_n_s16(vmlal_high_n_s16(acc_r[3], f_hi, x0), s_hi, x1);
+            }
+        }
+        // out of the registers by constant indices (see the f32 kernel)
+        let mut spill = [[0i32; NR]; MR];
+        for r in 0..MR {
+            for h in 0..4 {
+                vst1q_s32(spill[r].as_mut_ptr().add(4 * h), acc[r][h]);
+            }
+        }
+        if t.cols == NR && t.cs == 1 {
+            for (r, row) in spill.iter().enumerate().take(t.rows) {
+                let s = vdupq_n_f32(*sa.add(r));
+                for h in 0..4 {
+                    let sum = vcvtq_f32_s32(vld1q_s32(row.as_ptr().add(4 * h)));
+                    let v = vmulq_f32(vmulq_f32(sum, vld1q_f32(t.scale.add(4 * h))), s);
+                    let d = t.c.add(r * t.rs + 4 * h);
+                    let v = if t.add { vaddq_f32(vld1q_f32(d), v) } else { v };
+                    let v = if t.bias.is_null() { v } else { vaddq_f32(v, vld1q_f32(t.bias.add(4 * h))) };
+                    vst1q_f32(d, v);
+                }
+            }
+        } else {
+            write_out(&spill, t, sa);
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
     //! AVX-512 (12 × 32 or the short 8 × 32: `vpdpwssd` with VNNI, else `vpmaddwd` + `vpaddd`)
