@@ -24,22 +24,28 @@ pub fn kernel(d: f64, fc: f64, half_width: f64) -> f64 {
     }
     let pi = core::f64::consts::PI;
     let sinc = if d == 0.0 { 1.0 } else { libm::sin(pi * fc * d) / (pi * fc * d) };
-    let w = bessel_i0(KAISER_BETA * libm::sqrt(1.0 - u * u)) / bessel_i0(KAISER_BETA);
+    let w = bessel_i0(KAISER_BETA * libm::sqrt(1.0 - u * u)) / I0_BETA;
     fc * sinc * w
 }
 
 const KAISER_BETA: f64 = 13.0; // ≈ −130 dB stop band
 
+/// The window's denominator, I₀(β), evaluated once at compile time (IEEE arithmetic: the same
+/// bits as at run time).
+const I0_BETA: f64 = bessel_i0(KAISER_BETA);
+
 /// The modified Bessel function I₀ by its power series (converged to f64 for x ≤ 20).
-fn bessel_i0(x: f64) -> f64 {
+const fn bessel_i0(x: f64) -> f64 {
     let q = x * x / 4.0;
     let (mut term, mut sum) = (1.0f64, 1.0f64);
-    for k in 1..60 {
+    let mut k = 1;
+    while k < 60 {
         term *= q / (k * k) as f64;
         sum += term;
         if term < sum * 1e-17 {
             break;
         }
+        k += 1;
     }
     sum
 }
@@ -48,6 +54,53 @@ fn bessel_i0(x: f64) -> f64 {
 pub fn kernel_shape(from: u32, to: u32) -> (f64, f64) {
     let fc = (to as f64 / from as f64).min(1.0) * ROLLOFF;
     (fc, ZERO_CROSSINGS / fc)
+}
+
+/// A tabulated (polyphase) form of the resampler for `from` → `to` Hz: reduced to `down` →
+/// `up`, output j lies at input j·down/up, whose fraction is one of `up` phases; `taps`
+/// kernel values per phase from the offset `k0` past ⌊t⌋.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolyphaseShape {
+    pub up: usize,
+    pub down: usize,
+    pub k0: isize,
+    pub taps: usize,
+}
+
+impl PolyphaseShape {
+    pub fn new(from: u32, to: u32) -> Option<PolyphaseShape> {
+        if from == 0 || to == 0 {
+            return None;
+        }
+        let (mut a, mut b) = (from, to);
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        let (up, down) = ((to / a) as usize, (from / a) as usize);
+        let (_, hw) = kernel_shape(from, to);
+        let k0 = libm::ceil(-hw) as isize;
+        let taps = (libm::floor(hw) as isize + 1 - k0 + 1) as usize;
+        Some(PolyphaseShape { up, down, k0, taps })
+    }
+
+    /// Entries of the table: `up · taps` (None when that overflows).
+    pub fn entries(&self) -> Option<usize> {
+        self.up.checked_mul(self.taps)
+    }
+}
+
+/// The table of [`PolyphaseShape`] for `from` → `to` into `table` (`[up, taps]`, exactly
+/// `entries` long): `table[p·taps + k] = kernel(p/up − (k0 + k))` in f64, rounded to f32.
+pub fn polyphase_table(from: u32, to: u32, shape: &PolyphaseShape, table: &mut [f32]) -> Result<(), Error> {
+    check_len("polyphase table", shape.entries().unwrap_or(usize::MAX), table.len())?;
+    let (fc, hw) = kernel_shape(from, to);
+    for (p, row) in table.chunks_exact_mut(shape.taps).enumerate() {
+        let frac = p as f64 / shape.up as f64;
+        for (k, v) in row.iter_mut().enumerate() {
+            *v = kernel(frac - (shape.k0 + k as isize) as f64, fc, hw) as f32;
+        }
+    }
+    Ok(())
 }
 
 /// Output samples that carry signal: soxr's round(n·to/from); librosa pads them with zeros to

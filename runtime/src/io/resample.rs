@@ -4,18 +4,17 @@
 //! tap). Products in f32, eight partial sums; the core's exact evaluation (f64) is the
 //! reference it is tested against. Rates whose table would be too large fall back to it.
 
-use mofusion_core::audio::resample::{kernel, kernel_shape, resampled_len, valid_len};
+use mofusion_core::audio::resample::{polyphase_table, resampled_len, valid_len, PolyphaseShape};
 
 /// Most phases × taps tabulated (16 MB of f32).
 pub const MAX_TABLE: usize = 4 << 20;
 
-fn gcd(a: u32, b: u32) -> u32 {
-    if b == 0 {
-        a
-    } else {
-        gcd(b, a % b)
-    }
-}
+/// Tables made at build time (`build.rs`): little-endian f32, `[up, taps]`.
+const BUILT_IN: [(u32, u32, &[u8]); 3] = [
+    (11_025, 16_000, include_bytes!(concat!(env!("OUT_DIR"), "/resample-11025-16000.f32"))),
+    (22_050, 16_000, include_bytes!(concat!(env!("OUT_DIR"), "/resample-22050-16000.f32"))),
+    (44_100, 16_000, include_bytes!(concat!(env!("OUT_DIR"), "/resample-44100-16000.f32"))),
+];
 
 /// A tabulated `from` → `to` resampler.
 pub struct Polyphase {
@@ -33,24 +32,23 @@ pub struct Polyphase {
 impl Polyphase {
     /// `None` when the rates need more than [`MAX_TABLE`] entries (use the core's resampler).
     pub fn new(from: u32, to: u32) -> Option<Polyphase> {
-        if from == 0 || to == 0 {
+        let shape = PolyphaseShape::new(from, to)?;
+        let entries = shape.entries()?;
+        if entries > MAX_TABLE {
             return None;
         }
-        let g = gcd(from, to);
-        let (up, down) = ((to / g) as usize, (from / g) as usize);
-        let (fc, hw) = kernel_shape(from, to);
-        let k0 = (-hw).ceil() as isize;
-        let taps = (hw.floor() as isize + 1 - k0 + 1) as usize;
-        if up.checked_mul(taps)? > MAX_TABLE {
-            return None;
-        }
-        let mut table = vec![0.0f32; up * taps];
-        for p in 0..up {
-            let frac = p as f64 / up as f64;
-            for k in 0..taps {
-                table[p * taps + k] = kernel(frac - (k0 + k as isize) as f64, fc, hw) as f32;
+        let table = match BUILT_IN.iter().find(|(f, t, _)| (*f, *t) == (from, to)) {
+            Some((_, _, bytes)) => {
+                bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
             }
-        }
+            None => {
+                let mut table = vec![0.0f32; entries];
+                polyphase_table(from, to, &shape, &mut table).ok()?;
+                table
+            }
+        };
+        debug_assert_eq!(table.len(), entries);
+        let PolyphaseShape { up, down, k0, taps } = shape;
         Some(Polyphase { from, to, up, down, k0, taps, table })
     }
 
@@ -112,6 +110,18 @@ pub fn resample(x: &[f32], from: u32, to: u32) -> Result<Vec<f32>, mofusion_core
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_built_in_tables_are_the_ones_made_at_run_time() {
+        for (from, to, bytes) in BUILT_IN {
+            let shape = PolyphaseShape::new(from, to).unwrap();
+            let mut table = vec![0.0f32; shape.entries().unwrap()];
+            polyphase_table(from, to, &shape, &mut table).unwrap();
+            let built: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            assert_eq!(built.len(), table.len(), "{from} → {to}");
+            assert!(built.iter().zip(&table).all(|(a, b)| a.to_bits() == b.to_bits()), "{from} → {to}");
+        }
+    }
 
     #[test]
     fn the_table_gives_the_exact_resampler_s_samples() {
