@@ -162,6 +162,44 @@ fn generate_dances_to_a_music_file() {
 }
 
 #[test]
+fn music_too_short_for_the_motion_says_what_it_covers_at_the_models_rate() {
+    let dir = temp_dir("short-music");
+    // a WAV of one sample: one mel frame (centred), which covers 1/31.25 s
+    let wav = dir.join("one.wav");
+    let mut b = Vec::new();
+    b.extend_from_slice(b"RIFF");
+    b.extend_from_slice(&38u32.to_le_bytes());
+    b.extend_from_slice(b"WAVEfmt ");
+    b.extend_from_slice(&16u32.to_le_bytes());
+    b.extend_from_slice(&[1, 0, 1, 0]);
+    b.extend_from_slice(&44100u32.to_le_bytes());
+    b.extend_from_slice(&88200u32.to_le_bytes());
+    b.extend_from_slice(&[2, 0, 16, 0]);
+    b.extend_from_slice(b"data");
+    b.extend_from_slice(&2u32.to_le_bytes());
+    b.extend_from_slice(&1000i16.to_le_bytes());
+    std::fs::write(&wav, b).unwrap();
+    let audio = reference("tiny-audio.safetensors");
+    let out = dir.join("m.npy");
+    let (ok, _, err) = mofusion(&[
+        "generate",
+        audio.to_str().unwrap(),
+        "--music",
+        wav.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && !out.exists());
+    assert!(
+        err.contains(
+            "1 mel frames of music cover 0.03 s at the model's 31.25 frames a second; 1 frames of motion (0.03 s) need 2"
+        ),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn mel_writes_the_frames_of_a_music_file() {
     let dir = temp_dir("mel");
     let out = dir.join("mel.npy");

@@ -297,7 +297,7 @@ int main(int argc, char **argv) {
     EXPECT_STATUS(mofusion_generate(mctx, &mr, a, cap, NULL), MOFUSION_ERROR_INVALID_ARGUMENT, "NaN");
     pcm[5000] = 0;
     mr.pcm_len = 22050; /* 1 s of music for a 5 s motion */
-    EXPECT_STATUS(mofusion_generate(mctx, &mr, a, cap, NULL), MOFUSION_ERROR_INVALID_ARGUMENT, "the music lasts");
+    EXPECT_STATUS(mofusion_generate(mctx, &mr, a, cap, NULL), MOFUSION_ERROR_INVALID_ARGUMENT, "mel frames of music cover");
     mr.pcm_len = n;
     OK(mofusion_generate(mctx, &mr, a, cap, &frames));
     COUNT("mofusion_generate (PCM)", mofusion_generate(mctx, &mr, b, cap, &frames));

@@ -399,9 +399,13 @@ impl<'m> Generator<'m> {
                 if tokens < need {
                     return refuse(
                         "condition",
+                        // the rate is named: a model reading more frames a second than the
+                        // music has is told apart from music that is too short
                         format!(
-                            "the music lasts {:.2} s ({tokens} mel frames), the motion {:.2} s needs {need}",
+                            "{tokens} mel frames of music cover {:.2} s at the model's {} frames a second; \
+                             {frames} frames of motion ({:.2} s) need {need}",
                             tokens as f64 / cfg.conditioning.tokens_per_second,
+                            cfg.conditioning.tokens_per_second,
                             frames as f64 / cfg.fps
                         ),
                     );
