@@ -36,6 +36,8 @@ pub enum ConvertError {
     },
     /// The tokenizer file is unreadable or does not fit the encoder.
     Tokenizer(String),
+    /// A text encoder's layer keys: an index beyond the deepest encoder built.
+    Layers(String),
     /// Reading or writing a file failed.
     Io {
         path: PathBuf,
@@ -74,6 +76,7 @@ impl fmt::Display for ConvertError {
             }
             ConvertError::Stats(e) => write!(f, "data statistics: {e}"),
             ConvertError::Rules(e) => write!(f, "mapping rules: {e}"),
+            ConvertError::Layers(e) => write!(f, "{e}"),
             ConvertError::MissingTensor(n) => write!(f, "the checkpoint has no `{n}`"),
             ConvertError::Shape { name, shape, expected } => write!(f, "{name}: shape {shape:?}, expected {expected}"),
             ConvertError::Tokenizer(e) => write!(f, "tokenizer: {e}"),

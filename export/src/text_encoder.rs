@@ -16,8 +16,24 @@ fn get<'a>(t: &'a Tensors, name: &str) -> Result<&'a (Vec<usize>, Vec<f32>), Con
     t.get(name).ok_or_else(|| ConvertError::MissingTensor(name.to_string()))
 }
 
-fn layers_of(t: &Tensors, prefix: &str) -> usize {
-    t.keys().filter_map(|k| k.strip_prefix(prefix)?.split('.').next()?.parse::<usize>().ok()).max().map_or(0, |m| m + 1)
+/// Layers of the checkpoint: one past the largest index of a `PREFIX{i}.` key; a key whose
+/// index is beyond the deepest encoder built is named (such an index once wrapped to 0 layers).
+fn layers_of(t: &Tensors, prefix: &str) -> Result<usize, ConvertError> {
+    let max = mofusion_core::text::encoder::MAX_TEXT_LAYERS;
+    let mut layers = 0;
+    for k in t.keys() {
+        let Some(i) = k.strip_prefix(prefix).and_then(|r| r.split('.').next()).and_then(|i| i.parse::<u128>().ok())
+        else {
+            continue;
+        };
+        if i >= max as u128 {
+            return Err(ConvertError::Layers(format!(
+                "tensor `{k}`: layer {i}, beyond the {max} layers a text encoder may have"
+            )));
+        }
+        layers = layers.max(i as usize + 1);
+    }
+    Ok(layers)
 }
 
 /// The `[rows, cols]` of 2-D tensor `name` (an embedding or a weight), or an error naming it
@@ -71,7 +87,7 @@ fn bert(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
     for p in ["weight", "bias"] {
         put(format!("text.embed_norm.{p}"), &format!("embeddings.LayerNorm.{p}"))?;
     }
-    let layers = layers_of(t, "encoder.layer.");
+    let layers = layers_of(t, "encoder.layer.")?;
     for i in 0..layers {
         let from = |s: &str| format!("encoder.layer.{i}.{s}");
         for p in ["weight", "bias"] {
@@ -107,7 +123,7 @@ fn clip(t: &Tensors) -> Result<(Tensors, TextEncoderConfig), ConvertError> {
         out.insert(format!("text.final_norm.{p}"), get(t, &format!("ln_final.{p}"))?.clone());
     }
     let d = dims2(t, "token_embedding.weight")?[1];
-    let layers = layers_of(t, "transformer.resblocks.");
+    let layers = layers_of(t, "transformer.resblocks.")?;
     for i in 0..layers {
         let from = |s: &str| format!("transformer.resblocks.{i}.{s}");
         let (ws, w) = get(t, &from("attn.in_proj_weight"))?;
@@ -249,6 +265,24 @@ pub fn convert_text(
 
 #[cfg(test)]
 mod tests {
+    /// A layer key whose index does not fit (`usize::MAX`: it once wrapped the layer count to
+    /// 0, reported as `text.layers = 0`) is named with its tensor.
+    #[test]
+    fn a_layer_index_beyond_the_deepest_encoder_is_named() {
+        let mut t = super::Tensors::new();
+        for key in ["transformer.resblocks.0.ln_1.weight", "transformer.resblocks.18446744073709551615.ln_1.weight"] {
+            t.insert(key.into(), (vec![1], vec![0.0]));
+        }
+        let e = super::layers_of(&t, "transformer.resblocks.").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "tensor `transformer.resblocks.18446744073709551615.ln_1.weight`: layer 18446744073709551615, beyond the 24 \
+             layers a text encoder may have"
+        );
+        t.remove("transformer.resblocks.18446744073709551615.ln_1.weight");
+        t.insert("transformer.resblocks.11.ln_1.weight".into(), (vec![1], vec![0.0]));
+        assert_eq!(super::layers_of(&t, "transformer.resblocks.").unwrap(), 12);
+    }
 
     /// A gzip that inflates past the cap (the issue's 10 MB that inflates to 10 GB) is refused
     /// while inflating, holding at most the cap; one under it is read.
