@@ -101,6 +101,9 @@ def parse_args(argv=None):
     p.add_argument("--lambda-v", type=float, default=10.0)
     # foot-contact consistency: a contact joint the model calls planted does not move (m^2 per frame^2)
     p.add_argument("--lambda-fc", type=float, default=100.0)
+    p.add_argument("--fc-mask", choices=["predicted", "data"], default="predicted",
+                   help="where the foot-contact term holds a foot still: where x0_hat calls it planted (EDGE), "
+                        "or where the training clip's labels do (also catches a creeping foot the model calls lifted)")
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -243,7 +246,8 @@ def batch_context(sentences_, features, dropout, gen):
 class Kinematics:
     """Positions in metres from normalised channels, and the paper's kinematic terms."""
 
-    def __init__(self, cfg, mean, std):
+    def __init__(self, cfg, mean, std, fc_mask="predicted"):
+        self.fc_mask = fc_mask
         sk = cfg["skeleton"]
         self.J = cfg["joints"]
         rep = cfg.get("representation", {"kind": "root-positions"})
@@ -277,7 +281,8 @@ class Kinematics:
         if self.contacts is not None:
             # EDGE's foot-contact term: where the model's own x0_hat calls a joint planted, its
             # velocity is pushed to zero (the mask is not differentiated)
-            planted = (representation.decode(x0_hat * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5)
+            src = x0 if self.fc_mask == "data" else x0_hat
+            planted = (representation.decode(src * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5)
             foot = p[:, :, self.contacts]
             fv = ((foot[:, 1:] - foot[:, :-1]) ** 2).sum(-1)
             l_fc = (fv * planted[:, :-1].detach()).mean(dim=(1, 2))
@@ -350,7 +355,7 @@ def main(argv=None):
     for p in ema.parameters():
         p.requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
-    kin = Kinematics(cfg, mean, std)
+    kin = Kinematics(cfg, mean, std, a.fc_mask)
     d = cfg["diffusion"]
     betas = torch.linspace(d["beta_start"], d["beta_end"], d["steps"], dtype=torch.float64)
     abar = torch.cumprod(1 - betas, 0)

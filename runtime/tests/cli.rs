@@ -181,14 +181,8 @@ fn music_too_short_for_the_motion_says_what_it_covers_at_the_models_rate() {
     std::fs::write(&wav, b).unwrap();
     let audio = reference("tiny-audio.safetensors");
     let out = dir.join("m.npy");
-    let (ok, _, err) = mofusion(&[
-        "generate",
-        audio.to_str().unwrap(),
-        "--music",
-        wav.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, _, err) =
+        mofusion(&["generate", audio.to_str().unwrap(), "--music", wav.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert!(!ok && !out.exists());
     assert!(
         err.contains(
