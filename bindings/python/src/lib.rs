@@ -2,6 +2,7 @@
 //! generation, streams, evaluation, motion files and robots, with NumPy arrays in and out and
 //! the GIL released while the runtime works. `python/mofusion/` is the package around it.
 
+mod engine;
 mod errors;
 mod model;
 mod motion;

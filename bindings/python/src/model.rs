@@ -1,38 +1,15 @@
 //! `mofusion.Model`: a loaded model file, and whole motions from it.
 
+use crate::engine::Engine;
 use crate::errors::{error, Kind, OrRaise};
 use crate::motion::Motion;
 use crate::request::{job, Args, Job};
 use crate::stream::Stream;
 use crate::text::TextEncoder;
-use mofusion::{Generator, GeneratorOptions, Threaded};
+use mofusion::{Generator, GeneratorOptions};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::sync::Arc;
-
-/// The backend a model runs on: its own pool of `threads`, or the process's (one per core).
-#[derive(Clone)]
-pub enum Engine {
-    Global,
-    Own(Arc<Threaded>),
-}
-
-impl Engine {
-    pub fn new(threads: Option<usize>) -> PyResult<Engine> {
-        match threads {
-            None => Ok(Engine::Global),
-            Some(n) if (1..=256).contains(&n) => Ok(Engine::Own(Arc::new(Threaded::new(n)))),
-            Some(n) => Err(error(Kind::Request, format!("threads={n}: must be in 1..=256"))),
-        }
-    }
-
-    pub fn get(&self) -> &Threaded {
-        match self {
-            Engine::Global => Threaded::global(),
-            Engine::Own(t) => t,
-        }
-    }
-}
 
 /// A MoFusion model file, loaded and validated: its configuration, prompt bank and skeleton.
 #[pyclass(module = "mofusion", frozen)]

@@ -2,8 +2,8 @@
 //! (it borrows the model and the request's values, which a Python object cannot lend); each
 //! `next()` asks it for one window, so a `change()` takes effect exactly at the next chunk.
 
+use crate::engine::Engine;
 use crate::errors::{error, Kind};
-use crate::model::Engine;
 use crate::request::{job, Args, Job};
 use crate::text::TextEncoder;
 use mofusion::{Generator, GeneratorOptions};
