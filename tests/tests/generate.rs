@@ -224,7 +224,11 @@ fn bad_requests_are_refused() {
     let mut r = base();
     with_music(&mut r, &music[..40 * 80], 40);
     let e = refused(&mut g, &r).to_string();
-    assert!(e.starts_with("request `condition`: ") && e.contains("the motion 2.13 s needs 67"), "{e}");
+    assert!(
+        e.starts_with("request `condition`: ")
+            && e.contains("40 mel frames of music cover 1.28 s at the model's 31.25 frames a second; 64 frames of motion (2.13 s) need 67"),
+        "{e}"
+    );
     let r = base();
     assert_eq!(refused(&mut g, &r).to_string(), "request `condition`: this model takes a condition of kind `audio`");
 
