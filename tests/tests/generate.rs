@@ -333,3 +333,28 @@ fn stream_chunks_of_the_trained_model_join_without_a_seam() {
         }
     }
 }
+
+/// A generator plans the window its request runs, not the model's whole window: on a model
+/// whose window is 20,000 frames, a 60-frame request plans 60 frames (padded to the U-Net's
+/// multiple), and a longer one grows the plan once; the motion is the same bits.
+#[test]
+fn the_workspace_follows_the_request_not_the_model_s_window() {
+    let mut raw = mofusion_tests::RawFile::read(&reference_dir().join("tiny-none.safetensors"));
+    let mut cfg = raw.config();
+    cfg["window_frames"] = serde_json::json!(20_000);
+    raw.set_config(&cfg);
+    let long = Model::from_bytes(&raw.to_bytes()).unwrap();
+    let short = model("none");
+    let plan = |frames| mofusion_core::Plan::generation(long.core_config(), frames, false).unwrap().bytes();
+    let mut g = Generator::new(&long, Threaded::global(), GeneratorOptions::default()).unwrap();
+    let mut req = Request::new(60);
+    req.method = DDIM10;
+    let a = g.generate(&req).unwrap();
+    assert_eq!(g.workspace_bytes(), plan(64));
+    assert!(plan(20_000) > 100 * plan(64));
+    let mut g2 = Generator::new(&short, Threaded::global(), GeneratorOptions::default()).unwrap();
+    assert_eq!(g2.generate(&req).unwrap(), a);
+    req.frames = 200;
+    g.generate(&req).unwrap();
+    assert_eq!(g.workspace_bytes(), plan(200));
+}

@@ -68,13 +68,13 @@ pub struct Packs {
 }
 
 impl Packs {
-    /// The matrices `unet` multiplies by in a `window`-frame call, packed for `isa`, their
+    /// The matrices `unet` multiplies by, packed for `isa`, their
     /// elements in one block of huge pages ([`Packed::all_in_arena`]). `owns` tells a
     /// model's own tensors by address (a product by anything else is not a weight).
-    pub fn new(unet: &UNet, cfg: &Config, window: usize, owns: &dyn Fn(usize) -> bool, isa: Isa) -> Packs {
+    pub fn new(unet: &UNet, cfg: &Config, owns: &dyn Fn(usize) -> bool, isa: Isa) -> Packs {
         // each matrix once (a layer may be recorded more than once), all in one arena
         let mut seen = HashSet::new();
-        let mut list = used_weights(unet, cfg, window, owns);
+        let mut list = used_weights(unet, cfg, owns);
         list.retain(|(b, k, n)| seen.insert(Key::of(b, *k, *n)));
         let packed = Packed::all_in_arena(isa, &list);
         let map = list.iter().zip(packed).map(|((b, k, n), p)| (Key::of(b, *k, *n), p)).collect();
@@ -124,16 +124,11 @@ impl Compute for Recorder<'_> {
     }
 }
 
-/// The weight matrices of one window-long denoiser call (with its context and, for a
-/// conditioned model, the null context), each with its `k × n`.
-fn used_weights<'w>(
-    unet: &UNet<'w>,
-    cfg: &Config,
-    window: usize,
-    owns: &dyn Fn(usize) -> bool,
-) -> Vec<(WeightMat<'w>, usize, usize)> {
-    let m = cfg.frame_multiple();
-    let frames = (window / m * m).max(m);
+/// The weight matrices of one denoiser call (with its context and, for a conditioned model,
+/// the null context), each with its `k × n`. The shortest call the U-Net takes multiplies by
+/// every weight a longer one does, so loading costs the same whatever the model's window.
+fn used_weights<'w>(unet: &UNet<'w>, cfg: &Config, owns: &dyn Fn(usize) -> bool) -> Vec<(WeightMat<'w>, usize, usize)> {
+    let frames = cfg.frame_multiple();
     let tokens = cfg.tokens_for(frames).max(1);
     let Ok(plan) = Plan::sampling(cfg, frames, tokens, true) else { return Vec::new() };
     let mut buf = vec![0.0f32; plan.floats];

@@ -48,8 +48,11 @@ pub struct Generator<'m> {
     model: &'m Model,
     cx: Box<dyn Compute + 'm>,
     unet: UNet<'m>,
+    /// The workspace's plan and memory, sized for the longest window asked for so far (no
+    /// longer than `window`): a short request on a long-window model plans its own frames.
     plan: Plan,
     buf: Vec<f32>,
+    guided: bool,
     window: usize,
     overlap: usize,
     max_frames: usize,
@@ -90,7 +93,8 @@ impl<'m> Generator<'m> {
         }
         let max_frames = options.max_frames.unwrap_or((600.0 * cfg.fps) as usize);
         let guided = options.guidance && cfg.conditioning.kind != Conditioning::None;
-        let plan = Plan::generation(cfg, window, guided)?;
+        // the smallest window now; `plan_for` grows it to each request's
+        let plan = Plan::generation(cfg, m, guided)?;
         let unet = model.unet()?;
         let sk = &model.config.file.skeleton;
         let hips = match cfg.representation.hips {
@@ -103,6 +107,7 @@ impl<'m> Generator<'m> {
             unet,
             buf: vec![0.0; plan.floats],
             plan,
+            guided,
             window,
             overlap,
             max_frames,
@@ -120,9 +125,23 @@ impl<'m> Generator<'m> {
         })
     }
 
-    /// The workspace this generator planned, in bytes.
+    /// The workspace this generator has planned so far, in bytes (for the longest request it
+    /// has begun or reserved, up to one window).
     pub fn workspace_bytes(&self) -> usize {
         self.plan.bytes()
+    }
+
+    /// Grows the workspace to the window a request of `frames` frames runs: its frames padded
+    /// to the U-Net's multiple, at most the generator's window.
+    fn plan_for(&mut self, frames: usize) -> Result<(), GenerateError> {
+        let cfg = self.model.core_config();
+        let need = frames.div_ceil(cfg.frame_multiple()).saturating_mul(cfg.frame_multiple()).min(self.window);
+        if need > self.plan.max_frames {
+            let plan = Plan::generation(cfg, need, self.guided)?;
+            self.buf.resize(plan.floats, 0.0);
+            self.plan = plan;
+        }
+        Ok(())
     }
 
     /// Bytes held: the workspace and the motion buffers' reserved room.
@@ -200,6 +219,8 @@ impl<'m> Generator<'m> {
 
     /// Room for requests of up to `frames` frames, so that later calls allocate nothing.
     pub fn reserve(&mut self, frames: usize) {
+        // a plan that cannot be made is reported by the request that needs it
+        let _ = self.plan_for(frames.min(self.max_frames));
         let cfg = self.model.core_config();
         let (c, j, k, w) = (cfg.channels, cfg.joints(), cfg.contacts().len(), self.window);
         let grow = |v: &mut Vec<f32>, n: usize| v.reserve(n.saturating_sub(v.len()));
@@ -250,6 +271,7 @@ impl<'m> Generator<'m> {
             );
         }
         self.check_sampling(req, frames)?;
+        self.plan_for(frames)?;
         self.prepare_known(req, frames, joints)?;
         // the motion in metres, absolute, filled window by window
         self.output.clear();

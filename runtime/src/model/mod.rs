@@ -193,7 +193,7 @@ impl Model {
         self.packs.get_or_init(|| {
             let Ok(unet) = self.unet() else { return Packs::default() };
             let owns = |ptr| self.store.holds(ptr);
-            Packs::new(&unet, self.core_config(), self.config.file.window_frames, &owns, Isa::detect())
+            Packs::new(&unet, self.core_config(), &owns, Isa::detect())
         })
     }
 
