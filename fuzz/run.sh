@@ -13,6 +13,9 @@ seed npy ../tests/data/bvh/orders-positions.npy ../tests/data/bvh/orders-30fps-m
 seed audio ../tests/data/audio-files/click.wav ../tests/data/audio-files/click-adpcm.wav \
   ../tests/data/audio-files/tone-44k.mp3 ../tests/data/audio-files/tone-44k.ogg ../tests/data/audio-files/tone-44k.flac
 seed robot ../robots/unitree_g1/g1_29dof_rev_1_0.urdf ../robots/unitree_h1/h1.urdf
+seed checkpoint ../tests/data/checkpoints/plain.pt ../tests/data/checkpoints/nested.pt \
+  ../tests/data/checkpoints/f16.pt ../tests/data/checkpoints/small-storage.pt ../tests/data/checkpoints/verify-f32.safetensors
+mkdir -p corpus/gzip && printf "[PAD]\n[UNK]\nwalk\n##s\n" | gzip -9 > corpus/gzip/vocab.txt.gz && printf "walk\n" > corpus/gzip/plain.txt
 mkdir -p corpus/tokenizers && echo "dance to rock & roll, café style" > corpus/tokenizers/a.txt
 mkdir -p corpus/pickle && python3 -c "
 import zipfile
@@ -30,7 +33,7 @@ mkdir -p corpus/rename_rules && printf "# from the training repo\nnet.unet. -> \
 # targets list (default: all); each keeps going past a crash (-fork=1 -ignore_crashes=1: the
 # known upstream symphonia overflows would otherwise end the audio run at once), every crash
 # written to artifacts/<target>/
-targets="${2:-model_file pickle bvh npy audio tokenizers c_request text_encoder rename_rules robot}"
+targets="${2:-model_file pickle checkpoint bvh npy audio tokenizers gzip c_request text_encoder rename_rules robot}"
 for t in $targets; do
   echo "== $t for $seconds s"
   cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=10 \

@@ -58,6 +58,7 @@ def main():
     torch.save({k: v.bfloat16() for k, v in sd.items()}, out("bf16.pt"))
     torch.save({"weight": Evil()}, out("malicious.pt"))
     broken_files(out)
+    broadcast_file(out)
     here = os.path.dirname(os.path.abspath(__file__))
     for ckpt, vec in [("plain.pt", "verify-f32"), ("f16.pt", "verify-f16"), ("bf16.pt", "verify-bf16")]:
         subprocess.run([sys.executable, os.path.join(here, "dump_reference.py"), "--checkpoint", out(ckpt),
@@ -80,6 +81,12 @@ def broken_files(out):
     rewrite(small, out("bad-opcode.pt"), lambda n, d: d[:2] + b"\xff" + d[2:] if n.endswith("data.pkl") else d)
     rewrite(small, out("small-storage.pt"), lambda n, d: d[:8] if n.endswith("/data/0") else d)
     os.remove(small)
+
+
+def broadcast_file(out):
+    base = torch.zeros(4)
+    torch.save({"w": base.expand(2 ** 27, 4), "v": base.expand(2 ** 27, 4).t(), "u": base[:1].expand(2 ** 28)},
+               out("broadcast.pt"))
 
 
 if __name__ == "__main__":

@@ -91,19 +91,28 @@ pub const NESTING_KEYS: [&str; 4] = ["ema", "model_state_dict", "state_dict", "m
 /// Read a checkpoint file; `key` forces the nesting key to descend into.
 pub fn read(path: &Path, key: Option<&str>) -> Result<Checkpoint, CkptError> {
     let bytes = std::fs::read(path).map_err(|e| CkptError::Io(format!("cannot read {}: {e}", path.display())))?;
+    let safetensors_ext = path.extension().is_some_and(|e| e == "safetensors");
+    parse(&bytes, safetensors_ext, key).map_err(|e| match e {
+        CkptError::Layout(m) if m.starts_with("neither") => CkptError::Layout(format!("{}: {m}", path.display())),
+        e => e,
+    })
+}
+
+/// A checkpoint from its bytes (`safetensors_ext`: the file's name says safetensors); `key` as
+/// for [`read`].
+pub fn parse(bytes: &[u8], safetensors_ext: bool, key: Option<&str>) -> Result<Checkpoint, CkptError> {
     // the extension, then the header's shape, before the legacy-pickle sniff: a safetensors
     // header length whose low byte is 0x80 (1 file in 32) once read as a legacy torch file
-    let safetensors_ext = path.extension().is_some_and(|e| e == "safetensors");
     if bytes.starts_with(b"PK") {
-        read_zip(&bytes, key)
-    } else if safetensors_ext || looks_like_safetensors(&bytes) {
-        read_safetensors(&bytes)
+        read_zip(bytes, key)
+    } else if safetensors_ext || looks_like_safetensors(bytes) {
+        read_safetensors(bytes)
     } else if bytes.first() == Some(&0x80) {
         Err(CkptError::Legacy)
     } else if bytes.len() >= 8 {
-        read_safetensors(&bytes)
+        read_safetensors(bytes)
     } else {
-        Err(CkptError::Layout(format!("{}: neither a torch.save zip nor safetensors", path.display())))
+        Err(CkptError::Layout("neither a torch.save zip nor safetensors".into()))
     }
 }
 

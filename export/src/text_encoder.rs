@@ -174,24 +174,32 @@ pub const MAX_TOKENIZER_BYTES: u64 = 16 << 20;
 /// [`MAX_TOKENIZER_BYTES`] on disk and inflated (checked while inflating: a 10 MB gzip can
 /// hold 10 GB).
 pub fn read_tokenizer(path: &std::path::Path) -> Result<String, ConvertError> {
-    use std::io::Read;
     let io = |reason: String| ConvertError::Io { path: path.to_path_buf(), reason };
     let bytes =
         mofusion_runtime::read::read_capped(path, MAX_TOKENIZER_BYTES).map_err(|e| io(format!("cannot read: {e}")))?;
-    let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
+    tokenizer_text(&bytes).map_err(io)
+}
+
+/// A tokenizer file's bytes as text: inflated first when they are a gzip stream, at most
+/// [`MAX_TOKENIZER_BYTES`] inflated (checked while inflating); the error says why not.
+pub fn tokenizer_text(bytes: &[u8]) -> Result<String, String> {
+    use std::io::Read;
+    let inflated;
+    let text = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
-        flate2::read::GzDecoder::new(&bytes[..])
+        flate2::read::GzDecoder::new(bytes)
             .take(MAX_TOKENIZER_BYTES + 1)
             .read_to_end(&mut out)
-            .map_err(|e| io(format!("not a readable gzip file: {e}")))?;
+            .map_err(|e| format!("not a readable gzip file: {e}"))?;
         if out.len() as u64 > MAX_TOKENIZER_BYTES {
-            return Err(io(format!("inflates to more than {MAX_TOKENIZER_BYTES} bytes: not a tokenizer file")));
+            return Err(format!("inflates to more than {MAX_TOKENIZER_BYTES} bytes: not a tokenizer file"));
         }
-        out
+        inflated = out;
+        &inflated[..]
     } else {
         bytes
     };
-    String::from_utf8(bytes).map_err(|_| io("not UTF-8 text".into()))
+    String::from_utf8(text.to_vec()).map_err(|_| "not UTF-8 text".into())
 }
 
 /// Convert a text-encoder checkpoint; `heads` cannot be read off the shapes. `tokenizer` is

@@ -202,6 +202,21 @@ fn timestep_of(t: &[f32], steps: u32) -> Result<u32, String> {
     }
 }
 
+/// The most frames or tokens a reference case may hold: the longest window a model file takes.
+const MAX_ROWS: usize = 100_000;
+
+/// The rows of a reference tensor that must be `[rows, width]` with its values all there (its
+/// shape alone once asked for 2.2 PB: `[2^40, 0]`), at most [`MAX_ROWS`].
+fn rows_of(v: &Vectors, name: &str, values: usize, width: usize) -> Result<usize, String> {
+    let shape = v.shape(name);
+    match shape[..] {
+        [rows, w] if w == width && rows.checked_mul(w) == Some(values) && (1..=MAX_ROWS).contains(&rows) => Ok(rows),
+        _ => Err(format!(
+            "{name} has shape {shape:?}: the model needs [rows, {width}] with 1 to {MAX_ROWS} rows, all stored"
+        )),
+    }
+}
+
 /// Run `model` on the vectors at `path` and compare.
 pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
     let v = Vectors::read(path).map_err(VerifyError::Reference)?;
@@ -212,11 +227,16 @@ pub fn verify(model: &Model, path: &Path) -> Result<Report, VerifyError> {
     };
     let cfg = model.core_config();
     let x_t = need("input.x_t")?;
-    let frames = v.shape("input.x_t").first().copied().unwrap_or(0);
+    let frames = rows_of(&v, "input.x_t", x_t.len(), cfg.channels)
+        .map_err(|e| VerifyError::Reference(format!("{}: {e}", path.display())))?;
     let t = timestep_of(need("input.t")?, cfg.diffusion.steps)
         .map_err(|e| VerifyError::Reference(format!("{}: {e}", path.display())))?;
     let features = need("input.context")?;
-    let tokens = v.shape("input.context").first().copied().unwrap_or(0);
+    let tokens = match features.len() {
+        0 => 0,
+        n => rows_of(&v, "input.context", n, cfg.conditioning.input_dim)
+            .map_err(|e| VerifyError::Reference(format!("{}: {e}", path.display())))?,
+    };
     let mask: Vec<bool> = need("input.mask")?.iter().map(|&m| m != 0.0).collect();
     let unet = model.unet()?;
     let plan = Plan::sampling(cfg, frames, tokens.max(1), false)?;
