@@ -90,7 +90,8 @@ pub const NESTING_KEYS: [&str; 4] = ["ema", "model_state_dict", "state_dict", "m
 
 /// Read a checkpoint file; `key` forces the nesting key to descend into.
 pub fn read(path: &Path, key: Option<&str>) -> Result<Checkpoint, CkptError> {
-    let bytes = std::fs::read(path).map_err(|e| CkptError::Io(format!("cannot read {}: {e}", path.display())))?;
+    let bytes = mofusion_runtime::read::read_capped(path, mofusion_runtime::read::MAX_MODEL_BYTES)
+        .map_err(|e| CkptError::Io(format!("cannot read {}: {e}", path.display())))?;
     let safetensors_ext = path.extension().is_some_and(|e| e == "safetensors");
     parse(&bytes, safetensors_ext, key).map_err(|e| match e {
         CkptError::Layout(m) if m.starts_with("neither") => CkptError::Layout(format!("{}: {m}", path.display())),

@@ -131,20 +131,14 @@ fn inspect(ck: &Checkpoint) -> String {
 const MAX_TEXT_FILE: u64 = 16 << 20;
 
 /// `path` as text, refused by name when it is larger than `limit` bytes (checked before
-/// reading, and while reading for files that grow).
+/// reading; a file that grows is cut at the length it had) or not a regular file.
 fn read_text(path: &std::path::Path, limit: u64) -> Result<String, String> {
-    use std::io::Read;
     let cannot = |e: std::io::Error| format!("cannot read {}: {e}", path.display());
-    let f = std::fs::File::open(path).map_err(cannot)?;
     let too_big = || format!("{}: larger than {limit} bytes (not a config, rules or prompts file?)", path.display());
-    if f.metadata().map_err(cannot)?.len() > limit {
+    if std::fs::metadata(path).map_err(cannot)?.len() > limit {
         return Err(too_big());
     }
-    let mut bytes = Vec::new();
-    f.take(limit + 1).read_to_end(&mut bytes).map_err(cannot)?;
-    if bytes.len() as u64 > limit {
-        return Err(too_big());
-    }
+    let bytes = mofusion_runtime::read::read_capped(path, limit).map_err(cannot)?;
     String::from_utf8(bytes).map_err(|e| format!("{}: not UTF-8 text ({})", path.display(), e.utf8_error()))
 }
 
@@ -161,7 +155,8 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
         }
         Command::Quantise { model, output, dtype, int8 } => {
             let q = int8.quantisation(&dtype)?;
-            let bytes = std::fs::read(&model).map_err(|e| format!("cannot read {}: {e}", model.display()))?;
+            let bytes = mofusion_runtime::read::read_capped(&model, mofusion_runtime::read::MAX_MODEL_BYTES)
+                .map_err(|e| format!("cannot read {}: {e}", model.display()))?;
             let out =
                 mofusion_export::requantise::requantise(&bytes, &q).map_err(|e| format!("{}: {e}", model.display()))?;
             write_atomic(&output, &out).map_err(|e| e.to_string())?;
@@ -220,7 +215,8 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
             let list = read_text(&prompts, MAX_TEXT_FILE)?;
             let list = mofusion_export::prompt_bank::read_prompts(list.as_bytes())
                 .map_err(|e| format!("{}: {e}", prompts.display()))?;
-            let bytes = std::fs::read(&model).map_err(|e| format!("cannot read {}: {e}", model.display()))?;
+            let bytes = mofusion_runtime::read::read_capped(&model, mofusion_runtime::read::MAX_MODEL_BYTES)
+                .map_err(|e| format!("cannot read {}: {e}", model.display()))?;
             let (out, cut) = mofusion_export::prompt_bank::add_prompt_bank(&bytes, &text, &list)?;
             for (p, c) in list.iter().zip(&cut) {
                 if *c {

@@ -14,7 +14,8 @@ pub struct Vectors {
 
 impl Vectors {
     pub fn read(path: &Path) -> Result<Vectors, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let bytes = mofusion_runtime::read::read_capped(path, mofusion_runtime::read::MAX_MODEL_BYTES)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         let st = SafeTensors::deserialize(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let mut metadata = meta.metadata().clone().unwrap_or_default();

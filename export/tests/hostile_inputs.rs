@@ -69,23 +69,82 @@ fn verify_refuses_references_its_file_cannot_justify() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A gzip tokenizer that inflates to 2 GB (2 MB on disk; the 10 MB one reached
-/// 4.1 GB resident) is refused while it inflates, past the 16 MB cap.
+/// Tokenizer files that are gzip streams, each refused with its reason: one that inflates to
+/// 2 GB (2 MB on disk; the 10 MB one reached 4.1 GB resident) and one of 16 MB + 1,
+/// both while they inflate past the 16 MB cap; a stream cut in half; a corrupt checksum; and
+/// one that inflates to bytes that are not text.
 #[test]
-fn a_gzip_bomb_vocabulary_is_refused_while_it_inflates() {
+fn gzip_vocabularies_are_refused_with_their_reason() {
     use std::io::Write;
     let dir = temp_dir("gzip");
-    let bomb = dir.join("vocab.txt.gz");
-    let mut gz = flate2::write::GzEncoder::new(std::fs::File::create(&bomb).unwrap(), flate2::Compression::best());
-    let zeros = vec![b'a'; 1 << 20];
-    for _ in 0..2048 {
-        gz.write_all(&zeros).unwrap();
-    }
-    gz.finish().unwrap();
+    let gzip = |name: &str, chunks: usize, chunk: &[u8]| {
+        let path = dir.join(name);
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        for _ in 0..chunks {
+            gz.write_all(chunk).unwrap();
+        }
+        let bytes = gz.finish().unwrap();
+        std::fs::write(&path, &bytes).unwrap();
+        (path, bytes)
+    };
+    let (bomb, _) = gzip("bomb.gz", 2048, &[b'a'; 1 << 20]);
+    let (over, _) = gzip("over.gz", 1, &vec![b'a'; (16 << 20) + 1]);
+    let (_, good) = gzip("good.gz", 1, b"[PAD]\n[UNK]\nwalk\n");
+    let cut = dir.join("cut.gz");
+    std::fs::write(&cut, &good[..good.len() / 2]).unwrap();
+    let crc = dir.join("crc.gz");
+    let mut bad = good.clone();
+    let n = bad.len();
+    bad[n - 8] ^= 0xff;
+    std::fs::write(&crc, &bad).unwrap();
+    let (binary, _) = gzip("binary.gz", 1, &[0xff, 0xfe, 0x00, 0x80]);
     let out = dir.join("enc.safetensors");
     let bert = data("text/tiny-bert.safetensors");
-    let args = ["text-encoder", &bert, "--arch", "bert", "--heads", "4", "--vocab", bomb.to_str().unwrap(), "-o"];
-    let o = export(&[&args[..], &[out.to_str().unwrap()]].concat());
-    assert_refused("gzip bomb", &o, "inflates to more than 16777216 bytes", Some(&out));
+    for (path, says) in [
+        (&bomb, "inflates to more than 16777216 bytes"),
+        (&over, "inflates to more than 16777216 bytes"),
+        (&cut, "not a readable gzip file"),
+        (&crc, "not a readable gzip file"),
+        (&binary, "not UTF-8 text"),
+    ] {
+        let args = ["text-encoder", &bert, "--arch", "bert", "--heads", "4", "--vocab", path.to_str().unwrap(), "-o"];
+        let o = export(&[&args[..], &[out.to_str().unwrap()]].concat());
+        assert_refused(&path.display().to_string(), &o, says, Some(&out));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every file the tool reads is read by its length: a device, a pipe or a folder is refused
+/// before a byte is read, as a checkpoint, a model, a reference, a config or a vocabulary.
+#[test]
+fn devices_pipes_and_folders_are_refused_wherever_a_file_is_read() {
+    let dir = temp_dir("devices");
+    let fifo = dir.join("fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let folder = dir.join("folder");
+    std::fs::create_dir_all(&folder).unwrap();
+    let out = dir.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    let (model, cfg, bert) = (
+        data("reference/tiny-audio.safetensors"),
+        data("checkpoints/tiny-audio.config.json"),
+        data("text/tiny-bert.safetensors"),
+    );
+    let pt = data("checkpoints/plain.pt");
+    for src in ["/dev/zero", "/dev/urandom", "/dev/null", fifo.to_str().unwrap(), folder.to_str().unwrap()] {
+        for args in [
+            vec!["inspect", src],
+            vec!["convert", src, "--config", &cfg, "-o", o],
+            vec!["convert", &pt, "--config", src, "-o", o],
+            vec!["quantise", src, "--dtype", "int8", "-o", o],
+            vec!["verify", &model, "--reference", src],
+            vec!["text-encoder", &bert, "--arch", "bert", "--heads", "4", "--vocab", src, "-o", o],
+        ] {
+            // verify takes a folder of references, and says it holds none
+            let folder_of_references = args[0] == "verify" && src == folder.to_str().unwrap();
+            let says = if folder_of_references { "no .safetensors reference files" } else { "not a regular file" };
+            assert_refused(&args.join(" "), &export(&args), says, Some(&out));
+        }
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -15,13 +15,21 @@ pub const MAX_NPY_BYTES: u64 = 2 << 30;
 
 /// `path`'s bytes, refusing what is not a regular file or is larger than `cap`.
 pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
-    let file = std::fs::File::open(path)?;
+    // the path first: opening a FIFO waits for a writer, forever if none comes
+    let regular = |m: &std::fs::Metadata| m.is_file();
+    if !regular(&std::fs::metadata(path)?) {
+        return Err(not_regular());
+    }
+    let mut open = std::fs::OpenOptions::new();
+    open.read(true);
+    // O_NONBLOCK, should the path become a FIFO between the check and the open (no effect on
+    // a regular file)
+    #[cfg(target_os = "linux")]
+    std::os::unix::fs::OpenOptionsExt::custom_flags(&mut open, 0o4000);
+    let file = open.open(path)?;
     let meta = file.metadata()?;
-    if !meta.is_file() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a regular file (devices, pipes and folders are refused: their length is unknown)",
-        ));
+    if !regular(&meta) {
+        return Err(not_regular());
     }
     if meta.len() > cap {
         return Err(std::io::Error::new(
@@ -33,6 +41,13 @@ pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
     // a file that grows while it is read is cut at the length it had
     file.take(meta.len()).read_to_end(&mut bytes)?;
     Ok(bytes)
+}
+
+fn not_regular() -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        "not a regular file (devices, pipes and folders are refused: their length is unknown)",
+    )
 }
 
 #[cfg(test)]

@@ -54,21 +54,27 @@ fn crafted(src: &Path, edit: impl Fn(&mut serde_json::Value), tensor: Option<(&s
     out
 }
 
-/// Model files are read by their length: a device is refused before a byte is read, never
-/// read until memory runs out (`/dev/zero` took 4.1 GB) or forever (`/dev/urandom` hung).
+/// Model files are read by their length: a device, a pipe or a folder is refused before a
+/// byte is read, never read until memory runs out (`/dev/zero` took 4.1 GB) or forever
+/// (`/dev/urandom` hung).
 #[test]
-fn devices_are_refused_as_model_files() {
-    for dev in ["/dev/zero", "/dev/urandom"] {
+fn devices_pipes_and_folders_are_refused_as_model_files() {
+    let dir = temp_dir("dev");
+    let fifo = dir.join("fifo");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let folder = dir.join("folder.safetensors");
+    std::fs::create_dir_all(&folder).unwrap();
+    let out = dir.join("m.npy");
+    for src in ["/dev/zero", "/dev/urandom", "/dev/null", fifo.to_str().unwrap(), folder.to_str().unwrap()] {
         for cmd in ["info", "bench"] {
-            let o = mofusion(&[cmd, dev]);
-            assert_refused(&format!("{cmd} {dev}"), &o, "not a regular file", None);
+            let o = mofusion(&[cmd, src]);
+            assert_refused(&format!("{cmd} {src}"), &o, "not a regular file", None);
         }
-        let dir = temp_dir("dev");
-        let out = dir.join("m.npy");
-        let o = mofusion(&["generate", dev, "--seconds", "1", "-o", out.to_str().unwrap()]);
-        assert_refused(&format!("generate {dev}"), &o, "not a regular file", Some(&out));
-        std::fs::remove_dir_all(&dir).unwrap();
+        let o = mofusion(&["generate", src, "--seconds", "1", "-o", out.to_str().unwrap()]);
+        assert_refused(&format!("generate {src}"), &o, "not a regular file", Some(&out));
     }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Sampler settings that once gave NaN motions (guidance or η of 3e38) or values near 1e32 m
@@ -84,6 +90,8 @@ fn non_finite_requests_are_refused_and_write_nothing() {
     for (flag, value, says) in [
         ("--guidance", "3e38", "guidance"),
         ("--guidance", "NaN", "guidance"),
+        ("--guidance", "inf", "guidance"),
+        ("--guidance", "101", "guidance"),
         ("--eta", "3e38", "request `eta`"),
         ("--eta", "1e30", "request `eta`"),
         ("--eta", "-1", "request `eta`"),
@@ -97,21 +105,22 @@ fn non_finite_requests_are_refused_and_write_nothing() {
     std::fs::write(&bad, crafted(&tiny("none"), |_| {}, Some(("stats.std", 2, 1e38)))).unwrap();
     let o2 = mofusion(&["generate", bad.to_str().unwrap(), "--frames", "16", "--steps", "2", "-o", o]);
     assert_refused("stats.std 1e38", &o2, "stats.std holds 1e38", Some(&out));
-    // condition features of 3e38
-    let feats = dir.join("f.npy");
-    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-    let mut h = "{'descr': '<f4', 'fortran_order': False, 'shape': (4, 384), }".to_string();
-    while !(10 + h.len() + 1).is_multiple_of(64) {
-        h.push(' ');
+    // condition features of 3e38 and NaN
+    for (tag, value) in [("3e38", 3e38f32), ("NaN", f32::NAN)] {
+        let feats = dir.join("f.npy");
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        let mut h = "{'descr': '<f4', 'fortran_order': False, 'shape': (4, 384), }".to_string();
+        while !(10 + h.len() + 1).is_multiple_of(64) {
+            h.push(' ');
+        }
+        h.push('\n');
+        npy.extend((h.len() as u16).to_le_bytes());
+        npy.extend(h.as_bytes());
+        npy.extend((0..4 * 384).flat_map(|_| value.to_le_bytes()));
+        std::fs::write(&feats, npy).unwrap();
+        let args = ["generate", m, "--condition", feats.to_str().unwrap(), "--seconds", "1", "--steps", "2", "-o", o];
+        assert_refused(&format!("features {tag}"), &mofusion(&args), tag, Some(&out));
     }
-    h.push('\n');
-    npy.extend((h.len() as u16).to_le_bytes());
-    npy.extend(h.as_bytes());
-    npy.extend((0..4 * 384).flat_map(|_| 3e38f32.to_le_bytes()));
-    std::fs::write(&feats, npy).unwrap();
-    let o3 =
-        mofusion(&["generate", m, "--condition", feats.to_str().unwrap(), "--seconds", "1", "--steps", "2", "-o", o]);
-    assert_refused("features 3e38", &o3, "3e38", Some(&out));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
