@@ -104,6 +104,9 @@ def parse_args(argv=None):
     p.add_argument("--fc-mask", choices=["predicted", "data"], default="predicted",
                    help="where the foot-contact term holds a foot still: where x0_hat calls it planted (EDGE), "
                         "or where the training clip's labels do (also catches a creeping foot the model calls lifted)")
+    # planted-foot anchoring: where the clip's labels plant a contact joint, its distance from where
+    # that contact began (m^2): a slow creep that a per-frame velocity term hardly sees adds up here
+    p.add_argument("--lambda-anchor", type=float, default=0.0)
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -246,8 +249,9 @@ def batch_context(sentences_, features, dropout, gen):
 class Kinematics:
     """Positions in metres from normalised channels, and the paper's kinematic terms."""
 
-    def __init__(self, cfg, mean, std, fc_mask="predicted"):
+    def __init__(self, cfg, mean, std, fc_mask="predicted", anchor=False):
         self.fc_mask = fc_mask
+        self.anchor = anchor
         sk = cfg["skeleton"]
         self.J = cfg["joints"]
         rep = cfg.get("representation", {"kind": "root-positions"})
@@ -278,6 +282,10 @@ class Kinematics:
         dv = (p[:, 1:] - p[:, :-1]) - (q[:, 1:] - q[:, :-1])
         l_v = (dv ** 2).sum(-1).mean(dim=(1, 2))
         l_fc = torch.zeros_like(l_v)
+        l_anchor = torch.zeros_like(l_v)
+        if self.contacts is not None and self.anchor:
+            planted = representation.decode(x0 * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5
+            l_anchor = anchor_loss(p[:, :, self.contacts], planted)
         if self.contacts is not None:
             # EDGE's foot-contact term: where the model's own x0_hat calls a joint planted, its
             # velocity is pushed to zero (the mask is not differentiated)
@@ -286,7 +294,21 @@ class Kinematics:
             foot = p[:, :, self.contacts]
             fv = ((foot[:, 1:] - foot[:, :-1]) ** 2).sum(-1)
             l_fc = (fv * planted[:, :-1].detach()).mean(dim=(1, 2))
-        return l_s, l_a, l_m, l_v, l_fc
+        return l_s, l_a, l_m, l_v, l_fc, l_anchor
+
+
+def anchor_loss(foot, planted):
+    """Mean squared distance (m^2) of each planted foot frame from the foot's position at the
+    first frame of its contact span. foot [B, F, K, 3], planted [B, F, K] (bool, not
+    differentiated)."""
+    B, F, K = planted.shape
+    prev = torch.cat([torch.zeros_like(planted[:, :1]), planted[:, :-1]], dim=1)
+    idx = torch.arange(F).view(1, F, 1).expand(B, F, K)
+    starts = torch.where(planted & ~prev, idx, torch.zeros_like(idx))
+    anchor = torch.cummax(starts, dim=1).values
+    at_start = torch.gather(foot, 1, anchor.unsqueeze(-1).expand(B, F, K, 3))
+    d = ((foot - at_start) ** 2).sum(-1)
+    return (d * planted.float()).mean(dim=(1, 2))
 
 
 def lr_at(step, a):
@@ -304,12 +326,13 @@ def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
     pred = a.prediction
     l_da = ((out - target(pred, x0, eps, ab)) ** 2).mean(dim=(1, 2))
     x0_hat, _ = x0_and_eps(pred, out, x_t, ab)
-    l_s, l_a, l_m, l_v, l_fc = kin.losses(x0_hat, x0)
-    kinematic = l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v + a.lambda_fc * l_fc
+    l_s, l_a, l_m, l_v, l_fc, l_anchor = kin.losses(x0_hat, x0)
+    kinematic = (l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v + a.lambda_fc * l_fc
+                 + a.lambda_anchor * l_anchor)
     w = 0.0 if a.no_kinematic else ab[:, 0, 0]
     total = (l_da + w * kinematic).mean()
     parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean(),
-             "l_fc": l_fc.mean()}
+             "l_fc": l_fc.mean(), "l_anchor": l_anchor.mean()}
     return total, parts, l_da
 
 
@@ -355,7 +378,7 @@ def main(argv=None):
     for p in ema.parameters():
         p.requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
-    kin = Kinematics(cfg, mean, std, a.fc_mask)
+    kin = Kinematics(cfg, mean, std, a.fc_mask, a.lambda_anchor > 0)
     d = cfg["diffusion"]
     betas = torch.linspace(d["beta_start"], d["beta_end"], d["steps"], dtype=torch.float64)
     abar = torch.cumprod(1 - betas, 0)
@@ -413,7 +436,7 @@ def main(argv=None):
     log = open(log_path, "w" if new_log else "a", newline="")
     writer = csv.writer(log)
     cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0", "val_t250",
-            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc"]
+            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor"]
     if new_log:
         writer.writerow(cols)
     start = time.time()
@@ -457,7 +480,8 @@ def main(argv=None):
             writer.writerow([step, f"{minutes:.2f}", f"{lr_at(step, a):.3g}"]
                             + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc")]
                             + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
-                            + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")])
+                            + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")]
+                            + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"])
             log.flush()
             print(f"step {step} {minutes:.1f} min loss {running['loss'] / n:.4f} val {v:.4f} "
                   + " ".join(f"{k}={bins[k]:.3f}" for k in bins), flush=True)
