@@ -74,7 +74,7 @@ impl Packs {
     pub fn new(unet: &UNet, cfg: &Config, owns: &dyn Fn(usize) -> bool, isa: Isa) -> Packs {
         // each matrix once (a layer may be recorded more than once), all in one arena
         let mut seen = HashSet::new();
-        let mut list = used_weights(unet, cfg, owns);
+        let mut list = used_weights(unet, cfg, probe_frames(cfg), owns);
         list.retain(|(b, k, n)| seen.insert(Key::of(b, *k, *n)));
         let packed = Packed::all_in_arena(isa, &list);
         let map = list.iter().zip(packed).map(|((b, k, n), p)| (Key::of(b, *k, *n), p)).collect();
@@ -124,11 +124,22 @@ impl Compute for Recorder<'_> {
     }
 }
 
-/// The weight matrices of one denoiser call (with its context and, for a conditioned model,
-/// the null context), each with its `k × n`. The shortest call the U-Net takes multiplies by
-/// every weight a longer one does, so loading costs the same whatever the model's window.
-fn used_weights<'w>(unet: &UNet<'w>, cfg: &Config, owns: &dyn Fn(usize) -> bool) -> Vec<(WeightMat<'w>, usize, usize)> {
-    let frames = cfg.frame_multiple();
+/// The frames of the call [`Packs::new`] records: `frame_multiple × (kernel + 1)` has more
+/// frames than taps at every level, so it multiplies by every tap of every convolution, as a
+/// whole window does (a shorter call skips the taps that see only padding), and loading costs
+/// the same whatever the model's window.
+fn probe_frames(cfg: &Config) -> usize {
+    cfg.frame_multiple() * (cfg.kernel + 1)
+}
+
+/// The weight matrices of one `frames`-long denoiser call (with its context and, for a
+/// conditioned model, the null context), each with its `k × n`.
+fn used_weights<'w>(
+    unet: &UNet<'w>,
+    cfg: &Config,
+    frames: usize,
+    owns: &dyn Fn(usize) -> bool,
+) -> Vec<(WeightMat<'w>, usize, usize)> {
     let tokens = cfg.tokens_for(frames).max(1);
     let Ok(plan) = Plan::sampling(cfg, frames, tokens, true) else { return Vec::new() };
     let mut buf = vec![0.0f32; plan.floats];
@@ -261,6 +272,23 @@ impl Compute for Prepared<'_> {
 mod tests {
     use super::*;
     use std::hash::BuildHasher;
+
+    /// The short call records the weights a whole window multiplies by, for each committed
+    /// tiny model (a call of `frame_multiple` frames once missed a third of them).
+    #[test]
+    fn the_probe_call_records_every_weight_of_a_window() {
+        for kind in ["none", "audio", "text"] {
+            let path = format!("{}/../tests/data/reference/tiny-{kind}.safetensors", env!("CARGO_MANIFEST_DIR"));
+            let model = crate::Model::load(path).unwrap();
+            let (unet, cfg) = (model.unet().unwrap(), model.core_config());
+            let keys = |frames| -> HashSet<Key> {
+                used_weights(&unet, cfg, frames, &|_| true).iter().map(|(b, k, n)| Key::of(b, *k, *n)).collect()
+            };
+            let window = model.config.file.window_frames;
+            assert_eq!(keys(probe_frames(cfg)), keys(window), "tiny-{kind}");
+            assert_ne!(keys(cfg.frame_multiple()), keys(window), "tiny-{kind}: the shortest call sees every tap");
+        }
+    }
 
     #[test]
     fn every_word_of_a_key_reaches_its_hash() {
