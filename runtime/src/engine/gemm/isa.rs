@@ -11,6 +11,8 @@ pub enum Isa {
     Avx512,
     /// AVX2 + FMA + F16C: a 6 × 16 tile (5 × 16 for short products).
     Avx2,
+    /// aarch64's NEON with the ARMv8.2 dot product: NEON's kernels, int8 through `SDOT`.
+    NeonDot,
     /// aarch64's NEON: a 6 × 16 tile of four-lane fused multiply-adds (f16 weights: portable).
     Neon,
     /// Any CPU: a 4 × 16 tile of plain loops.
@@ -18,7 +20,7 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|neon|portable` picks a
+    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|neon-dot|neon|portable` picks a
     /// slower one, for comparisons).
     pub fn detect() -> Isa {
         let best = Isa::available()[0];
@@ -30,13 +32,14 @@ impl Isa {
 
     /// Every instruction set this CPU can run, fastest first.
     pub fn available() -> Vec<Isa> {
-        [Isa::Avx512, Isa::Avx2, Isa::Neon, Isa::Portable].into_iter().filter(|i| i.supported()).collect()
+        [Isa::Avx512, Isa::Avx2, Isa::NeonDot, Isa::Neon, Isa::Portable].into_iter().filter(|i| i.supported()).collect()
     }
 
     pub fn from_name(name: &str) -> Option<Isa> {
         match name.trim() {
             "avx512" => Some(Isa::Avx512),
             "avx2" => Some(Isa::Avx2),
+            "neon-dot" => Some(Isa::NeonDot),
             "neon" => Some(Isa::Neon),
             "portable" => Some(Isa::Portable),
             _ => None,
@@ -47,6 +50,7 @@ impl Isa {
         match self {
             Isa::Avx512 => "avx512",
             Isa::Avx2 => "avx2",
+            Isa::NeonDot => "neon-dot",
             Isa::Neon => "neon",
             Isa::Portable => "portable",
         }
@@ -68,6 +72,10 @@ impl Isa {
             }
             #[cfg(target_arch = "aarch64")]
             Isa::Neon => std::arch::is_aarch64_feature_detected!("neon"),
+            #[cfg(target_arch = "aarch64")]
+            Isa::NeonDot => {
+                std::arch::is_aarch64_feature_detected!("neon") && std::arch::is_aarch64_feature_detected!("dotprod")
+            }
             _ => false,
         }
     }
@@ -128,7 +136,7 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_MR,
             #[cfg(target_arch = "aarch64")]
-            Isa::Neon => kernels::arm::NEON_MR,
+            Isa::Neon | Isa::NeonDot => kernels::arm::NEON_MR,
             _ => kernels::PORTABLE_MR,
         }
     }
@@ -157,6 +165,8 @@ impl Isa {
             Isa::Avx2 if short => super::q16::x86::avx2_short,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => super::q16::x86::avx2,
+            #[cfg(target_arch = "aarch64")]
+            Isa::NeonDot => super::q16::arm::neon_dot,
             #[cfg(target_arch = "aarch64")]
             Isa::Neon => super::q16::arm::neon,
             _ => super::q16::portable,
@@ -188,7 +198,7 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_NR,
             #[cfg(target_arch = "aarch64")]
-            Isa::Neon => kernels::arm::NEON_NR,
+            Isa::Neon | Isa::NeonDot => kernels::arm::NEON_NR,
             _ => kernels::PORTABLE_NR,
         }
     }
@@ -252,7 +262,7 @@ macro_rules! kernel_for {
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => kernels::x86::$avx2,
                     #[cfg(target_arch = "aarch64")]
-                    Isa::Neon => $neon,
+                    Isa::Neon | Isa::NeonDot => $neon,
                     _ => kernels::portable::<$t>,
                 }
             }
