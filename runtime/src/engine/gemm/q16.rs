@@ -69,6 +69,11 @@ fn quantise_row(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
         // SAFETY: as above
         return unsafe { x86::quantise_row_avx2(x, q) };
     }
+    #[cfg(target_arch = "aarch64")]
+    if std::arch::is_aarch64_feature_detected!("neon") {
+        // SAFETY: as above
+        return unsafe { arm::quantise_row_neon(x, q) };
+    }
     quantise_row_portable(x, q)
 }
 
@@ -203,6 +208,52 @@ pub mod arm {
             }
         }
         store(&spill, t, sa);
+    }
+
+    /// [`super::quantise_row`] in NEON: the largest magnitude by `fmaxnm` (which, like
+    /// `f32::max`, passes over a NaN), the non-finite probe as a sum of `v · 0`, then
+    /// `fcvtns` (round to nearest, ties to even: `round_even`'s bits) and a narrowing to i16
+    /// that never saturates for a finite row (|v · inv| ≤ 32767 plus rounding).
+    ///
+    /// # Safety
+    /// The CPU has NEON; `q` holds at least `2·⌈len/2⌉` values.
+    #[target_feature(enable = "neon")]
+    pub unsafe fn quantise_row_neon(x: &[f32], q: &mut [core::mem::MaybeUninit<i16>]) -> f32 {
+        let n = x.len();
+        assert!(q.len() >= n.div_ceil(2) * 2);
+        let body = n - n % 4;
+        let (mut m, mut z, zero) = (vdupq_n_f32(0.0), vdupq_n_f32(0.0), vdupq_n_f32(0.0));
+        for i in (0..body).step_by(4) {
+            let v = vld1q_f32(x.as_ptr().add(i));
+            m = vmaxnmq_f32(m, vabsq_f32(v));
+            z = vaddq_f32(z, vmulq_f32(v, zero));
+        }
+        let mut amax = vmaxnmvq_f32(m);
+        let mut probe = vaddvq_f32(z);
+        for &v in &x[body..] {
+            amax = amax.max(v.abs());
+            probe += v * 0.0;
+        }
+        let (inv, s) = super::row_scale(amax, probe.is_nan());
+        let out = q.as_mut_ptr() as *mut i16;
+        if inv == 0.0 {
+            q[..n.div_ceil(2) * 2].iter_mut().for_each(|d| {
+                d.write(0);
+            });
+            return s;
+        }
+        let vinv = vdupq_n_f32(inv);
+        for i in (0..body).step_by(4) {
+            let r = vcvtnq_s32_f32(vmulq_f32(vld1q_f32(x.as_ptr().add(i)), vinv));
+            vst1_s16(out.add(i), vqmovn_s32(r));
+        }
+        for (i, &v) in x.iter().enumerate().skip(body) {
+            q[i].write(super::round_even(v * inv).clamp(-super::QMAX, super::QMAX) as i16);
+        }
+        q[n..].iter_mut().for_each(|d| {
+            d.write(0);
+        });
+        s
     }
 
     /// The sums of a tile into C, as [`write_out`], four lanes at a time for a whole tile.
@@ -478,9 +529,9 @@ pub mod x86 {
             _mm256_mask_storeu_epi16((q.as_mut_ptr() as *mut i16).add(i), mask, r);
             i += 16;
         }
-        if n % 2 == 1 {
-            q[n].write(0);
-        }
+        q[n..].iter_mut().for_each(|d| {
+            d.write(0);
+        });
         s
     }
 
@@ -543,9 +594,9 @@ pub mod x86 {
                 }
             }
         }
-        if n % 2 == 1 {
-            q[n].write(0);
-        }
+        q[n..].iter_mut().for_each(|d| {
+            d.write(0);
+        });
         s
     }
 
@@ -786,8 +837,14 @@ mod tests {
             ),
             ("avx2", x86::has_avx2_quantiser(), x86::quantise_row_avx2),
         ] {
+            check(name, has, f);
+        }
+        #[cfg(target_arch = "aarch64")]
+        check("neon", std::arch::is_aarch64_feature_detected!("neon"), arm::quantise_row_neon);
+        #[allow(dead_code)]
+        fn check(name: &str, has: bool, f: unsafe fn(&[f32], &mut [MaybeUninit<i16>]) -> f32) {
             if !has {
-                continue;
+                return;
             }
             for x in rows() {
                 let len = 2 * x.len().div_ceil(2);
