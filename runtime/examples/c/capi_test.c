@@ -240,8 +240,13 @@ int main(int argc, char **argv) {
     mofusion_request bad = r;
     bad.steps = 0;
     EXPECT_STATUS(mofusion_stream_begin(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "steps");
+    /* every sampler parameter is checked by the begin, not by the first chunk */
+    bad = r;
+    bad.eta = -1.0f;
+    EXPECT_STATUS(mofusion_stream_begin(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "eta");
     bad = r;
     bad.guidance = NAN;
+    EXPECT_STATUS(mofusion_stream_begin(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "guidance");
     EXPECT_STATUS(mofusion_stream_change(ctx, &bad), MOFUSION_ERROR_INVALID_ARGUMENT, "guidance");
     bad = r;
     bad.prompt = "a robot does the moonwalk";
