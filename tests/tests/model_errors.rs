@@ -305,3 +305,20 @@ fn the_recommended_sampler_is_read_and_checked() {
         assert_eq!(message(load(&raw)).1, want);
     }
 }
+
+/// An audio model's tokens per second must be its front end's mel frames per second: 1000 once
+/// loaded, and its music was then blamed as too short for every request.
+#[test]
+fn audio_tokens_per_second_must_match_the_front_end() {
+    let mut raw = tiny_audio();
+    let mut cfg = raw.config();
+    cfg["conditioning"]["tokens_per_second"] = serde_json::json!(1000.0);
+    raw.set_config(&cfg);
+    let (e, m) = message(load(&raw));
+    assert!(matches!(e, LoadError::ConfigJson { .. }), "{m}");
+    assert_eq!(
+        m,
+        "config field `conditioning.tokens_per_second`: 1000 does not match the audio front end, which makes 31.25 \
+         mel frames a second (sample_rate 16000 / hop 512)"
+    );
+}

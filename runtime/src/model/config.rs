@@ -168,6 +168,7 @@ impl ModelConfig {
             return Err(field("architecture", format!("`{}` is not `{ARCHITECTURE}`", f.architecture)));
         }
         self.core.validate()?;
+        self.check_audio_rate()?;
         self.check_skeleton()?;
         self.check_sampler()?;
         let multiple = self.core.frame_multiple();
@@ -189,6 +190,28 @@ impl ModelConfig {
                     f.window_frames,
                     plan.bytes() as f64 / 1e9,
                     budget as f64 / 1e9
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// An audio model's tokens are its front end's mel frames: as many a second as
+    /// `sample_rate / hop` (a file claiming 1000 a second once had its music blamed as too short).
+    fn check_audio_rate(&self) -> Result<(), LoadError> {
+        let c = &self.core;
+        if c.conditioning.kind != mofusion_core::Conditioning::Audio {
+            return Ok(());
+        }
+        let made = c.audio.sample_rate as f64 / c.audio.hop as f64;
+        let said = c.conditioning.tokens_per_second;
+        if (said - made).abs() > 1e-9 * made {
+            return Err(field(
+                "conditioning.tokens_per_second",
+                format!(
+                    "{said} does not match the audio front end, which makes {made} mel frames a second \
+                     (sample_rate {} / hop {})",
+                    c.audio.sample_rate, c.audio.hop
                 ),
             ));
         }
