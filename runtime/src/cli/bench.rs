@@ -50,7 +50,16 @@ pub fn cpu_features() -> Vec<&'static str> {
         probe!("sse4.2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512vnni", "avxvnni");
         v
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(target_arch = "aarch64")]
+    {
+        let mut v = vec![];
+        macro_rules! probe {
+            ($($f:tt),*) => {$(if std::arch::is_aarch64_feature_detected!($f) { v.push($f); })*};
+        }
+        probe!("neon", "fp16", "dotprod", "i8mm", "sve");
+        v
+    }
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     {
         vec![]
     }
