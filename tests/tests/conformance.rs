@@ -7,7 +7,7 @@
 //! so against `Scalar` they agree within [`FUSED_NMSE`]; against [`fused`], this file's loop
 //! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`), they agree bit for
 //! bit. int8 weights multiply activations quantised to 16 bits per row and k block
-//! (`runtime/src/engine/gemm/q16.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
+//! (`runtime/src/engine/gemm/q16/mod.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
 //! documented integer order, bit for bit.
 
 use half::f16;

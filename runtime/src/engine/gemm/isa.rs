@@ -11,6 +11,9 @@ pub enum Isa {
     Avx512,
     /// AVX2 + FMA + F16C: a 6 × 16 tile (5 × 16 for short products).
     Avx2,
+    /// aarch64's NEON with the ARMv8.6 matrix multiply (I8MM): NEON's kernels, int8 through
+    /// `SMMLA`.
+    NeonI8mm,
     /// aarch64's NEON with the ARMv8.2 dot product: NEON's kernels, int8 through `SDOT`.
     NeonDot,
     /// aarch64's NEON: a 6 × 16 tile of four-lane fused multiply-adds (f16 weights: portable).
@@ -20,7 +23,7 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|neon-dot|neon|portable` picks a
+    /// The fastest instruction set this CPU has (`MOFUSION_ISA=avx512|avx2|neon-i8mm|neon-dot|neon|portable` picks a
     /// slower one, for comparisons).
     pub fn detect() -> Isa {
         let best = Isa::available()[0];
@@ -32,13 +35,17 @@ impl Isa {
 
     /// Every instruction set this CPU can run, fastest first.
     pub fn available() -> Vec<Isa> {
-        [Isa::Avx512, Isa::Avx2, Isa::NeonDot, Isa::Neon, Isa::Portable].into_iter().filter(|i| i.supported()).collect()
+        [Isa::Avx512, Isa::Avx2, Isa::NeonI8mm, Isa::NeonDot, Isa::Neon, Isa::Portable]
+            .into_iter()
+            .filter(|i| i.supported())
+            .collect()
     }
 
     pub fn from_name(name: &str) -> Option<Isa> {
         match name.trim() {
             "avx512" => Some(Isa::Avx512),
             "avx2" => Some(Isa::Avx2),
+            "neon-i8mm" => Some(Isa::NeonI8mm),
             "neon-dot" => Some(Isa::NeonDot),
             "neon" => Some(Isa::Neon),
             "portable" => Some(Isa::Portable),
@@ -50,6 +57,7 @@ impl Isa {
         match self {
             Isa::Avx512 => "avx512",
             Isa::Avx2 => "avx2",
+            Isa::NeonI8mm => "neon-i8mm",
             Isa::NeonDot => "neon-dot",
             Isa::Neon => "neon",
             Isa::Portable => "portable",
@@ -72,6 +80,10 @@ impl Isa {
             }
             #[cfg(target_arch = "aarch64")]
             Isa::Neon => std::arch::is_aarch64_feature_detected!("neon"),
+            #[cfg(target_arch = "aarch64")]
+            Isa::NeonI8mm => {
+                std::arch::is_aarch64_feature_detected!("neon") && std::arch::is_aarch64_feature_detected!("i8mm")
+            }
             #[cfg(target_arch = "aarch64")]
             Isa::NeonDot => {
                 std::arch::is_aarch64_feature_detected!("neon") && std::arch::is_aarch64_feature_detected!("dotprod")
@@ -136,7 +148,7 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_MR,
             #[cfg(target_arch = "aarch64")]
-            Isa::Neon | Isa::NeonDot => kernels::arm::NEON_MR,
+            Isa::Neon | Isa::NeonDot | Isa::NeonI8mm => kernels::arm::NEON_MR,
             _ => kernels::PORTABLE_MR,
         }
     }
@@ -166,10 +178,23 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => super::q16::x86::avx2,
             #[cfg(target_arch = "aarch64")]
+            Isa::NeonI8mm => super::q16::mmla::neon_i8mm,
+            #[cfg(target_arch = "aarch64")]
             Isa::NeonDot => super::q16::arm::neon_dot,
             #[cfg(target_arch = "aarch64")]
             Isa::Neon => super::q16::arm::neon,
             _ => super::q16::portable,
+        }
+    }
+
+    /// How [`Isa::kernel_q16`]'s kernel wants a panel: as the panels are (`None`), or
+    /// regrouped by this function into a buffer (`(panel, pairs, buffer) → regrouped`), once
+    /// per panel and k block, for every strip of a row block.
+    pub fn regroup_q16(self) -> Option<super::q16::Regroup> {
+        match self {
+            #[cfg(target_arch = "aarch64")]
+            Isa::NeonI8mm => Some(super::q16::mmla::octets),
+            _ => None,
         }
     }
 
@@ -198,7 +223,7 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => kernels::x86::AVX2_NR,
             #[cfg(target_arch = "aarch64")]
-            Isa::Neon | Isa::NeonDot => kernels::arm::NEON_NR,
+            Isa::Neon | Isa::NeonDot | Isa::NeonI8mm => kernels::arm::NEON_NR,
             _ => kernels::PORTABLE_NR,
         }
     }
@@ -262,7 +287,7 @@ macro_rules! kernel_for {
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => kernels::x86::$avx2,
                     #[cfg(target_arch = "aarch64")]
-                    Isa::Neon | Isa::NeonDot => $neon,
+                    Isa::Neon | Isa::NeonDot | Isa::NeonI8mm => $neon,
                     _ => kernels::portable::<$t>,
                 }
             }

@@ -399,6 +399,8 @@ fn block_q16(
     // `plan.above(s)` rows into the block and has `plan.height(s)` rows of the buffer
     let plan = isa.strips(mr, rows.len());
     let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
+    let regroup = isa.regroup_q16();
+    let mut regrouped = [MaybeUninit::<i8>::uninit(); q16::REGROUP_MAX];
     let (height, above) = (|s| plan.height(s), |s| plan.above(s));
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
@@ -413,7 +415,7 @@ fn block_q16(
         }
         for panel in panels.clone() {
             let j0 = panel * nr;
-            let bp = b.panel(panel, k0, kc, &mut bbuf);
+            let bp = q16::kernel_panel(b, regroup, (panel, k0, kc), &mut bbuf, &mut regrouped);
             for s in 0..plan.count() {
                 let i0 = rows.start + above(s);
                 let tile = out.tile(i0, j0, height(s).min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));

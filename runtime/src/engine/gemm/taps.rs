@@ -66,6 +66,7 @@ pub fn add_band(
     let mut qbuf = [MaybeUninit::<i16>::uninit(); ROWS * KC];
     let mut scale = [0.0f32; ROWS];
     let mut bbuf = [MaybeUninit::<i8>::uninit(); KC * NR_MAX];
+    let (regroup, mut regrouped) = (isa.regroup_q16(), [MaybeUninit::<i8>::uninit(); q16::REGROUP_MAX]);
     let mut row = [0.0f32; KC];
     let block = mr * MC_STRIPS;
     for c0 in band.clone().step_by(block) {
@@ -105,7 +106,7 @@ pub fn add_band(
             let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
             for panel in panels.clone() {
                 let j0 = panel * nr;
-                let bp = b.panel(panel, 0, k, &mut bbuf);
+                let bp = q16::kernel_panel(b, regroup, (panel, 0, k), &mut bbuf, &mut regrouped);
                 for s in 0..plan.count() {
                     let (i0, h) = (lo + plan.above(s), plan.height(s));
                     let kernel = if s < plan.bigs { big } else { small };
