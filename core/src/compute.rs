@@ -139,7 +139,6 @@ pub trait Compute: Sync {
     /// [`Compute::gemm_weight`], then `bias` (`[n]`) added to every row of C: the bits of
     /// the product and then that pass (`c = (c + a·b) + bias`), which a backend may fold into
     /// its product's last write of C.
-    #[allow(clippy::too_many_arguments)]
     fn gemm_weight_bias(
         &self,
         m: usize,

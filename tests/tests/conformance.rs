@@ -44,7 +44,6 @@ fn backends() -> Vec<(String, Threaded)> {
 /// `C ← (C +) A·B` in the fast product's documented order: per element, for each k block
 /// of `KC` a chain of `mul_add` from 0, times `scale[j]` when given, added to C in block
 /// order (written, for the first block, unless `accumulate`).
-#[allow(clippy::too_many_arguments)]
 fn fused(
     m: usize,
     k: usize,
@@ -79,7 +78,6 @@ fn fused(
 /// `MIN_MAX`), the exact
 /// integer sum with B's int8 values, `v = (f32(sum) · scale[j]) · (max|x| / QMAX)`, added to
 /// C in block order (written, for the first block, unless `accumulate`).
-#[allow(clippy::too_many_arguments)]
 fn q16(
     m: usize,
     k: usize,

@@ -113,7 +113,6 @@ fn check_request(unet: &UNet, ws: &Workspace, frames: usize, s: &Sampling, x: &[
 /// Run the sampler: `x` `[frames, channels]` receives the generated x₀ (normalised channels).
 /// A conditioned model needs `set_context` (and `set_null_context` when guided) first; a
 /// guided run evaluates the conditional and the null pass as one batch of two.
-#[allow(clippy::too_many_arguments)]
 pub fn sample(
     unet: &UNet,
     cx: &dyn Compute,

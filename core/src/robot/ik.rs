@@ -72,7 +72,6 @@ pub struct Report {
 /// Solve one frame in place: `root` and `q` come in as the warm start (the previous frame's
 /// solution) and leave as this frame's; `previous` is the joint vector the regularisation pulls
 /// towards; every `q[j]` ends in `lower[j]..=upper[j]`.
-#[allow(clippy::too_many_arguments)]
 pub fn solve(
     bodies: &[Body],
     targets: &[Target],
@@ -154,7 +153,6 @@ pub fn solve(
 
 /// The damped normal equations of the current pose, solved: `work.rhs` becomes the step.
 /// Locked joints get no column (their step is 0).
-#[allow(clippy::too_many_arguments)]
 fn build(
     bodies: &[Body],
     targets: &[Target],

@@ -270,7 +270,6 @@ impl<'w> UNet<'w> {
 
     /// The denoiser over the workspace's denoiser regions, frames and lengths already checked
     /// (the sampler calls this with its own buffers beside them).
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn forward(
         &self,
         cx: &dyn Compute,
@@ -386,7 +385,6 @@ impl<'w> UNet<'w> {
 }
 
 /// `dst` item i ← concat(`cur` item i `[n, width]`, its kept skip `[n, sd]`) along channels.
-#[allow(clippy::too_many_arguments)]
 fn join_skip(
     cur: &[f32],
     skips: &[f32],
@@ -442,7 +440,6 @@ impl Run<'_> {
     /// `f(i, x_i, y_i, scratch_i, tproj_i)` for each item, side by side on the backend
     /// ([`Compute::for_each_item`]): `x`, `y` are `[batch, …]` buffers of `xn` and `yn`
     /// floats per item, and each item has its own scratch and ResBlock time projection.
-    #[allow(clippy::too_many_arguments)]
     fn per_item(
         &self,
         x: &[f32],
@@ -472,6 +469,7 @@ impl Run<'_> {
     /// One level, down or up: ResBlock → block → ResBlock → block → [keep the skip] →
     /// [resample]. The input is `input` (the motion, at level 0) or `cur`, `[batch, n, in_width]`;
     /// the output is left in `cur`. Returns the frames after resampling.
+    // a level's buffers are the caller's (the memory plan's), handed in one by one
     #[allow(clippy::too_many_arguments)]
     fn level<'a, 'k>(
         &self,

@@ -405,7 +405,6 @@ fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
 
 /// Samples `seed … seed + k − 1` of `req`, `lanes` at a time, each lane a one-thread generator
 /// with `compute`'s kernels; results in sample order.
-#[allow(clippy::too_many_arguments)]
 fn samples_in_parallel(
     model: &mofusion::Model,
     compute: &Threaded,

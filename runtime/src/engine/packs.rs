@@ -169,7 +169,6 @@ pub struct Prepared<'a> {
 
 impl Prepared<'_> {
     /// A weight product (then `bias`), B read in place when packed.
-    #[allow(clippy::too_many_arguments)]
     fn weight_product(
         &self,
         m: usize,
@@ -211,7 +210,6 @@ impl Compute for Prepared<'_> {
         self.weight_product(m, k, n, a, b, None, c, accumulate);
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn gemm_weight_bias(
         &self,
         m: usize,

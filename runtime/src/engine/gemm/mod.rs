@@ -102,7 +102,6 @@ impl Out {
 }
 
 /// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
-#[allow(clippy::too_many_arguments)]
 pub fn sgemm(pool: &Pool, isa: Isa, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
     check_gemm(m, k, n, &a, &b, &c);
     run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate, None);
@@ -111,7 +110,6 @@ pub fn sgemm(pool: &Pool, isa: Isa, m: usize, k: usize, n: usize, a: MatRef, b: 
 /// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel),
 /// packed as it is used; then `bias` (`[n]`) added to every row when given, as a pass over C
 /// would add it (the kernels add it with the last k block).
-#[allow(clippy::too_many_arguments)]
 pub fn gemm_weight(
     pool: &Pool,
     isa: Isa,
@@ -220,7 +218,6 @@ fn bands(isa: Isa, mr: usize, m: usize, threads: usize) -> Option<(usize, usize)
 /// cover the rows exactly where one height would compute rows only to drop them (38 rows as
 /// 3 × 6 + 4 × 5 rather than 7 × 6). Each element's chain is the same in either kernel: the
 /// same bits as [`block`].
-#[allow(clippy::too_many_arguments)]
 fn block_mixed<T: KernelFor>(
     isa: Isa,
     plan: Strips,
@@ -285,7 +282,6 @@ fn zero(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn run<T: KernelFor>(
     pool: &Pool,
     isa: Isa,
@@ -307,7 +303,6 @@ fn run<T: KernelFor>(
 }
 
 /// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`q16`]).
-#[allow(clippy::too_many_arguments)]
 fn run_q16(
     pool: &Pool,
     isa: Isa,
@@ -372,7 +367,6 @@ fn uneven(threads: usize, largest: usize, total: usize) -> bool {
 }
 
 /// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.
-#[allow(clippy::too_many_arguments)]
 fn block_q16(
     isa: Isa,
     mr: usize,
@@ -432,7 +426,6 @@ fn block_q16(
 
 /// One row block of C over some column panels, k block by k block, in strips of `mr` rows
 /// ([`Isa::mr_for`]).
-#[allow(clippy::too_many_arguments)]
 fn block<T: KernelFor>(
     isa: Isa,
     mr: usize,

@@ -44,7 +44,6 @@ impl<'a> TermB<'a> {
 
     /// Rows `rows` × column panels `panels` of this term's product added into C (from the
     /// term's first row), in row blocks the kernels' buffers hold.
-    #[allow(clippy::too_many_arguments)]
     fn add(
         &self,
         isa: Isa,

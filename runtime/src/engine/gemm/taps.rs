@@ -45,7 +45,6 @@ pub fn tap_rows(terms: &[Term], k: usize, mr: usize) -> Option<[usize; MAX_TERMS
 /// C's rows `band` (row-major, `n` wide, at `out`), column panels `panels`, plus every term's
 /// product over them, the terms' int8 B panels in `bs` (term order), their inputs at `rows`
 /// ([`tap_rows`] for the same `mr`).
-#[allow(clippy::too_many_arguments)]
 pub fn add_band(
     isa: Isa,
     mr: usize,

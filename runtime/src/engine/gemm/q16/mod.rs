@@ -122,7 +122,6 @@ pub fn quantise_row_portable(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
 /// Rows `rows` (at most `mr`) of A's columns `k0..k0 + kc`, quantised: row r into
 /// `q[r·2⌈kc/2⌉ ..]` (zero past the last row and column) and its scale into `scale[r]` (0 for
 /// rows past the end and rows of zeros).
-#[allow(clippy::too_many_arguments)]
 pub fn quantise_strip(
     a: &MatRef,
     q: &mut [MaybeUninit<i16>],
