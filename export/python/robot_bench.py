@@ -29,6 +29,11 @@ def run(cmd):
     return r.stdout
 
 
+def corners(peer, who):
+    """A solver's worst planted sole corner height (cm) in one motion (0 where none is planted)."""
+    return peer[who].get("planted_corner_height_cm", {"worst": 0.0})["worst"]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mofusion", default="target/release/mofusion")
@@ -61,6 +66,7 @@ def main():
         rows.append({"kind": kind, "motion": m, "check": check, "peer": peer})
         print(f"{os.path.basename(m)}: {fps:.0f} frames/s ({peer['speed_ratio']:.0f}× mink); limits {check['position_limit_violations']}/"
               f"{check['velocity_limit_violations']}; planted sole worst {check['contact_height_cm']['worst']:.2f} cm; "
+              f"(mink's planted corners worst {corners(peer, 'mink'):.2f} cm); "
               f"self-collision frames {peer['mofusion']['self_collision_frames']} (mink {peer['mink']['self_collision_frames']})", flush=True)
     json.dump(rows, open(os.path.join(a.out, "results.json"), "w"), indent=1)
     print("\ntotals over", len(rows), "motions (", sum(r["kind"] == "real" for r in rows), "real )")
@@ -68,6 +74,9 @@ def main():
           sum(r["check"]["velocity_limit_violations"] for r in rows), "(mink:",
           sum(r["peer"]["mink"]["position_limit_violations"] for r in rows), "/", sum(r["peer"]["mink"]["velocity_limit_violations"] for r in rows), ")")
     print("planted sole height, worst: %.2f cm" % max(r["check"]["contact_height_cm"]["worst"] for r in rows))
+    within = lambda who, cm: sum(corners(r["peer"], who) <= cm for r in rows)
+    print("planted sole corners' height off their floor targets, motions whose worst is within 1 / 0.5 cm: mofusion",
+          within("mofusion", 1.0), "/", within("mofusion", 0.5), ", mink", within("mink", 1.0), "/", within("mink", 0.5))
     for g in ("legs", "torso", "arms"):
         for s in ("mean_mm", "p95_mm"):
             o = np.mean([r["peer"]["mofusion"][g][s] for r in rows])

@@ -88,8 +88,12 @@ def check(traj, mjcf, urdf):
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     feet = [h[len("contact_"):] for h in header if h.startswith("contact_")]
     foot_ids = {f: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet}
-    # the sole points: a foot body's collision spheres (G1), or its collision geoms
-    sole_geoms = {f: [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_contype[g]] for f, b in foot_ids.items()}
+    # the sole points: a foot body's collision spheres (G1's, or those urdf_to_mjcf.py puts at
+    # H1's sole corners beside its foot shapes), else its collision geoms
+    def sole(b):
+        shapes = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_contype[g]]
+        return [g for g in shapes if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE] or shapes
+    sole_geoms = {f: sole(b) for f, b in foot_ids.items()}
     n = len(v)
     q = np.zeros((n, len(hinge)))
     foot_pos = {f: np.zeros((n, 3)) for f in feet}

@@ -54,11 +54,18 @@ def set_qpos(model, data, row, col):
             data.qpos[model.jnt_qposadr[j]] = row[col[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)]]
 
 
+# a target on the floor (z = 0) at least this heavy is a planted sole corner (mofusion's weight 150)
+PLANTED_WEIGHT = 100.0
+
+
 def errors(model, data, qpos_frames, frames, k):
+    """Per frame and target the distance (m) of the body point from its target, the frames with
+    a self-collision, and the heights (m) of the planted sole corners above their floor targets."""
     import mujoco
 
     out = np.zeros((len(frames), k))
     self_frames = 0
+    planted = []
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     for f, (q, tf) in enumerate(zip(qpos_frames, frames)):
         data.qpos[:] = q
@@ -68,8 +75,10 @@ def errors(model, data, qpos_frames, frames, k):
         for i in range(k):
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"target{i}")
             out[f, i] = np.linalg.norm(data.site_xpos[sid] - pos[i])
+            if f > 0 and tf["weights"][i] >= PLANTED_WEIGHT and pos[i][2] == 0.0:
+                planted.append(data.site_xpos[sid][2])
         self_frames += any(c.dist < 0 and floor not in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
-    return out, self_frames
+    return out, self_frames, np.array(planted)
 
 
 def main():
@@ -124,8 +133,11 @@ def main():
         result["mofusion_frames_per_s"] = a.ours_fps
         result["speed_ratio"] = a.ours_fps / mink_fps
     for name, qs in (("mofusion", ours_q), ("mink", mink_q)):
-        e, self_frames = errors(model, data, qs, frames, k)
+        e, self_frames, planted = errors(model, data, qs, frames, k)
         per = {}
+        if planted.size:
+            per["planted_corner_height_cm"] = {"mean": float(np.abs(planted).mean() * 100),
+                                               "worst": float(np.abs(planted).max() * 100)}
         for g in GROUPS:
             idx = [i for i, b in enumerate(bodies) if group(b) == g]
             if idx:
