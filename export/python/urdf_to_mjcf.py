@@ -5,7 +5,7 @@ its file is not there), loaded by MuJoCo, its base made free (MuJoCo's URDF impo
 the world), and each mapped foot given small spheres at its sole corners (from the mapping
 file) so that the feet's height and the floor can be measured. Self-collisions are counted
 between those primitives, as MuJoCo does (bodies joined by a joint excluded); the sole
-spheres collide with the floor only.
+spheres, there to measure the feet's height, collide with nothing.
 
 Usage: python export/python/urdf_to_mjcf.py robots/unitree_h1/h1.urdf robots/unitree_h1/h1.map.json -o target/h1.xml
 """
@@ -46,7 +46,7 @@ def main():
         b = next(x for x in tree.getroot().iter("body") if x.get("name") == foot["body"])
         for c in foot["sole"]:
             p = c["point"]
-            # contype 2 / conaffinity 2 meet only the floor's bits (robot_check adds it so), not the body shapes
+            # contype 2 / conaffinity 2 meet neither the body shapes' bits nor the floor's (1): heights only
             ET.SubElement(b, "geom", {"type": "sphere", "size": "0.005", "pos": f"{p[0]} {p[1]} {p[2] + 0.005}",
                                       "contype": "2", "conaffinity": "2"})
     tree.write(a.output)
