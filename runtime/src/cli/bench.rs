@@ -7,7 +7,7 @@ use super::Failure;
 use clap::Args;
 use mofusion::{Backend, Condition, Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Conditioning, Context, Method, NoProbe, Plan, Spacing};
+use mofusion_core::{Compute, Conditioning, Context, Method, NoProbe, Plan, Spacing};
 use serde_json::json;
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -78,12 +78,33 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     let cfg = model.core_config();
     let threads = a.threads.map_or_else(mofusion::engine::threaded::default_threads, |n| n as usize);
     let threaded = Threaded::new(threads);
-    let cx = threaded.for_model(&model);
-    let cx = &*cx;
     let frames = a.frames as usize;
-    // a condition of the model's kind: the first prompt of the bank, or zero features
-    let zeros;
-    let condition = match cfg.conditioning.kind {
+    let mut zeros = vec![];
+    let condition = condition(&model, frames, &mut zeros)?;
+    let step = step_figures(&model, &*threaded.for_model(&model), &a, condition)?;
+    let (runs, workspace) = generations(&model, &threaded, condition, frames, a.repeat)?;
+    let mut types: Vec<String> = model.tensors().values().map(|t| t.dtype.clone()).collect();
+    types.sort();
+    types.dedup();
+    let (p50, p95) = (percentile(&step.ms, 0.5), percentile(&step.ms, 0.95));
+    let report = json!({
+        "model": path.display().to_string(), "threads": threads, "frames": frames, "window_frames": step.window,
+        "weight_types": types, "cpu_features": cpu_features(), "kernels": threaded.isa().name(), "workspace_bytes": workspace,
+        "step_ms": {"p50": p50, "p95": p95, "calls": step.ms.len()},
+        "step_gflop": step.gflop, "step_gflops_at_p50": step.gflop / (p50 * 1e-3),
+        "generations": runs,
+    });
+    if a.json {
+        return Ok(format!("{report}\n"));
+    }
+    Ok(text(&report, frames as f64 / cfg.fps))
+}
+
+/// A condition of the model's kind for the figures: the first prompt of the bank, or zero
+/// features (silence's log-mel for music) in `zeros`.
+fn condition<'a>(model: &'a Model, frames: usize, zeros: &'a mut Vec<f32>) -> Result<Condition<'a>, Failure> {
+    let cfg = model.core_config();
+    Ok(match cfg.conditioning.kind {
         Conditioning::None => Condition::None,
         Conditioning::Text => match model.config.file.prompts.first() {
             Some(p) => {
@@ -91,25 +112,38 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
                 Condition::Text { features, tokens, mask: None }
             }
             None => {
-                zeros = vec![0.0; cfg.conditioning.input_dim];
-                Condition::Text { features: &zeros, tokens: 1, mask: None }
+                zeros.resize(cfg.conditioning.input_dim, 0.0);
+                Condition::Text { features: zeros, tokens: 1, mask: None }
             }
         },
         Conditioning::Audio => {
             let tokens = cfg.tokens_covering(frames).max(1);
-            zeros = vec![-10.0; tokens * cfg.conditioning.input_dim];
-            Condition::Audio { mel: &zeros, tokens }
+            zeros.resize(tokens * cfg.conditioning.input_dim, -10.0);
+            Condition::Audio { mel: zeros, tokens }
         }
-    };
-    // one denoiser step on one window
+    })
+}
+
+/// One denoiser step's figures: its window, the sorted times of `--steps` calls after a
+/// warm-up (ms), and its operations (GFLOP), counted once.
+struct StepFigures {
+    window: usize,
+    ms: Vec<f64>,
+    gflop: f64,
+}
+
+fn step_figures(model: &Model, cx: &dyn Compute, a: &BenchArgs, condition: Condition) -> Result<StepFigures, Failure> {
+    let cfg = model.core_config();
+    let frames = a.frames as usize;
     let window = match a.step_frames {
         Some(f) => (f as usize).next_multiple_of(cfg.frame_multiple()),
         None => model.config.file.window_frames.min(frames.next_multiple_of(cfg.frame_multiple())),
     };
     let unet = model.unet().map_err(|e| e.to_string())?;
-    let tokens = match condition {
-        Condition::Text { tokens, .. } | Condition::Audio { tokens, .. } => tokens.min(cfg.tokens_for(window)),
-        Condition::None => 0,
+    let (features, tokens) = match condition {
+        Condition::Text { features, tokens, .. } => (features, tokens.min(cfg.tokens_for(window))),
+        Condition::Audio { mel, tokens } => (mel, tokens.min(cfg.tokens_for(window))),
+        Condition::None => (&[][..], 0),
     };
     let plan = Plan::new(cfg, window, tokens).and_then(Plan::with_frame_tables).map_err(|e| e.to_string())?;
     let budget = mofusion::model::config::memory_budget();
@@ -123,37 +157,42 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
     }
     let mut buf = vec![0.0f32; plan.floats];
     let mut ws = Workspace::new(plan, &mut buf).map_err(|e| e.to_string())?;
-    let ctx = match condition {
-        Condition::Text { features, .. } => {
-            Some(Context { features: &features[..tokens * cfg.conditioning.input_dim], tokens, mask: None })
-        }
-        Condition::Audio { mel, .. } => {
-            Some(Context { features: &mel[..tokens * cfg.conditioning.input_dim], tokens, mask: None })
-        }
-        Condition::None => None,
-    };
+    let ctx = (tokens > 0).then(|| Context {
+        features: &features[..tokens * cfg.conditioning.input_dim],
+        tokens,
+        mask: None,
+    });
     unet.set_context(cx, &mut ws, ctx, &mut NoProbe).map_err(|e| e.to_string())?;
     let x: Vec<f32> = (0..window * cfg.channels).map(|i| ((i as f32) * 0.618).sin()).collect();
     let mut eps = vec![0.0f32; x.len()];
-    let mut step_ms = vec![];
+    let mut ms = vec![];
     for i in 0..=a.steps {
         let t0 = Instant::now();
         unet.denoise(cx, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
         if i > 0 {
-            step_ms.push(t0.elapsed().as_secs_f64() * 1e3); // the first call warms up
+            ms.push(t0.elapsed().as_secs_f64() * 1e3); // the first call warms up
         }
     }
-    step_ms.sort_by(f64::total_cmp);
-    // the step's operations, counted once
+    ms.sort_by(f64::total_cmp);
     let counter = mofusion::engine::flops::CountFlops::new(cx);
     unet.denoise(&counter, &mut ws, &x, window, 500, &mut eps, &mut NoProbe).map_err(|e| e.to_string())?;
-    let step_gflop = counter.flops() as f64 * 1e-9;
-    // whole generations
+    Ok(StepFigures { window, ms, gflop: counter.flops() as f64 * 1e-9 })
+}
+
+/// Whole generations of `frames` frames, the median of `repeat` runs each: the model's
+/// recommended sampler first, then DDIM-10/20/50 with and without guidance; with the
+/// generator's workspace bytes.
+fn generations(
+    model: &Model,
+    threaded: &Threaded,
+    condition: Condition,
+    frames: usize,
+    repeat: u32,
+) -> Result<(Vec<serde_json::Value>, usize), Failure> {
+    let cfg = model.core_config();
     let guided = cfg.conditioning.kind != Conditioning::None;
-    let mut gen = Generator::new(&model, &threaded, GeneratorOptions { guidance: guided, ..Default::default() })
+    let mut gen = Generator::new(model, threaded, GeneratorOptions { guidance: guided, ..Default::default() })
         .map_err(|e| e.to_string())?;
-    let mut runs = vec![];
-    // the model's recommended sampler first, then DDIM-10/20/50 with and without guidance
     let advice = model.config.sampler();
     let mut plans = vec![(advice.steps, advice.eta, advice.guidance, true)];
     for s in [10u32, 20, 50] {
@@ -163,13 +202,14 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
             }
         }
     }
+    let mut runs = vec![];
     for (s, eta, w, recommended) in plans {
         let mut req = Request::new(frames);
         req.method = Method::Ddim { steps: s, eta, spacing: Spacing::Trailing };
         req.guidance = w;
         req.condition = condition;
         let mut times = vec![];
-        for r in 0..a.repeat {
+        for r in 0..repeat {
             req.seed = r as u64;
             let t0 = Instant::now();
             gen.generate(&req).map_err(|e| e.to_string())?;
@@ -181,42 +221,40 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
         runs.push(json!({"steps": s, "eta": eta, "guidance": w, "recommended": recommended, "seconds": median,
                        "frames_per_second": frames as f64 / median, "real_time_factor": seconds / median}));
     }
-    let mut types: Vec<String> = model.tensors().values().map(|t| t.dtype.clone()).collect();
-    types.sort();
-    types.dedup();
-    let report = json!({
-        "model": path.display().to_string(), "threads": threads, "frames": frames, "window_frames": window,
-        "weight_types": types, "cpu_features": cpu_features(), "kernels": threaded.isa().name(), "workspace_bytes": gen.workspace_bytes(),
-        "step_ms": {"p50": percentile(&step_ms, 0.5), "p95": percentile(&step_ms, 0.95), "calls": step_ms.len()},
-        "step_gflop": step_gflop, "step_gflops_at_p50": step_gflop / (percentile(&step_ms, 0.5) * 1e-3),
-        "generations": runs,
-    });
-    if a.json {
-        return Ok(format!("{report}\n"));
-    }
+    Ok((runs, gen.workspace_bytes()))
+}
+
+/// The report as lines for a reader; `seconds` the generations' length of motion.
+fn text(report: &serde_json::Value, seconds: f64) -> String {
+    let list = |v: &serde_json::Value, sep: &str| {
+        v.as_array().into_iter().flatten().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(sep)
+    };
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(0.0);
+    let step = &report["step_ms"];
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} on {threads} thread(s); weights {}; CPU {}; kernels {}",
-        path.display(),
-        types.join(", "),
-        cpu_features().join(" "),
-        threaded.isa().name()
+        "{} on {} thread(s); weights {}; CPU {}; kernels {}",
+        report["model"].as_str().unwrap_or(""),
+        report["threads"],
+        list(&report["weight_types"], ", "),
+        list(&report["cpu_features"], " "),
+        report["kernels"].as_str().unwrap_or("")
     );
     let _ = writeln!(
         s,
-        "one denoiser step, {window} frames: p50 {:.2} ms, p95 {:.2} ms ({} calls); {:.3} GFLOP, {:.1} GFLOP/s",
-        percentile(&step_ms, 0.5),
-        percentile(&step_ms, 0.95),
-        step_ms.len(),
-        step_gflop,
-        step_gflop / (percentile(&step_ms, 0.5) * 1e-3)
+        "one denoiser step, {} frames: p50 {:.2} ms, p95 {:.2} ms ({} calls); {:.3} GFLOP, {:.1} GFLOP/s",
+        report["window_frames"],
+        num(&step["p50"]),
+        num(&step["p95"]),
+        step["calls"],
+        num(&report["step_gflop"]),
+        num(&report["step_gflops_at_p50"])
     );
     let _ = writeln!(
         s,
-        "generation of {frames} frames ({:.1} s), workspace {} bytes:",
-        frames as f64 / cfg.fps,
-        gen.workspace_bytes()
+        "generation of {} frames ({seconds:.1} s), workspace {} bytes:",
+        report["frames"], report["workspace_bytes"]
     );
     for r in report["generations"].as_array().into_iter().flatten() {
         let _ = writeln!(
@@ -224,11 +262,11 @@ pub fn run(a: BenchArgs) -> Result<String, Failure> {
             "  DDIM-{:<2} guidance {:<3}: {:8.1} ms, {:8.0} frames/s, {:6.1}× real time{}",
             r["steps"],
             r["guidance"].as_f64().unwrap_or(1.0),
-            r["seconds"].as_f64().unwrap_or(0.0) * 1e3,
-            r["frames_per_second"].as_f64().unwrap_or(0.0),
-            r["real_time_factor"].as_f64().unwrap_or(0.0),
+            num(&r["seconds"]) * 1e3,
+            num(&r["frames_per_second"]),
+            num(&r["real_time_factor"]),
             if r["recommended"].as_bool() == Some(true) { " (the model's recommended sampler)" } else { "" }
         );
     }
-    Ok(s)
+    s
 }
