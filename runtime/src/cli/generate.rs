@@ -140,51 +140,9 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     req.guidance = a.guidance.unwrap_or(advice.guidance);
     let (steps, eta) = (a.steps.unwrap_or(advice.steps), a.eta.unwrap_or(advice.eta));
     req.method = if a.ddpm { Method::Ddpm } else { Method::Ddim { steps, eta, spacing: a.spacing } };
-    let condition = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
-    if let Some((shape, values)) = &condition {
-        if shape.len() != 2 {
-            return Err(format!("--condition: shape {shape:?}, expected [tokens, features]").into());
-        }
-        req.condition = match model.core_config().conditioning.kind {
-            mofusion_core::Conditioning::Audio => Condition::Audio { mel: values, tokens: shape[0] },
-            mofusion_core::Conditioning::Text => Condition::Text { features: values, tokens: shape[0], mask: None },
-            mofusion_core::Conditioning::None => return Err("--condition: this model has no conditioning".into()),
-        };
-    }
-    if let Some((mel, tokens, _)) = &music {
-        req.condition = Condition::Audio { mel, tokens: *tokens };
-    }
-    let text_features;
-    match (&a.prompt, &a.text, &a.text_encoder) {
-        (Some(name), _, _) => {
-            let (features, tokens) = model.prompt(name).map_err(|e| e.to_string())?;
-            req.condition = Condition::Text { features, tokens, mask: None };
-        }
-        (None, Some(text), Some(path)) => {
-            let enc =
-                mofusion::model::text_encoder::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
-            let (f, tokens, cut) = enc.encode_text(mofusion::Threaded::global(), text).map_err(|e| e.to_string())?;
-            if cut {
-                eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
-            }
-            text_features = f;
-            req.condition = Condition::Text { features: &text_features, tokens, mask: None };
-        }
-        _ if a.condition.is_none() && model.core_config().conditioning.kind == mofusion_core::Conditioning::Text => {
-            // no prompt: the null condition condition-dropout trained (zero features; every
-            // token embeds alike, so one token stands for any number)
-            if a.guidance.is_some_and(|g| g != 1.0) {
-                return Err("--guidance needs a condition (--prompt, --text or --condition)".into());
-            }
-            req.guidance = 1.0;
-            text_features = vec![0.0; model.core_config().conditioning.input_dim];
-            req.condition = Condition::Text { features: &text_features, tokens: 1, mask: None };
-            if !a.quiet {
-                eprintln!("no prompt: sampling the unconditional model (the null condition)");
-            }
-        }
-        _ => {}
-    }
+    let file = a.condition.as_ref().map(|p| npy::read(p)).transpose().map_err(|e| e.to_string())?;
+    let mut computed = vec![];
+    req.condition = condition(&a, &model, music.as_ref(), file.as_ref(), &mut computed, &mut req.guidance)?;
     let joints = model.core_config().joints();
     let skeleton = &model.config.file.skeleton;
     let (known, mask) = known_parts(&a, skeleton, fps, frames, joints)?.unzip();
@@ -279,6 +237,64 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         write_samples(&a.output, &motion, k, &all, &all_contacts)?;
     }
     Ok(summary(&a, &motion, k, fps, seconds))
+}
+
+/// The request's condition: `--condition`'s array, the music's log-mel, a prompt of the bank,
+/// `--text` through `--text-encoder` (its features into `computed`), or for a text model given
+/// none of these the null condition condition dropout trained (zero features in `computed`;
+/// every token embeds alike, so one token stands for any number), which takes guidance 1.
+fn condition<'a>(
+    a: &GenerateArgs,
+    model: &'a Model,
+    music: Option<&'a Music>,
+    file: Option<&'a (Vec<usize>, Vec<f32>)>,
+    computed: &'a mut Vec<f32>,
+    guidance: &mut f32,
+) -> Result<Condition<'a>, Failure> {
+    let kind = model.core_config().conditioning.kind;
+    let mut condition = Condition::None;
+    if let Some((shape, values)) = file {
+        if shape.len() != 2 {
+            return Err(format!("--condition: shape {shape:?}, expected [tokens, features]").into());
+        }
+        condition = match kind {
+            mofusion_core::Conditioning::Audio => Condition::Audio { mel: values, tokens: shape[0] },
+            mofusion_core::Conditioning::Text => Condition::Text { features: values, tokens: shape[0], mask: None },
+            mofusion_core::Conditioning::None => return Err("--condition: this model has no conditioning".into()),
+        };
+    }
+    if let Some((mel, tokens, _)) = music {
+        condition = Condition::Audio { mel, tokens: *tokens };
+    }
+    match (&a.prompt, &a.text, &a.text_encoder) {
+        (Some(name), _, _) => {
+            let (features, tokens) = model.prompt(name).map_err(|e| e.to_string())?;
+            condition = Condition::Text { features, tokens, mask: None };
+        }
+        (None, Some(text), Some(path)) => {
+            let enc =
+                mofusion::model::text_encoder::TextModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let (f, tokens, cut) = enc.encode_text(mofusion::Threaded::global(), text).map_err(|e| e.to_string())?;
+            if cut {
+                eprintln!("warning: the text was cut at the encoder's {} tokens", enc.core_config().max_positions);
+            }
+            *computed = f;
+            condition = Condition::Text { features: computed, tokens, mask: None };
+        }
+        _ if file.is_none() && kind == mofusion_core::Conditioning::Text => {
+            if a.guidance.is_some_and(|g| g != 1.0) {
+                return Err("--guidance needs a condition (--prompt, --text or --condition)".into());
+            }
+            *guidance = 1.0;
+            computed.resize(model.core_config().conditioning.input_dim, 0.0);
+            condition = Condition::Text { features: computed, tokens: 1, mask: None };
+            if !a.quiet {
+                eprintln!("no prompt: sampling the unconditional model (the null condition)");
+            }
+        }
+        _ => {}
+    }
+    Ok(condition)
 }
 
 /// Log-mel frames `[tokens, n_mels]`, their count and the music's length in seconds.
