@@ -42,7 +42,7 @@ fn products(c: &mut Criterion) {
             });
         }
     }
-    // B packed once, as a model's weights are at load (int8: the q16 kernels' i16 pairs)
+    // B packed once, as a model's weights are at load (int8: the int8 kernels' i16 pairs)
     let isa = Isa::detect();
     for (threads, pool) in [(1, Pool::new(1)), (2, Pool::new(2))] {
         for (wt, weight) in

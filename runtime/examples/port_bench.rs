@@ -4,7 +4,7 @@
 //! `vpaddd` a round, timed over 10⁸ rounds; the FMA round (two a cycle on every AVX2 core)
 //! gives the clock, and so the others' rate a cycle; then 6 `vfmadd231ps` and 6 `vpmaddwd` in
 //! one round (do they share pipes?), and 6 `vpmaddwd` each added into an accumulator by
-//! `vpaddd` (the q16 kernels' pattern: do the adds cost a multiply slot?).
+//! `vpaddd` (the int8 kernels' pattern: do the adds cost a multiply slot?).
 //!
 //! `cargo run --release -p mofusion-runtime --example port_bench`
 
@@ -67,7 +67,7 @@ fn main() {
         "vfmadd231ps ymm10, ymm12, ymm13",
         "vpmaddwd ymm11, ymm12, ymm13",
     );
-    // the q16 kernels' pattern: each product added into an accumulator (ymm6–ymm11)
+    // the int8 kernels' pattern: each product added into an accumulator (ymm6–ymm11)
     let with_adds = asm_round!(
         "vpmaddwd ymm0, ymm12, ymm13",
         "vpaddd ymm6, ymm6, ymm0",

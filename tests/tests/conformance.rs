@@ -7,7 +7,7 @@
 //! so against `Scalar` they agree within [`FUSED_NMSE`]; against [`fused`], this file's loop
 //! in the order `gemm` documents (fused multiply-adds in k blocks of `KC`), they agree bit for
 //! bit. int8 weights multiply activations quantised to 16 bits per row and k block
-//! (`runtime/src/engine/gemm/q16/mod.rs`): against `Scalar` within [`Q16_NMSE`], against [`q16`], the
+//! (`runtime/src/engine/gemm/int8/mod.rs`): against `Scalar` within [`INT8_NMSE`], against [`int8`], the
 //! documented integer order, bit for bit.
 
 use half::f16;
@@ -15,7 +15,7 @@ use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::Activation;
 use mofusion_core::plan::Workspace;
 use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
-use mofusion_runtime::engine::gemm::q16::{MIN_MAX, QMAX};
+use mofusion_runtime::engine::gemm::int8::{MIN_MAX, QMAX};
 use mofusion_runtime::engine::gemm::{Isa, KC};
 use mofusion_runtime::{Backend, Model, Threaded};
 use mofusion_tests::{nmse, reference_dir, Vectors};
@@ -25,7 +25,7 @@ const FUSED_NMSE: f64 = 1e-12;
 
 /// 16-bit activations against f32 ones, int8 weights, one product (measured: at most 2.3e-10
 /// on these cases).
-const Q16_NMSE: f64 = 1e-9;
+const INT8_NMSE: f64 = 1e-9;
 /// The same over a whole denoiser step of the random int8 `tiny-text` (measured 9.5e-9; on
 /// the shipped model ε̂'s NMSE against PyTorch moves from 4.575e-4 to 4.576e-4).
 const Q16_STEP_NMSE: f64 = 1e-7;
@@ -73,12 +73,12 @@ fn fused(
     }
 }
 
-/// `C ← (C +) A·B` for int8 B in the q16 product's documented order: per element and k block
+/// `C ← (C +) A·B` for int8 B in the int8 product's documented order: per element and k block
 /// of `KC`, row i's block of A quantised (`round_ties_even(x · QMAX / max|x|)`; zeros below
 /// `MIN_MAX`), the exact
 /// integer sum with B's int8 values, `v = (f32(sum) · scale[j]) · (max|x| / QMAX)`, added to
 /// C in block order (written, for the first block, unless `accumulate`).
-fn q16(
+fn int8(
     m: usize,
     k: usize,
     n: usize,
@@ -300,14 +300,14 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
                             FUSED_NMSE
                         }
                         Weight::I8 { q, scale } => {
-                            q16(m, k, n, xa, |p, j| q[j * k + p], scale, &mut oracle, accumulate);
-                            Q16_NMSE
+                            int8(m, k, n, xa, |p, j| q[j * k + p], scale, &mut oracle, accumulate);
+                            INT8_NMSE
                         }
                     };
                     assert_eq!(got, oracle, "{what}: not the documented order's bits");
                     let e = nmse(&got, &want);
                     assert!(e <= bound, "{what}: NMSE {e:.3e} against the scalar loop");
-                    if bound == Q16_NMSE {
+                    if bound == INT8_NMSE {
                         worst_q16 = worst_q16.max(e);
                     }
                 }

@@ -155,7 +155,7 @@ impl Isa {
 
     /// The int8 × 16-bit kernel for tiles of `mr` rows ([`Isa::mr_for`]; AVX-512 takes
     /// `vpdpwssd` when the CPU has VNNI: the same integers).
-    pub fn kernel_q16(self, mr: usize) -> super::q16::KernelQ {
+    pub fn kernel_int8(self, mr: usize) -> super::int8::KernelQ {
         #[cfg(target_arch = "x86_64")]
         let short = Some(mr) == self.mr_short();
         #[cfg(not(target_arch = "x86_64"))]
@@ -164,36 +164,36 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512vnni") => {
                 if short {
-                    super::q16::x86::avx512_vnni_short
+                    super::int8::x86::avx512_vnni_short
                 } else {
-                    super::q16::x86::avx512_vnni
+                    super::int8::x86::avx512_vnni
                 }
             }
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if short => super::q16::x86::avx512_short,
+            Isa::Avx512 if short => super::int8::x86::avx512_short,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => super::q16::x86::avx512,
+            Isa::Avx512 => super::int8::x86::avx512,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 if short => super::q16::x86::avx2_short,
+            Isa::Avx2 if short => super::int8::x86::avx2_short,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => super::q16::x86::avx2,
+            Isa::Avx2 => super::int8::x86::avx2,
             #[cfg(target_arch = "aarch64")]
-            Isa::NeonI8mm => super::q16::mmla::neon_i8mm,
+            Isa::NeonI8mm => super::int8::mmla::neon_i8mm,
             #[cfg(target_arch = "aarch64")]
-            Isa::NeonDot => super::q16::arm::neon_dot,
+            Isa::NeonDot => super::int8::arm::neon_dot,
             #[cfg(target_arch = "aarch64")]
-            Isa::Neon => super::q16::arm::neon,
-            _ => super::q16::portable,
+            Isa::Neon => super::int8::arm::neon,
+            _ => super::int8::portable,
         }
     }
 
-    /// How [`Isa::kernel_q16`]'s kernel wants a panel: as the panels are (`None`), or
+    /// How [`Isa::kernel_int8`]'s kernel wants a panel: as the panels are (`None`), or
     /// regrouped by this function into a buffer (`(panel, pairs, buffer) → regrouped`), once
     /// per panel and k block, for every strip of a row block.
-    pub fn regroup_q16(self) -> Option<super::q16::Regroup> {
+    pub fn regroup_int8(self) -> Option<super::int8::Regroup> {
         match self {
             #[cfg(target_arch = "aarch64")]
-            Isa::NeonI8mm => Some(super::q16::mmla::octets),
+            Isa::NeonI8mm => Some(super::int8::mmla::octets),
             _ => None,
         }
     }

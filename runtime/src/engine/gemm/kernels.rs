@@ -1,6 +1,6 @@
 //! The f32 micro-kernels: one `MR × NR` tile of C from `MR` rows of A (a packed strip or the
 //! rows themselves) and one packed panel of B (`[kc, NR]`, f32 or f16), per instruction set
-//! (int8 weights have their own: [`super::q16`]).
+//! (int8 weights have their own: [`super::int8`]).
 //!
 //! Every kernel computes each element the same way: `acc ← fma(a[p], b[p], acc)` for p in
 //! order from 0, f16 converted to f32 exactly, then `C ← C + acc` (or `C ← acc`), each rounded
@@ -41,9 +41,9 @@ pub struct Strip {
 }
 
 /// Where a tile's sums go: `rows × cols` of C from `c` (at most `MR × NR`), added when `add`;
-/// `scale` holds int8 B's column scales for the [`super::q16`] kernels (null, and unread, for
+/// `scale` holds int8 B's column scales for the [`super::int8`] kernels (null, and unread, for
 /// the f32 ones). The f32 kernels skip their first `skip` rows of sums (`skip + rows ≤ MR`): a
-/// short last strip read in place from `MR − rows` rows earlier, instead of packed (the q16
+/// short last strip read in place from `MR − rows` rows earlier, instead of packed (the int8
 /// kernels quantise every strip, so theirs is always 0).
 ///
 /// The f32 kernels prefetch the panel after their own (the next in a packed matrix's
@@ -72,7 +72,7 @@ pub struct Tile {
 
 /// A kernel: `(strip, panel, kc, tile)`. Safety: `strip` addresses `MR × kc` readable
 /// floats, the panel `kc · NR` elements, the tile's `rows × cols` writable floats of C (and
-/// for the q16 kernels `cols` scales).
+/// for the int8 kernels `cols` scales).
 pub type Kernel<T> = unsafe fn(&Strip, *const T, usize, &Tile);
 
 /// The tile's sums into C, element by element.

@@ -8,17 +8,17 @@
 //! the product has one, added by the last block's write: `(… + s_last) + b`. The same bits for
 //! 1, 2 or 64 threads and for every instruction set; within `KC` of its own rounding of the
 //! scalar reference, which multiplies and adds in separate roundings (the conformance suite
-//! bounds the difference). int8 weights take the [`q16`] product instead (activations
+//! bounds the difference). int8 weights take the [`int8`] product instead (activations
 //! quantised to 16 bits, exact integer sums): the same bits everywhere too.
 
 pub mod arena;
 mod attention;
 mod attention_lanes;
 mod elementwise;
+pub mod int8;
 pub mod isa;
 mod kernels;
 pub mod panels;
-pub mod q16;
 mod sum;
 mod taps;
 
@@ -129,8 +129,8 @@ pub fn gemm_weight(
         Weight::F32(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate, bias),
         Weight::F16(data) => run(pool, isa, m, k, n, a, &Strided { data, offset, rs, cs, n, nr }, c, accumulate, bias),
         Weight::I8 { q, scale } => {
-            let b = q16::Strided { q, scale, offset, rs, cs, k, n, nr };
-            run_q16(pool, isa, m, k, n, a, &b, c, accumulate, bias)
+            let b = int8::Strided { q, scale, offset, rs, cs, k, n, nr };
+            run_int8(pool, isa, m, k, n, a, &b, c, accumulate, bias)
         }
     }
 }
@@ -151,9 +151,9 @@ pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accu
         PackedData::F16(data) => {
             run(pool, isa, m, k, n, a, &InPlace { data, panels: n.div_ceil(nr), nr }, c, accumulate, bias)
         }
-        PackedData::Q16 { q, scale } => {
-            let b = q16::InPlace { data: q, scale, panels: n.div_ceil(nr), nr };
-            run_q16(pool, isa, m, k, n, a, &b, c, accumulate, bias)
+        PackedData::Int8 { q, scale } => {
+            let b = int8::InPlace { data: q, scale, panels: n.div_ceil(nr), nr };
+            run_int8(pool, isa, m, k, n, a, &b, c, accumulate, bias)
         }
     }
 }
@@ -302,15 +302,15 @@ fn run<T: KernelFor>(
     split(pool, isa, mr, m, k, n, &|rows, panels, mr| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
 }
 
-/// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`q16`]).
-fn run_q16(
+/// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`int8`]).
+fn run_int8(
     pool: &Pool,
     isa: Isa,
     m: usize,
     k: usize,
     n: usize,
     a: MatRef,
-    b: &dyn q16::PairPanels,
+    b: &dyn int8::PairPanels,
     c: MatMut,
     accumulate: bool,
     bias: Option<&[f32]>,
@@ -338,7 +338,7 @@ fn run_q16(
         return pool.run(threads, &|t: usize| {
             let band = t * per..((t + 1) * per).min(m);
             for r0 in band.clone().step_by(block) {
-                block_q16(isa, mr, &a, b, out, r0..(r0 + block).min(band.end), 0..panels, k, n, accumulate);
+                block_int8(isa, mr, &a, b, out, r0..(r0 + block).min(band.end), 0..panels, k, n, accumulate);
             }
         });
     }
@@ -348,13 +348,13 @@ fn run_q16(
         pool.run(panels.div_ceil(per), &|t: usize| {
             let cols = t * per..((t + 1) * per).min(panels);
             for r0 in (0..m).step_by(block) {
-                block_q16(isa, mr, &a, b, out, r0..(r0 + block).min(m), cols.clone(), k, n, accumulate);
+                block_int8(isa, mr, &a, b, out, r0..(r0 + block).min(m), cols.clone(), k, n, accumulate);
             }
         });
         return;
     }
     pool.run(row_tasks, &|t: usize| {
-        block_q16(isa, mr, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
+        block_int8(isa, mr, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
     });
 }
 
@@ -366,12 +366,12 @@ fn uneven(threads: usize, largest: usize, total: usize) -> bool {
     10 * largest * threads > 11 * total
 }
 
-/// [`block`] for int8 B: each strip of A quantised per k block, then the q16 kernel.
-fn block_q16(
+/// [`block`] for int8 B: each strip of A quantised per k block, then the int8 kernel.
+fn block_int8(
     isa: Isa,
     mr: usize,
     a: &MatRef,
-    b: &dyn q16::PairPanels,
+    b: &dyn int8::PairPanels,
     out: Out,
     rows: core::ops::Range<usize>,
     panels: core::ops::Range<usize>,
@@ -392,9 +392,9 @@ fn block_q16(
     // exactly ([`Isa::mixed_strips`]: the same integers either way); strip s starts
     // `plan.above(s)` rows into the block and has `plan.height(s)` rows of the buffer
     let plan = isa.strips(mr, rows.len());
-    let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
-    let regroup = isa.regroup_q16();
-    let mut regrouped = [MaybeUninit::<i8>::uninit(); q16::REGROUP_MAX];
+    let (big, small) = (isa.kernel_int8(plan.big), isa.kernel_int8(plan.small));
+    let regroup = isa.regroup_int8();
+    let mut regrouped = [MaybeUninit::<i8>::uninit(); int8::REGROUP_MAX];
     let (height, above) = (|s| plan.height(s), |s| plan.above(s));
     for (kb, k0) in (0..k).step_by(KC).enumerate() {
         let kc = KC.min(k - k0);
@@ -405,11 +405,11 @@ fn block_q16(
             let (r0, h) = (rows.start + above(s), height(s));
             let r = r0..(r0 + h).min(rows.end);
             let q = &mut abuf[above(s) * per_row..(above(s) + h) * per_row];
-            q16::quantise_strip(a, q, &mut ascale[above(s)..above(s) + h], r, k0, kc, h, &mut row);
+            int8::quantise_strip(a, q, &mut ascale[above(s)..above(s) + h], r, k0, kc, h, &mut row);
         }
         for panel in panels.clone() {
             let j0 = panel * nr;
-            let bp = q16::kernel_panel(b, regroup, (panel, k0, kc), &mut bbuf, &mut regrouped);
+            let bp = int8::kernel_panel(b, regroup, (panel, k0, kc), &mut bbuf, &mut regrouped);
             for s in 0..plan.count() {
                 let i0 = rows.start + above(s);
                 let tile = out.tile(i0, j0, height(s).min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));

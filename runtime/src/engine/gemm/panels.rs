@@ -73,7 +73,7 @@ impl<T: Elem> Panels<T> for Strided<'_, T> {
 }
 
 /// A weight matrix packed once for one instruction set's panel width: f32 and f16 in their
-/// stored type ([`InPlace`]'s layout); int8 in the q16 kernels' pairs, the same way.
+/// stored type ([`InPlace`]'s layout); int8 in the int8 kernels' pairs, the same way.
 #[derive(Debug)]
 pub struct Packed {
     pub isa: Isa,
@@ -86,9 +86,9 @@ pub struct Packed {
 pub enum PackedData {
     F32(Buf<f32>),
     F16(Buf<f16>),
-    /// int8 in pairs for the [`super::q16`] kernels (`[k blocks][panels][kc rounded up to
+    /// int8 in pairs for the [`super::int8`] kernels (`[k blocks][panels][kc rounded up to
     /// even][nr]`), with the per-channel scales padded to whole panels.
-    Q16 {
+    Int8 {
         q: Buf<i8>,
         scale: Vec<f32>,
     },
@@ -137,7 +137,7 @@ impl Packed {
             match b.weight {
                 Weight::F32(d) => pack_into(d, b, k, n, isa.nr(), memory.slice_mut(at, count)),
                 Weight::F16(d) => pack_into(d, b, k, n, isa.nr(), memory.slice_mut(at, count)),
-                Weight::I8 { q, scale } => Self::pack_q16(isa, q, scale, b, k, n, memory.slice_mut(at, count)),
+                Weight::I8 { q, scale } => Self::pack_int8(isa, q, scale, b, k, n, memory.slice_mut(at, count)),
             }
         }
         let memory = Arc::new(memory);
@@ -149,7 +149,7 @@ impl Packed {
                 let data = match b.weight {
                     Weight::F32(_) => PackedData::F32(Buf { arena, at, count, elem: core::marker::PhantomData }),
                     Weight::F16(_) => PackedData::F16(Buf { arena, at, count, elem: core::marker::PhantomData }),
-                    Weight::I8 { scale, .. } => PackedData::Q16 {
+                    Weight::I8 { scale, .. } => PackedData::Int8 {
                         q: Buf { arena, at, count, elem: core::marker::PhantomData },
                         scale: Self::scales(isa, scale, n),
                     },
@@ -159,11 +159,11 @@ impl Packed {
             .collect()
     }
 
-    /// int8 `b` packed into `out` in the q16 kernels' pairs.
-    fn pack_q16(isa: Isa, q: &[i8], scale: &[f32], b: &WeightMat, k: usize, n: usize, out: &mut [i8]) {
+    /// int8 `b` packed into `out` in the int8 kernels' pairs.
+    fn pack_int8(isa: Isa, q: &[i8], scale: &[f32], b: &WeightMat, k: usize, n: usize, out: &mut [i8]) {
         let nr = isa.nr();
-        let src = super::q16::Strided { q, scale, offset: b.offset, rs: b.rs, cs: b.cs, k, n, nr };
-        super::q16::pack_into(&src, out);
+        let src = super::int8::Strided { q, scale, offset: b.offset, rs: b.rs, cs: b.cs, k, n, nr };
+        super::int8::pack_into(&src, out);
     }
 
     /// int8 B's column scales padded with zeros to whole panels.
@@ -178,7 +178,7 @@ impl Packed {
         match &self.data {
             PackedData::F32(d) => 4 * d.len(),
             PackedData::F16(d) => 2 * d.len(),
-            PackedData::Q16 { q, scale } => q.len() + 4 * scale.len(),
+            PackedData::Int8 { q, scale } => q.len() + 4 * scale.len(),
         }
     }
 }
@@ -260,7 +260,7 @@ mod tests {
         match (a, b) {
             (PackedData::F32(x), PackedData::F32(y)) => x.iter().map(|v| v.to_bits()).eq(y.iter().map(|v| v.to_bits())),
             (PackedData::F16(x), PackedData::F16(y)) => x.iter().map(|v| v.to_bits()).eq(y.iter().map(|v| v.to_bits())),
-            (PackedData::Q16 { q: x, scale: s }, PackedData::Q16 { q: y, scale: t }) => **x == **y && s == t,
+            (PackedData::Int8 { q: x, scale: s }, PackedData::Int8 { q: y, scale: t }) => **x == **y && s == t,
             _ => false,
         }
     }

@@ -5,7 +5,7 @@
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
 use super::taps::{add_band, tap_rows};
-use super::{block, block_q16, q16, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
+use super::{block, block_int8, int8, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
 use crate::engine::pool::Pool;
 use core::ops::Range;
 use half::f16;
@@ -14,7 +14,7 @@ use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
 /// An int8 B of no columns: the filler of unused term slots (never read).
-static NONE: q16::InPlace<'static> = q16::InPlace { data: &[], scale: &[], panels: 0, nr: 0 };
+static NONE: int8::InPlace<'static> = int8::InPlace { data: &[], scale: &[], panels: 0, nr: 0 };
 
 /// A term's B in its kernel family: packed per use, or packed at load.
 enum TermB<'a> {
@@ -22,8 +22,8 @@ enum TermB<'a> {
     F32Packed(InPlace<'a, f32>),
     F16(Strided<'a, f16>),
     F16Packed(InPlace<'a, f16>),
-    Q16(q16::Strided<'a>),
-    Q16Packed(q16::InPlace<'a>),
+    Int8(int8::Strided<'a>),
+    Int8Packed(int8::InPlace<'a>),
 }
 
 impl<'a> TermB<'a> {
@@ -33,12 +33,12 @@ impl<'a> TermB<'a> {
         match (packed.filter(|p| p.isa == isa && p.k == k && p.n == n).map(|p| &p.data), b.weight) {
             (Some(PackedData::F32(data)), _) => TermB::F32Packed(InPlace { data, panels: n.div_ceil(nr), nr }),
             (Some(PackedData::F16(data)), _) => TermB::F16Packed(InPlace { data, panels: n.div_ceil(nr), nr }),
-            (Some(PackedData::Q16 { q, scale }), _) => {
-                TermB::Q16Packed(q16::InPlace { data: q, scale, panels: n.div_ceil(nr), nr })
+            (Some(PackedData::Int8 { q, scale }), _) => {
+                TermB::Int8Packed(int8::InPlace { data: q, scale, panels: n.div_ceil(nr), nr })
             }
             (None, Weight::F32(data)) => TermB::F32(Strided { data, offset, rs, cs, n, nr }),
             (None, Weight::F16(data)) => TermB::F16(Strided { data, offset, rs, cs, n, nr }),
-            (None, Weight::I8 { q, scale }) => TermB::Q16(q16::Strided { q, scale, offset, rs, cs, k, n, nr }),
+            (None, Weight::I8 { q, scale }) => TermB::Int8(int8::Strided { q, scale, offset, rs, cs, k, n, nr }),
         }
     }
 
@@ -63,8 +63,8 @@ impl<'a> TermB<'a> {
                 TermB::F32Packed(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
                 TermB::F16(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
                 TermB::F16Packed(b) => block(isa, mr, a, b, out, r, panels.clone(), k, n, true),
-                TermB::Q16(b) => block_q16(isa, mr, a, b, out, r, panels.clone(), k, n, true),
-                TermB::Q16Packed(b) => block_q16(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Int8(b) => block_int8(isa, mr, a, b, out, r, panels.clone(), k, n, true),
+                TermB::Int8Packed(b) => block_int8(isa, mr, a, b, out, r, panels.clone(), k, n, true),
             }
         }
     }
@@ -116,20 +116,20 @@ pub fn gemm_weight_sum<'a>(
         return first(0..all_rows, 0..n);
     }
     // int8 taps of one convolution: the input quantised once for all taps
-    let q16: [Option<&dyn q16::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
-        Some(TermB::Q16(b)) => Some(b as &dyn q16::PairPanels),
-        Some(TermB::Q16Packed(b)) => Some(b as &dyn q16::PairPanels),
+    let int8: [Option<&dyn int8::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
+        Some(TermB::Int8(b)) => Some(b as &dyn int8::PairPanels),
+        Some(TermB::Int8Packed(b)) => Some(b as &dyn int8::PairPanels),
         _ => None,
     });
-    let all_q16 = q16[..terms.len()].iter().all(Option::is_some);
+    let all_int8 = int8[..terms.len()].iter().all(Option::is_some);
     let panels = n.div_ceil(isa.nr());
     // bands of whole strips can be uneven when rows are few (38 rows in 12-row strips: 24 +
     // 14); then each thread takes column panels over every row instead (the same terms in the
     // same order for every element; int8 inputs quantised by each thread: the same values)
     let by_columns =
         threads > 1 && uneven(threads, per.min(rows), rows) && !uneven(threads, panels.div_ceil(threads), panels);
-    if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_q16) {
-        let bs: [&dyn q16::PairPanels; MAX_TERMS] = core::array::from_fn(|i| q16[i].unwrap_or(&NONE));
+    if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_int8) {
+        let bs: [&dyn int8::PairPanels; MAX_TERMS] = core::array::from_fn(|i| int8[i].unwrap_or(&NONE));
         let (bs, taps) = (&bs[..terms.len()], &taps[..terms.len()]);
         if by_columns {
             let per = panels.div_ceil(threads);

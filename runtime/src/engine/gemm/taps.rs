@@ -4,10 +4,10 @@
 //! (the per-term path quantised it once per tap: a fifth of the work for kernel 5).
 //!
 //! The same kernels, the same quantised values and the same order of additions (term by
-//! term, each added to C) as [`super::block_q16`] one term after another: the same bits.
+//! term, each added to C) as [`super::block_int8`] one term after another: the same bits.
 
+use super::int8::{self, PairPanels};
 use super::kernels::Tile;
-use super::q16::{self, PairPanels};
 use super::{Isa, Out, KC, MAX_TERMS, MC_STRIPS, MR_MAX, NR_MAX};
 use core::mem::MaybeUninit;
 use core::ops::Range;
@@ -65,7 +65,7 @@ pub fn add_band(
     let mut qbuf = [MaybeUninit::<i16>::uninit(); ROWS * KC];
     let mut scale = [0.0f32; ROWS];
     let mut bbuf = [MaybeUninit::<i8>::uninit(); KC * NR_MAX];
-    let (regroup, mut regrouped) = (isa.regroup_q16(), [MaybeUninit::<i8>::uninit(); q16::REGROUP_MAX]);
+    let (regroup, mut regrouped) = (isa.regroup_int8(), [MaybeUninit::<i8>::uninit(); int8::REGROUP_MAX]);
     let mut row = [0.0f32; KC];
     let block = mr * MC_STRIPS;
     for c0 in band.clone().step_by(block) {
@@ -91,7 +91,7 @@ pub fn add_band(
             let q = &mut qbuf[(x - x0) * len..(x - x0 + 1) * len];
             let s = &mut scale[x - x0..x - x0 + 1];
             let valid = if x < input_rows { x..x + 1 } else { x..x };
-            q16::quantise_strip(&a, q, s, valid, 0, k, 1, &mut row);
+            int8::quantise_strip(&a, q, s, valid, 0, k, 1, &mut row);
         }
         for (i, t) in terms.iter().enumerate() {
             let (lo, hi) = (c0.max(t.c_row0), c1.min(t.c_row0 + t.m));
@@ -102,10 +102,10 @@ pub fn add_band(
             // strips of mr rows, or of two heights covering the term's rows exactly
             // ([`Isa::mixed_strips`]; the same integers either way)
             let plan = isa.strips(mr, hi - lo);
-            let (big, small) = (isa.kernel_q16(plan.big), isa.kernel_q16(plan.small));
+            let (big, small) = (isa.kernel_int8(plan.big), isa.kernel_int8(plan.small));
             for panel in panels.clone() {
                 let j0 = panel * nr;
-                let bp = q16::kernel_panel(b, regroup, (panel, 0, k), &mut bbuf, &mut regrouped);
+                let bp = int8::kernel_panel(b, regroup, (panel, 0, k), &mut bbuf, &mut regrouped);
                 for s in 0..plan.count() {
                     let (i0, h) = (lo + plan.above(s), plan.height(s));
                     let kernel = if s < plan.bigs { big } else { small };

@@ -25,14 +25,14 @@ use mofusion_core::MatRef;
 /// The largest quantised magnitude.
 pub const QMAX: f32 = 32767.0;
 
-/// A q16 kernel: `(strip, row stride, panel, pairs, tile, row scales)`, the strip's row r
+/// A int8 kernel: `(strip, row stride, panel, pairs, tile, row scales)`, the strip's row r
 /// pair p at `strip[2·(r·stride + p)]`. Safety: the strip addresses `MR` rows of
 /// `2 · pairs` i16, the panel `NR · 2 · pairs` int8, the tile `rows × cols` writable floats of C,
 /// `cols` column scales in `tile.scale` (never null) and `MR` row scales.
 pub type KernelQ = unsafe fn(*const i16, usize, *const i8, usize, &Tile, *const f32);
 
 /// A panel (`pairs` pairs of k) rewritten into a kernel's own layout in a buffer
-/// ([`super::Isa::regroup_q16`]). Safety: the panel is `NR · 2 · pairs` int8 and the buffer
+/// ([`super::Isa::regroup_int8`]). Safety: the panel is `NR · 2 · pairs` int8 and the buffer
 /// at least [`REGROUP_MAX`] long.
 pub type Regroup = unsafe fn(*const i8, usize, &mut [MaybeUninit<i8>]) -> *const i8;
 
@@ -211,7 +211,7 @@ pub trait PairPanels: Sync {
 
 /// Rows `k0..k0 + kc` of `b`'s panel `panel` in the layout a kernel reads: the panel as
 /// [`PairPanels::panel`] gives it, regrouped into `regrouped` when the kernel wants its own
-/// ([`super::Isa::regroup_q16`]).
+/// ([`super::Isa::regroup_int8`]).
 pub fn kernel_panel(
     b: &dyn PairPanels,
     regroup: Option<Regroup>,
