@@ -163,121 +163,151 @@ fn run(cli: Cli) -> Result<(String, bool), String> {
             Ok((format!("{}: {} weights, {} bytes\n", output.display(), dtype, out.len()), true))
         }
         Command::Convert { checkpoint, config, output, dtype, int8, map, key } => {
-            let quantisation = int8.quantisation(&dtype)?;
-            let json = read_text(&config, MAX_TEXT_FILE)?;
-            let rules = match &map {
-                Some(p) => {
-                    let text = read_text(p, mofusion_export::convert::MAX_RULES_FILE)?;
-                    parse_rules(&text).map_err(|e| format!("{}: {e}", p.display()))?
-                }
-                None => Vec::new(),
-            };
-            let ck =
-                checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-            let done = convert(&ck, &json, &quantisation, &rules).map_err(|e| e.to_string())?;
-            write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
-            Ok((
-                format!(
-                    "{}: {} tensors, {} weights, {} bytes\n",
-                    output.display(),
-                    done.tensors,
-                    done.weight_type.as_str(),
-                    done.bytes.len()
-                ),
-                true,
-            ))
+            convert_command(checkpoint, config, output, dtype, int8, map, key)
         }
         Command::TextEncoder { checkpoint, arch, heads, eps, output, dtype, vocab } => {
-            let weight_type =
-                WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
-            let arch = match arch.as_str() {
-                "bert" => mofusion_core::text::TextArch::Bert,
-                "clip" => mofusion_core::text::TextArch::Clip,
-                other => return Err(format!("--arch {other}: expected bert or clip")),
-            };
-            let ck = checkpoint::read(&checkpoint, None).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-            let tokenizer = match &vocab {
-                Some(p) => Some(mofusion_export::text_encoder::read_tokenizer(p).map_err(|e| e.to_string())?),
-                None => None,
-            };
-            let done =
-                mofusion_export::text_encoder::convert_text(&ck, arch, heads, eps, weight_type, tokenizer.as_deref())
-                    .map_err(|e| e.to_string())?;
-            write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
-            Ok((
-                format!("{}: {} tensors, {} weights\n", output.display(), done.tensors, done.weight_type.as_str()),
-                true,
-            ))
+            text_encoder_command(checkpoint, arch, heads, eps, output, dtype, vocab)
         }
         Command::PromptBank { model, text_encoder, prompts, output } => {
-            let text = mofusion_runtime::model::text_encoder::TextModel::load(&text_encoder)
-                .map_err(|e| format!("{}: {e}", text_encoder.display()))?;
-            let list = read_text(&prompts, MAX_TEXT_FILE)?;
-            let list = mofusion_export::prompt_bank::read_prompts(list.as_bytes())
-                .map_err(|e| format!("{}: {e}", prompts.display()))?;
-            let bytes = mofusion_runtime::read::read_capped(&model, mofusion_runtime::read::MAX_MODEL_BYTES)
-                .map_err(|e| format!("cannot read {}: {e}", model.display()))?;
-            let (out, cut) = mofusion_export::prompt_bank::add_prompt_bank(&bytes, &text, &list)?;
-            for (p, c) in list.iter().zip(&cut) {
-                if *c {
-                    eprintln!(
-                        "warning: prompt `{p}` was cut at the encoder's {} tokens",
-                        text.core_config().max_positions
-                    );
-                }
-            }
-            write_atomic(&output, &out).map_err(|e| e.to_string())?;
-            Ok((format!("{}: {} prompts in the bank\n", output.display(), list.len()), true))
+            prompt_bank_command(model, text_encoder, prompts, output)
         }
-        Command::Verify { model, reference } => {
-            let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;
-            let mut cases = Vec::new();
-            for r in &reference {
-                if r.is_dir() {
-                    let mut files: Vec<PathBuf> = std::fs::read_dir(r)
-                        .map_err(|e| format!("{}: {e}", r.display()))?
-                        .filter_map(|e| e.ok().map(|e| e.path()))
-                        .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
-                        .collect();
-                    files.sort();
-                    if files.is_empty() {
-                        return Err(format!("{}: no .safetensors reference files", r.display()));
-                    }
-                    cases.extend(files);
-                } else {
-                    cases.push(r.clone());
-                }
-            }
-            let mut out = String::new();
-            let mut all_pass = true;
-            let mut worst: Option<(f64, f64, String)> = None;
-            for case in &cases {
-                let report = verify::verify(&m, case).map_err(|e| format!("{}: {e}", case.display()))?;
-                if cases.len() > 1 {
-                    let _ = writeln!(out, "== {}", case.display());
-                }
-                out.push_str(&report.table());
-                all_pass &= report.pass();
-                let nmse = report.layers.iter().chain(std::iter::once(&report.eps)).map(|r| r.nmse).fold(0.0, f64::max);
-                let rel = report.motion.map_or(f64::INFINITY, |mo| mo.relative());
-                let w = worst.get_or_insert((0.0, 0.0, String::new()));
-                if nmse > w.0 {
-                    *w = (nmse, w.1.max(rel), case.display().to_string());
-                } else {
-                    w.1 = w.1.max(rel);
-                }
-            }
-            if let (true, Some((nmse, rel, at))) = (cases.len() > 1, worst) {
-                let verdict = if all_pass { "PASS" } else { "FAIL" };
-                let _ = writeln!(
-                    out,
-                    "== {verdict} over {} cases: worst NMSE {nmse:.3e} ({at}), worst DDIM-20 motion {rel:.2e} of its spread",
-                    cases.len()
-                );
-            }
-            Ok((out, all_pass))
+        Command::Verify { model, reference } => verify_command(model, reference),
+    }
+}
+
+/// `convert`: convert a checkpoint into a model file.
+fn convert_command(
+    checkpoint: PathBuf,
+    config: PathBuf,
+    output: PathBuf,
+    dtype: String,
+    int8: Int8Args,
+    map: Option<PathBuf>,
+    key: Option<String>,
+) -> Result<(String, bool), String> {
+    let quantisation = int8.quantisation(&dtype)?;
+    let json = read_text(&config, MAX_TEXT_FILE)?;
+    let rules = match &map {
+        Some(p) => {
+            let text = read_text(p, mofusion_export::convert::MAX_RULES_FILE)?;
+            parse_rules(&text).map_err(|e| format!("{}: {e}", p.display()))?
+        }
+        None => Vec::new(),
+    };
+    let ck = checkpoint::read(&checkpoint, key.as_deref()).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+    let done = convert(&ck, &json, &quantisation, &rules).map_err(|e| e.to_string())?;
+    write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
+    Ok((
+        format!(
+            "{}: {} tensors, {} weights, {} bytes\n",
+            output.display(),
+            done.tensors,
+            done.weight_type.as_str(),
+            done.bytes.len()
+        ),
+        true,
+    ))
+}
+
+/// `text-encoder`: convert a text encoder checkpoint.
+fn text_encoder_command(
+    checkpoint: PathBuf,
+    arch: String,
+    heads: usize,
+    eps: Option<f64>,
+    output: PathBuf,
+    dtype: String,
+    vocab: Option<PathBuf>,
+) -> Result<(String, bool), String> {
+    let weight_type = WeightType::parse(&dtype).ok_or_else(|| format!("--dtype {dtype}: expected f32, f16 or int8"))?;
+    let arch = match arch.as_str() {
+        "bert" => mofusion_core::text::TextArch::Bert,
+        "clip" => mofusion_core::text::TextArch::Clip,
+        other => return Err(format!("--arch {other}: expected bert or clip")),
+    };
+    let ck = checkpoint::read(&checkpoint, None).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+    let tokenizer = match &vocab {
+        Some(p) => Some(mofusion_export::text_encoder::read_tokenizer(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let done = mofusion_export::text_encoder::convert_text(&ck, arch, heads, eps, weight_type, tokenizer.as_deref())
+        .map_err(|e| e.to_string())?;
+    write_atomic(&output, &done.bytes).map_err(|e| e.to_string())?;
+    Ok((format!("{}: {} tensors, {} weights\n", output.display(), done.tensors, done.weight_type.as_str()), true))
+}
+
+/// `prompt-bank`: add a prompt bank (each prompt's features) to a model file.
+fn prompt_bank_command(
+    model: PathBuf,
+    text_encoder: PathBuf,
+    prompts: PathBuf,
+    output: PathBuf,
+) -> Result<(String, bool), String> {
+    let text = mofusion_runtime::model::text_encoder::TextModel::load(&text_encoder)
+        .map_err(|e| format!("{}: {e}", text_encoder.display()))?;
+    let list = read_text(&prompts, MAX_TEXT_FILE)?;
+    let list = mofusion_export::prompt_bank::read_prompts(list.as_bytes())
+        .map_err(|e| format!("{}: {e}", prompts.display()))?;
+    let bytes = mofusion_runtime::read::read_capped(&model, mofusion_runtime::read::MAX_MODEL_BYTES)
+        .map_err(|e| format!("cannot read {}: {e}", model.display()))?;
+    let (out, cut) = mofusion_export::prompt_bank::add_prompt_bank(&bytes, &text, &list)?;
+    for (p, c) in list.iter().zip(&cut) {
+        if *c {
+            eprintln!("warning: prompt `{p}` was cut at the encoder's {} tokens", text.core_config().max_positions);
         }
     }
+    write_atomic(&output, &out).map_err(|e| e.to_string())?;
+    Ok((format!("{}: {} prompts in the bank\n", output.display(), list.len()), true))
+}
+
+/// `verify`: check a model file against PyTorch reference vectors, file by file, with the worst case over many.
+fn verify_command(model: PathBuf, reference: Vec<PathBuf>) -> Result<(String, bool), String> {
+    let m = Model::load(&model).map_err(|e| format!("{}: {e}", model.display()))?;
+    let mut cases = Vec::new();
+    for r in &reference {
+        if r.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(r)
+                .map_err(|e| format!("{}: {e}", r.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(format!("{}: no .safetensors reference files", r.display()));
+            }
+            cases.extend(files);
+        } else {
+            cases.push(r.clone());
+        }
+    }
+    let mut out = String::new();
+    let mut all_pass = true;
+    let mut worst: Option<(f64, f64, String)> = None;
+    for case in &cases {
+        let report = verify::verify(&m, case).map_err(|e| format!("{}: {e}", case.display()))?;
+        if cases.len() > 1 {
+            let _ = writeln!(out, "== {}", case.display());
+        }
+        out.push_str(&report.table());
+        all_pass &= report.pass();
+        let nmse = report.layers.iter().chain(std::iter::once(&report.eps)).map(|r| r.nmse).fold(0.0, f64::max);
+        let rel = report.motion.map_or(f64::INFINITY, |mo| mo.relative());
+        let w = worst.get_or_insert((0.0, 0.0, String::new()));
+        if nmse > w.0 {
+            *w = (nmse, w.1.max(rel), case.display().to_string());
+        } else {
+            w.1 = w.1.max(rel);
+        }
+    }
+    if let (true, Some((nmse, rel, at))) = (cases.len() > 1, worst) {
+        let verdict = if all_pass { "PASS" } else { "FAIL" };
+        let _ = writeln!(
+            out,
+            "== {verdict} over {} cases: worst NMSE {nmse:.3e} ({at}), worst DDIM-20 motion {rel:.2e} of its spread",
+            cases.len()
+        );
+    }
+    Ok((out, all_pass))
 }
 
 /// The int8 options of `convert` and `quantise`.
