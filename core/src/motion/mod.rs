@@ -4,10 +4,12 @@
 pub mod foot_lock;
 mod heading;
 mod positions;
+mod rigid;
 mod velocity;
 
 pub use heading::Heading;
 pub use positions::{channel_mask, from_positions, to_positions};
+pub use rigid::rigid_bones;
 pub use velocity::Layout;
 
 use crate::config::{Config, RepresentationKind};

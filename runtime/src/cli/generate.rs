@@ -58,6 +58,11 @@ pub struct GenerateArgs {
     /// Write the motion as the model made it, feet unlocked (also for `.bvh`).
     #[arg(long)]
     no_foot_lock: bool,
+    /// Give every bone the skeleton's rest length, keeping its direction (the model predicts
+    /// joints one by one, so its bones stretch by millimetres to centimetres). Before the foot
+    /// lock. A `.bvh` is rigid by construction; this makes `.npy` and `.json` positions so.
+    #[arg(long)]
+    rigid: bool,
     /// Classifier-free guidance weight (default: the model's recommendation, else 1: none; 1
     /// without a condition).
     #[arg(long)]
@@ -189,6 +194,9 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
     };
     let lock = a.foot_lock || ((is_bvh || robot.is_some()) && !a.no_foot_lock);
     let mut keep = |i: usize, mut m: mofusion::Motion| -> Result<(), Failure> {
+        if a.rigid {
+            mofusion::generate::rigid_bones(&mut m, skeleton).map_err(Failure::Run)?;
+        }
         if lock {
             mofusion::generate::lock_feet(&mut m, skeleton).map_err(|e| Failure::Run(format!("foot lock: {e}")))?;
         }

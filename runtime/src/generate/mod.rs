@@ -5,11 +5,13 @@
 mod backend;
 mod feet;
 mod request;
+mod rigid;
 mod windows;
 
 pub use backend::Backend;
 pub use feet::{lock_feet, BLEND_FRAMES};
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
+pub use rigid::rigid_bones;
 pub use windows::{windows, Window, Windows};
 
 use crate::model::Model;
