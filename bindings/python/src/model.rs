@@ -26,7 +26,7 @@ pub fn options(model: &mofusion::Model, job: &Job) -> GeneratorOptions {
     GeneratorOptions { guidance: job.guidance != 1.0, window_frames: window, ..Default::default() }
 }
 
-/// Generate the whole motion of `job` (feet locked if asked), and the seconds the runtime's
+/// Generate the whole motion of `job` (bones made rigid, then feet locked, if asked), and the seconds the runtime's
 /// `Generator::generate` took.
 pub fn run(model: &mofusion::Model, engine: &Engine, job: &Job) -> Result<(mofusion::Motion, f64), (Kind, String)> {
     let req = job.request(model).map_err(|e| (Kind::Prompt, e.to_string()))?;
@@ -34,6 +34,9 @@ pub fn run(model: &mofusion::Model, engine: &Engine, job: &Job) -> Result<(mofus
     let start = std::time::Instant::now();
     let mut m = g.generate(&req).map_err(|e| (Kind::Request, e.to_string()))?;
     let seconds = start.elapsed().as_secs_f64();
+    if job.rigid {
+        mofusion::generate::rigid_bones(&mut m, &model.config.file.skeleton).map_err(|e| (Kind::Request, e))?;
+    }
     if job.foot_lock {
         mofusion::generate::lock_feet(&mut m, &model.config.file.skeleton)
             .map_err(|e| (Kind::Request, format!("foot lock: {e}")))?;
@@ -167,6 +170,8 @@ impl Model {
     ///         joint 0, wherever other joints are held).
     ///     foot_lock: hold each planted foot still by IK on the leg (as ``mofusion generate
     ///         --foot-lock``).
+    ///     rigid: give every bone the skeleton's rest length in metres, keeping its direction
+    ///         (as ``mofusion generate --rigid``; before the foot lock).
     ///
     /// Returns:
     ///     Motion: positions ``[frames, joints, 3]`` float32 in metres, y up, at the model's fps.
@@ -177,7 +182,7 @@ impl Model {
     ///     InputError: ``music`` cannot be read or decoded.
     #[pyo3(signature = (*, prompt=None, text=None, text_encoder=None, condition=None, music=None,
         sample_rate=None, seconds=None, frames=None, steps=None, eta=None, spacing="trailing".to_string(),
-        ddpm=false, seed=0, guidance=None, known=None, mask=None, foot_lock=false))]
+        ddpm=false, seed=0, guidance=None, known=None, mask=None, foot_lock=false, rigid=false))]
     #[allow(clippy::too_many_arguments)]
     fn generate(
         &self,
@@ -199,6 +204,7 @@ impl Model {
         known: Option<Bound<'_, PyAny>>,
         mask: Option<Bound<'_, PyAny>>,
         foot_lock: bool,
+        rigid: bool,
     ) -> PyResult<Motion> {
         let args = Args {
             prompt,
@@ -218,6 +224,7 @@ impl Model {
             known,
             mask,
             foot_lock,
+            rigid,
         };
         let job = job(py, &self.model, args)?;
         let (model, engine) = (&self.model, &self.engine);
@@ -230,7 +237,7 @@ impl Model {
     /// Generate a motion as a stream of chunks, each final as soon as it comes; the prompt
     /// can change mid-way (:meth:`Stream.change`) and the motion goes on without a jump.
     ///
-    /// Takes the arguments of :meth:`Model.generate` (but ``foot_lock``), and:
+    /// Takes the arguments of :meth:`Model.generate` (but ``foot_lock`` and ``rigid``), and:
     ///
     /// Args:
     ///     window_frames: frames of one denoising window (default: the model's); a chunk holds
@@ -283,6 +290,7 @@ impl Model {
             known,
             mask,
             foot_lock: false,
+            rigid: false,
         };
         let job = job(py, &self.model, args)?;
         let options = GeneratorOptions {

@@ -32,6 +32,7 @@ pub struct Job {
     /// Known positions `[frames, joints, 3]` and their mask `[frames, joints]`.
     pub known: Option<(Vec<f32>, Vec<bool>)>,
     pub foot_lock: bool,
+    pub rigid: bool,
 }
 
 impl Job {
@@ -74,6 +75,7 @@ pub struct Args<'py> {
     pub known: Option<Bound<'py, PyAny>>,
     pub mask: Option<Bound<'py, PyAny>>,
     pub foot_lock: bool,
+    pub rigid: bool,
 }
 
 /// `x` as a C-contiguous float32 array: its shape and values.
@@ -200,5 +202,5 @@ pub fn job(py: Python<'_>, model: &Model, a: Args<'_>) -> PyResult<Job> {
         }
         _ => return Err(error(Kind::Request, "known= and mask= go together")),
     };
-    Ok(Job { frames, seed: a.seed, method, guidance, condition, known, foot_lock: a.foot_lock })
+    Ok(Job { frames, seed: a.seed, method, guidance, condition, known, foot_lock: a.foot_lock, rigid: a.rigid })
 }

@@ -211,6 +211,7 @@ impl Stream {
             known: None,
             mask: None,
             foot_lock: false,
+            rigid: false,
         };
         let job = job(py, &self.model, args)?;
         match self.ask(py, Some(Command::Change(Box::new(job))))? {

@@ -132,10 +132,22 @@ def test_retarget_gives_the_trajectory_of_mofusion_retarget(shipped, tmp_path):
     assert t.rate == 50 and len(t.joint_names) == 29 and t.planted.shape == (t.frames, 2)
 
 
+def test_rigid_bones_have_the_rest_lengths(shipped):
+    sk = shipped.skeleton
+    raw = shipped.generate(prompt="a person kicks normally", seconds=4, steps=20, seed=1)
+    rigid = shipped.generate(prompt="a person kicks normally", seconds=4, steps=20, seed=1, rigid=True)
+    parents = np.array(sk["parents"][1:])
+    rest = np.linalg.norm(np.array(sk["offsets"])[1:], axis=1)
+    lengths = lambda p: np.linalg.norm(p[:, 1:] - p[:, parents], axis=-1)
+    assert np.abs(lengths(raw.positions) - rest).max() > 0.01
+    assert np.abs(lengths(rigid.positions) - rest).max() < 1e-5
+    assert np.array_equal(raw.positions[:, 0], rigid.positions[:, 0])
+
+
 def test_help_documents_every_argument_with_units():
     doc = mofusion.Model.generate.__doc__
     params = [p for p in inspect.signature(mofusion.Model.generate).parameters if p != "self"]
-    assert len(params) == 17
+    assert len(params) == 18
     for p in params:
         assert f"    {p}:" in doc, f"generate's help does not document {p}"
     for unit in ("seconds", "metres", "Hz", "[frames, joints, 3]"):

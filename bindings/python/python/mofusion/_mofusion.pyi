@@ -85,6 +85,7 @@ class Model:
         known: Optional[_Floats] = None,
         mask: Optional[npt.ArrayLike] = None,
         foot_lock: bool = False,
+        rigid: bool = False,
     ) -> Motion: ...
     def stream(
         self,

@@ -42,7 +42,7 @@ FORMATS = ("npy", "bvh", "json", "csv")
 # arguments of Model.generate a spec may give (the arrays are not JSON)
 GENERATE_KEYS = {
     "prompt", "text", "music", "seconds", "frames", "steps", "eta", "spacing", "ddpm", "seed", "guidance",
-    "foot_lock",
+    "foot_lock", "rigid",
 }
 
 
