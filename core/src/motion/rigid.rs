@@ -7,19 +7,14 @@
 //! a point takes its rest offset's direction. In place, no allocation.
 
 use crate::error::{check_len, Error};
+use crate::robot::transform::norm;
 
 /// `positions` `[frames, joints, 3]` (metres) made rigid on a skeleton of `parents` (each a
-/// joint before its children, −1 for the root) with bone lengths `lengths[j]` (joint j to its
-/// parent; the root's unused) and rest offsets `offsets[j]` (the direction of a collapsed bone).
-pub fn rigid_bones(
-    positions: &mut [f32],
-    joints: usize,
-    parents: &[i64],
-    lengths: &[f32],
-    offsets: &[[f32; 3]],
-) -> Result<(), Error> {
+/// joint before its children, −1 for the root) and rest offsets `offsets[j]` (joint j from its
+/// parent: the bone's length, and the direction of a bone the motion collapses; the root's
+/// unused).
+pub fn rigid_bones(positions: &mut [f32], joints: usize, parents: &[i64], offsets: &[[f64; 3]]) -> Result<(), Error> {
     check_len("rigid bones: parents", joints, parents.len())?;
-    check_len("rigid bones: lengths", joints, lengths.len())?;
     check_len("rigid bones: offsets", joints, offsets.len())?;
     if joints == 0 || !positions.len().is_multiple_of(joints * 3) {
         return Err(Error::BufferLength {
@@ -37,8 +32,8 @@ pub fn rigid_bones(
             });
         }
     }
-    if let Some(i) = lengths.iter().position(|l| !l.is_finite() || *l < 0.0) {
-        return Err(Error::NonFinite { what: "rigid bones: lengths", index: i });
+    if let Some(i) = offsets.iter().position(|o| o.iter().any(|v| !v.is_finite())) {
+        return Err(Error::NonFinite { what: "rigid bones: offsets", index: i });
     }
     if let Some(i) = positions.iter().position(|v| !v.is_finite()) {
         return Err(Error::NonFinite { what: "rigid bones: positions", index: i });
@@ -49,15 +44,10 @@ pub fn rigid_bones(
         for j in (1..joints).rev() {
             let p = parents[j] as usize;
             let d: [f64; 3] = core::array::from_fn(|c| frame[3 * j + c] as f64 - frame[3 * p + c] as f64);
-            let n = libm::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-            let (dir, len) = if n > 1e-9 {
-                (d, n)
-            } else {
-                let o = offsets[j].map(|v| v as f64);
-                (o, libm::sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).max(1e-30))
-            };
+            let rest = norm(&offsets[j]);
+            let (dir, len) = if norm(&d) > 1e-9 { (d, norm(&d)) } else { (offsets[j], rest.max(1e-30)) };
             for c in 0..3 {
-                frame[3 * j + c] = (dir[c] / len * lengths[j] as f64) as f32;
+                frame[3 * j + c] = (dir[c] / len * rest) as f32;
             }
         }
         // parents first: each bone vector added to its parent's new position
@@ -77,8 +67,9 @@ mod tests {
 
     // root → a → b, root → c: a chain and a branch
     const PARENTS: [i64; 4] = [-1, 0, 1, 0];
-    const LENGTHS: [f32; 4] = [0.0, 0.5, 0.25, 0.1];
-    const OFFSETS: [[f32; 3]; 4] = [[0.0, 1.0, 0.0], [0.0, -0.5, 0.0], [0.0, -0.25, 0.0], [0.1, 0.0, 0.0]];
+    const OFFSETS: [[f64; 3]; 4] = [[0.0, 1.0, 0.0], [0.0, -0.5, 0.0], [0.0, -0.25, 0.0], [0.1, 0.0, 0.0]];
+    // the offsets' lengths
+    const LENGTHS: [f32; 4] = [1.0, 0.5, 0.25, 0.1];
 
     fn bone(p: &[f32], j: usize, q: usize) -> [f32; 3] {
         core::array::from_fn(|c| p[3 * j + c] - p[3 * q + c])
@@ -96,7 +87,7 @@ mod tests {
             2.0, 0.9, 0.0, 2.6, 0.9, 0.8, 2.6, 0.8, 0.8, 2.0, 0.9, -0.02,
         ];
         let mut p = before;
-        rigid_bones(&mut p, 4, &PARENTS, &LENGTHS, &OFFSETS).unwrap();
+        rigid_bones(&mut p, 4, &PARENTS, &OFFSETS).unwrap();
         for f in 0..2 {
             let (a, b) = (&before[12 * f..12 * f + 12], &p[12 * f..12 * f + 12]);
             assert_eq!(&b[..3], &a[..3], "the root stays");
@@ -113,7 +104,7 @@ mod tests {
     #[test]
     fn a_collapsed_bone_takes_its_rest_direction() {
         let mut p = [0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.5, 0.0, 0.1, 1.0, 0.0];
-        rigid_bones(&mut p, 4, &PARENTS, &LENGTHS, &OFFSETS).unwrap();
+        rigid_bones(&mut p, 4, &PARENTS, &OFFSETS).unwrap();
         assert_eq!(bone(&p, 1, 0), [0.0, -0.5, 0.0]);
     }
 
@@ -122,15 +113,15 @@ mod tests {
         let mut p = [0.0f32; 12];
         p[4] = f32::NAN;
         assert_eq!(
-            rigid_bones(&mut p, 4, &PARENTS, &LENGTHS, &OFFSETS),
+            rigid_bones(&mut p, 4, &PARENTS, &OFFSETS),
             Err(Error::NonFinite { what: "rigid bones: positions", index: 4 })
         );
         let mut p = [0.0f32; 12];
         let after_child = [-1, 2, 0, 0];
         assert!(matches!(
-            rigid_bones(&mut p, 4, &after_child, &LENGTHS, &OFFSETS),
+            rigid_bones(&mut p, 4, &after_child, &OFFSETS),
             Err(Error::Config { field: "skeleton.parents", .. })
         ));
-        assert!(matches!(rigid_bones(&mut p[..11], 4, &PARENTS, &LENGTHS, &OFFSETS), Err(Error::BufferLength { .. })));
+        assert!(matches!(rigid_bones(&mut p[..11], 4, &PARENTS, &OFFSETS), Err(Error::BufferLength { .. })));
     }
 }

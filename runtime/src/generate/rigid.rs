@@ -14,8 +14,6 @@ pub fn rigid_bones(m: &mut Motion, skeleton: &Skeleton) -> Result<(), String> {
             m.joints
         ));
     }
-    let offsets: Vec<[f32; 3]> = skeleton.offsets.iter().map(|o| o.map(|v| v as f32)).collect();
-    let lengths: Vec<f32> = offsets.iter().map(|o| (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt()).collect();
-    mofusion_core::motion::rigid_bones(&mut m.positions, m.joints, &skeleton.parents, &lengths, &offsets)
+    mofusion_core::motion::rigid_bones(&mut m.positions, m.joints, &skeleton.parents, &skeleton.offsets)
         .map_err(|e| format!("rigid bones: {e}"))
 }
