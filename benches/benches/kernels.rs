@@ -10,7 +10,7 @@ use half::f16;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::nn::{attend, attention_scratch, Conv1d};
 use mofusion_core::tensor::Weight;
-use mofusion_core::{Compute, MatMut, MatRef, Method, Scalar, Spacing};
+use mofusion_core::{Compute, MatMut, MatRef, Method, Product, Scalar, Spacing};
 use mofusion_runtime::engine::gemm::{gemm_packed, Isa, Packed};
 use mofusion_runtime::engine::pool::Pool;
 use mofusion_runtime::{Condition, Generator, GeneratorOptions, Model, Request, Threaded};
@@ -38,7 +38,7 @@ fn products(c: &mut Criterion) {
             let b = WeightMat { weight, offset: 2, rs: taps, cs: k * taps };
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm/{wt}/{name}/{m}x{k}x{n}"), |bench| {
-                bench.iter(|| cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut out, n), false))
+                bench.iter(|| cx.gemm_weight(Product::new(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut out, n))))
             });
         }
     }
@@ -53,7 +53,7 @@ fn products(c: &mut Criterion) {
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm-packed/{wt}/{}-{threads}/{m}x{k}x{n}", isa.name()), |bench| {
                 bench.iter(|| {
-                    gemm_packed(&pool, m, MatRef::rows(&x, k), &packed, MatMut::rows(&mut out, n), false, None)
+                    gemm_packed(&pool, Product::new(m, k, n, MatRef::rows(&x, k), &packed, MatMut::rows(&mut out, n)))
                 })
             });
         }

@@ -72,9 +72,84 @@ impl WeightMat<'_> {
     }
 }
 
-/// The scalar reference product for any weight type: `C ← (C +) A·B`, dequantising `B` one
-/// element at a time.
-pub fn gemm_weight_scalar(m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
+/// One matrix product as a layer hands it to a backend: `C ← A·B`, or `C ← C + A·B` when
+/// `accumulate`, with `A` `m × k`, `B` `k × n`, `C` `m × n`; then, when there is one, `bias`
+/// (`[n]`) added to every row of C (`c = (c + a·b) + bias`, the bits of the product and then
+/// that pass, which a backend may fold into its product's last write of C). `B` is a weight in
+/// any stored type ([`WeightMat`], the default) or an activation ([`MatRef`]). `C` must not
+/// alias `A` or `B` (the borrow rules see to it).
+#[derive(Debug)]
+pub struct Product<'a, B = WeightMat<'a>> {
+    pub m: usize,
+    pub k: usize,
+    pub n: usize,
+    pub a: MatRef<'a>,
+    pub b: B,
+    pub c: MatMut<'a>,
+    pub accumulate: bool,
+    pub bias: Option<&'a [f32]>,
+}
+
+impl<'a, B> Product<'a, B> {
+    /// `C ← A·B` (`accumulate` false, no bias).
+    pub fn new(m: usize, k: usize, n: usize, a: MatRef<'a>, b: B, c: MatMut<'a>) -> Self {
+        Product { m, k, n, a, b, c, accumulate: false, bias: None }
+    }
+
+    /// The same product adding into C when `accumulate`.
+    pub fn accumulate(self, accumulate: bool) -> Self {
+        Product { accumulate, ..self }
+    }
+
+    /// The same product with `bias` added to every row after it.
+    pub fn bias(self, bias: Option<&'a [f32]>) -> Self {
+        Product { bias, ..self }
+    }
+
+    /// The same product with `b` read as B (another form of the same matrix: a packed copy).
+    pub fn with_b<C>(self, b: C) -> Product<'a, C> {
+        let Product { m, k, n, a, c, accumulate, bias, .. } = self;
+        Product { m, k, n, a, b, c, accumulate, bias }
+    }
+
+    /// The product alone, without its bias, and the bias: for a backend that adds the bias
+    /// as a pass of its own ([`add_bias`]) on the C it gets back.
+    pub fn split_bias(self) -> (Self, Option<&'a [f32]>) {
+        let bias = self.bias;
+        (Product { bias: None, ..self }, bias)
+    }
+}
+
+/// A convolution's taps as one call ([`Compute::gemm_taps`]): `C ← C + Σ_t A_t·B_t` over `terms`
+/// (at most [`MAX_TERMS`]), each term adding its `m × k · k × n` product into C's rows
+/// `c_row0 ..` (C `[rows, n]` row-major, all of `c`). Before the terms, every row of C is set
+/// to `bias` (`[n]`) — or has it added when `accumulate` — when there is one, and is zeroed
+/// when there is none and not `accumulate`.
+#[derive(Debug)]
+pub struct Taps<'a> {
+    pub k: usize,
+    pub n: usize,
+    pub terms: &'a [Term<'a>],
+    pub c: &'a mut [f32],
+    pub accumulate: bool,
+    pub bias: Option<&'a [f32]>,
+}
+
+impl Taps<'_> {
+    /// What C holds before the terms add into it (the bits of [`set_bias_rows`], or zeros).
+    pub fn start(&mut self) {
+        match self.bias {
+            Some(bias) => set_bias_rows(bias, self.accumulate, self.c),
+            None if !self.accumulate => self.c.fill(0.0),
+            None => {}
+        }
+    }
+}
+
+/// The scalar reference product for any weight type: `C ← (C +) A·B (+ bias)`, dequantising
+/// `B` one element at a time.
+pub fn gemm_weight_scalar(p: Product) {
+    let Product { m, k, n, a, b, c, accumulate, bias } = p;
     if m == 0 || n == 0 {
         return;
     }
@@ -88,6 +163,9 @@ pub fn gemm_weight_scalar(m: usize, k: usize, n: usize, a: MatRef, b: WeightMat,
             let dst = &mut c.data[c.offset + i * c.rs + j * c.cs];
             *dst = if accumulate { *dst + acc } else { acc };
         }
+    }
+    if let Some(bias) = bias {
+        add_bias(m, n, bias, c);
     }
 }
 
@@ -121,63 +199,37 @@ pub fn check_gemm(m: usize, k: usize, n: usize, a: &MatRef, b: &MatRef, c: &MatM
 /// Implementations must give results that do not depend on the number of threads, so that a
 /// seed gives the same motion everywhere.
 pub trait Compute: Sync {
-    /// `C ← A·B` (or `C ← C + A·B` when `accumulate`), with `A` `m × k`, `B` `k × n`,
-    /// `C` `m × n`. `C` must not alias `A` or `B` (the borrow rules see to it).
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool);
+    /// A product of two activations (`B` a [`MatRef`]), as [`Product`] says.
+    fn gemm(&self, p: Product<MatRef>);
 
-    /// [`Compute::gemm`] with `B` a weight in any stored type. The default sends f32 weights
-    /// to `gemm` and runs the scalar reference for f16 and int8.
-    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
-        match b.weight {
+    /// A product by a weight in any stored type, as [`Product`] says. The default sends f32
+    /// weights to [`Compute::gemm`] and runs the scalar reference for f16 and int8.
+    fn gemm_weight(&self, p: Product) {
+        match p.b.weight {
             Weight::F32(data) => {
-                self.gemm(m, k, n, a, MatRef { data, offset: b.offset, rs: b.rs, cs: b.cs }, c, accumulate)
+                let b = MatRef { data, offset: p.b.offset, rs: p.b.rs, cs: p.b.cs };
+                self.gemm(p.with_b(b))
             }
-            _ => gemm_weight_scalar(m, k, n, a, b, c, accumulate),
+            _ => gemm_weight_scalar(p),
         }
     }
 
-    /// [`Compute::gemm_weight`], then `bias` (`[n]`) added to every row of C: the bits of
-    /// the product and then that pass (`c = (c + a·b) + bias`), which a backend may fold into
-    /// its product's last write of C.
-    fn gemm_weight_bias(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: WeightMat,
-        bias: &[f32],
-        c: MatMut,
-        accumulate: bool,
-    ) {
-        self.gemm_weight(m, k, n, a, b, MatMut { data: &mut *c.data, ..c }, accumulate);
-        add_bias(m, n, bias, c);
+    /// A convolution's taps, as [`Taps`] says: for every element the terms are added in order,
+    /// so the bits are those of [`Taps::start`] and then the terms' [`Compute::gemm_weight`]
+    /// calls (accumulating) one after another — one call a backend may run as one parallel
+    /// job, its start inside it.
+    fn gemm_taps(&self, mut t: Taps) {
+        t.start();
+        let (k, n) = (t.k, t.n);
+        for term in t.terms {
+            let c = MatMut { data: &mut *t.c, offset: term.c_row0 * n, rs: n, cs: 1 };
+            self.gemm_weight(Product::new(term.m, k, n, term.a, term.b, c).accumulate(true));
+        }
     }
 
     /// Call `f(i, chunk)` for each `chunk`-long piece `i` of `data` (the last may be shorter),
     /// in any order and on any thread.
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync));
-
-    /// `C ← C + Σ_t A_t·B_t` over `terms` (at most [`MAX_TERMS`]), each term adding its
-    /// `m × k · k × n` product into C's rows `c_row0 ..` (C `[rows, n]` row-major in `c`); for
-    /// every element the terms are added in order, so the bits are those of the terms'
-    /// [`Compute::gemm_weight`] calls (accumulating) one after another: a convolution's taps
-    /// as one call a backend may run as one parallel job.
-    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[Term], c: &mut [f32]) {
-        for t in terms {
-            let cm = MatMut { data: &mut *c, offset: t.c_row0 * n, rs: n, cs: 1 };
-            self.gemm_weight(t.m, k, n, t.a, t.b, cm, true);
-        }
-    }
-
-    /// [`Compute::gemm_weight_sum`] after every row of C (`[rows, n]` row-major, all of `c`)
-    /// is set to `bias` (`[n]`), or has it added when `accumulate`: a convolution's bias and
-    /// taps in one call, whose bias a backend may write inside its parallel job (the bits of
-    /// [`set_bias_rows`] and then the sum).
-    fn gemm_weight_sum_bias(&self, k: usize, n: usize, terms: &[Term], bias: &[f32], accumulate: bool, c: &mut [f32]) {
-        set_bias_rows(bias, accumulate, c);
-        self.gemm_weight_sum(k, n, terms, c);
-    }
 
     /// `f(i, [a_i, b_i, c_i])` for each item `i < items`, where `x_i` is the `i`-th `len`-long
     /// piece of each `(x, len)` of `bufs` (each at least `items · len` long), in any order and
@@ -256,16 +308,16 @@ pub fn attention_head_unfused<C: Compute + ?Sized>(cx: &C, h: AttentionHead, sco
     let (queries, keys, dh) = (h.queries, h.keys, h.dh);
     let scores = &mut scores[..queries * keys];
     let kt = MatRef { data: h.k.data, offset: h.k.offset, rs: h.k.cs, cs: h.k.rs };
-    cx.gemm(queries, dh, keys, h.q, kt, MatMut::rows(scores, keys), false);
+    cx.gemm(Product::new(queries, dh, keys, h.q, kt, MatMut::rows(scores, keys)));
     cx.activation(h.softmax, scores);
-    cx.gemm(queries, keys, dh, MatRef::rows(scores, keys), h.v, MatMut::rows(out, dh), false);
+    cx.gemm(Product::new(queries, keys, dh, MatRef::rows(scores, keys), h.v, MatMut::rows(out, dh)));
 }
 
-/// The most terms of one [`Compute::gemm_weight_sum`] (a convolution's taps: kernels are at
+/// The most terms of one [`Compute::gemm_taps`] (a convolution's taps: kernels are at
 /// most 31).
 pub const MAX_TERMS: usize = 32;
 
-/// One term of [`Compute::gemm_weight_sum`]: `A` `m × k` times `B`, into C's rows
+/// One term of [`Taps`]: `A` `m × k` times `B`, into C's rows
 /// `c_row0 .. c_row0 + m`.
 #[derive(Clone, Copy, Debug)]
 pub struct Term<'a> {
@@ -298,7 +350,8 @@ pub fn for_each_item_in_order(
 pub struct Scalar;
 
 impl Compute for Scalar {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+    fn gemm(&self, p: Product<MatRef>) {
+        let Product { m, k, n, a, b, c, accumulate, bias } = p;
         check_gemm(m, k, n, &a, &b, &c);
         for i in 0..m {
             for j in 0..n {
@@ -309,6 +362,9 @@ impl Compute for Scalar {
                 let dst = &mut c.data[c.offset + i * c.rs + j * c.cs];
                 *dst = if accumulate { *dst + acc } else { acc };
             }
+        }
+        if let Some(bias) = bias {
+            add_bias(m, n, bias, c);
         }
     }
 
@@ -328,9 +384,12 @@ mod tests {
         // A = [[1,2,3],[4,5,6]], B = Aᵀ read through strides: A·Aᵀ = [[14,32],[32,77]]
         let a = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
         let mut c = [1.0f32; 4];
-        Scalar.gemm(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2), true);
+        Scalar.gemm(
+            Product::new(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2))
+                .accumulate(true),
+        );
         assert_eq!(c, [15.0, 33.0, 33.0, 78.0]);
-        Scalar.gemm(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2), false);
+        Scalar.gemm(Product::new(2, 3, 2, MatRef::rows(&a, 3), MatRef::transposed(&a, 3), MatMut::rows(&mut c, 2)));
         assert_eq!(c, [14.0, 32.0, 32.0, 77.0]);
     }
 

@@ -27,7 +27,7 @@ pub mod tensor;
 pub mod text;
 pub mod unet;
 
-pub use compute::{Compute, MatMut, MatRef, Scalar, WeightMat};
+pub use compute::{Compute, MatMut, MatRef, Product, Scalar, Taps, WeightMat};
 pub use config::{Conditioning, Config};
 pub use diffusion::{Method, NoiseSource, Rng, Sampling, Schedule, Spacing};
 pub use error::{Error, Name};

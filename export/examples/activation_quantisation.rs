@@ -1,9 +1,9 @@
 //! Experiment: the ε̂ NMSE of an int8 model when the activations feeding each weight product
 //! are also quantised per row (symmetric, `bits` bits), against the PyTorch reference vectors.
 //!     cargo run --release -p mofusion-export --example activation_quantisation -- MODEL REF...
-use mofusion_core::compute::{gemm_weight_scalar, WeightMat};
+use mofusion_core::compute::gemm_weight_scalar;
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan};
+use mofusion_core::{Compute, Context, MatRef, NoProbe, Plan, Product};
 use mofusion_export::tolerance::nmse;
 use mofusion_export::vectors::Vectors;
 use mofusion_runtime::{Model, Threaded};
@@ -15,10 +15,11 @@ struct Quantised<'a> {
 }
 
 impl Compute for Quantised<'_> {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, acc: bool) {
-        self.inner.gemm(m, k, n, a, b, c, acc)
+    fn gemm(&self, p: Product<MatRef>) {
+        self.inner.gemm(p)
     }
-    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, acc: bool) {
+    fn gemm_weight(&self, p: Product) {
+        let (m, k, a) = (p.m, p.k, p.a);
         let qmax = ((1i32 << (self.bits - 1)) - 1) as f32;
         let mut q = vec![0.0f32; m * k];
         for i in 0..m {
@@ -29,7 +30,7 @@ impl Compute for Quantised<'_> {
                 q[i * k + p] = (row[p] / s).round().clamp(-qmax, qmax) * s;
             }
         }
-        gemm_weight_scalar(m, k, n, MatRef { data: &q, offset: 0, rs: k, cs: 1 }, b, c, acc)
+        gemm_weight_scalar(Product { a: MatRef { data: &q, offset: 0, rs: k, cs: 1 }, ..p })
     }
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         self.inner.for_each_chunk(data, chunk, f)

@@ -5,7 +5,7 @@
 use mofusion::engine::gemm::{self, Isa, Packed};
 use mofusion::engine::pool::Pool;
 use mofusion_core::compute::WeightMat;
-use mofusion_core::{MatMut, MatRef, Weight};
+use mofusion_core::{MatMut, MatRef, Product, Weight};
 use std::time::Instant;
 
 fn main() {
@@ -42,15 +42,8 @@ fn main() {
             let t0 = Instant::now();
             for r in 0..reps {
                 let b = &packs[r % count];
-                gemm::gemm_packed(
-                    &pool,
-                    m,
-                    MatRef { data: &a, offset: 0, rs: k, cs: 1 },
-                    b,
-                    MatMut::rows(&mut c, n),
-                    false,
-                    None,
-                );
+                let a = MatRef { data: &a, offset: 0, rs: k, cs: 1 };
+                gemm::gemm_packed(&pool, Product::new(m, k, n, a, b, MatMut::rows(&mut c, n)));
             }
             let dt = t0.elapsed().as_secs_f64() / reps as f64;
             println!(

@@ -7,10 +7,9 @@
 use mofusion::engine::threaded::Threaded;
 use mofusion::Backend;
 use mofusion::Model;
-use mofusion_core::compute::{Term, WeightMat};
 use mofusion_core::nn::Activation;
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, MatMut, MatRef, NoProbe, Plan};
+use mofusion_core::{Compute, MatRef, NoProbe, Plan, Product, Taps};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -54,44 +53,23 @@ fn act_name(f: &Activation) -> &'static str {
 }
 
 impl Compute for Timed<'_> {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, acc: bool) {
-        let f = 2.0 * (m * k * n) as f64;
-        self.time(|| format!("gemm {m}x{k}x{n} b.cs={}", b.cs), f, || self.inner.gemm(m, k, n, a, b, c, acc));
+    fn gemm(&self, p: Product<MatRef>) {
+        let (m, k, n, cs) = (p.m, p.k, p.n, p.b.cs);
+        self.time(|| format!("gemm {m}x{k}x{n} b.cs={cs}"), 2.0 * (m * k * n) as f64, || self.inner.gemm(p));
     }
-    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, acc: bool) {
-        let f = 2.0 * (m * k * n) as f64;
-        self.time(|| format!("weight {m}x{k}x{n}"), f, || self.inner.gemm_weight(m, k, n, a, b, c, acc));
-    }
-    fn gemm_weight_bias(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: WeightMat,
-        bias: &[f32],
-        c: MatMut,
-        acc: bool,
-    ) {
-        let f = 2.0 * (m * k * n) as f64;
-        let key = || format!("weight {m}x{k}x{n}");
-        self.time(key, f, || self.inner.gemm_weight_bias(m, k, n, a, b, bias, c, acc));
+    fn gemm_weight(&self, p: Product) {
+        let (m, k, n) = (p.m, p.k, p.n);
+        self.time(|| format!("weight {m}x{k}x{n}"), 2.0 * (m * k * n) as f64, || self.inner.gemm_weight(p));
     }
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
         let len = data.len();
         self.time(|| format!("chunks {len}/{chunk}"), 0.0, || self.inner.for_each_chunk(data, chunk, f));
     }
-    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[Term], c: &mut [f32]) {
-        let f: f64 = terms.iter().map(|t| 2.0 * (t.m * k * n) as f64).sum();
-        let m = terms.first().map_or(0, |t| t.m);
-        let key = || format!("conv {}taps {m}x{k}x{n}", terms.len());
-        self.time(key, f, || self.inner.gemm_weight_sum(k, n, terms, c));
-    }
-    fn gemm_weight_sum_bias(&self, k: usize, n: usize, terms: &[Term], bias: &[f32], acc: bool, c: &mut [f32]) {
-        let f: f64 = terms.iter().map(|t| 2.0 * (t.m * k * n) as f64).sum();
-        let m = terms.first().map_or(0, |t| t.m);
-        let key = || format!("conv {}taps {m}x{k}x{n}", terms.len());
-        self.time(key, f, || self.inner.gemm_weight_sum_bias(k, n, terms, bias, acc, c));
+    fn gemm_taps(&self, t: Taps) {
+        let (k, n, count) = (t.k, t.n, t.terms.len());
+        let f: f64 = t.terms.iter().map(|term| 2.0 * (term.m * k * n) as f64).sum();
+        let m = t.terms.first().map_or(0, |term| term.m);
+        self.time(|| format!("conv {count}taps {m}x{k}x{n}"), f, || self.inner.gemm_taps(t));
     }
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
         self.inner.for_each_item(items, bufs, f);

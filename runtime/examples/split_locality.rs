@@ -8,7 +8,7 @@
 use mofusion::engine::gemm::{self, Isa, Packed};
 use mofusion::engine::pool::Pool;
 use mofusion_core::compute::WeightMat;
-use mofusion_core::{MatMut, MatRef, Weight};
+use mofusion_core::{MatMut, MatRef, Product, Weight};
 use std::time::Instant;
 
 /// A buffer's pointer, shared by the two tasks that each take a disjoint band of its rows.
@@ -65,7 +65,7 @@ fn main() {
                         };
                         // inside a job the product runs on this thread alone
                         let a = MatRef { data: a, offset: 0, rs: c, cs: 1 };
-                        gemm::gemm_packed(&pool, n, a, b, MatMut::rows(o, c), false, None);
+                        gemm::gemm_packed(&pool, Product::new(n, b.k, b.n, a, b, MatMut::rows(o, c)));
                     });
                 }
             }

@@ -14,7 +14,7 @@ use half::f16;
 use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::Activation;
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Scalar, Weight, WeightMat};
+use mofusion_core::{Compute, Context, MatMut, MatRef, NoProbe, Plan, Product, Scalar, Taps, Weight, WeightMat};
 use mofusion_runtime::engine::gemm::int8::{MIN_MAX, QMAX};
 use mofusion_runtime::engine::gemm::{Isa, KC};
 use mofusion_runtime::{Backend, Model, Threaded};
@@ -183,13 +183,15 @@ const PAD: usize = 3;
 fn product(cx: &dyn Compute, c: Case, seed: u64) -> Vec<f32> {
     let (a, b, mut out, (a_rs, a_cs), (b_rs, b_cs), (c_rs, c_cs)) = buffers(c, seed);
     cx.gemm(
-        c.m,
-        c.k,
-        c.n,
-        MatRef { data: &a, offset: PAD, rs: a_rs, cs: a_cs },
-        MatRef { data: &b, offset: PAD, rs: b_rs, cs: b_cs },
-        MatMut { data: &mut out, offset: PAD, rs: c_rs, cs: c_cs },
-        c.accumulate,
+        Product::new(
+            c.m,
+            c.k,
+            c.n,
+            MatRef { data: &a, offset: PAD, rs: a_rs, cs: a_cs },
+            MatRef { data: &b, offset: PAD, rs: b_rs, cs: b_cs },
+            MatMut { data: &mut out, offset: PAD, rs: c_rs, cs: c_cs },
+        )
+        .accumulate(c.accumulate),
     );
     out
 }
@@ -283,7 +285,10 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
                     let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
                     let run = |cx: &dyn Compute| {
                         let mut c = values(m * n, 9);
-                        cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n), accumulate);
+                        cx.gemm_weight(
+                            Product::new(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut c, n))
+                                .accumulate(accumulate),
+                        );
                         c
                     };
                     let (got, want) = (run(&cx), run(&Scalar));
@@ -340,15 +345,20 @@ fn a_product_with_a_bias_has_the_bits_of_the_product_then_the_bias() {
                     let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
                     let what = format!("{name}, {} weights, {m}×{k}×{n}, accumulate {accumulate}", w.dtype());
                     let mut want = values(m * n, 9);
-                    cx.gemm_weight(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut want, n), accumulate);
+                    let a = MatRef::rows(&x, k);
+                    cx.gemm_weight(Product::new(m, k, n, a, b, MatMut::rows(&mut want, n)).accumulate(accumulate));
                     add_bias(m, n, &bias, MatMut::rows(&mut want, n));
                     let mut got = values(m * n, 9);
-                    cx.gemm_weight_bias(m, k, n, MatRef::rows(&x, k), b, &bias, MatMut::rows(&mut got, n), accumulate);
+                    let c = MatMut::rows(&mut got, n);
+                    cx.gemm_weight(Product::new(m, k, n, a, b, c).accumulate(accumulate).bias(Some(&bias)));
                     assert!(bits(&got) == bits(&want), "{what}: not the bits of the product then the bias");
                     let packed = Packed::new(cx.isa(), &b, k, n);
                     let mut got = values(m * n, 9);
                     let c = MatMut::rows(&mut got, n);
-                    gemm_packed(cx.pool(), m, MatRef::rows(&x, k), &packed, c, accumulate, Some(&bias));
+                    gemm_packed(
+                        cx.pool(),
+                        Product::new(m, k, n, a, &packed, c).accumulate(accumulate).bias(Some(&bias)),
+                    );
                     assert!(
                         bits(&got) == bits(&want),
                         "{what}, packed at load: not the bits of the product then the bias"
@@ -456,19 +466,19 @@ fn taps_case(rows: usize, k: usize, n: usize) {
             let mut one_by_one = values(rows * n, 13);
             for t in &terms {
                 let c = MatMut { data: &mut one_by_one, offset: t.c_row0 * n, rs: n, cs: 1 };
-                cx.gemm_weight(t.m, k, n, t.a, t.b, c, true);
+                cx.gemm_weight(Product::new(t.m, k, n, t.a, t.b, c).accumulate(true));
             }
             let mut summed = values(rows * n, 13);
-            cx.gemm_weight_sum(k, n, &terms, &mut summed);
+            cx.gemm_taps(Taps { k, n, terms: &terms, c: &mut summed, accumulate: true, bias: None });
             assert_eq!(summed, one_by_one, "{name}, {} weights, {rows}×{k}×{n}", w.dtype());
             // with the convolution's bias set (or added) first: by each task for its part of C,
             // the bits of the bias pass and then the sum; with no term, the bias alone
             for (accumulate, terms) in [(false, &terms[..]), (true, &terms[..]), (false, &terms[..0])] {
                 let mut want = values(rows * n, 13);
                 mofusion_core::compute::set_bias_rows(&bias, accumulate, &mut want);
-                cx.gemm_weight_sum(k, n, terms, &mut want);
+                cx.gemm_taps(Taps { k, n, terms, c: &mut want, accumulate: true, bias: None });
                 let mut got = values(rows * n, 13);
-                cx.gemm_weight_sum_bias(k, n, terms, &bias, accumulate, &mut got);
+                cx.gemm_taps(Taps { k, n, terms, c: &mut got, accumulate, bias: Some(&bias) });
                 let what = format!(
                     "{name}, {} weights, {rows}×{k}×{n}, {} terms, accumulate {accumulate}",
                     w.dtype(),
@@ -479,6 +489,16 @@ fn taps_case(rows: usize, k: usize, n: usize) {
                     "{what}: not the bits of the bias, then the sum"
                 );
             }
+            // no bias and no accumulating: the sum into zeros, whatever C held
+            let mut want = vec![0.0f32; rows * n];
+            cx.gemm_taps(Taps { k, n, terms: &terms, c: &mut want, accumulate: true, bias: None });
+            let mut got = values(rows * n, 13);
+            cx.gemm_taps(Taps { k, n, terms: &terms, c: &mut got, accumulate: false, bias: None });
+            assert!(
+                got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{name}, {} weights: taps over a zeroed C",
+                w.dtype()
+            );
         }
     }
 }

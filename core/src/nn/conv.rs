@@ -3,7 +3,7 @@
 //! Each kernel tap is one strided matrix product over the frames it reaches, so zero padding
 //! costs nothing and no im2col buffer is needed.
 
-use crate::compute::{set_bias_rows, Compute, MatMut, MatRef, Term, WeightMat, MAX_TERMS};
+use crate::compute::{set_bias_rows, Compute, MatMut, MatRef, Product, Taps, Term, WeightMat, MAX_TERMS};
 use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
@@ -58,13 +58,10 @@ impl<'w> Conv1d<'w> {
         let mut terms = [none; MAX_TERMS];
         let mut count = 0;
         let mut biased = false;
-        let sum = |cx: &dyn Compute, terms: &[Term], biased: &mut bool, y: &mut [f32]| {
-            if *biased {
-                cx.gemm_weight_sum(i, o, terms, y);
-            } else {
-                cx.gemm_weight_sum_bias(i, o, terms, self.bias, accumulate, y);
-                *biased = true;
-            }
+        let sum = |cx: &dyn Compute, terms: &[Term], biased: &mut bool, c: &mut [f32]| {
+            let (accumulate, bias) = if *biased { (true, None) } else { (accumulate, Some(self.bias)) };
+            cx.gemm_taps(Taps { k: i, n: o, terms, c, accumulate, bias });
+            *biased = true;
         };
         for tap in 0..k {
             let lo = if tap >= p { 0 } else { (p - tap).div_ceil(s) };
@@ -141,7 +138,7 @@ impl<'w> ConvTranspose1d<'w> {
             let a = MatRef { data: x, offset: lo * i, rs: i, cs: 1 };
             let b = WeightMat { weight: self.weight, offset: tap, rs: o * k, cs: k };
             let c = MatMut { data: &mut *y, offset: (lo * s + tap - p) * o, rs: s * o, cs: 1 };
-            cx.gemm_weight(hi - lo + 1, i, o, a, b, c, true);
+            cx.gemm_weight(Product::new(hi - lo + 1, i, o, a, b, c).accumulate(true));
         }
     }
 }

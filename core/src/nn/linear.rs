@@ -1,6 +1,6 @@
 //! `torch.nn.Linear` over token rows.
 
-use crate::compute::{Compute, MatMut, MatRef, WeightMat};
+use crate::compute::{Compute, MatMut, MatRef, Product, WeightMat};
 use crate::error::join;
 use crate::error::Error;
 use crate::tensor::{f32_tensor, weight_tensor, Weight, WeightSource};
@@ -34,9 +34,6 @@ impl<'w> Linear<'w> {
         let y = &mut y[..rows * o];
         let w = WeightMat { weight: self.weight, offset: 0, rs: 1, cs: i };
         let (a, c) = (MatRef::rows(&x[..rows * i], i), MatMut::rows(y, o));
-        match self.bias {
-            Some(b) => cx.gemm_weight_bias(rows, i, o, a, w, b, c, accumulate),
-            None => cx.gemm_weight(rows, i, o, a, w, c, accumulate),
-        }
+        cx.gemm_weight(Product::new(rows, i, o, a, w, c).accumulate(accumulate).bias(self.bias));
     }
 }

@@ -1,8 +1,7 @@
 //! A backend wrapper that counts the floating-point operations of the products it passes on
 //! (2·m·k·n each: a multiply and an add), for `mofusion bench`'s GFLOP/s figure.
 
-use mofusion_core::compute::WeightMat;
-use mofusion_core::{Compute, MatMut, MatRef};
+use mofusion_core::{Compute, MatRef, Product, Taps};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 pub struct CountFlops<'a> {
@@ -26,14 +25,14 @@ impl<'a> CountFlops<'a> {
 }
 
 impl Compute for CountFlops<'_> {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        self.add(m, k, n);
-        self.inner.gemm(m, k, n, a, b, c, accumulate);
+    fn gemm(&self, p: Product<MatRef>) {
+        self.add(p.m, p.k, p.n);
+        self.inner.gemm(p);
     }
 
-    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
-        self.add(m, k, n);
-        self.inner.gemm_weight(m, k, n, a, b, c, accumulate);
+    fn gemm_weight(&self, p: Product) {
+        self.add(p.m, p.k, p.n);
+        self.inner.gemm_weight(p);
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
@@ -44,9 +43,9 @@ impl Compute for CountFlops<'_> {
         self.inner.activation(f, xs);
     }
 
-    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        terms.iter().for_each(|t| self.add(t.m, k, n));
-        self.inner.gemm_weight_sum(k, n, terms, c);
+    fn gemm_taps(&self, t: Taps) {
+        t.terms.iter().for_each(|term| self.add(term.m, t.k, t.n));
+        self.inner.gemm_taps(t);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {
@@ -57,14 +56,14 @@ impl Compute for CountFlops<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mofusion_core::Scalar;
+    use mofusion_core::{MatMut, Scalar};
 
     #[test]
     fn counts_two_operations_per_multiply_add() {
         let (a, b) = ([1.0f32; 6], [1.0f32; 12]);
         let mut c = [0.0f32; 8];
         let cx = CountFlops::new(&Scalar);
-        cx.gemm(2, 3, 4, MatRef::rows(&a, 3), MatRef::rows(&b, 4), MatMut::rows(&mut c, 4), false);
+        cx.gemm(Product::new(2, 3, 4, MatRef::rows(&a, 3), MatRef::rows(&b, 4), MatMut::rows(&mut c, 4)));
         assert_eq!(cx.flops(), 48);
         assert_eq!(c, [3.0; 8]);
     }

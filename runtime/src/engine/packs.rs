@@ -9,7 +9,7 @@ use crate::engine::gemm::{self, Isa, Packed};
 use crate::engine::threaded::Threaded;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Conditioning, Config, Context, MatMut, MatRef, NoProbe, Plan, Scalar, UNet};
+use mofusion_core::{Compute, Conditioning, Config, Context, MatRef, NoProbe, Plan, Product, Scalar, Taps, UNet};
 use std::collections::{HashMap, HashSet};
 use std::sync::Mutex;
 
@@ -110,9 +110,10 @@ struct Recorder<'w> {
 }
 
 impl Compute for Recorder<'_> {
-    fn gemm(&self, _m: usize, _k: usize, _n: usize, _a: MatRef, _b: MatRef, _c: MatMut, _accumulate: bool) {}
+    fn gemm(&self, _p: Product<MatRef>) {}
 
-    fn gemm_weight(&self, _m: usize, k: usize, n: usize, _a: MatRef, b: WeightMat, _c: MatMut, _acc: bool) {
+    fn gemm_weight(&self, p: Product) {
+        let (b, k, n) = (p.b, p.k, p.n);
         // SAFETY: only the lifetime changes: every B a layer of this model passes is a view of
         // the model's own tensors, which outlive the recorder (`used_weights` borrows `model`)
         let b: WeightMat<'static> = unsafe { core::mem::transmute::<WeightMat<'_>, WeightMat<'static>>(b) };
@@ -167,61 +168,25 @@ pub struct Prepared<'a> {
     pub packs: &'a Packs,
 }
 
-impl Prepared<'_> {
-    /// A weight product (then `bias`), B read in place when packed.
-    fn weight_product(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: WeightMat,
-        bias: Option<&[f32]>,
-        c: MatMut,
-        accumulate: bool,
-    ) {
+impl Compute for Prepared<'_> {
+    fn gemm(&self, p: Product<MatRef>) {
+        self.threaded.gemm(p);
+    }
+
+    /// B read in place when packed.
+    fn gemm_weight(&self, p: Product) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        match self.packs.get(isa, &b, k, n) {
-            Some(p) => gemm::gemm_packed(pool, m, a, p, c, accumulate, bias),
-            None => gemm::gemm_weight(pool, isa, m, k, n, a, b, c, accumulate, bias),
+        match self.packs.get(isa, &p.b, p.k, p.n) {
+            Some(packed) => gemm::gemm_packed(pool, p.with_b(packed)),
+            None => gemm::gemm_weight(pool, isa, p),
         }
     }
 
-    /// A sum of products (after `bias`), each B read in place when packed.
-    fn sum(
-        &self,
-        k: usize,
-        n: usize,
-        terms: &[mofusion_core::compute::Term],
-        bias: Option<(&[f32], bool)>,
-        c: &mut [f32],
-    ) {
+    /// Each B read in place when packed.
+    fn gemm_taps(&self, t: Taps) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        gemm::gemm_weight_sum(pool, isa, k, n, terms, &|b| self.packs.get(isa, b, k, n), bias, c);
-    }
-}
-
-impl Compute for Prepared<'_> {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        self.threaded.gemm(m, k, n, a, b, c, accumulate);
-    }
-
-    fn gemm_weight(&self, m: usize, k: usize, n: usize, a: MatRef, b: WeightMat, c: MatMut, accumulate: bool) {
-        self.weight_product(m, k, n, a, b, None, c, accumulate);
-    }
-
-    fn gemm_weight_bias(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: WeightMat,
-        bias: &[f32],
-        c: MatMut,
-        accumulate: bool,
-    ) {
-        self.weight_product(m, k, n, a, b, Some(bias), c, accumulate);
+        let (k, n) = (t.k, t.n);
+        gemm::gemm_taps(pool, isa, t, &|b| self.packs.get(isa, b, k, n));
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
@@ -243,22 +208,6 @@ impl Compute for Prepared<'_> {
 
     fn attention_head(&self, head: mofusion_core::compute::AttentionHead, scores: &mut [f32], out: &mut [f32]) {
         self.threaded.attention_head(head, scores, out);
-    }
-
-    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        self.sum(k, n, terms, None, c);
-    }
-
-    fn gemm_weight_sum_bias(
-        &self,
-        k: usize,
-        n: usize,
-        terms: &[mofusion_core::compute::Term],
-        bias: &[f32],
-        accumulate: bool,
-        c: &mut [f32],
-    ) {
-        self.sum(k, n, terms, Some((bias, accumulate)), c);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

@@ -6,7 +6,7 @@ use crate::engine::gemm::Isa;
 use crate::engine::pool::Pool;
 use mofusion_core::compute::{attention_head_unfused, AttentionHead};
 use mofusion_core::nn::{Activation, GroupNorm, GroupStats};
-use mofusion_core::{Compute, MatMut, MatRef};
+use mofusion_core::{Compute, MatRef, Product, Taps};
 use std::sync::OnceLock;
 
 #[derive(Debug)]
@@ -68,35 +68,12 @@ pub fn default_threads() -> usize {
 }
 
 impl Compute for Threaded {
-    fn gemm(&self, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
-        crate::engine::gemm::sgemm(&self.pool, self.isa, m, k, n, a, b, c, accumulate);
+    fn gemm(&self, p: Product<MatRef>) {
+        crate::engine::gemm::sgemm(&self.pool, self.isa, p);
     }
 
-    fn gemm_weight(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: mofusion_core::compute::WeightMat,
-        c: MatMut,
-        accumulate: bool,
-    ) {
-        crate::engine::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, None);
-    }
-
-    fn gemm_weight_bias(
-        &self,
-        m: usize,
-        k: usize,
-        n: usize,
-        a: MatRef,
-        b: mofusion_core::compute::WeightMat,
-        bias: &[f32],
-        c: MatMut,
-        accumulate: bool,
-    ) {
-        crate::engine::gemm::gemm_weight(&self.pool, self.isa, m, k, n, a, b, c, accumulate, Some(bias));
+    fn gemm_weight(&self, p: Product) {
+        crate::engine::gemm::gemm_weight(&self.pool, self.isa, p);
     }
 
     fn activation(&self, f: Activation, xs: &mut [f32]) {
@@ -113,20 +90,8 @@ impl Compute for Threaded {
         }
     }
 
-    fn gemm_weight_sum(&self, k: usize, n: usize, terms: &[mofusion_core::compute::Term], c: &mut [f32]) {
-        crate::engine::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, None, c);
-    }
-
-    fn gemm_weight_sum_bias(
-        &self,
-        k: usize,
-        n: usize,
-        terms: &[mofusion_core::compute::Term],
-        bias: &[f32],
-        accumulate: bool,
-        c: &mut [f32],
-    ) {
-        crate::engine::gemm::gemm_weight_sum(&self.pool, self.isa, k, n, terms, &|_| None, Some((bias, accumulate)), c);
+    fn gemm_taps(&self, t: Taps) {
+        crate::engine::gemm::gemm_taps(&self.pool, self.isa, t, &|_| None);
     }
 
     fn for_each_item(&self, items: usize, bufs: [(&mut [f32], usize); 3], f: &(dyn Fn(usize, [&mut [f32]; 3]) + Sync)) {

@@ -26,13 +26,13 @@ pub use attention::attention_head;
 pub(crate) use elementwise::{activation, group_stats};
 pub use isa::Isa;
 pub use panels::Packed;
-pub use sum::gemm_weight_sum;
+pub use sum::gemm_taps;
 
 use crate::engine::pool::Pool;
 use core::mem::MaybeUninit;
 use isa::{KernelFor, Strips};
 use kernels::{Strip, Tile};
-use mofusion_core::compute::{check_gemm, check_gemm_weight, WeightMat, MAX_TERMS};
+use mofusion_core::compute::{check_gemm, check_gemm_weight, Product, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 use panels::{pack_strip, InPlace, PackedData, Panels, Strided};
@@ -101,27 +101,19 @@ impl Out {
     }
 }
 
-/// `C ← A·B` or `C ← C + A·B` (`accumulate`), A `m × k`, B `k × n`, all strided.
-pub fn sgemm(pool: &Pool, isa: Isa, m: usize, k: usize, n: usize, a: MatRef, b: MatRef, c: MatMut, accumulate: bool) {
+/// A product of two strided activations, as [`Product`] says (its bias added with the last k
+/// block).
+pub fn sgemm(pool: &Pool, isa: Isa, p: Product<MatRef>) {
+    let Product { m, k, n, a, b, c, accumulate, bias } = p;
     check_gemm(m, k, n, &a, &b, &c);
-    run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate, None);
+    run(pool, isa, m, k, n, a, &Strided::f32(b, n, isa.nr()), c, accumulate, bias);
 }
 
-/// [`sgemm`] with B a stored weight of any type (`k × n`, column j an output channel),
-/// packed as it is used; then `bias` (`[n]`) added to every row when given, as a pass over C
-/// would add it (the kernels add it with the last k block).
-pub fn gemm_weight(
-    pool: &Pool,
-    isa: Isa,
-    m: usize,
-    k: usize,
-    n: usize,
-    a: MatRef,
-    b: WeightMat,
-    c: MatMut,
-    accumulate: bool,
-    bias: Option<&[f32]>,
-) {
+/// A product by a stored weight of any type (`k × n`, column j an output channel), packed as
+/// it is used; its bias added as a pass over C would add it (the kernels add it with the last
+/// k block).
+pub fn gemm_weight(pool: &Pool, isa: Isa, p: Product) {
+    let Product { m, k, n, a, b, c, accumulate, bias } = p;
     check_gemm_weight(m, k, n, &a, &b, &c);
     let nr = isa.nr();
     let (offset, rs, cs) = (b.offset, b.rs, b.cs);
@@ -135,10 +127,12 @@ pub fn gemm_weight(
     }
 }
 
-/// [`sgemm`] with B packed at load (`b.k × b.n`), then `bias` as in [`gemm_weight`]: the same
-/// bits as [`gemm_weight`] on the matrix it was packed from.
-pub fn gemm_packed(pool: &Pool, m: usize, a: MatRef, b: &Packed, c: MatMut, accumulate: bool, bias: Option<&[f32]>) {
-    let (k, n, isa) = (b.k, b.n, b.isa);
+/// [`gemm_weight`] with B packed at load (`b.k × b.n`, the product's `k × n`): the same bits
+/// as [`gemm_weight`] on the matrix it was packed from.
+pub fn gemm_packed(pool: &Pool, p: Product<&Packed>) {
+    let Product { m, k, n, a, b, c, accumulate, bias } = p;
+    assert!(k == b.k && n == b.n, "gemm: a {k} × {n} product by a {} × {} pack", b.k, b.n);
+    let isa = b.isa;
     if m > 0 && n > 0 {
         assert!(c.offset + (m - 1) * c.rs + (n - 1) * c.cs < c.data.len(), "gemm: C out of bounds");
         assert!(k == 0 || a.last(m, k) < a.data.len(), "gemm: A out of bounds");
@@ -503,13 +497,13 @@ pub fn packed_bytes<'a>(packs: impl IntoIterator<Item = &'a Packed>) -> usize {
     packs.into_iter().map(Packed::bytes).sum()
 }
 
-#[cfg(test)]
+// AVX2's tiles: an x86 test
+#[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
 
     /// The row bands of the small model's products on two threads, AVX2's tiles (6 rows, 5 in
     /// the shorter): even splits by rows, the deep levels' 15 and 13 rows by columns.
-    #[cfg(target_arch = "x86_64")]
     #[test]
     fn products_take_row_bands_where_the_rows_split_evenly() {
         let isa = Isa::Avx2;

@@ -1,4 +1,4 @@
-//! [`mofusion_core::Compute::gemm_weight_sum`] as one parallel job: a convolution's taps, each
+//! [`mofusion_core::Compute::gemm_taps`] as one parallel job: a convolution's taps, each
 //! task taking a band of C's rows (or, when the bands would be uneven, a group of column
 //! panels) and running every term over it, terms in order (the same bits as one product after
 //! another, with one hand-off instead of one per tap).
@@ -9,7 +9,7 @@ use super::{block, block_int8, int8, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK}
 use crate::engine::pool::Pool;
 use core::ops::Range;
 use half::f16;
-use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Term, WeightMat, MAX_TERMS};
+use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Taps, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
@@ -70,20 +70,20 @@ impl<'a> TermB<'a> {
     }
 }
 
-/// `C ← C + Σ A_t·B_t` (C `[rows, n]` row-major), B of each term packed at load when
-/// `packed` has it; with `bias` `(b, accumulate)` every row of C first set to `b` (or `b`
-/// added to it when `accumulate`), each task its own part of C before its products.
-pub fn gemm_weight_sum<'a>(
-    pool: &Pool,
-    isa: Isa,
-    k: usize,
-    n: usize,
-    terms: &[Term<'a>],
-    packed: &dyn Fn(&WeightMat<'a>) -> Option<&'a Packed>,
-    bias: Option<(&[f32], bool)>,
-    c: &mut [f32],
-) {
-    assert!(terms.len() <= MAX_TERMS, "gemm_weight_sum: {} terms", terms.len());
+/// A convolution's taps, as [`Taps`] says, B of each term packed at load when `packed` has
+/// it; each task sets its own part of C (the bias, or zeros) before its products.
+pub fn gemm_taps<'a>(pool: &Pool, isa: Isa, t: Taps<'a>, packed: &dyn Fn(&WeightMat<'a>) -> Option<&'a Packed>) {
+    let Taps { k, n, terms, c, accumulate, bias } = t;
+    let bias = match bias {
+        Some(b) => Some((b, accumulate)),
+        None if !accumulate => {
+            // no bias and nothing to add to: C starts at zero
+            c.fill(0.0);
+            None
+        }
+        None => None,
+    };
+    assert!(terms.len() <= MAX_TERMS, "gemm_taps: {} terms", terms.len());
     for t in terms {
         check_gemm_weight(t.m, k, n, &t.a, &t.b, &MatMut { data: &mut *c, offset: t.c_row0 * n, rs: n, cs: 1 });
     }
@@ -91,7 +91,7 @@ pub fn gemm_weight_sum<'a>(
         return;
     }
     if let Some((b, _)) = bias {
-        assert!(b.len() >= n && c.len().is_multiple_of(n), "gemm_weight_sum: a bias of {} for {n} columns", b.len());
+        assert!(b.len() >= n && c.len().is_multiple_of(n), "gemm_taps: a bias of {} for {n} columns", b.len());
     }
     let rows = terms.iter().map(|t| t.c_row0 + t.m).max().unwrap_or(0);
     // C's rows past every term's (none for a convolution, which its centre tap covers) take
