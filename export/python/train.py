@@ -108,6 +108,9 @@ def parse_args(argv=None):
     # that contact began (m^2): a slow creep that a per-frame velocity term hardly sees adds up here
     p.add_argument("--lambda-anchor", type=float, default=0.0)
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
+    p.add_argument("--balance", type=float, default=0.0,
+                   help="draw contents more evenly: a window's chance over its content's window count^BALANCE "
+                        "(0: as recorded, 1: every content alike)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, default=5.0)
@@ -141,11 +144,14 @@ def make_config(a, stats_channels):
 class Windows:
     """Random training windows [window, C] in normalised channels, with their condition."""
 
-    def __init__(self, clips, window, skeleton, rng, texts=None, contacts=None):
+    def __init__(self, clips, window, skeleton, rng, texts=None, contacts=None, balance=0.0):
         """`texts`: text features by sentence, or [`MusicFeatures`] (then the condition of a
         window is its clip's music over the window's time). `contacts`: the contact joints'
         indices for `root-velocity` channels (each clip then has its labels, "contacts"), or
-        None for `root-positions`."""
+        None for `root-positions`. `balance` α: a window's chance is divided by its content's
+        window count to the power α — 0 draws every window start alike, so a content is seen as
+        often as it was recorded (dataset-2's ten contents outnumber dataset-1's dash 100 to 1);
+        1 draws every content alike."""
         self.clips, self.window, self.rng, self.texts = clips, window, rng, texts
         names = skeleton["names"]
         self.lh, self.rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
@@ -155,7 +161,18 @@ class Windows:
             # a mirrored window's contact columns follow its joints
             self.contact_mirror = [contacts.index(self.mirror_map[j]) for j in contacts]
         lengths = np.array([max(len(c["positions"]) - window + 1, 1) for c in clips], float)
-        self.weights = lengths / lengths.sum()  # every window start equally likely
+        totals = {}
+        for c, n in zip(clips, lengths):
+            totals[c["content"]] = totals.get(c["content"], 0.0) + n
+        weights = lengths / np.array([totals[c["content"]] for c in clips]) ** balance
+        self.weights = weights / weights.sum()
+
+    def content_shares(self):
+        """{content: the chance that a drawn window is of it}."""
+        out = {}
+        for c, w in zip(self.clips, self.weights):
+            out[c["content"]] = out.get(c["content"], 0.0) + float(w)
+        return out
 
     def window_of(self, clip, start, mirrored):
         pos = clip["positions"][start:start + self.window]
@@ -386,7 +403,9 @@ def main(argv=None):
 
     data_rng = np.random.default_rng(a.seed)
     gen = torch.Generator().manual_seed(a.seed)
-    windows = Windows(train, a.window, BANDAI_21, data_rng, texts, contacts)
+    windows = Windows(train, a.window, BANDAI_21, data_rng, texts, contacts, a.balance)
+    shares = sorted(windows.content_shares().items(), key=lambda kv: kv[1])
+    print("contents drawn (rarest first): " + ", ".join(f"{k} {v:.1%}" for k, v in shares))
     step, best, elapsed_before = 0, float("inf"), 0.0
     last = os.path.join(a.out, "last.pt")
     if a.resume and os.path.exists(last):
