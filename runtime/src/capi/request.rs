@@ -5,7 +5,10 @@
 use super::context::{pcm_input_limit, Inputs};
 use super::mofusion_status::*;
 use super::{fail, Failure};
+use crate::io::resample::Polyphase;
+use crate::model::text_encoder::TextModel;
 use crate::{Condition, KnownMotion, Request};
+use mofusion_core::audio::{LogMel, MelConfig};
 use mofusion_core::{Conditioning, Method, Spacing};
 use std::ffi::{c_char, CStr};
 
@@ -160,142 +163,185 @@ impl Inputs {
     }
 
     /// The generator's request for `r`: its condition computed into (or borrowed by) these
-    /// buffers.
+    /// buffers, then what it knows of the motion.
     ///
     /// # Safety
     /// The pointers of `r` are NULL or valid for the lengths it states.
     pub unsafe fn request(&mut self, r: &mofusion_request) -> Result<Request<'_>, Failure> {
         let frames = self.frames(r)?;
-        let model = &*self.model;
-        let cfg = model.core_config();
-        let mut req = Request::new(frames);
-        req.seed = r.seed;
-        req.guidance = r.guidance;
-        req.method = Method::Ddim { steps: r.steps, eta: r.eta, spacing: Spacing::Trailing };
-        let kind = cfg.conditioning.kind;
+        let cfg = self.model.core_config();
+        let (kind, dim, joints) = (cfg.conditioning.kind, cfg.conditioning.input_dim, cfg.joints());
         let wants = |k: Conditioning, what: &str| -> Result<(), Failure> {
             if kind == k {
                 Ok(())
             } else {
-                fail(
-                    MOFUSION_ERROR_INVALID_ARGUMENT,
-                    format!("{what}: this model takes a condition of kind `{}`", kind.as_str()),
-                )
+                let why = format!("{what}: this model takes a condition of kind `{}`", kind.as_str());
+                fail(MOFUSION_ERROR_INVALID_ARGUMENT, why)
             }
         };
-        req.condition = match r.condition {
-            MOFUSION_CONDITION_NONE => match kind {
-                Conditioning::None => Condition::None,
-                // the null condition: zero features (one token stands for any number)
-                Conditioning::Text => {
-                    self.text_features.clear();
-                    self.text_features.resize(cfg.conditioning.input_dim, 0.0);
-                    Condition::Text { features: &self.text_features, tokens: 1, mask: None }
-                }
-                Conditioning::Audio => {
-                    return fail(
-                        MOFUSION_ERROR_INVALID_ARGUMENT,
-                        "this model is conditioned on music: give pcm or features",
-                    )
-                }
-            },
+        // each arm borrows the buffers it fills, so that the mask below can borrow its own
+        let condition = match r.condition {
+            MOFUSION_CONDITION_NONE => null_condition(kind, dim, &mut self.text_features)?,
             MOFUSION_CONDITION_PROMPT => {
                 wants(Conditioning::Text, "prompt")?;
-                let name = text_field(r.prompt, "prompt")?;
-                match model.prompt(name) {
+                match self.model.prompt(text_field(r.prompt, "prompt")?) {
                     Ok((features, tokens)) => Condition::Text { features, tokens, mask: None },
                     Err(e) => return fail(MOFUSION_ERROR_INVALID_ARGUMENT, e.to_string()),
                 }
             }
             MOFUSION_CONDITION_TEXT => {
                 wants(Conditioning::Text, "text")?;
-                let text = text_field(r.text, "text")?;
-                let Some(enc) = &self.text else {
-                    return fail(
-                        MOFUSION_ERROR_INVALID_ARGUMENT,
-                        "text: this context has no text encoder (mofusion_context_params.text_encoder)",
-                    );
-                };
-                if enc.core_config().width != cfg.conditioning.input_dim {
-                    return fail(
-                        MOFUSION_ERROR_INVALID_ARGUMENT,
-                        format!(
-                            "text: the encoder gives {} features per token, the model takes {}",
-                            enc.core_config().width,
-                            cfg.conditioning.input_dim
-                        ),
-                    );
-                }
-                let cx = mofusion_core::Scalar;
-                match enc.encode_text(&cx, text) {
-                    Ok((f, tokens, _)) => {
-                        self.text_features = f;
-                        Condition::Text { features: &self.text_features, tokens, mask: None }
-                    }
-                    Err(e) => return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("text: {e}")),
-                }
+                encoded_text(self.text.as_deref(), dim, text_field(r.text, "text")?, &mut self.text_features)?
             }
             MOFUSION_CONDITION_PCM => {
                 wants(Conditioning::Audio, "pcm")?;
                 let pcm = floats(r.pcm, r.pcm_len, "pcm")?;
                 let pcm = &pcm[..pcm.len().min(pcm_input_limit(frames, cfg.fps, self.pcm_rate))];
-                let a = cfg.audio;
-                let n = mofusion_core::audio::resampled_len(pcm.len(), self.pcm_rate, a.sample_rate);
-                self.pcm.clear();
-                self.pcm.resize(n, 0.0);
-                match &self.resampler {
-                    Some(r) => r.run(pcm, &mut self.pcm),
-                    None => self.pcm.copy_from_slice(pcm),
-                }
-                let Some(logmel) = self.logmel.as_mut() else {
-                    return fail(MOFUSION_ERROR_STATE, "this context has no music front end");
+                let music = Music {
+                    rate: self.pcm_rate,
+                    resampler: self.resampler.as_ref(),
+                    logmel: self.logmel.as_deref_mut(),
                 };
-                logmel.reset();
-                self.mel.clear();
-                let mel = &mut self.mel;
-                let mut keep = |f: &[f32]| mel.extend_from_slice(f);
-                if let Err(e) = logmel.push(&self.pcm, &mut keep) {
-                    return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("pcm: {e}"));
-                }
-                logmel.finish(&mut keep);
-                Condition::Audio { mel: &self.mel, tokens: self.mel.len() / a.n_mels }
+                music.log_mel(cfg.audio, pcm, &mut self.pcm, &mut self.mel)?
             }
-            MOFUSION_CONDITION_FEATURES => {
-                let dim = cfg.conditioning.input_dim;
-                if kind == Conditioning::None {
-                    return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "features: this model has no conditioning");
-                }
-                let Some(len) = r.feature_tokens.checked_mul(dim) else {
-                    return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "feature_tokens: too many");
-                };
-                let f = floats(r.features, len, "features")?;
-                match kind {
-                    Conditioning::Audio => Condition::Audio { mel: f, tokens: r.feature_tokens },
-                    _ => Condition::Text { features: f, tokens: r.feature_tokens, mask: None },
-                }
-            }
+            MOFUSION_CONDITION_FEATURES => given_features(kind, dim, r)?,
             other => {
                 return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("condition {other}: not a MOFUSION_CONDITION_*"))
             }
         };
-        if !r.known_positions.is_null() || !r.known_mask.is_null() {
-            if r.frames == 0 {
-                // the arrays' length follows from `frames`; from seconds it would be a guess
-                return fail(
-                    MOFUSION_ERROR_INVALID_ARGUMENT,
-                    "known_positions: set `frames` (the arrays are [frames, joints, 3] and [frames, joints])",
-                );
-            }
-            let joints = cfg.joints();
-            let positions = floats(r.known_positions, frames * joints * 3, "known_positions")?;
-            if r.known_mask.is_null() {
-                return fail(MOFUSION_ERROR_NULL_POINTER, "`known_mask` is NULL (known_positions is given)");
-            }
-            let mask = std::slice::from_raw_parts(r.known_mask, frames * joints);
-            self.mask.clear();
-            self.mask.extend(mask.iter().map(|&m| m != 0));
-            req.known = Some(KnownMotion { positions, mask: &self.mask });
-        }
+        let mut req = Request::new(frames);
+        req.seed = r.seed;
+        req.guidance = r.guidance;
+        req.method = Method::Ddim { steps: r.steps, eta: r.eta, spacing: Spacing::Trailing };
+        req.condition = condition;
+        req.known = known_motion(r, frames, joints, &mut self.mask)?;
         Ok(req)
     }
+}
+
+/// The null condition of a model of `kind`: zero features for a text model (one token stands
+/// for any number), none for an unconditioned one; a music model has no null request.
+fn null_condition(kind: Conditioning, dim: usize, buffer: &mut Vec<f32>) -> Result<Condition<'_>, Failure> {
+    match kind {
+        Conditioning::None => Ok(Condition::None),
+        Conditioning::Text => {
+            buffer.clear();
+            buffer.resize(dim, 0.0);
+            Ok(Condition::Text { features: buffer, tokens: 1, mask: None })
+        }
+        Conditioning::Audio => {
+            fail(MOFUSION_ERROR_INVALID_ARGUMENT, "this model is conditioned on music: give pcm or features")
+        }
+    }
+}
+
+/// `text` through the context's encoder, its features into `buffer`.
+fn encoded_text<'b>(
+    encoder: Option<&TextModel>,
+    dim: usize,
+    text: &str,
+    buffer: &'b mut Vec<f32>,
+) -> Result<Condition<'b>, Failure> {
+    let Some(enc) = encoder else {
+        return fail(
+            MOFUSION_ERROR_INVALID_ARGUMENT,
+            "text: this context has no text encoder (mofusion_context_params.text_encoder)",
+        );
+    };
+    let width = enc.core_config().width;
+    if width != dim {
+        let why = format!("text: the encoder gives {width} features per token, the model takes {dim}");
+        return fail(MOFUSION_ERROR_INVALID_ARGUMENT, why);
+    }
+    match enc.encode_text(&mofusion_core::Scalar, text) {
+        Ok((f, tokens, _)) => {
+            *buffer = f;
+            Ok(Condition::Text { features: buffer, tokens, mask: None })
+        }
+        Err(e) => fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("text: {e}")),
+    }
+}
+
+/// The context's music front end: PCM at `rate` → the model's rate → log-mel frames.
+struct Music<'a> {
+    rate: u32,
+    resampler: Option<&'a Polyphase>,
+    logmel: Option<&'a mut LogMel>,
+}
+
+impl Music<'_> {
+    /// `pcm` resampled into `resampled`, its log-mel frames into `mel`.
+    fn log_mel<'b>(
+        self,
+        audio: MelConfig,
+        pcm: &[f32],
+        resampled: &mut Vec<f32>,
+        mel: &'b mut Vec<f32>,
+    ) -> Result<Condition<'b>, Failure> {
+        let n = mofusion_core::audio::resampled_len(pcm.len(), self.rate, audio.sample_rate);
+        resampled.clear();
+        resampled.resize(n, 0.0);
+        match self.resampler {
+            Some(r) => r.run(pcm, resampled),
+            None => resampled.copy_from_slice(pcm),
+        }
+        let Some(logmel) = self.logmel else {
+            return fail(MOFUSION_ERROR_STATE, "this context has no music front end");
+        };
+        logmel.reset();
+        mel.clear();
+        let mut keep = |f: &[f32]| mel.extend_from_slice(f);
+        if let Err(e) = logmel.push(resampled, &mut keep) {
+            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("pcm: {e}"));
+        }
+        logmel.finish(&mut keep);
+        Ok(Condition::Audio { mel, tokens: mel.len() / audio.n_mels })
+    }
+}
+
+/// The caller's precomputed condition tokens (`features`, `feature_tokens × dim`), borrowed.
+///
+/// # Safety
+/// `r.features` NULL or valid for that many floats.
+unsafe fn given_features<'r>(kind: Conditioning, dim: usize, r: &mofusion_request) -> Result<Condition<'r>, Failure> {
+    if kind == Conditioning::None {
+        return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "features: this model has no conditioning");
+    }
+    let Some(len) = r.feature_tokens.checked_mul(dim) else {
+        return fail(MOFUSION_ERROR_INVALID_ARGUMENT, "feature_tokens: too many");
+    };
+    let f = floats(r.features, len, "features")?;
+    Ok(match kind {
+        Conditioning::Audio => Condition::Audio { mel: f, tokens: r.feature_tokens },
+        _ => Condition::Text { features: f, tokens: r.feature_tokens, mask: None },
+    })
+}
+
+/// The known positions and their mask (`[frames, joints]`, copied into `mask`), when given.
+///
+/// # Safety
+/// `r.known_positions` and `r.known_mask` NULL or valid for `frames × joints` entries.
+unsafe fn known_motion<'m>(
+    r: &mofusion_request,
+    frames: usize,
+    joints: usize,
+    mask: &'m mut Vec<bool>,
+) -> Result<Option<KnownMotion<'m>>, Failure> {
+    if r.known_positions.is_null() && r.known_mask.is_null() {
+        return Ok(None);
+    }
+    if r.frames == 0 {
+        // the arrays' length follows from `frames`; from seconds it would be a guess
+        return fail(
+            MOFUSION_ERROR_INVALID_ARGUMENT,
+            "known_positions: set `frames` (the arrays are [frames, joints, 3] and [frames, joints])",
+        );
+    }
+    let positions = floats(r.known_positions, frames * joints * 3, "known_positions")?;
+    if r.known_mask.is_null() {
+        return fail(MOFUSION_ERROR_NULL_POINTER, "`known_mask` is NULL (known_positions is given)");
+    }
+    mask.clear();
+    mask.extend(std::slice::from_raw_parts(r.known_mask, frames * joints).iter().map(|&m| m != 0));
+    Ok(Some(KnownMotion { positions, mask }))
 }
