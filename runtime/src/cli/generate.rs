@@ -168,22 +168,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         None => Threaded::global(),
     };
     let mut generator = Generator::new(&model, compute, options).map_err(|e| e.to_string())?;
-    let bvh = mofusion::io::motion::BvhOptions { translations: !a.bvh_rigid };
-    let write = |path: &std::path::Path, m: &mofusion::Motion| -> Result<(), Failure> {
-        for w in mofusion::io::motion::write(path, m, skeleton, bvh).map_err(Failure::Run)? {
-            if !a.quiet {
-                eprintln!("warning: {w}");
-            }
-        }
-        Ok(())
-    };
-    let start = Instant::now();
-    // K samples from seeds seed … seed + K − 1: one `.npy` of [K, frames, joints, 3], or
-    // NAME-i.ext for the other formats
-    let (mut all, mut all_contacts) = (Vec::new(), Vec::new());
-    let mut motion = None;
     let k = a.samples as usize;
-    let mut bar = super::progress::Bar::new(!a.quiet);
     let is_bvh = a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
     let robot = match &a.robot {
         Some(r) if k > 1 || is_bvh => {
@@ -193,24 +178,9 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         None => None,
     };
     let lock = a.foot_lock || ((is_bvh || robot.is_some()) && !a.no_foot_lock);
-    let mut keep = |i: usize, mut m: mofusion::Motion| -> Result<(), Failure> {
-        if a.rigid {
-            mofusion::generate::rigid_bones(&mut m, skeleton).map_err(Failure::Run)?;
-        }
-        if lock {
-            mofusion::generate::lock_feet(&mut m, skeleton).map_err(|e| Failure::Run(format!("foot lock: {e}")))?;
-        }
-        if k > 1 {
-            if is_npy(&a.output) {
-                all.extend_from_slice(&m.positions);
-                all_contacts.extend_from_slice(&m.contacts);
-            } else {
-                write(&numbered(&a.output, i), &m)?;
-            }
-        }
-        motion = Some(m);
-        Ok(())
-    };
+    let mut out = Samples { a: &a, skeleton, lock, k, all: Vec::new(), all_contacts: Vec::new(), last: None };
+    let start = Instant::now();
+    let mut bar = super::progress::Bar::new(!a.quiet);
     let lanes = compute.threads().min(k);
     if lanes > 1 {
         // samples side by side, one per thread, each on a one-thread generator: the same
@@ -218,7 +188,7 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
         let results = samples_in_parallel(&model, compute, options, &req, a.seed, k, lanes, &mut bar);
         for (i, m) in results.into_iter().enumerate() {
             let m = m.inspect_err(|_| bar.finish())?;
-            keep(i, m)?;
+            out.keep(i, m)?;
         }
     } else {
         for i in 0..k {
@@ -228,23 +198,88 @@ pub fn run(a: GenerateArgs) -> Result<String, Failure> {
                 bar.finish();
                 e.to_string()
             })?;
-            keep(i, m)?;
+            out.keep(i, m)?;
         }
     }
     bar.finish();
     let seconds = start.elapsed().as_secs_f64();
-    let motion = motion.expect("at least one sample");
-    if let Some((robot, mapping)) = &robot {
-        let line =
-            super::retarget::write_trajectory(robot, mapping, skeleton, &motion, a.rate, false, &a.output, None, None)?;
-        return Ok(format!("{}{line}", summary(&a, &motion, k, fps, seconds)));
+    let motion = out.finish(robot.as_ref())?;
+    Ok(format!("{}{}", summary(&a, &motion.0, k, fps, seconds), motion.1))
+}
+
+/// The motions of one `generate` call as they come, each made rigid and foot-locked as asked,
+/// then written: one file, NAME-i.ext for each sample, one `.npy` of all, or a robot trajectory.
+struct Samples<'a> {
+    a: &'a GenerateArgs,
+    skeleton: &'a mofusion::model::config::Skeleton,
+    lock: bool,
+    k: usize,
+    /// the samples' positions and contacts, for one `.npy` of [K, frames, joints, 3]
+    all: Vec<f32>,
+    all_contacts: Vec<f32>,
+    last: Option<mofusion::Motion>,
+}
+
+impl Samples<'_> {
+    fn write(&self, path: &std::path::Path, m: &mofusion::Motion) -> Result<(), Failure> {
+        let bvh = mofusion::io::motion::BvhOptions { translations: !self.a.bvh_rigid };
+        for w in mofusion::io::motion::write(path, m, self.skeleton, bvh).map_err(Failure::Run)? {
+            if !self.a.quiet {
+                eprintln!("warning: {w}");
+            }
+        }
+        Ok(())
     }
-    if k == 1 {
-        write(&a.output, &motion)?;
-    } else if is_npy(&a.output) {
-        write_samples(&a.output, &motion, k, &all, &all_contacts)?;
+
+    /// Sample `i` (seed + i).
+    fn keep(&mut self, i: usize, mut m: mofusion::Motion) -> Result<(), Failure> {
+        if self.a.rigid {
+            mofusion::generate::rigid_bones(&mut m, self.skeleton).map_err(Failure::Run)?;
+        }
+        if self.lock {
+            mofusion::generate::lock_feet(&mut m, self.skeleton)
+                .map_err(|e| Failure::Run(format!("foot lock: {e}")))?;
+        }
+        if self.k > 1 {
+            if is_npy(&self.a.output) {
+                self.all.extend_from_slice(&m.positions);
+                self.all_contacts.extend_from_slice(&m.contacts);
+            } else {
+                self.write(&numbered(&self.a.output, i), &m)?;
+            }
+        }
+        self.last = Some(m);
+        Ok(())
     }
-    Ok(summary(&a, &motion, k, fps, seconds))
+
+    /// What is left to write; the last motion, and the trajectory's line for a robot.
+    fn finish(
+        mut self,
+        robot: Option<&(mofusion::robot::Robot, mofusion::robot::Mapping)>,
+    ) -> Result<(mofusion::Motion, String), Failure> {
+        let motion = self.last.take().expect("at least one sample");
+        let a = self.a;
+        if let Some((robot, mapping)) = robot {
+            let line = super::retarget::write_trajectory(
+                robot,
+                mapping,
+                self.skeleton,
+                &motion,
+                a.rate,
+                false,
+                &a.output,
+                None,
+                None,
+            )?;
+            return Ok((motion, line));
+        }
+        if self.k == 1 {
+            self.write(&a.output, &motion)?;
+        } else if is_npy(&a.output) {
+            write_samples(&a.output, &motion, self.k, &self.all, &self.all_contacts)?;
+        }
+        Ok((motion, String::new()))
+    }
 }
 
 /// The request's condition: `--condition`'s array, the music's log-mel, a prompt of the bank,
