@@ -35,7 +35,7 @@ fn products(c: &mut Criterion) {
         for (wt, weight) in
             [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
         {
-            let b = WeightMat { weight, offset: 2, rs: taps, cs: k * taps };
+            let b = WeightMat::new(weight, 2, taps, k * taps);
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm/{wt}/{name}/{m}x{k}x{n}"), |bench| {
                 bench.iter(|| cx.gemm_weight(Product::new(m, k, n, MatRef::rows(&x, k), b, MatMut::rows(&mut out, n))))
@@ -48,7 +48,7 @@ fn products(c: &mut Criterion) {
         for (wt, weight) in
             [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
         {
-            let b = WeightMat { weight, offset: 2, rs: taps, cs: k * taps };
+            let b = WeightMat::new(weight, 2, taps, k * taps);
             let packed = Packed::new(isa, &b, k, n);
             let mut out = vec![0.0f32; m * n];
             c.bench_function(&format!("gemm-packed/{wt}/{}-{threads}/{m}x{k}x{n}", isa.name()), |bench| {
@@ -76,7 +76,8 @@ fn layers(c: &mut Criterion) {
         for (wt, weight) in
             [("f32", Weight::F32(&w32)), ("f16", Weight::F16(&w16)), ("int8", Weight::I8 { q: &q, scale: &scale })]
         {
-            let conv = Conv1d { weight, bias: &bias, input: ch, output: ch, kernel: taps, stride: 1, pad: 2 };
+            let conv =
+                Conv1d { weight, bias: &bias, input: ch, output: ch, kernel: taps, stride: 1, pad: 2, slot: None };
             let mut y = vec![0.0f32; frames * ch];
             c.bench_function(&format!("conv1d/{wt}/{name}/{frames}x{ch}x{ch}x{taps}"), |b| {
                 b.iter(|| conv.forward(cx, &x, frames, &mut y, false))

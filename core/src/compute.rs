@@ -51,12 +51,22 @@ impl<'a> MatMut<'a> {
 
 /// A weight matrix `B` (`k × n`) inside a weight tensor: element `(p, j)` is the stored value at
 /// `offset + p·rs + j·cs`, times `scale[j]` for int8 (column `j` is an output channel).
+/// `slot`: which of its model's matrices this is ([`crate::tensor::Numbered`]), for a backend
+/// that packed them at load; `None` for one that is not a numbered layer's.
 #[derive(Clone, Copy, Debug)]
 pub struct WeightMat<'a> {
     pub weight: Weight<'a>,
     pub offset: usize,
     pub rs: usize,
     pub cs: usize,
+    pub slot: Option<u32>,
+}
+
+impl<'a> WeightMat<'a> {
+    /// An unnumbered view.
+    pub fn new(weight: Weight<'a>, offset: usize, rs: usize, cs: usize) -> Self {
+        WeightMat { weight, offset, rs, cs, slot: None }
+    }
 }
 
 impl WeightMat<'_> {

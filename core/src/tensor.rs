@@ -63,6 +63,32 @@ pub trait WeightSource<'w> {
     /// (an int8 tensor with its per-output-channel scales). Fails with
     /// [`Error::MissingTensor`] or [`Error::TensorShape`] naming it otherwise.
     fn tensor(&mut self, name: &str, shape: &[usize], role: Role) -> Result<Weight<'w>, Error>;
+
+    /// The first of `count` consecutive slots for one layer's weight matrices (a Linear's one,
+    /// a convolution's one per tap), when this source numbers them ([`Numbered`]): a backend
+    /// keeps a packed copy of each matrix at its slot. `None` (the default): not numbered.
+    fn slots(&mut self, count: usize) -> Option<u32> {
+        let _ = count;
+        None
+    }
+}
+
+/// `src` with every weight matrix it hands out numbered in load order, from `next` on.
+pub struct Numbered<'s, S> {
+    pub src: &'s mut S,
+    pub next: u32,
+}
+
+impl<'w, S: WeightSource<'w>> WeightSource<'w> for Numbered<'_, S> {
+    fn tensor(&mut self, name: &str, shape: &[usize], role: Role) -> Result<Weight<'w>, Error> {
+        self.src.tensor(name, shape, role)
+    }
+
+    fn slots(&mut self, count: usize) -> Option<u32> {
+        let first = self.next;
+        self.next += count as u32;
+        Some(first)
+    }
 }
 
 /// A tensor that must be f32 (biases, norms, embeddings stay f32 in every weight type).

@@ -31,7 +31,7 @@ fn main() {
         let int8 = std::env::var("INT8").is_ok();
         let weight = if int8 { Weight::I8 { q: &q, scale: &scale } } else { Weight::F32(&w) };
         // in one arena, as a model's packs are (huge pages where the system gives them)
-        let list = vec![(WeightMat { weight, offset: 0, rs: n, cs: 1 }, k, n); copies];
+        let list = vec![(WeightMat::new(weight, 0, n, 1), k, n); copies];
         let packs: Vec<Packed> = Packed::all_in_arena(isa, &list);
         let a: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 97) as f32) * 0.01).collect();
         let mut c = vec![0.0f32; m * n];

@@ -38,7 +38,7 @@ fn main() {
     let isa = Isa::detect();
     let pool = Pool::new(2);
     let w: Vec<f32> = (0..c * c).map(|i| ((i * 7919 % 1000) as f32) * 1e-5 - 0.005).collect();
-    let list = vec![(WeightMat { weight: Weight::F32(&w), offset: 0, rs: c, cs: 1 }, c, c); layers];
+    let list = vec![(WeightMat::new(Weight::F32(&w), 0, c, 1), c, c); layers];
     let packs: Vec<Packed> = Packed::all_in_arena(isa, &list);
     let mut bufs = [vec![0.5f32; m * c], vec![0.5f32; m * c]];
     let ptrs = [Rows(bufs[0].as_mut_ptr()), Rows(bufs[1].as_mut_ptr())];

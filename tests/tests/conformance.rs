@@ -282,7 +282,7 @@ fn weight_products_of_every_type_match_the_scalar_reference() {
         for (name, cx) in backends() {
             for w in weights {
                 for accumulate in [false, true] {
-                    let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
+                    let b = WeightMat::new(w, 0, 1, k);
                     let run = |cx: &dyn Compute| {
                         let mut c = values(m * n, 9);
                         cx.gemm_weight(
@@ -342,7 +342,7 @@ fn a_product_with_a_bias_has_the_bits_of_the_product_then_the_bias() {
         for (name, cx) in backends() {
             for w in [Weight::F32(&w32), Weight::F16(&w16), Weight::I8 { q: &q, scale: &scale }] {
                 for accumulate in [false, true] {
-                    let b = WeightMat { weight: w, offset: 0, rs: 1, cs: k };
+                    let b = WeightMat::new(w, 0, 1, k);
                     let what = format!("{name}, {} weights, {m}×{k}×{n}, accumulate {accumulate}", w.dtype());
                     let mut want = values(m * n, 9);
                     let a = MatRef::rows(&x, k);
@@ -457,7 +457,7 @@ fn taps_case(rows: usize, k: usize, n: usize) {
                 Term {
                     m: hi - lo,
                     a: MatRef { data: &x, offset: (lo + tap) * k, rs: k, cs: 1 },
-                    b: WeightMat { weight: w, offset: tap, rs: taps, cs: k * taps },
+                    b: WeightMat::new(w, tap, taps, k * taps),
                     c_row0: lo,
                 }
             })

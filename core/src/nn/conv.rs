@@ -18,6 +18,8 @@ pub struct Conv1d<'w> {
     pub kernel: usize,
     pub stride: usize,
     pub pad: usize,
+    /// The slot of its first tap's matrix, the others after it ([`WeightMat::slot`]).
+    pub slot: Option<u32>,
 }
 
 impl<'w> Conv1d<'w> {
@@ -32,7 +34,18 @@ impl<'w> Conv1d<'w> {
     ) -> Result<Self, Error> {
         let weight = weight_tensor(src, &join(prefix, "weight"), &[output, input, kernel], 0)?;
         let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
-        Ok(Conv1d { weight, bias, input, output, kernel, stride, pad })
+        Ok(Conv1d { weight, bias, input, output, kernel, stride, pad, slot: src.slots(kernel) })
+    }
+
+    /// The `input × output` matrix of kernel tap `tap`.
+    pub fn matrix(&self, tap: usize) -> WeightMat<'w> {
+        let (i, k) = (self.input, self.kernel);
+        WeightMat { weight: self.weight, offset: tap, rs: k, cs: i * k, slot: self.slot.map(|s| s + tap as u32) }
+    }
+
+    /// Call `f(b, k, n)` for every tap's matrix.
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        (0..self.kernel).for_each(|tap| f(self.matrix(tap), self.input, self.output))
     }
 
     /// Output frames for `frames` input frames.
@@ -52,7 +65,7 @@ impl<'w> Conv1d<'w> {
         let none = Term {
             m: 0,
             a: MatRef { data: x, offset: 0, rs: 0, cs: 0 },
-            b: WeightMat { weight: self.weight, offset: 0, rs: 0, cs: 0 },
+            b: WeightMat::new(self.weight, 0, 0, 0),
             c_row0: 0,
         };
         let mut terms = [none; MAX_TERMS];
@@ -78,8 +91,7 @@ impl<'w> Conv1d<'w> {
                 count = 0;
             }
             let a = MatRef { data: x, offset: (lo * s + tap - p) * i, rs: s * i, cs: 1 };
-            let b = WeightMat { weight: self.weight, offset: tap, rs: k, cs: i * k };
-            terms[count] = Term { m: hi - lo + 1, a, b, c_row0: lo };
+            terms[count] = Term { m: hi - lo + 1, a, b: self.matrix(tap), c_row0: lo };
             count += 1;
         }
         sum(cx, &terms[..count], &mut biased, y);
@@ -96,6 +108,8 @@ pub struct ConvTranspose1d<'w> {
     pub kernel: usize,
     pub stride: usize,
     pub pad: usize,
+    /// The slot of its first tap's matrix, the others after it ([`WeightMat::slot`]).
+    pub slot: Option<u32>,
 }
 
 impl<'w> ConvTranspose1d<'w> {
@@ -111,7 +125,18 @@ impl<'w> ConvTranspose1d<'w> {
         // int8 scales follow the output channels, dimension 1 of a transposed kernel
         let weight = weight_tensor(src, &join(prefix, "weight"), &[input, output, kernel], 1)?;
         let bias = f32_tensor(src, &join(prefix, "bias"), &[output])?;
-        Ok(ConvTranspose1d { weight, bias, input, output, kernel, stride, pad })
+        Ok(ConvTranspose1d { weight, bias, input, output, kernel, stride, pad, slot: src.slots(kernel) })
+    }
+
+    /// The `input × output` matrix of kernel tap `tap`.
+    pub fn matrix(&self, tap: usize) -> WeightMat<'w> {
+        let (o, k) = (self.output, self.kernel);
+        WeightMat { weight: self.weight, offset: tap, rs: o * k, cs: k, slot: self.slot.map(|s| s + tap as u32) }
+    }
+
+    /// Call `f(b, k, n)` for every tap's matrix.
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        (0..self.kernel).for_each(|tap| f(self.matrix(tap), self.input, self.output))
     }
 
     /// Output frames for `frames` input frames: (frames − 1)·stride − 2·pad + kernel.
@@ -136,7 +161,7 @@ impl<'w> ConvTranspose1d<'w> {
                 continue;
             }
             let a = MatRef { data: x, offset: lo * i, rs: i, cs: 1 };
-            let b = WeightMat { weight: self.weight, offset: tap, rs: o * k, cs: k };
+            let b = self.matrix(tap);
             let c = MatMut { data: &mut *y, offset: (lo * s + tap - p) * o, rs: s * o, cs: 1 };
             cx.gemm_weight(Product::new(hi - lo + 1, i, o, a, b, c).accumulate(true));
         }
@@ -163,8 +188,16 @@ mod tests {
     #[test]
     fn strided_padded_conv_matches_torch() {
         let w: [f32; 12] = core::array::from_fn(|i| i as f32 / 10.0);
-        let conv =
-            Conv1d { weight: Weight::F32(&w), bias: &[1.0, -1.0], input: 2, output: 2, kernel: 3, stride: 2, pad: 1 };
+        let conv = Conv1d {
+            weight: Weight::F32(&w),
+            bias: &[1.0, -1.0],
+            input: 2,
+            output: 2,
+            kernel: 3,
+            stride: 2,
+            pad: 1,
+            slot: None,
+        };
         let mut y = [0.0f32; 6];
         conv.forward(&Scalar, &x_rows(), 5, &mut y, false);
         let want = [6.2, 11.4, 10.4, 24.6, 7.4, 19.8];
@@ -184,6 +217,7 @@ mod tests {
             kernel: 3,
             stride: 2,
             pad: 1,
+            slot: None,
         };
         assert_eq!(conv.output_frames(5), 9);
         let mut y = [0.0f32; 18];

@@ -1,6 +1,7 @@
 //! The convolutional blocks of the temporal U-Net: `Conv1dBlock` and `ResBlock`.
 
 use crate::compute::Compute;
+use crate::compute::WeightMat;
 use crate::error::join;
 use crate::error::Error;
 use crate::nn::{for_rows, Activation, Conv1d, GroupNorm, Linear};
@@ -26,6 +27,11 @@ impl<'w> Conv1dBlock<'w> {
         let conv = Conv1d::load(src, &join(prefix, "block.0"), input, output, kernel, 1, kernel / 2)?;
         let norm = GroupNorm::load(src, &join(prefix, "block.1"), groups, output, eps)?;
         Ok(Conv1dBlock { conv, norm })
+    }
+
+    /// Call `f(b, k, n)` for every weight matrix, as [`crate::UNet::matrices`].
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        self.conv.matrices(f)
     }
 
     /// `x` `[frames, input]` → `y` `[frames, output]`, plus `add` `[output]` on every row
@@ -79,6 +85,16 @@ impl<'w> ResBlock<'w> {
             None
         };
         Ok(ResBlock { block0, block1, time, residual, input, output })
+    }
+
+    /// Call `f(b, k, n)` for every weight matrix, as [`crate::UNet::matrices`].
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        self.block0.matrices(f);
+        self.block1.matrices(f);
+        self.time.matrices(f);
+        if let Some(conv) = &self.residual {
+            conv.matrices(f);
+        }
     }
 
     /// Scratch floats [`ResBlock::forward`] needs (its hidden `h`) for `frames` frames.

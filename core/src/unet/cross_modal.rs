@@ -1,6 +1,7 @@
 //! The cross-modal transformer block that follows every ResBlock (paper §3.3).
 
 use crate::compute::Compute;
+use crate::compute::WeightMat;
 use crate::error::join;
 use crate::error::Error;
 use crate::nn::{attend, attention_scratch, for_rows, Activation, LayerNorm, Linear};
@@ -102,6 +103,13 @@ impl<'w> CrossModalBlock<'w> {
             width,
             heads,
         })
+    }
+
+    /// Call `f(b, k, n)` for every weight matrix, as [`crate::UNet::matrices`].
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        for l in [&self.to_q, &self.to_k, &self.to_v, &self.to_out, &self.ff0, &self.ff2] {
+            l.matrices(f);
+        }
     }
 
     /// Update `x` `[frames, width]` in place.

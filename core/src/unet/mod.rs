@@ -6,10 +6,11 @@ pub mod cross_modal;
 mod forward;
 pub mod layout;
 
+use crate::compute::WeightMat;
 use crate::config::{Conditioning, Config, MAX_LEVELS};
 use crate::error::{join, Error, Name};
 use crate::nn::{Conv1d, ConvTranspose1d, Linear};
-use crate::tensor::{Role, SpecRecorder, WeightSource};
+use crate::tensor::{Numbered, Role, SpecRecorder, WeightSource};
 use blocks::{BlockShape, Conv1dBlock, ResBlock};
 use cross_modal::CrossModalBlock;
 use layout::{stages, Stage, StageKind, MAX_STAGES};
@@ -93,13 +94,27 @@ impl<'w> Level<'w> {
         };
         Ok(Level { res0, attn0, res1, attn1, resample })
     }
+
+    fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        self.res0.matrices(f);
+        self.attn0.matrices(f);
+        self.res1.matrices(f);
+        self.attn1.matrices(f);
+        match &self.resample {
+            Resample::None => {}
+            Resample::Down(conv) => conv.matrices(f),
+            Resample::Up(conv) => conv.matrices(f),
+        }
+    }
 }
 
 impl<'w> UNet<'w> {
     /// Take every tensor the config implies from `src`, checking each shape. The first
-    /// missing or mis-shaped tensor is the error.
+    /// missing or mis-shaped tensor is the error. Its weight matrices are numbered 0, 1, … in
+    /// load order ([`WeightMat::slot`]).
     pub fn load(config: &Config, src: &mut impl WeightSource<'w>) -> Result<Self, Error> {
         config.validate()?;
+        let src = &mut Numbered { src, next: 0 };
         let cfg = config;
         let dim = cfg.dim;
         let shape = BlockShape { kernel: cfg.kernel, groups: cfg.groups, eps: cfg.norm_eps, temb: dim };
@@ -165,6 +180,27 @@ impl<'w> UNet<'w> {
             StageKind::Up => ([&self.ups[s.index].attn0, &self.ups[s.index].attn1], 2),
             StageKind::Mid => ([&self.mid_attn, &self.mid_attn], 1),
         }
+    }
+
+    /// Call `f(b, k, n)` for every `k × n` weight matrix its products multiply by (each Linear's,
+    /// each tap of each convolution), each numbered ([`WeightMat::slot`]): what a backend
+    /// packs at load.
+    pub fn matrices(&self, f: &mut dyn FnMut(WeightMat<'w>, usize, usize)) {
+        self.time1.matrices(f);
+        self.time2.matrices(f);
+        if let Some(c) = &self.context {
+            c.first.matrices(f);
+            if let Some(second) = &c.second {
+                second.matrices(f);
+            }
+        }
+        self.downs.iter().for_each(|l| l.matrices(f));
+        self.mid_block1.matrices(f);
+        self.mid_attn.matrices(f);
+        self.mid_block2.matrices(f);
+        self.ups.iter().for_each(|l| l.matrices(f));
+        self.final_block.matrices(f);
+        self.final_conv.matrices(f);
     }
 
     /// Call `visit(name, shape, role)` for every tensor the config implies, in load order.

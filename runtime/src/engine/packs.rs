@@ -2,21 +2,19 @@
 //! backend that uses them ([`Prepared`]): the denoiser's products then read B in place
 //! instead of gathering it from PyTorch's layout at every call.
 //!
-//! Which matrices a model multiplies by (every Linear, every tap of every convolution) is
-//! learnt by one forward pass through a [`Compute`] that records them and computes nothing.
+//! The U-Net numbers its weight matrices as it loads them (every Linear, every tap of every
+//! convolution: [`WeightMat::slot`]) and lists them ([`UNet::matrices`]); a pack sits at its
+//! matrix's slot, so a product finds it by index.
 
 use crate::engine::gemm::{self, Isa, Packed};
 use crate::engine::threaded::Threaded;
 use mofusion_core::compute::WeightMat;
-use mofusion_core::plan::Workspace;
-use mofusion_core::{Compute, Conditioning, Config, Context, MatRef, NoProbe, Plan, Product, Scalar, Taps, UNet};
-use std::collections::{HashMap, HashSet};
-use std::sync::Mutex;
+use mofusion_core::{Compute, MatRef, Product, Taps, UNet, Weight};
 
-/// A weight matrix as the layers address it: the stored tensor's first element, the view's
-/// offset and strides, and its `k × n`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-struct Key {
+/// Where a matrix's elements start, and its view: a pack is used only for the very matrix it
+/// was made from (a slot of another model's U-Net would find a view that differs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct View {
     ptr: usize,
     offset: usize,
     rs: usize,
@@ -25,140 +23,62 @@ struct Key {
     n: usize,
 }
 
-impl Key {
-    fn of(b: &WeightMat, k: usize, n: usize) -> Key {
+impl View {
+    fn of(b: &WeightMat, k: usize, n: usize) -> View {
         let ptr = match b.weight {
-            mofusion_core::Weight::F32(d) => d.as_ptr() as usize,
-            mofusion_core::Weight::F16(d) => d.as_ptr() as usize,
-            mofusion_core::Weight::I8 { q, .. } => q.as_ptr() as usize,
+            Weight::F32(d) => d.as_ptr() as usize,
+            Weight::F16(d) => d.as_ptr() as usize,
+            Weight::I8 { q, .. } => q.as_ptr() as usize,
         };
-        Key { ptr, offset: b.offset, rs: b.rs, cs: b.cs, k, n }
+        View { ptr, offset: b.offset, rs: b.rs, cs: b.cs, k, n }
     }
 }
 
-/// A [`Key`]'s hash: each word folded in by a rotation, an exclusive or and a multiply. std's
-/// SipHash is keyed against hostile input, which a model's own addresses are not, and its
-/// cost was most of the lookup every product makes on the calling thread (a serial part of
-/// a threaded step).
-#[derive(Default)]
-struct KeyHasher(u64);
-
-impl std::hash::Hasher for KeyHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        bytes.iter().for_each(|&b| self.write_u64(b as u64));
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn write_usize(&mut self, v: usize) {
-        self.write_u64(v as u64);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-type KeyMap = HashMap<Key, Packed, std::hash::BuildHasherDefault<KeyHasher>>;
-
-/// Every weight matrix of one model, packed for one instruction set.
+/// Every weight matrix of one model, packed for one instruction set, at its slot.
 #[derive(Debug, Default)]
 pub struct Packs {
     isa: Option<Isa>,
-    map: KeyMap,
+    slots: Vec<Option<(View, Packed)>>,
 }
 
 impl Packs {
-    /// The matrices `unet` multiplies by, packed for `isa`, their
-    /// elements in one block of huge pages ([`Packed::all_in_arena`]). `owns` tells a
-    /// model's own tensors by address (a product by anything else is not a weight).
-    pub fn new(unet: &UNet, cfg: &Config, owns: &dyn Fn(usize) -> bool, isa: Isa) -> Packs {
-        // each matrix once (a layer may be recorded more than once), all in one arena
-        let mut seen = HashSet::new();
-        let mut list = used_weights(unet, cfg, probe_frames(cfg), owns);
-        list.retain(|(b, k, n)| seen.insert(Key::of(b, *k, *n)));
-        let packed = Packed::all_in_arena(isa, &list);
-        let map = list.iter().zip(packed).map(|((b, k, n), p)| (Key::of(b, *k, *n), p)).collect();
-        Packs { isa: Some(isa), map }
+    /// The matrices `unet` multiplies by, packed for `isa`, their elements in one block of
+    /// huge pages ([`Packed::all_in_arena`]).
+    pub fn new(unet: &UNet, isa: Isa) -> Packs {
+        let mut list = Vec::new();
+        unet.matrices(&mut |b, k, n| list.push((b, k, n)));
+        let count = list.iter().filter_map(|(b, _, _)| b.slot).max().map_or(0, |s| s as usize + 1);
+        let mut slots: Vec<Option<(View, Packed)>> = (0..count).map(|_| None).collect();
+        for ((b, k, n), p) in list.iter().zip(Packed::all_in_arena(isa, &list)) {
+            if let Some(s) = b.slot {
+                slots[s as usize] = Some((View::of(b, *k, *n), p));
+            }
+        }
+        Packs { isa: Some(isa), slots }
     }
 
     /// Matrices packed.
     pub fn len(&self) -> usize {
-        self.map.len()
+        self.slots.iter().flatten().count()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.map.is_empty()
+        self.len() == 0
     }
 
     /// Bytes the packed copies take.
     pub fn bytes(&self) -> usize {
-        gemm::packed_bytes(self.map.values())
+        gemm::packed_bytes(self.slots.iter().flatten().map(|(_, p)| p))
     }
 
+    /// The pack of `b` (`k × n`) for `isa`, if it is one of these.
     fn get(&self, isa: Isa, b: &WeightMat, k: usize, n: usize) -> Option<&Packed> {
         if self.isa != Some(isa) {
             return None;
         }
-        self.map.get(&Key::of(b, k, n))
+        let (view, packed) = self.slots.get(b.slot? as usize)?.as_ref()?;
+        (*view == View::of(b, k, n)).then_some(packed)
     }
-}
-
-/// Records the weight products of a forward pass and computes nothing (its outputs are
-/// whatever the buffers held: only the list is used).
-struct Recorder<'w> {
-    seen: Mutex<Vec<(WeightMat<'w>, usize, usize)>>,
-}
-
-impl Compute for Recorder<'_> {
-    fn gemm(&self, _p: Product<MatRef>) {}
-
-    fn gemm_weight(&self, p: Product) {
-        let (b, k, n) = (p.b, p.k, p.n);
-        // SAFETY: only the lifetime changes: every B a layer of this model passes is a view of
-        // the model's own tensors, which outlive the recorder (`used_weights` borrows `model`)
-        let b: WeightMat<'static> = unsafe { core::mem::transmute::<WeightMat<'_>, WeightMat<'static>>(b) };
-        self.seen.lock().unwrap_or_else(|e| e.into_inner()).push((b, k, n));
-    }
-
-    fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
-        Scalar.for_each_chunk(data, chunk, f);
-    }
-}
-
-/// The frames of the call [`Packs::new`] records: `frame_multiple × (kernel + 1)` has more
-/// frames than taps at every level, so it multiplies by every tap of every convolution, as a
-/// whole window does (a shorter call skips the taps that see only padding), and loading costs
-/// the same whatever the model's window.
-fn probe_frames(cfg: &Config) -> usize {
-    cfg.frame_multiple() * (cfg.kernel + 1)
-}
-
-/// The weight matrices of one `frames`-long denoiser call (with its context and, for a
-/// conditioned model, the null context), each with its `k × n`.
-fn used_weights<'w>(
-    unet: &UNet<'w>,
-    cfg: &Config,
-    frames: usize,
-    owns: &dyn Fn(usize) -> bool,
-) -> Vec<(WeightMat<'w>, usize, usize)> {
-    let tokens = cfg.tokens_for(frames).max(1);
-    let Ok(plan) = Plan::sampling(cfg, frames, tokens, true) else { return Vec::new() };
-    let mut buf = vec![0.0f32; plan.floats];
-    let Ok(mut ws) = Workspace::new(plan, &mut buf) else { return Vec::new() };
-    let rec = Recorder { seen: Mutex::new(Vec::new()) };
-    if cfg.conditioning.kind != Conditioning::None {
-        let features = vec![0.0f32; tokens * cfg.conditioning.input_dim];
-        let ctx = Context { features: &features, tokens, mask: None };
-        let _ = unet.set_context(&rec, &mut ws, Some(ctx), &mut NoProbe);
-        let _ = unet.set_null_context(&rec, &mut ws, tokens, None);
-    }
-    let x = vec![0.0f32; frames * cfg.channels];
-    let mut out = vec![0.0f32; frames * cfg.channels];
-    let _ = unet.denoise(&rec, &mut ws, &x, frames, 0, &mut out, &mut NoProbe);
-    let seen = rec.seen.into_inner().unwrap_or_else(|e| e.into_inner());
-    // the model's own tensors only (a product by an activation, were a layer to make one,
-    // is not a weight and would dangle once `buf` is gone)
-    seen.into_iter().filter(|(b, _, _)| owns(Key::of(b, 0, 0).ptr)).collect()
 }
 
 /// [`Threaded`] with one model's packed weights: products by a packed matrix read it in
@@ -218,50 +138,71 @@ impl Compute for Prepared<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::hash::BuildHasher;
+    use mofusion_core::plan::Workspace;
+    use mofusion_core::{Conditioning, Context, NoProbe, Plan, Scalar};
+    use std::sync::Mutex;
 
-    /// The short call records the weights a whole window multiplies by, for each committed
-    /// tiny model (a call of `frame_multiple` frames once missed a third of them).
+    /// Looks up every weight product of a forward pass in `packs` (the bits are the scalar
+    /// reference's: only the look-ups are used).
+    struct Lookups<'p> {
+        packs: &'p Packs,
+        isa: Isa,
+        /// (found, missed)
+        seen: Mutex<(usize, usize)>,
+    }
+
+    impl Compute for Lookups<'_> {
+        fn gemm(&self, p: Product<MatRef>) {
+            Scalar.gemm(p)
+        }
+        fn gemm_weight(&self, p: Product) {
+            let found = self.packs.get(self.isa, &p.b, p.k, p.n).is_some();
+            let mut seen = self.seen.lock().unwrap();
+            if found {
+                seen.0 += 1
+            } else {
+                seen.1 += 1
+            }
+            drop(seen);
+            Scalar.gemm_weight(p)
+        }
+        fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
+            Scalar.for_each_chunk(data, chunk, f)
+        }
+    }
+
+    /// Every weight product of a whole window (context, null context, denoiser) finds its
+    /// pack, for each committed tiny model, and every tap of a window is packed.
     #[test]
-    fn the_probe_call_records_every_weight_of_a_window() {
+    fn every_weight_product_of_a_window_finds_its_pack() {
         for kind in ["none", "audio", "text"] {
             let path = format!("{}/../tests/data/reference/tiny-{kind}.safetensors", env!("CARGO_MANIFEST_DIR"));
             let model = crate::Model::load(path).unwrap();
             let (unet, cfg) = (model.unet().unwrap(), model.core_config());
-            let keys = |frames| -> HashSet<Key> {
-                used_weights(&unet, cfg, frames, &|_| true).iter().map(|(b, k, n)| Key::of(b, *k, *n)).collect()
-            };
-            let window = model.config.file.window_frames;
-            assert_eq!(keys(probe_frames(cfg)), keys(window), "tiny-{kind}");
-            assert_ne!(keys(cfg.frame_multiple()), keys(window), "tiny-{kind}: the shortest call sees every tap");
-        }
-    }
-
-    #[test]
-    fn every_word_of_a_key_reaches_its_hash() {
-        // a layer's matrix and its neighbours: each field moved by one, and the taps of one
-        // convolution (offset 0..5, the same tensor), must not share a hash with it
-        let base = Key { ptr: 0x7f3a_1c40_2000, offset: 0, rs: 5, cs: 1280, k: 256, n: 256 };
-        let mut keys = vec![base];
-        for f in 0..6 {
-            for d in [1usize, 4, 1 << 20] {
-                let mut k = base;
-                let field = match f {
-                    0 => &mut k.ptr,
-                    1 => &mut k.offset,
-                    2 => &mut k.rs,
-                    3 => &mut k.cs,
-                    4 => &mut k.k,
-                    _ => &mut k.n,
-                };
-                *field = field.wrapping_add(d);
-                keys.push(k);
+            let isa = Isa::detect();
+            let packs = Packs::new(&unet, isa);
+            let cx = Lookups { packs: &packs, isa, seen: Mutex::new((0, 0)) };
+            let frames = model.config.file.window_frames;
+            let tokens = cfg.tokens_for(frames).max(1);
+            let plan = Plan::sampling(cfg, frames, tokens, true).unwrap();
+            let mut buf = vec![0.0f32; plan.floats];
+            let mut ws = Workspace::new(plan, &mut buf).unwrap();
+            if cfg.conditioning.kind != Conditioning::None {
+                let features = vec![0.1f32; tokens * cfg.conditioning.input_dim];
+                let ctx = Context { features: &features, tokens, mask: None };
+                unet.set_context(&cx, &mut ws, Some(ctx), &mut NoProbe).unwrap();
+                unet.set_null_context(&cx, &mut ws, tokens, None).unwrap();
             }
+            let x = vec![0.1f32; frames * cfg.channels];
+            let mut out = vec![0.0f32; frames * cfg.channels];
+            unet.denoise(&cx, &mut ws, &x, frames, 0, &mut out, &mut NoProbe).unwrap();
+            let (found, missed) = *cx.seen.lock().unwrap();
+            assert_eq!(missed, 0, "tiny-{kind}: {missed} weight products found no pack ({found} did)");
+            assert!(found >= packs.len(), "tiny-{kind}: {found} products for {} packs", packs.len());
+            // and a matrix of another view (the next tap's offset) is not taken for it
+            let b = unet.final_conv.matrix(0);
+            let moved = WeightMat { offset: b.offset + 1, ..b };
+            assert!(packs.get(isa, &moved, cfg.dim, cfg.channels).is_none(), "tiny-{kind}");
         }
-        let hasher = std::hash::BuildHasherDefault::<KeyHasher>::default();
-        let mut hashes: Vec<u64> = keys.iter().map(|k| hasher.hash_one(k)).collect();
-        hashes.sort_unstable();
-        hashes.dedup();
-        assert_eq!(hashes.len(), keys.len(), "keys that differ in one word share a hash");
     }
 }

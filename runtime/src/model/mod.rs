@@ -192,8 +192,7 @@ impl Model {
     pub fn packs(&self) -> &Packs {
         self.packs.get_or_init(|| {
             let Ok(unet) = self.unet() else { return Packs::default() };
-            let owns = |ptr| self.store.holds(ptr);
-            Packs::new(&unet, self.core_config(), &owns, Isa::detect())
+            Packs::new(&unet, Isa::detect())
         })
     }
 

@@ -139,14 +139,6 @@ fn read_entries(
 }
 
 impl TensorStore {
-    /// Whether `ptr` points inside one of the store's buffers (a view of its tensors).
-    pub fn holds(&self, ptr: usize) -> bool {
-        let inside = |start: usize, bytes: usize| ptr >= start && ptr < start + bytes;
-        inside(self.f32s.as_ptr() as usize, 4 * self.f32s.len())
-            || inside(self.f16s.as_ptr() as usize, 2 * self.f16s.len())
-            || inside(self.i8s.as_ptr() as usize, self.i8s.len())
-    }
-
     /// Parse a safetensors file's bytes with the core's reader (`mofusion_core::file`, the
     /// one parser of model files) and copy its F32, F16 and I8 tensors into aligned,
     /// native-endian buffers (so any file loads, aligned or not); other types are refused.

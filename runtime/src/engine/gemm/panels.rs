@@ -273,7 +273,7 @@ mod tests {
         let h: Vec<f16> = f.iter().map(|&v| f16::from_f32(v)).collect();
         let q: Vec<i8> = (0..300 * 37).map(|i| (i * 7 % 255) as i8).collect();
         let scale: Vec<f32> = (0..300).map(|i| 1.0 + i as f32).collect();
-        let row = |weight, rs, cs| WeightMat { weight, offset: 0, rs, cs };
+        let row = |weight, rs, cs| WeightMat::new(weight, 0, rs, cs);
         let list = [
             (row(Weight::F32(&f), 37, 1), 300, 37),
             (row(Weight::I8 { q: &q, scale: &scale }, 1, 37), 37, 299),
