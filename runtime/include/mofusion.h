@@ -190,6 +190,10 @@ typedef struct mofusion_request {
   // Which joints of which frames `known_positions` fixes, `[frames, joints]`, nonzero =
   // known (with `known_positions`).
   const uint8_t *known_mask;
+  // Give every bone the model skeleton's rest length, keeping its direction, in each frame
+  // written (the model predicts joints one by one, so its bones stretch by millimetres to
+  // centimetres; `mofusion generate --rigid`). Needs a model file with rest offsets.
+  bool rigid;
 } mofusion_request;
 
 // One of a robot's moving joints (`mofusion_robot_get_joint`).
@@ -346,7 +350,7 @@ enum mofusion_status mofusion_text_encoder_load(const char *path, struct mofusio
 // `encoder` is NULL or came from `mofusion_text_encoder_load` and is not used afterwards.
 void mofusion_text_encoder_free(struct mofusion_text_encoder *encoder);
 
-// Seed 0, 5 s, DDIM-20 with η 0, no guidance, no condition, nothing known.
+// Seed 0, 5 s, DDIM-20 with η 0, no guidance, no condition, nothing known, bones as made.
 struct mofusion_request mofusion_default_request(void);
 
 // [`mofusion_default_request`] with the sampler `model` recommends (its file's `sampler`:

@@ -234,6 +234,48 @@ int main(int argc, char **argv) {
     EXPECT(memcmp(a, b, 150 * per_frame * sizeof(float)) == 0, "the stream's frames differ from the whole motion's");
     EXPECT_STATUS(mofusion_stream_next(ctx, b, cap, &c), MOFUSION_ERROR_STATE, "no stream under way");
 
+    /* rigid: every bone at its rest length, in the whole motion and in a stream's chunks
+       (the same frames), still without allocating */
+    {
+        mofusion_request rr = r;
+        rr.rigid = true;
+        float *rest = malloc(info.joints * sizeof(float));
+        int *parent = malloc(info.joints * sizeof(int));
+        for (unsigned j = 0; j < info.joints; j++) {
+            OK(mofusion_model_joint(text, j, &joint));
+            parent[j] = joint.parent;
+            rest[j] = (float)sqrt(joint.rest_offset[0] * joint.rest_offset[0] + joint.rest_offset[1] * joint.rest_offset[1] +
+                                  joint.rest_offset[2] * joint.rest_offset[2]);
+        }
+        COUNT("mofusion_generate (rigid)", mofusion_generate(ctx, &rr, b, cap, &frames));
+        double worst = 0, made = 0;
+        for (size_t t = 0; t < 150; t++) {
+            for (unsigned j = 0; j < info.joints; j++) {
+                if (parent[j] < 0) continue;
+                const float *p = b + t * per_frame + 3 * j, *q = b + t * per_frame + 3 * parent[j];
+                const float *pa = a + t * per_frame + 3 * j, *qa = a + t * per_frame + 3 * parent[j];
+                double l = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+                double la = sqrt((pa[0] - qa[0]) * (pa[0] - qa[0]) + (pa[1] - qa[1]) * (pa[1] - qa[1]) +
+                                 (pa[2] - qa[2]) * (pa[2] - qa[2]));
+                worst = fmax(worst, fabs(l - rest[j]));
+                made = fmax(made, fabs(la - rest[j]));
+            }
+        }
+        EXPECT(worst < 1e-5 && made > 1e-3, "rigid: bones %.2g m from their rest length (%.2g without)", worst, made);
+        float *s = malloc(cap * sizeof(float));
+        OK(mofusion_stream_begin(ctx, &rr));
+        got = 0;
+        for (;;) {
+            COUNT("mofusion_stream_next (rigid)", mofusion_stream_next(ctx, s + got * per_frame, cap - got * per_frame, &c));
+            if (c.frames == 0) break;
+            got += c.frames;
+        }
+        EXPECT(got == 150 && memcmp(s, b, 150 * per_frame * sizeof(float)) == 0, "a rigid stream differs from the rigid motion");
+        free(s);
+        free(rest);
+        free(parent);
+    }
+
     /* steering: a refused begin or change leaves the stream running, bit for bit; a change
        to another prompt goes on from the frames already made; mofusion_stream_end ends it */
     OK(mofusion_stream_begin(ctx, &r));

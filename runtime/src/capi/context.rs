@@ -97,6 +97,8 @@ impl Inputs {
 pub(crate) struct Active {
     pub state: StreamState,
     pub request: Request<'static>,
+    /// `mofusion_request::rigid` of its begin
+    pub rigid: bool,
 }
 
 /// Everything one generation needs (opaque); one per thread.

@@ -63,9 +63,13 @@ pub struct mofusion_request {
     /// Which joints of which frames `known_positions` fixes, `[frames, joints]`, nonzero =
     /// known (with `known_positions`).
     pub known_mask: *const u8,
+    /// Give every bone the model skeleton's rest length, keeping its direction, in each frame
+    /// written (the model predicts joints one by one, so its bones stretch by millimetres to
+    /// centimetres; `mofusion generate --rigid`). Needs a model file with rest offsets.
+    pub rigid: bool,
 }
 
-/// Seed 0, 5 s, DDIM-20 with η 0, no guidance, no condition, nothing known.
+/// Seed 0, 5 s, DDIM-20 with η 0, no guidance, no condition, nothing known, bones as made.
 #[no_mangle]
 pub extern "C" fn mofusion_default_request() -> mofusion_request {
     mofusion_request {
@@ -84,6 +88,7 @@ pub extern "C" fn mofusion_default_request() -> mofusion_request {
         feature_tokens: 0,
         known_positions: std::ptr::null(),
         known_mask: std::ptr::null(),
+        rigid: false,
     }
 }
 
@@ -135,6 +140,26 @@ unsafe fn floats<'a>(p: *const f32, len: usize, what: &str) -> Result<&'a [f32],
 }
 
 impl Inputs {
+    /// Refuses `rigid` for a model file without rest offsets (before anything is generated).
+    pub fn check_rigid(&self, r: &mofusion_request) -> Result<(), Failure> {
+        let sk = &self.model.config.file.skeleton;
+        if r.rigid && sk.offsets.len() != sk.parents.len() {
+            return fail(
+                MOFUSION_ERROR_INVALID_ARGUMENT,
+                "rigid: this model file has no rest offsets (re-export it to store them)",
+            );
+        }
+        Ok(())
+    }
+
+    /// `positions` (`[frames, joints, 3]`) with every bone at the skeleton's rest length
+    /// ([`Inputs::check_rigid`] passed).
+    pub fn make_rigid(&self, positions: &mut [f32]) -> Result<(), Failure> {
+        let sk = &self.model.config.file.skeleton;
+        mofusion_core::motion::rigid_bones(positions, sk.parents.len(), &sk.parents, &sk.offsets)
+            .or_else(|e| fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("rigid: {e}")))
+    }
+
     /// The frames `r` asks for, within the context's plan.
     pub fn frames(&self, r: &mofusion_request) -> Result<usize, Failure> {
         let fps = self.model.core_config().fps;

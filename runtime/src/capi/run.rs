@@ -67,8 +67,12 @@ pub unsafe extern "C" fn mofusion_generate(
         let joints = ctx.inputs.model.core_config().joints();
         let need = frames * joints * 3;
         let out = out_buffer(out, out_len, frames, joints)?;
+        ctx.inputs.check_rigid(r)?;
         let req = ctx.inputs.request(r)?;
         ctx.generator.generate_into(&req, &mut out[..need], &mut |_| {}).map_err(failure)?;
+        if r.rigid {
+            ctx.inputs.make_rigid(&mut out[..need])?;
+        }
         if let Some(f) = frames_out.as_mut() {
             *f = frames;
         }
@@ -108,6 +112,7 @@ pub unsafe extern "C" fn mofusion_stream_begin(
         let r = non_null(request, "request")?;
         // a stream under way reads the condition buffers: the new request's go into fresh
         // ones, and the old come back if it is refused (see `mofusion_stream_change`)
+        ctx.inputs.check_rigid(r)?;
         let saved = ctx.stream.is_some().then(|| ctx.inputs.take_condition_buffers());
         let begun = match ctx.inputs.request(r) {
             // `begin` refuses before it touches anything a running stream reads
@@ -125,7 +130,7 @@ pub unsafe extern "C" fn mofusion_stream_begin(
         };
         match begun {
             Ok((state, request)) => {
-                ctx.stream = Some(Active { state, request });
+                ctx.stream = Some(Active { state, request, rigid: r.rigid });
                 Ok(())
             }
             Err(e) => {
@@ -168,6 +173,10 @@ pub unsafe extern "C" fn mofusion_stream_next(
             // a buffer too small is found before the window runs: the stream waits for a larger one
             Err(e @ GenerateError::Request { field: "out", .. }) => Err(failure(e)),
             Ok(Some(range)) => {
+                if active.rigid {
+                    let written = range.len() * 3 * ctx.inputs.model.core_config().joints();
+                    ctx.inputs.make_rigid(&mut out[..written])?;
+                }
                 *chunk = mofusion_chunk {
                     start: range.start,
                     frames: range.len(),
@@ -190,7 +199,7 @@ pub unsafe extern "C" fn mofusion_stream_next(
 /// Change the condition (prompt, text, music, features), the sampler (steps, η) and the
 /// guidance of the stream under way on `ctx` from its next chunk on. The next window holds the
 /// last frames already generated through the overlap mask, so the motion goes on from where it
-/// is, without a jump. The stream's length, seed and known parts stay those of its
+/// is, without a jump. The stream's length, seed, known parts and `rigid` stay those of its
 /// `mofusion_stream_begin` (`request`'s are not read). A refused change (a bad prompt, NaN
 /// guidance, …) returns its status and leaves the stream running as it was. The request's
 /// `features` (if any) must stay valid until the stream ends.
