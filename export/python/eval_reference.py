@@ -3,6 +3,8 @@ numpy float64, from their definitions:
 
 - bone-length std: per bone, the (population) standard deviation of its length over time,
   mean over bones, mm;
+- bone-length error, given rest offsets: per bone |mean length - |rest offset||, the mean
+  over bones and the worst bone, mm;
 - left/right asymmetry: |len(b) - len(mirror b)| over sided bones and frames, mm;
 - foot slide: contacts of the foot joints (names with foot, toe or ankle) by height above the
   joint's planted height and horizontal speed with hysteresis (mofusion_ref.representation's
@@ -96,14 +98,18 @@ def signature(p, fps, parents, mirror, names):
     return {"speed_m_s": speed, "lean_deg": lean, "hand_lift_m": lift(hands), "foot_lift_m": lift(ankles)}
 
 
-def kinematics(p, fps, parents, mirror, names, planted=None):
-    """p [frames, J, 3] metres -> dict of the metrics."""
+def kinematics(p, fps, parents, mirror, names, planted=None, rest=None):
+    """p [frames, J, 3] metres -> dict of the metrics; `rest` [J, 3] rest offsets (metres) for
+    the bone-length error."""
     p = np.asarray(p, np.float64)
     J = p.shape[1]
     bones = [j for j in range(1, J) if parents[j] >= 0]
     length = np.stack([np.linalg.norm(p[:, j] - p[:, parents[j]], axis=-1) for j in range(J) if j in bones], 1)
     index = {j: k for k, j in enumerate(bones)}
     bone_std = 1000.0 * length.std(0).mean()
+    if rest is not None:
+        error = np.abs(length.mean(0) - np.linalg.norm(np.asarray(rest, np.float64)[bones], axis=-1))
+        bone_error, bone_error_worst = 1000.0 * error.mean(), 1000.0 * error.max()
     sided = [j for j in bones if mirror[j] != j]
     asym = 1000.0 * np.mean([np.abs(length[:, index[j]] - length[:, index[mirror[j]]]) for j in sided]) if sided else 0.0
     feet = feet_of(names)
@@ -115,6 +121,7 @@ def kinematics(p, fps, parents, mirror, names, planted=None):
     jerk = np.linalg.norm(p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3], axis=-1) * fps ** 3
     long = len(p) > 3
     out = {"bone_std_mm": bone_std, "asymmetry_mm": asym,
+           **({"bone_error_mm": bone_error, "bone_error_worst_mm": bone_error_worst} if rest is not None else {}),
            "foot_slide_cm": float(np.mean(slides)) if slides else 0.0,
            "foot_slide_worst_cm": float(np.max(slides)) if slides else 0.0,
            "contact_steps": float(len(slides)), "below_floor_cm": below,
@@ -168,6 +175,9 @@ def write_vectors(out):
     from safetensors.numpy import save_file
 
     rng = np.random.default_rng(7)
+    # rest offsets for the bone-length error: a skeleton of its own (its own generator, so
+    # the motions stay those of the vectors made before it)
+    rest = np.random.default_rng(8).normal(0, 0.2, (21, 3)).astype(np.float32)
     os.makedirs(out, exist_ok=True)
     for name, frames in (("wobbly", 90), ("short", 5), ("stepping", 120)):
         t = np.arange(frames)[:, None, None] / 30.0
@@ -176,8 +186,8 @@ def write_vectors(out):
         if name == "stepping":
             p = stepping(frames)
         p = p.astype(np.float32)
-        m = kinematics(p, 30.0, BANDAI_21["parents"], BANDAI_21["mirror"], BANDAI_21["names"])
-        save_file({"positions": p}, os.path.join(out, f"{name}.safetensors"),
+        m = kinematics(p, 30.0, BANDAI_21["parents"], BANDAI_21["mirror"], BANDAI_21["names"], rest=rest)
+        save_file({"positions": p, "rest_offsets": rest}, os.path.join(out, f"{name}.safetensors"),
                   metadata={"case": json.dumps({"fps": 30.0, **m})})
         print(name, m)
 

@@ -11,6 +11,8 @@ the Bandai-Namco 21-joint rig's names (mofusion_ref.config.BANDAI_21).
   speed bounds (0.3 m/s in, 0.5 out) are above a skate's speed and below a swing's.
 - `jitter`: mean |d³p/dt³| (m/s³) of the root and, apart, of the other joints.
 - `bone_std_mm`: each bone's length's standard deviation over the frames, mean over bones, mm.
+- `bone_error_mm`: the worst bone's |mean length − its length in `rest`| (a real clip's bone
+  lengths; the rig's are the same in every clip), mm: a bone held at the wrong length.
 - `below_floor_cm`: how far any contact joint goes below its planted height, cm (0 if never).
 - `signature`: root speed (m/s), forward lean (degrees of the hips → neck line from vertical,
   towards the facing direction), hand lift and foot lift (m above their rest height: the
@@ -68,6 +70,15 @@ def jitter(p, fps=30.0):
 def bone_std_mm(p):
     b = np.linalg.norm(p[:, 1:] - p[:, PARENTS[1:]], axis=-1)
     return float(1000.0 * b.std(axis=0).mean())
+
+
+def bone_lengths(p):
+    """[frames, J-1] every bone's length."""
+    return np.linalg.norm(p[:, 1:] - p[:, PARENTS[1:]], axis=-1)
+
+
+def bone_error_mm(p, rest):
+    return float(1000.0 * np.abs(bone_lengths(p).mean(axis=0) - bone_lengths(rest[None])[0]).max())
 
 
 def below_floor_cm(p):

@@ -50,7 +50,7 @@ def ddim(model, cfg, n, frames, steps, ctx, mask, guidance, gen):
 
 
 def summarise(name, per_sentence):
-    keys = ["slide_cm", "root_jitter", "limb_jitter", "bone_std_mm", "below_floor_cm"]
+    keys = ["slide_cm", "root_jitter", "limb_jitter", "bone_std_mm", "bone_error_mm", "below_floor_cm"]
     print(f"\n{name}")
     for k in keys:
         # a sentence whose samples took no contact step has no slide (NaN): left out, and counted
@@ -59,6 +59,10 @@ def summarise(name, per_sentence):
         worst = max(have, key=have.get)
         none = len(per_sentence) - len(have)
         print(f"  {k:15s} mean {v.mean():8.2f}   worst {v.max():8.2f}  ({worst})" + (f"  [{none} without any]" if none else ""))
+
+
+# one real pose: the rig's bone lengths (the same in every clip), set from the held-out clips
+REST = None
 
 
 def score(motions):
@@ -70,6 +74,7 @@ def score(motions):
             "root_jitter": float(np.mean([j[0] for j in jit])),
             "limb_jitter": float(np.mean([j[1] for j in jit])),
             "bone_std_mm": float(np.max([mm.bone_std_mm(p) for p in motions])),
+            "bone_error_mm": float(np.max([mm.bone_error_mm(p, REST) for p in motions])),
             "below_floor_cm": float(np.max([mm.below_floor_cm(p) for p in motions])),
             "sig": {k: float(np.mean([mm.signature(p)[k] for p in motions])) for k in ("speed", "lean", "hand_lift", "foot_lift")}}
 
@@ -92,6 +97,8 @@ def main():
     pairs = sorted({(c["content"], c["style"]) for c in held})
     feats = load_features(a.features)
 
+    global REST
+    REST = held[0]["positions"][0]
     real = {}
     for c in held:
         real.setdefault(c["content"], []).append(c["positions"])

@@ -17,10 +17,15 @@ fn kinematic_metrics_match_the_python_reference() {
         let v = Vectors::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/eval/{case}.safetensors")))
             .unwrap();
         let fps: f64 = v.meta("fps").unwrap();
+        let rest: Vec<[f64; 3]> =
+            v.get("rest_offsets").chunks_exact(3).map(|o| [o[0] as f64, o[1] as f64, o[2] as f64]).collect();
+        let rig = Rig::new(&sk.parents, &sk.mirror, &sk.names).with_rest(&rest);
         let k = kinematics(v.get("positions"), 21, fps, &rig, None);
         let s = k.signature;
         for (name, got) in [
             ("bone_std_mm", k.bone_std_mm),
+            ("bone_error_mm", k.bone_error_mm),
+            ("bone_error_worst_mm", k.bone_error_worst_mm),
             ("asymmetry_mm", k.asymmetry_mm),
             ("foot_slide_cm", k.foot_slide_cm),
             ("foot_slide_worst_cm", k.foot_slide_worst_cm),

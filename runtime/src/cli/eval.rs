@@ -43,7 +43,7 @@ pub struct EvalArgs {
 }
 
 /// Figures whose worst motion is reported beside the mean (the largest is the worst).
-const WORST: [&str; 4] = ["bone_std_mm", "foot_slide_worst_cm", "below_floor_cm", "jitter_m_s3"];
+const WORST: [&str; 5] = ["bone_std_mm", "bone_error_worst_mm", "foot_slide_worst_cm", "below_floor_cm", "jitter_m_s3"];
 
 fn kin_json(k: &Kinematics) -> Value {
     // a figure the rig cannot give (no neck, no hands) is null, not NaN
@@ -57,9 +57,12 @@ fn kin_json(k: &Kinematics) -> Value {
 fn row(j: &Value) -> String {
     let f = |k: &str| j[k].as_f64().map_or("–".to_string(), |v| format!("{v:.2}"));
     format!(
-        "bone-length std {} mm, asymmetry {} mm, foot slide {} cm a step (worst {}, {} steps), below floor {} cm, \
-         jitter {} m/s³ (root {}, limbs {}); speed {} m/s, lean {}°, hand lift {} m, foot lift {} m",
+        "bone-length std {} mm, error {} mm (worst bone {}), asymmetry {} mm, foot slide {} cm a step (worst {}, {} \
+         steps), below floor {} cm, jitter {} m/s³ (root {}, limbs {}); speed {} m/s, lean {}°, hand lift {} m, foot \
+         lift {} m",
         f("bone_std_mm"),
+        f("bone_error_mm"),
+        f("bone_error_worst_mm"),
         f("asymmetry_mm"),
         f("foot_slide_cm"),
         f("foot_slide_worst_cm"),
@@ -203,7 +206,7 @@ pub fn run(a: EvalArgs) -> Result<String, Failure> {
     let sk = &model.config.file.skeleton;
     let set = load(&a.motions, &model, a.bvh_units, 4)?;
     let reference = if a.reference.is_empty() { None } else { Some(load(&a.reference, &model, a.bvh_units, 4)?) };
-    let rig = Rig::new(&sk.parents, &sk.mirror, &sk.names);
+    let rig = Rig::new(&sk.parents, &sk.mirror, &sk.names).with_rest(&sk.offsets);
     let joints = sk.parents.len();
     let planted = reference.as_ref().map(|r| {
         let motions: Vec<&[f32]> = r.motions.iter().map(|m| m.as_slice()).collect();
@@ -241,8 +244,10 @@ fn text(rows: &[(Value, String)], out: &Value) -> String {
         let w = |k: &str| sum["worst"][k].as_f64().unwrap_or(0.0);
         let _ = writeln!(
             text,
-            "worst: bone-length std {:.2} mm, foot slide {:.2} cm a step, below floor {:.2} cm, jitter {:.1} m/s³",
+            "worst: bone-length std {:.2} mm, bone-length error {:.2} mm, foot slide {:.2} cm a step, below floor \
+             {:.2} cm, jitter {:.1} m/s³",
             w("bone_std_mm"),
+            w("bone_error_worst_mm"),
             w("foot_slide_worst_cm"),
             w("below_floor_cm"),
             w("jitter_m_s3")

@@ -4,6 +4,9 @@
 //!
 //! - bone-length std: per bone (joint, parent), the standard deviation of its length over
 //!   time, averaged over bones, mm (the paper's skeleton consistency; 0 for a rigid rig);
+//! - bone-length error, with the skeleton's rest lengths: per bone, |its mean length − its
+//!   rest length|, averaged over bones and the worst bone, mm (a bone held at the wrong
+//!   length has no std: the model's forearms at 18 cm where the rig's are 22);
 //! - left/right asymmetry: |length(b) − length(mirror b)| averaged over sided bones and
 //!   frames, mm;
 //! - foot slide: per contact step ([`super::contacts`]: height above the joint's planted
@@ -20,6 +23,9 @@ use super::signature::{signature, Signature};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Kinematics {
     pub bone_std_mm: f64,
+    /// NaN without rest lengths.
+    pub bone_error_mm: f64,
+    pub bone_error_worst_mm: f64,
     pub asymmetry_mm: f64,
     /// Mean and worst slide of a contact step, cm (0 without steps), and the steps counted.
     pub foot_slide_cm: f64,
@@ -34,8 +40,10 @@ pub struct Kinematics {
 
 impl Kinematics {
     /// The figures' names, in the order `mofusion eval` prints and sums them (and its JSON keys).
-    pub const FIGURES: [&'static str; 13] = [
+    pub const FIGURES: [&'static str; 15] = [
         "bone_std_mm",
+        "bone_error_mm",
+        "bone_error_worst_mm",
         "asymmetry_mm",
         "foot_slide_cm",
         "foot_slide_worst_cm",
@@ -52,10 +60,12 @@ impl Kinematics {
 
     /// Each figure by its name of [`Kinematics::FIGURES`]; one the rig cannot give (no neck,
     /// no hands) is NaN.
-    pub fn figures(&self) -> [(&'static str, f64); 13] {
+    pub fn figures(&self) -> [(&'static str, f64); 15] {
         let s = &self.signature;
         let values = [
             self.bone_std_mm,
+            self.bone_error_mm,
+            self.bone_error_worst_mm,
             self.asymmetry_mm,
             self.foot_slide_cm,
             self.foot_slide_worst_cm,
@@ -89,14 +99,23 @@ pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig, planted: Option
     let frames = p.len() / (3 * joints);
     let bones: Vec<usize> = (1..joints).filter(|&j| rig.parents[j] >= 0).collect();
     let length = |f: usize, j: usize| dist(at(p, joints, f, j), at(p, joints, f, rig.parents[j] as usize));
-    // bone-length std (population std over frames), mean over bones
-    let mut std_sum = 0.0;
+    // bone-length std (population std over frames), mean over bones; the mean length's error
+    let (mut std_sum, mut error_sum, mut error_worst) = (0.0, 0.0, 0.0f64);
     for &j in &bones {
         let l: Vec<f64> = (0..frames).map(|f| length(f, j)).collect();
         let mean = l.iter().sum::<f64>() / frames as f64;
         std_sum += (l.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / frames as f64).sqrt();
+        if let Some(rest) = rig.rest.get(j) {
+            error_sum += (mean - rest).abs();
+            error_worst = error_worst.max((mean - rest).abs());
+        }
     }
     let bone_std_mm = 1000.0 * std_sum / bones.len().max(1) as f64;
+    let (bone_error_mm, bone_error_worst_mm) = if rig.rest.is_empty() {
+        (f64::NAN, f64::NAN)
+    } else {
+        (1000.0 * error_sum / bones.len().max(1) as f64, 1000.0 * error_worst)
+    };
     // asymmetry over sided bones (the mirror joint differs; each pair counted from both sides)
     let sided: Vec<usize> = bones.iter().copied().filter(|&j| rig.mirror[j] != j).collect();
     let mut asym = 0.0;
@@ -144,6 +163,8 @@ pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig, planted: Option
     let jitter_limbs_m_s3 = mean(per_joint[1..].iter().sum(), n * (joints - 1) as f64);
     Kinematics {
         bone_std_mm,
+        bone_error_mm,
+        bone_error_worst_mm,
         asymmetry_mm,
         foot_slide_cm,
         foot_slide_worst_cm,

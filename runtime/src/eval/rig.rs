@@ -12,6 +12,9 @@ pub struct Rig<'a> {
     pub hands: Vec<usize>,
     pub neck: Option<usize>,
     pub hips: Option<[usize; 2]>,
+    /// Each joint's rest distance from its parent, metres (the root's 0), when known
+    /// ([`Rig::with_rest`]); empty otherwise.
+    pub rest: Vec<f64>,
 }
 
 impl<'a> Rig<'a> {
@@ -29,6 +32,16 @@ impl<'a> Rig<'a> {
             hands: having(&["hand"]),
             neck: lower.iter().position(|n| n.contains("neck")),
             hips: hips.map(|j| [j, mirror[j]]),
+            rest: Vec::new(),
         }
+    }
+
+    /// The rig with its bones' rest lengths, the norms of the skeleton's rest offsets (ignored
+    /// unless one per joint).
+    pub fn with_rest(mut self, offsets: &[[f64; 3]]) -> Rig<'a> {
+        if offsets.len() == self.parents.len() {
+            self.rest = offsets.iter().map(|o| (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt()).collect();
+        }
+        self
     }
 }
