@@ -10,6 +10,9 @@ Loss: L = L_da + abar_t * (lambda_s L_s + lambda_a L_a + lambda_m L_m + lambda_v
   config's `diffusion.prediction` says), in normalised channels;
 - x0_hat the re-parameterised estimate, turned into joint positions in metres, and
 - L_s the temporal variance of every bone's length (skeleton consistency, m^2),
+- L_b the squared error of every bone's length against the data's (m^2; off unless
+  --lambda-b: L_s holds a length still but not at its value, and x0_hat's hands, whose
+  positions vary most, regress toward their mean, which shortens the forearms by 4-5 cm),
 - L_a the left/right bone-length difference |BL(j) - BL(mirror j)| (symmetry, m),
 - L_m = |x0_hat - x0|^2 of the positions (the paper's ground-truth term, m^2),
 - L_v = |d/dt x0_hat - d/dt x0|^2 of the positions (smoothness, m^2 per frame^2).
@@ -96,6 +99,7 @@ def parse_args(argv=None):
     p.add_argument("--cond-dropout", type=float, default=0.1)
     # the kinematic terms are in metres: these weights bring each to ~1e-2 for a 1 cm error
     p.add_argument("--lambda-s", type=float, default=100.0)
+    p.add_argument("--lambda-b", type=float, default=0.0, help="bone lengths against the data's (L_b)")
     p.add_argument("--lambda-a", type=float, default=1.0)
     p.add_argument("--lambda-m", type=float, default=1.0)
     p.add_argument("--lambda-v", type=float, default=10.0)
@@ -294,6 +298,7 @@ class Kinematics:
         p, q = self.positions(x0_hat), self.positions(x0)
         bl = self.bones(p)
         l_s = bl.var(dim=1).mean(dim=-1)
+        l_b = ((bl - self.bones(q)) ** 2).mean(dim=(1, 2))
         l_a = (bl - bl[:, :, self.mirror_bone]).abs().mean(dim=(1, 2))
         l_m = ((p - q) ** 2).sum(-1).mean(dim=(1, 2))
         dv = (p[:, 1:] - p[:, :-1]) - (q[:, 1:] - q[:, :-1])
@@ -311,7 +316,7 @@ class Kinematics:
             foot = p[:, :, self.contacts]
             fv = ((foot[:, 1:] - foot[:, :-1]) ** 2).sum(-1)
             l_fc = (fv * planted[:, :-1].detach()).mean(dim=(1, 2))
-        return l_s, l_a, l_m, l_v, l_fc, l_anchor
+        return l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b
 
 
 def anchor_loss(foot, planted):
@@ -343,13 +348,13 @@ def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
     pred = a.prediction
     l_da = ((out - target(pred, x0, eps, ab)) ** 2).mean(dim=(1, 2))
     x0_hat, _ = x0_and_eps(pred, out, x_t, ab)
-    l_s, l_a, l_m, l_v, l_fc, l_anchor = kin.losses(x0_hat, x0)
+    l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b = kin.losses(x0_hat, x0)
     kinematic = (l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v + a.lambda_fc * l_fc
-                 + a.lambda_anchor * l_anchor)
+                 + a.lambda_anchor * l_anchor + a.lambda_b * l_b)
     w = 0.0 if a.no_kinematic else ab[:, 0, 0]
     total = (l_da + w * kinematic).mean()
     parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean(),
-             "l_fc": l_fc.mean(), "l_anchor": l_anchor.mean()}
+             "l_fc": l_fc.mean(), "l_anchor": l_anchor.mean(), "l_b": l_b.mean()}
     return total, parts, l_da
 
 
@@ -455,7 +460,7 @@ def main(argv=None):
     log = open(log_path, "w" if new_log else "a", newline="")
     writer = csv.writer(log)
     cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0", "val_t250",
-            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor"]
+            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor", "l_b", "val_l_b"]
     if new_log:
         writer.writerow(cols)
     start = time.time()
@@ -500,7 +505,8 @@ def main(argv=None):
                             + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc")]
                             + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
                             + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")]
-                            + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"])
+                            + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"]
+                            + [f"{running['l_b'] / n:.4g}", f"{vparts['l_b'].item():.4g}"])
             log.flush()
             print(f"step {step} {minutes:.1f} min loss {running['loss'] / n:.4f} val {v:.4f} "
                   + " ".join(f"{k}={bins[k]:.3f}" for k in bins), flush=True)
