@@ -82,7 +82,7 @@ pub fn figures<'py>(py: Python<'py>, m: &Motion) -> PyResult<Bound<'py, PyDict>>
         return Err(error(Kind::Input, format!("{} frames; the metrics need at least 4", motion.frames)));
     }
     let sk = &m.model.config.file.skeleton;
-    let rig = mofusion::eval::Rig::new(&sk.parents, &sk.mirror, &sk.names);
+    let rig = mofusion::eval::Rig::new(&sk.parents, &sk.mirror, &sk.names).with_rest(&sk.offsets);
     let k = py.detach(|| mofusion::eval::kinematics(&motion.positions, motion.joints, motion.fps, &rig, None));
     let d = PyDict::new(py);
     for (name, v) in k.figures() {
