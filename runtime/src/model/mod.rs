@@ -35,12 +35,40 @@ pub struct PromptError {
     pub known: Vec<String>,
 }
 
+/// A bank longer than this is named by its prompts nearest the one asked for (a shipped bank
+/// holds 156: every one of them is a screenful).
+const PROMPTS_NAMED: usize = 10;
+
+impl PromptError {
+    /// The bank's prompts sharing the most words with the one asked for (bank order among
+    /// equals), at most [`PROMPTS_NAMED`].
+    fn nearest(&self) -> Vec<&str> {
+        let words = |s: &str| -> Vec<String> { s.split_whitespace().map(|w| w.to_lowercase()).collect() };
+        let asked = words(&self.name);
+        let mut scored: Vec<(usize, usize)> = (self.known.iter().enumerate())
+            .map(|(i, k)| (words(k).iter().filter(|w| asked.contains(w)).count(), i))
+            .collect();
+        scored.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        scored.iter().take(PROMPTS_NAMED).map(|&(_, i)| self.known[i].as_str()).collect()
+    }
+}
+
 impl std::fmt::Display for PromptError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.known.is_empty() {
             write!(f, "unknown prompt `{}`: this model file has no prompt bank", self.name)
-        } else {
+        } else if self.known.len() <= PROMPTS_NAMED {
             write!(f, "unknown prompt `{}`; the prompt bank holds: {}", self.name, self.known.join(", "))
+        } else {
+            write!(
+                f,
+                "unknown prompt `{}`; the prompt bank holds: {} (the {} nearest of {}; `mofusion info MODEL` lists \
+                 every one)",
+                self.name,
+                self.nearest().join(", "),
+                PROMPTS_NAMED,
+                self.known.len()
+            )
         }
     }
 }
@@ -198,5 +226,28 @@ impl Model {
 
     pub fn file_bytes(&self) -> usize {
         self.store.file_bytes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_bank_is_named_by_its_nearest_prompts() {
+        let known: Vec<String> =
+            (0..30).map(|i| format!("a person walks style{i}")).chain(["a person runs normally".into()]).collect();
+        let e = PromptError { name: "a person runs fast".into(), known };
+        let text = e.to_string();
+        assert!(
+            text.starts_with(
+                "unknown prompt `a person runs fast`; the prompt bank holds: a person runs normally, a person walks style0, "
+            ),
+            "{text}"
+        );
+        assert!(
+            text.ends_with("a person walks style8 (the 10 nearest of 31; `mofusion info MODEL` lists every one)"),
+            "{text}"
+        );
     }
 }
