@@ -40,15 +40,22 @@ pub struct PromptError {
 const PROMPTS_NAMED: usize = 10;
 
 impl PromptError {
-    /// The bank's prompts sharing the most words with the one asked for (bank order among
-    /// equals), at most [`PROMPTS_NAMED`].
+    /// The bank's prompts nearest the one asked for — the most words in common for the words
+    /// of both (Jaccard's index of the two sets of words), bank order among equals — at most
+    /// [`PROMPTS_NAMED`].
     fn nearest(&self) -> Vec<&str> {
-        let words = |s: &str| -> Vec<String> { s.split_whitespace().map(|w| w.to_lowercase()).collect() };
+        let words = |s: &str| -> std::collections::BTreeSet<String> {
+            s.split_whitespace().map(|w| w.to_lowercase()).collect()
+        };
         let asked = words(&self.name);
-        let mut scored: Vec<(usize, usize)> = (self.known.iter().enumerate())
-            .map(|(i, k)| (words(k).iter().filter(|w| asked.contains(w)).count(), i))
+        let mut scored: Vec<(f64, usize)> = (self.known.iter().enumerate())
+            .map(|(i, k)| {
+                let k = words(k);
+                let shared = k.intersection(&asked).count();
+                (shared as f64 / (k.len() + asked.len() - shared).max(1) as f64, i)
+            })
             .collect();
-        scored.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         scored.iter().take(PROMPTS_NAMED).map(|&(_, i)| self.known[i].as_str()).collect()
     }
 }
