@@ -450,7 +450,7 @@ enum mofusion_status mofusion_stream_next(struct mofusion_context *ctx, float *o
 // Change the condition (prompt, text, music, features), the sampler (steps, η) and the
 // guidance of the stream under way on `ctx` from its next chunk on. The next window holds the
 // last frames already generated through the overlap mask, so the motion goes on from where it
-// is, without a jump. The stream's length, seed and known parts stay those of its
+// is, without a jump. The stream's length, seed, known parts and `rigid` stay those of its
 // `mofusion_stream_begin` (`request`'s are not read). A refused change (a bad prompt, NaN
 // guidance, …) returns its status and leaves the stream running as it was. The request's
 // `features` (if any) must stay valid until the stream ends.
