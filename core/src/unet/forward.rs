@@ -6,24 +6,10 @@ use super::layout::{Stage, StageKind};
 use super::{stage_prefix, Level, Resample, UNet};
 use crate::compute::Compute;
 use crate::config::Conditioning;
-use crate::error::{check_bounded, check_finite, check_len, join, Error};
-use crate::nn::{add_sinusoidal, gelu, mish, sinusoidal};
+use crate::error::{check_finite, check_len, join, Error};
+use crate::nn::{mish, sinusoidal};
 use crate::plan::{Parts, Workspace};
 use crate::probe::Probe;
-
-/// The largest magnitude a context feature may have. Text-encoder features are O(1) and
-/// log-mel values lie within about ±30; far larger values overflow the attention's scores.
-pub const MAX_FEATURE: f32 = 1e4;
-
-/// The conditioning of one generation.
-#[derive(Clone, Copy, Debug)]
-pub struct Context<'c> {
-    /// `[tokens, input_dim]`: log-mel frames (audio) or text-encoder token features (text).
-    pub features: &'c [f32],
-    pub tokens: usize,
-    /// `[tokens]`, true for a real token, false for padding; `None`: all real.
-    pub mask: Option<&'c [bool]>,
-}
 
 /// One item of a batched denoiser call: its timestep and the context slot its blocks attend
 /// to (0, or 1 for the null context of guidance).
@@ -33,160 +19,11 @@ pub struct Item {
     pub slot: usize,
 }
 
-/// Where a context slot's features come from.
-#[derive(Clone, Copy)]
-enum Features<'c> {
-    Given(&'c [f32]),
-    /// The null condition of classifier-free guidance: every token's features are zero.
-    Zeros,
-}
-
 impl<'w> UNet<'w> {
-    fn check_plan(&self, ws: &Workspace) -> Result<(), Error> {
+    pub(super) fn check_plan(&self, ws: &Workspace) -> Result<(), Error> {
         if ws.plan.config != self.config {
             return Err(Error::Context { reason: "the workspace was planned for another model config" });
         }
-        Ok(())
-    }
-
-    /// Embed the context and compute every block's keys and values once, for all the
-    /// denoiser calls of a generation. A model without conditioning takes `None` only.
-    pub fn set_context(
-        &self,
-        cx: &dyn Compute,
-        ws: &mut Workspace,
-        context: Option<Context>,
-        probe: &mut dyn Probe,
-    ) -> Result<(), Error> {
-        self.check_plan(ws)?;
-        ws.tokens[0] = 0;
-        let cfg = &self.config;
-        let ctx = match (&self.context, context) {
-            (None, None) => return Ok(()),
-            (None, Some(_)) => {
-                return Err(Error::Context { reason: "this model has no conditioning; pass no context" })
-            }
-            (Some(_), None) => {
-                return Err(Error::Context { reason: "this model is conditioned; a context is required" })
-            }
-            (Some(_), Some(c)) => c,
-        };
-        check_len("context features", ctx.tokens * cfg.conditioning.input_dim, ctx.features.len())?;
-        check_bounded("context features", ctx.features, MAX_FEATURE)?;
-        self.prepare_slot(cx, ws, 0, ctx.tokens, Features::Given(ctx.features), ctx.mask, probe)
-    }
-
-    /// Prepare the second slot with the null condition of classifier-free guidance: `tokens`
-    /// tokens of zero features, with the same padding `mask` as the real context. Needs a
-    /// plan made by [`crate::Plan::sampling`] with guidance.
-    pub fn set_null_context(
-        &self,
-        cx: &dyn Compute,
-        ws: &mut Workspace,
-        tokens: usize,
-        mask: Option<&[bool]>,
-    ) -> Result<(), Error> {
-        self.check_plan(ws)?;
-        ws.tokens[1] = 0;
-        if self.context.is_none() {
-            return Err(Error::Context { reason: "guidance needs a conditioned model" });
-        }
-        if ws.plan.slots < 2 {
-            return Err(Error::Context { reason: "the workspace was planned without guidance (no null-context slot)" });
-        }
-        self.prepare_slot(cx, ws, 1, tokens, Features::Zeros, mask, &mut crate::probe::NoProbe)
-    }
-
-    fn prepare_slot(
-        &self,
-        cx: &dyn Compute,
-        ws: &mut Workspace,
-        slot: usize,
-        tokens: usize,
-        features: Features,
-        mask: Option<&[bool]>,
-        probe: &mut dyn Probe,
-    ) -> Result<(), Error> {
-        let cfg = &self.config;
-        let Some(embed) = &self.context else {
-            return Err(Error::Context { reason: "this model has no conditioning" });
-        };
-        if tokens == 0 {
-            return Err(Error::Context { reason: "the context has no tokens" });
-        }
-        if tokens > ws.plan.max_tokens {
-            return Err(Error::ExceedsPlan { what: "context tokens", requested: tokens, planned: ws.plan.max_tokens });
-        }
-        if let Some(mask) = mask {
-            check_len("context mask", tokens, mask.len())?;
-            if !mask.iter().any(|&m| m) {
-                return Err(Error::Context { reason: "every context token is masked as padding" });
-            }
-        }
-        let kv_offsets = ws.plan.regions.kv_offsets.clone();
-        let kv_base = slot * ws.plan.regions.kv_slot;
-        let max_tokens = ws.plan.max_tokens;
-        let (p, _) = ws.split();
-        let bias = &mut p.bias[slot * max_tokens..(slot + 1) * max_tokens];
-        for (j, b) in bias[..tokens].iter_mut().enumerate() {
-            let real = mask.is_none_or(|m| m[j]);
-            *b = if real { 0.0 } else { f32::NEG_INFINITY };
-        }
-        let cd = cfg.conditioning.context_dim;
-        let c = match features {
-            Features::Given(f) => {
-                let (c, hidden) = p.scratch.split_at_mut(tokens * cd);
-                match embed.second {
-                    None => embed.first.forward(cx, f, tokens, c, false),
-                    Some(second) => {
-                        let hidden = &mut hidden[..tokens * cd];
-                        embed.first.forward(cx, f, tokens, hidden, false);
-                        gelu(hidden);
-                        second.forward(cx, hidden, tokens, c, false);
-                    }
-                }
-                probe.layer("context_embed", c);
-                &*c
-            }
-            Features::Zeros => {
-                // every token embeds the same zero row: compute it once, then broadcast
-                let (row_in, rest) = p.scratch.split_at_mut(cfg.conditioning.input_dim);
-                let (hidden, rest) = rest.split_at_mut(cd);
-                let (row, c) = rest.split_at_mut(cd);
-                row_in.fill(0.0);
-                match embed.second {
-                    None => embed.first.forward(cx, row_in, 1, row, false),
-                    Some(second) => {
-                        embed.first.forward(cx, row_in, 1, hidden, false);
-                        gelu(hidden);
-                        second.forward(cx, hidden, 1, row, false);
-                    }
-                }
-                let c = &mut c[..tokens * cd];
-                for r in c.chunks_exact_mut(cd) {
-                    r.copy_from_slice(row);
-                }
-                &*c
-            }
-        };
-        let audio = cfg.conditioning.kind == Conditioning::Audio;
-        for s in &self.stages {
-            let (blocks, count) = self.stage_blocks(s);
-            for (j, blk) in blocks[..count].iter().enumerate() {
-                let d = blk.width;
-                let at = kv_base + kv_offsets[s.first_block + j];
-                let (k, v) = p.kv[at..at + 2 * max_tokens * d].split_at_mut(max_tokens * d);
-                blk.to_k.forward(cx, c, tokens, k, false);
-                if audio {
-                    // key j is the mel frame at j / tokens_per_second s
-                    for (j, row) in k[..tokens * d].chunks_exact_mut(d).enumerate() {
-                        add_sinusoidal(cfg.token_frame(j), cfg.time_embed_base, row);
-                    }
-                }
-                blk.to_v.forward(cx, c, tokens, v, false);
-            }
-        }
-        ws.tokens[slot] = tokens;
         Ok(())
     }
 
@@ -291,23 +128,7 @@ impl<'w> UNet<'w> {
         let (kv, bias) = (&*kv, &*bias);
         let b = items.len();
 
-        // time embeddings of every item: sinusoidal(t) → Linear → Mish → Linear; the
-        // ResBlocks take Mish(temb)
-        let dim = cfg.dim;
-        let (sin, rest) = temb.split_at_mut(plan.batch * dim);
-        let (hidden, rest) = rest.split_at_mut(plan.batch * 4 * dim);
-        let (te, rest) = rest.split_at_mut(plan.batch * dim);
-        let (mish_te, tproj) = rest.split_at_mut(plan.batch * dim);
-        for (i, it) in items.iter().enumerate() {
-            sinusoidal(it.t as f64, cfg.time_embed_base, &mut sin[i * dim..(i + 1) * dim]);
-        }
-        self.time1.forward(cx, &sin[..b * dim], b, hidden, false);
-        mish(&mut hidden[..b * 4 * dim]);
-        self.time2.forward(cx, &hidden[..b * 4 * dim], b, te, false);
-        probe.layer("time_mlp", &te[..b * dim]);
-        mish_te[..b * dim].copy_from_slice(&te[..b * dim]);
-        mish(&mut mish_te[..b * dim]);
-        let mish_te = &mish_te[..b * dim];
+        let (mish_te, tproj) = self.time_embedding(cx, temb, plan.batch, items, probe);
 
         // keys and values of block `blk` for item `i`
         let keys = |blk: usize, d: usize, i: usize| -> Keys<'_> {
@@ -365,9 +186,62 @@ impl<'w> UNet<'w> {
             }
             width = s.width;
         }
-        // final: [concat(x, skip of level 0) →] Conv1dBlock → Conv1d(dim, C, 1)
+        let (skips, skip_item, skip0) = (&*skips, skip_item, skip_offsets[0]);
+        self.final_layers(&run, cur, nxt, skips, (skip_item, skip0), n, width, scratch, tproj, out, probe);
+        Ok(())
+    }
+
+    /// The time embeddings of every item: sinusoidal(t) → Linear → Mish → Linear (probed as
+    /// `time_mlp`); returns Mish(temb), which the ResBlocks take, `[batch, dim]`, and the rest
+    /// of `temb` for their time projections.
+    fn time_embedding<'t>(
+        &self,
+        cx: &dyn Compute,
+        temb: &'t mut [f32],
+        batch: usize,
+        items: &[Item],
+        probe: &mut dyn Probe,
+    ) -> (&'t [f32], &'t mut [f32]) {
+        let cfg = &self.config;
+        let (dim, b) = (cfg.dim, items.len());
+        let (sin, rest) = temb.split_at_mut(batch * dim);
+        let (hidden, rest) = rest.split_at_mut(batch * 4 * dim);
+        let (te, rest) = rest.split_at_mut(batch * dim);
+        let (mish_te, tproj) = rest.split_at_mut(batch * dim);
+        for (i, it) in items.iter().enumerate() {
+            sinusoidal(it.t as f64, cfg.time_embed_base, &mut sin[i * dim..(i + 1) * dim]);
+        }
+        self.time1.forward(cx, &sin[..b * dim], b, hidden, false);
+        mish(&mut hidden[..b * 4 * dim]);
+        self.time2.forward(cx, &hidden[..b * 4 * dim], b, te, false);
+        probe.layer("time_mlp", &te[..b * dim]);
+        mish_te[..b * dim].copy_from_slice(&te[..b * dim]);
+        mish(&mut mish_te[..b * dim]);
+        (&mish_te[..b * dim], tproj)
+    }
+
+    /// The last layers, from the up path's output in `cur` (`[batch, n, width]`):
+    /// [concat(x, skip of level 0) →] Conv1dBlock → Conv1d(dim, C, 1) into `out`.
+    // the buffers are the memory plan's, handed in one by one
+    #[allow(clippy::too_many_arguments)]
+    fn final_layers<'a>(
+        &self,
+        run: &Run,
+        mut cur: &'a mut [f32],
+        mut nxt: &'a mut [f32],
+        skips: &[f32],
+        (skip_item, skip0): (usize, usize),
+        n: usize,
+        mut width: usize,
+        scratch: &mut [f32],
+        tproj: &mut [f32],
+        out: &mut [f32],
+        probe: &mut dyn Probe,
+    ) {
+        let (cfg, cx, b) = (&self.config, run.cx, run.items.len());
+        let dim = cfg.dim;
         if cfg.level0_skip {
-            join_skip(&*cur, &*skips, &mut *nxt, b, n, width, dim, skip_item, skip_offsets[0]);
+            join_skip(&*cur, skips, &mut *nxt, b, n, width, dim, skip_item, skip0);
             core::mem::swap(&mut cur, &mut nxt);
             width += dim;
         }
@@ -380,7 +254,6 @@ impl<'w> UNet<'w> {
             self.final_conv.forward(cx, x, n, y, false)
         });
         probe.layer("final_conv.1", &out[..b * n * c]);
-        Ok(())
     }
 }
 

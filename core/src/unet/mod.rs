@@ -2,6 +2,7 @@
 //! with a cross-modal transformer block after every ResBlock).
 
 pub mod blocks;
+mod context;
 pub mod cross_modal;
 mod forward;
 pub mod layout;
@@ -15,7 +16,8 @@ use blocks::{BlockShape, Conv1dBlock, ResBlock};
 use cross_modal::CrossModalBlock;
 use layout::{stages, Stage, StageKind, MAX_STAGES};
 
-pub use forward::{Context, Item};
+pub use context::Context;
+pub use forward::Item;
 
 /// Between levels: a stride-2 Conv1d (down), a stride-2 ConvTranspose1d (up), or nothing.
 #[derive(Clone, Copy, Debug)]
