@@ -416,11 +416,11 @@ fn a_denoiser_step_has_the_same_bits_on_every_thread_count_and_instruction_set()
         let mut runs: Vec<(String, Vec<f32>)> = Vec::new();
         for (name, cx) in backends() {
             runs.push((name.clone(), step(&cx)));
-            // with the model's weights packed at load (for the detected instruction set only;
-            // other sets fall back to packing per product)
+            // with the model's weights packed for that set's kernels once, as a generator has them
             runs.push((format!("{name}, packed"), step(&*cx.for_model(&model))));
         }
-        assert!(model.packs().len() > 10, "tiny-{label}: only {} matrices packed", model.packs().len());
+        let packed = mofusion_runtime::generate::packs_for(&model, Isa::detect()).len();
+        assert!(packed > 10, "tiny-{label}: only {packed} matrices packed");
         for (name, out) in &runs {
             assert_eq!(out, &runs[0].1, "tiny-{label}: {name} differs from {} in its bits", runs[0].0);
             let e = nmse(out, &reference);

@@ -30,7 +30,8 @@ pub fn options(model: &mofusion::Model, job: &Job) -> GeneratorOptions {
 /// `Generator::generate` took.
 pub fn run(model: &mofusion::Model, engine: &Engine, job: &Job) -> Result<(mofusion::Motion, f64), (Kind, String)> {
     let req = job.request(model).map_err(|e| (Kind::Prompt, e.to_string()))?;
-    let mut g = Generator::new(model, engine.get(), options(model, job)).map_err(|e| (Kind::Request, e.to_string()))?;
+    let backend = engine.backend(model);
+    let mut g = Generator::new(model, &backend, options(model, job)).map_err(|e| (Kind::Request, e.to_string()))?;
     let start = std::time::Instant::now();
     let mut m = g.generate(&req).map_err(|e| (Kind::Request, e.to_string()))?;
     let seconds = start.elapsed().as_secs_f64();

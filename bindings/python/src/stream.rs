@@ -44,7 +44,8 @@ fn worker(
     let refused = |e: &dyn std::fmt::Display| Reply::Failed(Kind::Request, e.to_string());
     let head = Link { job: first, next: OnceLock::new() };
     let joints = model.core_config().joints();
-    let mut g = match Generator::new(&model, engine.get(), options) {
+    let backend = engine.backend(&model);
+    let mut g = match Generator::new(&model, &backend, options) {
         Ok(g) => g,
         Err(e) => return drop(replies.send(refused(&e))),
     };

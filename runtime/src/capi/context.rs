@@ -1,15 +1,16 @@
 //! Contexts: everything one generation needs, allocated once for a longest request.
 
-use super::model::{mofusion_model, mofusion_text_encoder};
+use super::model::{mofusion_model, mofusion_text_encoder, packs_of};
 use super::mofusion_status::*;
 use super::{fail, guard, non_null, non_null_mut, Failure};
+use crate::engine::packs::{Packs, Prepared};
 use crate::generate::StreamState;
 use crate::io::resample::Polyphase;
 use crate::model::text_encoder::TextModel;
 use crate::{Generator, GeneratorOptions, Model, Request, Threaded};
 use mofusion_core::audio::{resampled_len, LogMel};
 use mofusion_core::Conditioning;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// How to make a context.
 #[repr(C)]
@@ -103,12 +104,14 @@ pub(crate) struct Active {
 
 /// Everything one generation needs (opaque); one per thread.
 pub struct mofusion_context {
-    // declared first, so dropped first: it borrows `threaded` and the model in `inputs`
+    // declared first, so dropped first: it borrows the backend below and the model in `inputs`
     pub(crate) generator: Generator<'static>,
     pub(crate) stream: Option<Active>,
     pub(crate) inputs: Inputs,
-    /// The backend the generator runs on (kept alive for it).
+    /// The backend the generator runs on, its threads and the model's packs (kept alive for it).
+    _prepared: Box<Prepared<'static>>,
     _threaded: Box<Threaded>,
+    _packs: Arc<OnceLock<Packs>>,
 }
 
 impl mofusion_context {
@@ -147,11 +150,17 @@ fn make(model: &mofusion_model, p: &mofusion_context_params) -> Result<Box<mofus
         max_frames: Some(max_frames),
         guidance: p.guidance,
     };
-    // SAFETY: the generator borrows the model (kept alive by the Arc in `inputs`) and the
-    // backend (boxed, so it does not move); both outlive it, as `generator` is dropped first
-    let (m_ref, t_ref): (&'static Model, &'static Threaded) =
-        unsafe { (&*Arc::as_ptr(&m), &*(threaded.as_ref() as *const Threaded)) };
-    let mut generator = match Generator::new(m_ref, t_ref, options) {
+    let packs = model.packs.clone();
+    // SAFETY: the generator borrows the model (kept alive by the Arc in `inputs`), the packs
+    // (by the Arc in `_packs`) and the backend (boxed, so it does not move); all outlive it, as
+    // `generator` is dropped first
+    let (m_ref, t_ref, p_ref): (&'static Model, &'static Threaded, &'static Packs) = unsafe {
+        (&*Arc::as_ptr(&m), &*(threaded.as_ref() as *const Threaded), &*(packs_of(&m, &packs) as *const Packs))
+    };
+    let prepared = Box::new(Prepared { threaded: t_ref, packs: p_ref });
+    // SAFETY: as above: the box does not move and outlives the generator
+    let b_ref: &'static Prepared<'static> = unsafe { &*(prepared.as_ref() as *const Prepared) };
+    let mut generator = match Generator::new(m_ref, b_ref, options) {
         Ok(g) => g,
         Err(e) => return fail(MOFUSION_ERROR_INVALID_ARGUMENT, e.to_string()),
     };
@@ -200,7 +209,14 @@ fn make(model: &mofusion_model, p: &mofusion_context_params) -> Result<Box<mofus
             Err(e) => return fail(MOFUSION_ERROR_MODEL, e.to_string()),
         }
     }
-    Ok(Box::new(mofusion_context { generator, stream: None, inputs, _threaded: threaded }))
+    Ok(Box::new(mofusion_context {
+        generator,
+        stream: None,
+        inputs,
+        _prepared: prepared,
+        _threaded: threaded,
+        _packs: packs,
+    }))
 }
 
 /// The PCM samples (at `rate`) a request of `frames` frames uses: its duration and half a

@@ -2,16 +2,20 @@
 
 use super::mofusion_status::{self, *};
 use super::{fail, guard, non_null, non_null_mut, Failure};
+use crate::engine::packs::Packs;
 use crate::error::LoadError;
 use crate::model::text_encoder::TextModel;
 use crate::Model;
 use mofusion_core::Conditioning;
 use std::ffi::{c_char, CStr, CString};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// A loaded, validated model file (opaque). Read only: share it between threads freely.
 pub struct mofusion_model {
     pub(crate) model: Arc<Model>,
+    /// The model's weights packed for this CPU's kernels, at load or at the first context,
+    /// shared by every context.
+    pub(crate) packs: Arc<OnceLock<Packs>>,
     prompts: Vec<CString>,
     joint_names: Vec<CString>,
 }
@@ -105,6 +109,11 @@ fn load_status(e: &LoadError) -> mofusion_status {
     }
 }
 
+/// `model`'s packs in `packs`, made at the first call.
+pub(crate) fn packs_of<'p>(model: &Model, packs: &'p OnceLock<Packs>) -> &'p Packs {
+    packs.get_or_init(|| crate::generate::packs_for(model, crate::engine::gemm::Isa::detect()))
+}
+
 fn finish_load(
     loaded: Result<Model, LoadError>,
     what: &str,
@@ -117,13 +126,14 @@ fn finish_load(
         Ok(m) => m,
         Err(e) => return fail(load_status(&e), format!("{what}: {e}")),
     };
+    let packs = Arc::new(OnceLock::new());
     if params.pack_at_load {
-        model.packs();
+        packs_of(&model, &packs);
     }
     let prompts = model.config.file.prompts.iter().map(|p| CString::new(p.as_str()).unwrap_or_default()).collect();
     let joint_names =
         model.config.file.skeleton.names.iter().map(|n| CString::new(n.as_str()).unwrap_or_default()).collect();
-    *out = Box::into_raw(Box::new(mofusion_model { model: Arc::new(model), prompts, joint_names }));
+    *out = Box::into_raw(Box::new(mofusion_model { model: Arc::new(model), packs, prompts, joint_names }));
     Ok(())
 }
 

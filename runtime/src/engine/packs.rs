@@ -10,6 +10,7 @@ use crate::engine::gemm::{self, Isa, Packed};
 use crate::engine::threaded::Threaded;
 use mofusion_core::compute::WeightMat;
 use mofusion_core::{Compute, MatRef, Product, Taps, UNet, Weight};
+use std::borrow::Borrow;
 
 /// Where a matrix's elements start, and its view: a pack is used only for the very matrix it
 /// was made from (a slot of another model's U-Net would find a view that differs).
@@ -81,14 +82,15 @@ impl Packs {
     }
 }
 
-/// [`Threaded`] with one model's packed weights: products by a packed matrix read it in
-/// place, everything else runs as on the plain backend (the same bits either way).
-pub struct Prepared<'a> {
+/// [`Threaded`] with one model's packed weights (`P`: the packs, owned or borrowed): products
+/// by a packed matrix read it in place, everything else runs as on the plain backend (the same
+/// bits either way).
+pub struct Prepared<'a, P: Borrow<Packs> = &'a Packs> {
     pub threaded: &'a Threaded,
-    pub packs: &'a Packs,
+    pub packs: P,
 }
 
-impl Compute for Prepared<'_> {
+impl<P: Borrow<Packs> + Sync> Compute for Prepared<'_, P> {
     fn gemm(&self, p: Product<MatRef>) {
         self.threaded.gemm(p);
     }
@@ -96,7 +98,7 @@ impl Compute for Prepared<'_> {
     /// B read in place when packed.
     fn gemm_weight(&self, p: Product) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
-        match self.packs.get(isa, &p.b, p.k, p.n) {
+        match self.packs.borrow().get(isa, &p.b, p.k, p.n) {
             Some(packed) => gemm::gemm_packed(pool, p.with_b(packed)),
             None => gemm::gemm_weight(pool, isa, p),
         }
@@ -106,7 +108,8 @@ impl Compute for Prepared<'_> {
     fn gemm_taps(&self, t: Taps) {
         let (isa, pool) = (self.threaded.isa(), self.threaded.pool());
         let (k, n) = (t.k, t.n);
-        gemm::gemm_taps(pool, isa, t, &|b| self.packs.get(isa, b, k, n));
+        let packs = self.packs.borrow();
+        gemm::gemm_taps(pool, isa, t, &|b| packs.get(isa, b, k, n));
     }
 
     fn for_each_chunk(&self, data: &mut [f32], chunk: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {

@@ -11,7 +11,7 @@ mod run;
 mod stream;
 mod windows;
 
-pub use backend::Backend;
+pub use backend::{packs_for, Backend};
 pub use feet::{lock_feet, BLEND_FRAMES};
 pub use request::{Condition, GenerateError, KnownMotion, Motion, Request};
 pub use rigid::rigid_bones;

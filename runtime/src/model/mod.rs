@@ -5,8 +5,6 @@ pub mod config;
 pub mod tensors;
 pub mod text_encoder;
 
-use crate::engine::gemm::Isa;
-use crate::engine::packs::Packs;
 use crate::error::LoadError;
 use crate::model::tensors::TensorStore;
 pub use crate::model::tensors::{TensorEntry, SCALE_SUFFIX};
@@ -15,7 +13,6 @@ use mofusion_core::tensor::f32_tensor;
 use mofusion_core::{Config, Error, UNet};
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::OnceLock;
 
 /// Tensors outside the denoiser: the data statistics used to de-normalise the motion.
 pub const STATS_MEAN: &str = "stats.mean";
@@ -87,8 +84,6 @@ impl std::error::Error for PromptError {}
 pub struct Model {
     pub config: ModelConfig,
     store: TensorStore,
-    /// The denoiser's weight matrices packed for this CPU's kernels, made at first use.
-    packs: OnceLock<Packs>,
     /// `prompt_tensor(i)` of every bank entry (so that a lookup allocates nothing).
     prompt_tensors: Vec<String>,
 }
@@ -123,7 +118,7 @@ impl Model {
         let json = store.metadata.get("config").ok_or(LoadError::NoConfig)?;
         let config = ModelConfig::from_json(json)?;
         let prompt_tensors = (0..config.file.prompts.len()).map(prompt_tensor).collect();
-        let model = Model { config, store, packs: OnceLock::new(), prompt_tensors };
+        let model = Model { config, store, prompt_tensors };
         model.validate()?;
         Ok(model)
     }
@@ -220,15 +215,6 @@ impl Model {
             .filter(|(n, _)| !n.starts_with("stats.") && !n.starts_with("prompt_bank.") && !n.ends_with(SCALE_SUFFIX))
             .map(|(_, t)| t.shape.iter().product::<usize>())
             .sum()
-    }
-
-    /// The denoiser's weight matrices packed for this CPU's fastest kernels ([`Isa::detect`]),
-    /// packed at the first call.
-    pub fn packs(&self) -> &Packs {
-        self.packs.get_or_init(|| {
-            let Ok(unet) = self.unet() else { return Packs::default() };
-            Packs::new(&unet, Isa::detect())
-        })
     }
 
     pub fn file_bytes(&self) -> usize {

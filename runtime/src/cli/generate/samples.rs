@@ -3,6 +3,7 @@
 
 use super::GenerateArgs;
 use crate::cli::Failure;
+use mofusion::engine::packs::Prepared;
 use mofusion::io::npy;
 use mofusion::{Generator, GeneratorOptions, Threaded};
 use std::path::PathBuf;
@@ -127,11 +128,14 @@ pub(super) fn samples_in_parallel(
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Vec<Mutex<Option<Result<mofusion::Motion, String>>>> = (0..k).map(|_| Mutex::new(None)).collect();
+    // the lanes share one copy of the packed weights
+    let packs = mofusion::generate::packs_for(model, compute.isa());
     std::thread::scope(|s| {
         for _ in 0..lanes {
             s.spawn(|| {
                 let one = Threaded::with_isa(1, compute.isa()).expect("the same CPU");
-                let mut g = Generator::new(model, &one, options).map_err(|e| e.to_string());
+                let backend = Prepared { threaded: &one, packs: &packs };
+                let mut g = Generator::new(model, &backend, options).map_err(|e| e.to_string());
                 loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     if i >= k {
