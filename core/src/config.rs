@@ -309,6 +309,14 @@ impl Config {
 
     /// Check every field; the error names the first one out of range.
     pub fn validate(&self) -> Result<(), Error> {
+        self.validate_representation()?;
+        self.validate_network()?;
+        self.validate_conditioning()?;
+        self.validate_diffusion()
+    }
+
+    /// The channels the representation needs, its hips and contact joints.
+    fn validate_representation(&self) -> Result<(), Error> {
         let c = self.channels;
         let rep = &self.representation;
         match rep.kind {
@@ -348,6 +356,11 @@ impl Config {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The U-Net's sizes: width, levels, kernel, groups and heads that divide every level.
+    fn validate_network(&self) -> Result<(), Error> {
         if self.dim < 4 || !self.dim.is_multiple_of(2) || self.dim > 8192 {
             return Err(bad("dim", "must be even and in 4..=8192", self.dim as f64));
         }
@@ -392,6 +405,11 @@ impl Config {
         if !(self.fps >= 1.0 && self.fps <= 1000.0) {
             return Err(bad("fps", "must be in [1, 1000]", self.fps));
         }
+        Ok(())
+    }
+
+    /// The condition's sizes and, for audio, its front end and token rate.
+    fn validate_conditioning(&self) -> Result<(), Error> {
         let cond = &self.conditioning;
         match cond.kind {
             Conditioning::None => {}
@@ -424,6 +442,11 @@ impl Config {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The noise schedule and condition dropout.
+    fn validate_diffusion(&self) -> Result<(), Error> {
         let d = &self.diffusion;
         if d.steps == 0 || d.steps > 100_000 {
             return Err(bad("diffusion.steps", "must be in 1..=100000", d.steps as f64));

@@ -12,6 +12,7 @@ use super::schedule::Schedule;
 use super::timesteps::{check_steps, timestep, Spacing};
 use crate::compute::Compute;
 use crate::config::Conditioning;
+use crate::config::Prediction;
 use crate::error::{check_bounded, check_len, Error};
 use crate::plan::Workspace;
 use crate::probe::NoProbe;
@@ -155,27 +156,7 @@ pub fn sample(
     for i in 0..steps {
         let t = t_at(i).expect("i < steps");
         let prev = t_at(i + 1);
-        // the network output, guided: u + w·(c − u) (the same mix of ε̂ and of x̂₀, each
-        // being affine in the output)
-        {
-            let (parts, smp) = ws.split();
-            let (input, rest) = smp.split_at_mut(batch * n);
-            let out = &mut rest[..batch * n];
-            let items = [Item { t, slot: 0 }, Item { t, slot: 1 }];
-            let input: &[f32] = if guided {
-                input[..n].copy_from_slice(x);
-                input[n..].copy_from_slice(x);
-                input
-            } else {
-                x
-            };
-            unet.forward(cx, parts, input, frames, &items[..batch], out, &mut NoProbe)?;
-            if guided {
-                let (c, u) = out.split_at_mut(n);
-                let w = s.guidance;
-                c.iter_mut().zip(u.iter()).for_each(|(c, u)| *c = u + w * (*c - u));
-            }
-        }
+        network_output(unet, cx, ws, x, frames, t, s.guidance)?;
         let (_, smp) = ws.split();
         let (_, rest) = smp.split_at_mut(batch * n);
         let (out, rest) = rest.split_at_mut(batch * n);
@@ -186,30 +167,8 @@ pub fn sample(
             Method::Ddim { eta: 0.0, .. } => noise.skip_normal(z),
             _ => noise.fill_normal(z),
         }
-        let a_t = sched.alpha_bar(Some(t));
         let a_p = sched.alpha_bar(prev);
-        let (sa_t, s1a_t) = (libm::sqrt(a_t), libm::sqrt(1.0 - a_t));
-        match s.method {
-            Method::Ddim { eta, .. } => {
-                let sigma = eta as f64 * libm::sqrt((1.0 - a_p) / (1.0 - a_t)) * libm::sqrt(1.0 - a_t / a_p);
-                let dir = libm::sqrt((1.0 - a_p - sigma * sigma).max(0.0));
-                let sa_p = libm::sqrt(a_p);
-                for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
-                    let (x0, e) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
-                    *xv = (sa_p * x0 + dir * e + sigma * zv as f64) as f32;
-                }
-            }
-            Method::Ddpm => {
-                let beta = sched.beta(t);
-                let c0 = beta * libm::sqrt(a_p) / (1.0 - a_t);
-                let ct = (1.0 - a_p) * libm::sqrt(1.0 - beta) / (1.0 - a_t);
-                let sd = libm::sqrt(beta * (1.0 - a_p) / (1.0 - a_t));
-                for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
-                    let (x0, _) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
-                    *xv = (c0 * x0 + ct * *xv as f64 + sd * zv as f64) as f32;
-                }
-            }
-        }
+        step(s.method, prediction, &sched, t, a_p, x, out, z);
         if let Some(k) = &s.known {
             // only the known values read this draw
             noise.fill_normal_where(z, k.mask);
@@ -221,6 +180,79 @@ pub fn sample(
         trace.step(i + 1, prev, x);
     }
     Ok(())
+}
+
+/// The network's output for `x` at `t` into the sampler region's output (its first `n`
+/// values), guided: u + w·(c − u) (the same mix of ε̂ and of x̂₀, each being affine in the
+/// output), the conditional and the null pass as one batch of two.
+fn network_output(
+    unet: &UNet,
+    cx: &dyn Compute,
+    ws: &mut Workspace,
+    x: &[f32],
+    frames: usize,
+    t: u32,
+    guidance: f32,
+) -> Result<(), Error> {
+    let n = x.len();
+    let guided = guidance != 1.0;
+    let batch = if guided { 2 } else { 1 };
+    let (parts, smp) = ws.split();
+    let (input, rest) = smp.split_at_mut(batch * n);
+    let out = &mut rest[..batch * n];
+    let items = [Item { t, slot: 0 }, Item { t, slot: 1 }];
+    let input: &[f32] = if guided {
+        input[..n].copy_from_slice(x);
+        input[n..].copy_from_slice(x);
+        input
+    } else {
+        x
+    };
+    unet.forward(cx, parts, input, frames, &items[..batch], out, &mut NoProbe)?;
+    if guided {
+        let (c, u) = out.split_at_mut(n);
+        c.iter_mut().zip(u.iter()).for_each(|(c, u)| *c = u + guidance * (*c - u));
+    }
+    Ok(())
+}
+
+/// One step of `method` from timestep `t` to the one whose ᾱ is `a_p`: `x` from the network's
+/// `out` and the draw `z`.
+// the step's inputs are the sampler loop's own, handed in one by one
+#[allow(clippy::too_many_arguments)]
+fn step(
+    method: Method,
+    prediction: Prediction,
+    sched: &Schedule,
+    t: u32,
+    a_p: f64,
+    x: &mut [f32],
+    out: &[f32],
+    z: &[f32],
+) {
+    let a_t = sched.alpha_bar(Some(t));
+    let (sa_t, s1a_t) = (libm::sqrt(a_t), libm::sqrt(1.0 - a_t));
+    match method {
+        Method::Ddim { eta, .. } => {
+            let sigma = eta as f64 * libm::sqrt((1.0 - a_p) / (1.0 - a_t)) * libm::sqrt(1.0 - a_t / a_p);
+            let dir = libm::sqrt((1.0 - a_p - sigma * sigma).max(0.0));
+            let sa_p = libm::sqrt(a_p);
+            for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
+                let (x0, e) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
+                *xv = (sa_p * x0 + dir * e + sigma * zv as f64) as f32;
+            }
+        }
+        Method::Ddpm => {
+            let beta = sched.beta(t);
+            let c0 = beta * libm::sqrt(a_p) / (1.0 - a_t);
+            let ct = (1.0 - a_p) * libm::sqrt(1.0 - beta) / (1.0 - a_t);
+            let sd = libm::sqrt(beta * (1.0 - a_p) / (1.0 - a_t));
+            for ((xv, &o), &zv) in x.iter_mut().zip(out.iter()).zip(z.iter()) {
+                let (x0, _) = x0_and_eps(prediction, o, *xv, sa_t, s1a_t);
+                *xv = (c0 * x0 + ct * *xv as f64 + sd * zv as f64) as f32;
+            }
+        }
+    }
 }
 
 /// x ← √ᾱ·x₀ + √(1−ᾱ)·z where the mask is set (exactly x₀ when ᾱ = 1).

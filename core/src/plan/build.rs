@@ -6,7 +6,7 @@ use crate::config::{Conditioning, Config, MAX_LEVELS};
 use crate::error::Error;
 use crate::unet::blocks::ResBlock;
 use crate::unet::cross_modal::CrossModalBlock;
-use crate::unet::layout::{frames_of, stages, StageKind, MAX_BLOCKS};
+use crate::unet::layout::{frames_of, stages, Stage, StageKind, MAX_BLOCKS};
 
 impl Plan {
     /// Plan one denoiser call for up to `max_frames` frames (rounded down to the U-Net's
@@ -56,43 +56,16 @@ impl Plan {
             Error::ExceedsPlan { what: "floats of workspace", requested: usize::MAX, planned: isize::MAX as usize };
         let mul = |a: usize, b: usize| a.checked_mul(b).ok_or(too_big.clone());
         let slots = if conditioned { batch } else { 1 };
-        let (heads, ffn) = (config.heads, config.ffn_mult);
         let stages = stages(config);
 
-        // keys and values of every block, once per context slot
-        let mut kv_offsets = heapless::Vec::new();
-        let mut kv_slot = 0usize;
-        let mut scratch = 0usize;
-        let mut act = mul(n, config.dim.max(config.channels))?;
-        let mut skips = 0usize;
-        let mut skip_offsets: heapless::Vec<usize, MAX_LEVELS> = heapless::Vec::new();
-        for _ in 0..config.levels() {
-            let _ = skip_offsets.push(0);
-        }
-        for s in &stages {
-            let (here, out) = frames_of(s, n);
-            let d = s.width;
-            for _ in 0..s.blocks {
-                let _ = kv_offsets.push(kv_slot);
-                if conditioned {
-                    kv_slot += mul(mul(2, tokens)?, d)?;
-                }
-                let keys = if conditioned { tokens } else { here };
-                scratch = scratch.max(CrossModalBlock::scratch(here, keys, d, heads, ffn, !conditioned));
-            }
-            scratch = scratch.max(ResBlock::scratch(here, d));
-            act = act.max(mul(here, s.input)?).max(mul(here, d)?).max(mul(out, d)?);
-            if s.kind == StageKind::Down && s.skip {
-                skip_offsets[s.level] = skips;
-                skips += mul(here, d)?;
-            }
-        }
+        let Sizes { kv_offsets, kv_slot, scratch, act, skips, skip_offsets } =
+            stage_sizes(config, &stages, n, tokens, conditioned)?;
         // every item of a batch has its own scratch (items run side by side)
         let scratch_item = scratch;
-        scratch = mul(batch, scratch_item)?;
+        let mut scratch = mul(batch, scratch_item)?;
         // the final block: concat(x, skip of level 0) when the config has it
         let final_in = if config.level0_skip { 2 * config.dim } else { config.dim };
-        act = act.max(mul(n, final_in)?);
+        let act = act.max(mul(n, final_in)?);
         // set_context: c and the text hidden layer; the null context: one zero row, its hidden
         // row and its embedding, then c broadcast
         let (cd, id) = (config.conditioning.context_dim, config.conditioning.input_dim);
@@ -168,4 +141,53 @@ impl Plan {
         self.regions.frame_time_offsets = offsets;
         Ok(self)
     }
+}
+
+/// What the stages need of one item, at most `n` frames and `tokens` context tokens.
+struct Sizes {
+    /// Each block's keys and values within a context slot, and a slot's floats.
+    kv_offsets: heapless::Vec<usize, MAX_BLOCKS>,
+    kv_slot: usize,
+    /// The largest scratch of any block, the largest activation, and the skips kept.
+    scratch: usize,
+    act: usize,
+    skips: usize,
+    skip_offsets: heapless::Vec<usize, MAX_LEVELS>,
+}
+
+/// The keys and values of every block (once per context slot), the scratch and activations
+/// the stages need, and where each level's skip is kept.
+fn stage_sizes(config: &Config, stages: &[Stage], n: usize, tokens: usize, conditioned: bool) -> Result<Sizes, Error> {
+    let too_big =
+        Error::ExceedsPlan { what: "floats of workspace", requested: usize::MAX, planned: isize::MAX as usize };
+    let mul = |a: usize, b: usize| a.checked_mul(b).ok_or(too_big.clone());
+    let (heads, ffn) = (config.heads, config.ffn_mult);
+    let mut kv_offsets = heapless::Vec::new();
+    let mut kv_slot = 0usize;
+    let mut scratch = 0usize;
+    let mut act = mul(n, config.dim.max(config.channels))?;
+    let mut skips = 0usize;
+    let mut skip_offsets: heapless::Vec<usize, MAX_LEVELS> = heapless::Vec::new();
+    for _ in 0..config.levels() {
+        let _ = skip_offsets.push(0);
+    }
+    for s in stages {
+        let (here, out) = frames_of(s, n);
+        let d = s.width;
+        for _ in 0..s.blocks {
+            let _ = kv_offsets.push(kv_slot);
+            if conditioned {
+                kv_slot += mul(mul(2, tokens)?, d)?;
+            }
+            let keys = if conditioned { tokens } else { here };
+            scratch = scratch.max(CrossModalBlock::scratch(here, keys, d, heads, ffn, !conditioned));
+        }
+        scratch = scratch.max(ResBlock::scratch(here, d));
+        act = act.max(mul(here, s.input)?).max(mul(here, d)?).max(mul(out, d)?);
+        if s.kind == StageKind::Down && s.skip {
+            skip_offsets[s.level] = skips;
+            skips += mul(here, d)?;
+        }
+    }
+    Ok(Sizes { kv_offsets, kv_slot, scratch, act, skips, skip_offsets })
 }

@@ -159,22 +159,7 @@ impl<'w> UNet<'w> {
                     let keep = s.skip.then(|| (&mut *skips, skip_item, skip_offsets[s.level]));
                     n = run.level(lv, s, &p, input, &mut cur, &mut nxt, n, width, tproj, scratch, keep, &keys, probe);
                 }
-                StageKind::Mid => {
-                    let d = s.width;
-                    let time = run.time(s);
-                    run.per_item(&*cur, &mut *nxt, n * width, n * d, scratch, tproj, |i, x, y, sc, tp| {
-                        self.mid_block1.forward(cx, x, n, run.temb(i), tp, sc, y)
-                    });
-                    probe.layer("mid_block1", &nxt[..b * n * d]);
-                    run.per_item_mut(&mut *nxt, n * d, scratch, |i, y, sc| {
-                        self.mid_attn.forward(cx, y, n, time, keys(s.first_block, d, i), sc)
-                    });
-                    probe.layer("mid_attn", &nxt[..b * n * d]);
-                    run.per_item(&*nxt, &mut *cur, n * d, n * d, scratch, tproj, |i, x, y, sc, tp| {
-                        self.mid_block2.forward(cx, x, n, run.temb(i), tp, sc, y)
-                    });
-                    probe.layer("mid_block2", &cur[..b * n * d]);
-                }
+                StageKind::Mid => self.mid(&run, s, cur, nxt, n, width, scratch, tproj, &keys, probe),
                 StageKind::Up => {
                     // concat(x, skip of this level) along channels, x first
                     let sd = s.input - width;
@@ -189,6 +174,39 @@ impl<'w> UNet<'w> {
         let (skips, skip_item, skip0) = (&*skips, skip_item, skip_offsets[0]);
         self.final_layers(&run, cur, nxt, skips, (skip_item, skip0), n, width, scratch, tproj, out, probe);
         Ok(())
+    }
+
+    /// The middle: ResBlock → block → ResBlock at the deepest level, `cur` → `cur`.
+    // the buffers are the memory plan's, handed in one by one
+    #[allow(clippy::too_many_arguments)]
+    fn mid<'k>(
+        &self,
+        run: &Run,
+        s: &Stage,
+        cur: &mut [f32],
+        nxt: &mut [f32],
+        n: usize,
+        width: usize,
+        scratch: &mut [f32],
+        tproj: &mut [f32],
+        keys: &(impl Fn(usize, usize, usize) -> Keys<'k> + Sync),
+        probe: &mut dyn Probe,
+    ) {
+        let (cx, b) = (run.cx, run.items.len());
+        let d = s.width;
+        let time = run.time(s);
+        run.per_item(&*cur, &mut *nxt, n * width, n * d, scratch, tproj, |i, x, y, sc, tp| {
+            self.mid_block1.forward(cx, x, n, run.temb(i), tp, sc, y)
+        });
+        probe.layer("mid_block1", &nxt[..b * n * d]);
+        run.per_item_mut(&mut *nxt, n * d, scratch, |i, y, sc| {
+            self.mid_attn.forward(cx, y, n, time, keys(s.first_block, d, i), sc)
+        });
+        probe.layer("mid_attn", &nxt[..b * n * d]);
+        run.per_item(&*nxt, &mut *cur, n * d, n * d, scratch, tproj, |i, x, y, sc, tp| {
+            self.mid_block2.forward(cx, x, n, run.temb(i), tp, sc, y)
+        });
+        probe.layer("mid_block2", &cur[..b * n * d]);
     }
 
     /// The time embeddings of every item: sinusoidal(t) → Linear → Mish → Linear (probed as

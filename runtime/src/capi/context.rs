@@ -184,30 +184,7 @@ fn make(model: &mofusion_model, p: &mofusion_context_params) -> Result<Box<mofus
         mask: vec![false; max_frames * cfg.joints()],
     };
     if cfg.conditioning.kind == Conditioning::Audio {
-        let a = cfg.audio;
-        let rate = if p.pcm_sample_rate == 0 { a.sample_rate } else { p.pcm_sample_rate };
-        if rate > 1_000_000 {
-            return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("pcm_sample_rate {rate}: at most 1 MHz"));
-        }
-        if rate != a.sample_rate {
-            match Polyphase::new(rate, a.sample_rate) {
-                Some(r) => inputs.resampler = Some(r),
-                None => {
-                    return fail(
-                        MOFUSION_ERROR_INVALID_ARGUMENT,
-                        format!("pcm_sample_rate {rate}: no resampling table to {} Hz fits", a.sample_rate),
-                    )
-                }
-            }
-        }
-        inputs.pcm_rate = rate;
-        let samples = resampled_len(pcm_input_limit(max_frames, cfg.fps, rate), rate, a.sample_rate);
-        inputs.pcm = Vec::with_capacity(samples);
-        inputs.mel = Vec::with_capacity(a.frames(samples) * a.n_mels);
-        match LogMel::new(a) {
-            Ok(l) => inputs.logmel = Some(Box::new(l)),
-            Err(e) => return fail(MOFUSION_ERROR_MODEL, e.to_string()),
-        }
+        audio_inputs(&mut inputs, cfg, p.pcm_sample_rate, max_frames)?;
     }
     Ok(Box::new(mofusion_context {
         generator,
@@ -217,6 +194,40 @@ fn make(model: &mofusion_model, p: &mofusion_context_params) -> Result<Box<mofus
         _threaded: threaded,
         _packs: packs,
     }))
+}
+
+/// The PCM requests' resampling table, front end and buffers, for `max_frames` of motion.
+fn audio_inputs(
+    inputs: &mut Inputs,
+    cfg: &mofusion_core::Config,
+    pcm_sample_rate: u32,
+    max_frames: usize,
+) -> Result<(), Failure> {
+    let a = cfg.audio;
+    let rate = if pcm_sample_rate == 0 { a.sample_rate } else { pcm_sample_rate };
+    if rate > 1_000_000 {
+        return fail(MOFUSION_ERROR_INVALID_ARGUMENT, format!("pcm_sample_rate {rate}: at most 1 MHz"));
+    }
+    if rate != a.sample_rate {
+        match Polyphase::new(rate, a.sample_rate) {
+            Some(r) => inputs.resampler = Some(r),
+            None => {
+                return fail(
+                    MOFUSION_ERROR_INVALID_ARGUMENT,
+                    format!("pcm_sample_rate {rate}: no resampling table to {} Hz fits", a.sample_rate),
+                )
+            }
+        }
+    }
+    inputs.pcm_rate = rate;
+    let samples = resampled_len(pcm_input_limit(max_frames, cfg.fps, rate), rate, a.sample_rate);
+    inputs.pcm = Vec::with_capacity(samples);
+    inputs.mel = Vec::with_capacity(a.frames(samples) * a.n_mels);
+    match LogMel::new(a) {
+        Ok(l) => inputs.logmel = Some(Box::new(l)),
+        Err(e) => return fail(MOFUSION_ERROR_MODEL, e.to_string()),
+    }
+    Ok(())
 }
 
 /// The PCM samples (at `rate`) a request of `frames` frames uses: its duration and half a

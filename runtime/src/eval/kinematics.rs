@@ -144,7 +144,27 @@ pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig, planted: Option
         .flat_map(|f| rig.feet.iter().zip(planted).map(move |(&j, &h)| at(p, joints, f, j)[1] - h))
         .fold(f64::INFINITY, f64::min);
     let below_floor_cm = (-100.0 * lowest).max(0.0);
-    // jitter: |p[f] − 3p[f−1] + 3p[f−2] − p[f−3]| · fps³, per joint
+    let (jitter_m_s3, jitter_root_m_s3, jitter_limbs_m_s3) = jitter(p, joints, fps);
+    Kinematics {
+        bone_std_mm,
+        bone_error_mm,
+        bone_error_worst_mm,
+        asymmetry_mm,
+        foot_slide_cm,
+        foot_slide_worst_cm,
+        contact_steps: slides.len(),
+        below_floor_cm,
+        jitter_m_s3,
+        jitter_root_m_s3,
+        jitter_limbs_m_s3,
+        signature: signature(p, joints, fps, rig),
+    }
+}
+
+/// The mean jerk |p[f] − 3p[f−1] + 3p[f−2] − p[f−3]| · fps³ over every joint, of the root, and
+/// of the other joints, m/s³ (0 under 4 frames).
+fn jitter(p: &[f32], joints: usize, fps: f64) -> (f64, f64, f64) {
+    let frames = p.len() / (3 * joints);
     let jerk_of = |j: usize| -> f64 {
         (3..frames)
             .map(|f| {
@@ -161,18 +181,5 @@ pub fn kinematics(p: &[f32], joints: usize, fps: f64, rig: &Rig, planted: Option
     let jitter_m_s3 = mean(per_joint.iter().sum(), n * joints as f64);
     let jitter_root_m_s3 = mean(per_joint[0], n);
     let jitter_limbs_m_s3 = mean(per_joint[1..].iter().sum(), n * (joints - 1) as f64);
-    Kinematics {
-        bone_std_mm,
-        bone_error_mm,
-        bone_error_worst_mm,
-        asymmetry_mm,
-        foot_slide_cm,
-        foot_slide_worst_cm,
-        contact_steps: slides.len(),
-        below_floor_cm,
-        jitter_m_s3,
-        jitter_root_m_s3,
-        jitter_limbs_m_s3,
-        signature: signature(p, joints, fps, rig),
-    }
+    (jitter_m_s3, jitter_root_m_s3, jitter_limbs_m_s3)
 }

@@ -124,36 +124,9 @@ fn add_body(
                 Body { parent: Some(p), origin: here, kind: JointKind::Fixed, axis: [1.0, 0.0, 0.0], dof: 0 }
             }
             (Some(p), Some(j)) => {
-                let jname = j.attribute("name").unwrap_or("").to_string();
-                let jwhat = |reason: String| RobotError::new(format!("joint `{jname}`: {reason}"));
-                if j.attribute("pos").is_some_and(|p| vec3(Some(p), "pos").map(|v| norm(&v) > 1e-9).unwrap_or(true)) {
-                    return Err(jwhat("a joint away from its body's origin is not read".into()));
-                }
-                let kind = match j.attribute("type").unwrap_or("hinge") {
-                    "hinge" => JointKind::Revolute,
-                    "slide" => JointKind::Prismatic,
-                    other => return Err(jwhat(format!("type `{other}` (hinge and slide are read)"))),
-                };
-                let axis = vec3(Some(j.attribute("axis").unwrap_or("0 0 1")), "axis").map_err(jwhat)?;
-                let l = norm(&axis);
-                if l < 1e-9 {
-                    return Err(jwhat("its axis is zero".into()));
-                }
-                let (lower, upper) = match (j.attribute("range"), j.attribute("limited")) {
-                    (_, Some("false")) | (None, _) => (f64::NEG_INFINITY, f64::INFINITY),
-                    (Some(range), _) => {
-                        let v: Vec<f64> =
-                            range.split_whitespace().map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect();
-                        let k =
-                            if s.degrees && kind == JointKind::Revolute { core::f64::consts::PI / 180.0 } else { 1.0 };
-                        match v.as_slice() {
-                            [a, b] if a.is_finite() && b.is_finite() && a <= b => (a * k, b * k),
-                            _ => return Err(jwhat(format!("range `{range}` is not two finite numbers, lower first"))),
-                        }
-                    }
-                };
+                let (jname, kind, axis, lower, upper) = hinge_or_slide(j, s)?;
                 r.joints.push(Joint { name: jname, body: b, lower, upper, velocity: f64::INFINITY });
-                Body { parent: Some(p), origin: here, kind, axis: scale(&axis, 1.0 / l), dof: r.joints.len() - 1 }
+                Body { parent: Some(p), origin: here, kind, axis, dof: r.joints.len() - 1 }
             }
         };
         r.bodies.push(body);
@@ -164,6 +137,38 @@ fn add_body(
         add_body(r, &child, at, s, depth + 1)?;
     }
     Ok(())
+}
+
+/// A hinge or slide joint: its name, kind, unit axis and limits (radians or metres; none when
+/// it has no range or is not limited).
+fn hinge_or_slide(j: &roxmltree::Node, s: &Settings) -> Result<(String, JointKind, Vec3, f64, f64), RobotError> {
+    let jname = j.attribute("name").unwrap_or("").to_string();
+    let jwhat = |reason: String| RobotError::new(format!("joint `{jname}`: {reason}"));
+    if j.attribute("pos").is_some_and(|p| vec3(Some(p), "pos").map(|v| norm(&v) > 1e-9).unwrap_or(true)) {
+        return Err(jwhat("a joint away from its body's origin is not read".into()));
+    }
+    let kind = match j.attribute("type").unwrap_or("hinge") {
+        "hinge" => JointKind::Revolute,
+        "slide" => JointKind::Prismatic,
+        other => return Err(jwhat(format!("type `{other}` (hinge and slide are read)"))),
+    };
+    let axis = vec3(Some(j.attribute("axis").unwrap_or("0 0 1")), "axis").map_err(jwhat)?;
+    let l = norm(&axis);
+    if l < 1e-9 {
+        return Err(jwhat("its axis is zero".into()));
+    }
+    let (lower, upper) = match (j.attribute("range"), j.attribute("limited")) {
+        (_, Some("false")) | (None, _) => (f64::NEG_INFINITY, f64::INFINITY),
+        (Some(range), _) => {
+            let v: Vec<f64> = range.split_whitespace().map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect();
+            let k = if s.degrees && kind == JointKind::Revolute { core::f64::consts::PI / 180.0 } else { 1.0 };
+            match v.as_slice() {
+                [a, b] if a.is_finite() && b.is_finite() && a <= b => (a * k, b * k),
+                _ => return Err(jwhat(format!("range `{range}` is not two finite numbers, lower first"))),
+            }
+        }
+    };
+    Ok((jname, kind, scale(&axis, 1.0 / l), lower, upper))
 }
 
 fn orientation(node: &roxmltree::Node, s: &Settings) -> Result<Mat3, String> {

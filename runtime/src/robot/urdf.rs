@@ -18,6 +18,19 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
     let doc = super::description::xml(text)?;
     let root = super::description::top(&doc, "robot")?;
     let name = root.attribute("name").unwrap_or("robot").to_string();
+    let (links, index) = link_names(&root)?;
+    let parent_of = parent_joints(&root, &links, &index)?;
+    let order = tree_order(&links, &parent_of)?;
+    let (bodies, joints) = bodies_and_joints(&order, &parent_of);
+    mofusion_core::robot::kinematics::check_tree(&bodies, joints.len()).map_err(|e| match e {
+        mofusion_core::Error::Request { reason, .. } => RobotError::new(reason.to_string()),
+        e => RobotError::new(e.to_string()),
+    })?;
+    Ok(Robot { name, body_names: order.iter().map(|&l| links[l].to_string()).collect(), bodies, joints })
+}
+
+/// The links' names in file order and each one's index.
+fn link_names<'d>(root: &roxmltree::Node<'d, 'd>) -> Result<(Vec<&'d str>, HashMap<&'d str, usize>), RobotError> {
     let mut links: Vec<&str> = Vec::new();
     let mut index: HashMap<&str, usize> = HashMap::new();
     for link in root.children().filter(|n| n.has_tag_name("link")) {
@@ -33,7 +46,15 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
     if links.is_empty() {
         return Err(RobotError::new("no <link>".into()));
     }
-    // (parent link, joint) per child link
+    Ok((links, index))
+}
+
+/// Each link's parent link and the joint that carries it (None: a base), every joint checked.
+fn parent_joints(
+    root: &roxmltree::Node,
+    links: &[&str],
+    index: &HashMap<&str, usize>,
+) -> Result<Vec<Option<(usize, Parsed)>>, RobotError> {
     let mut parent_of: Vec<Option<(usize, Parsed)>> = (0..links.len()).map(|_| None).collect();
     let mut joints_seen = 0;
     for (order, joint) in root.children().filter(|n| n.has_tag_name("joint")).enumerate() {
@@ -66,6 +87,12 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
         }
         parent_of[c] = Some((p, parsed));
     }
+    Ok(parent_of)
+}
+
+/// The links breadth first from the one base, children in file order: a tree or an error
+/// naming the cycle or the second base.
+fn tree_order(links: &[&str], parent_of: &[Option<(usize, Parsed)>]) -> Result<Vec<usize>, RobotError> {
     let roots: Vec<usize> = (0..links.len()).filter(|&i| parent_of[i].is_none()).collect();
     let base = match roots.as_slice() {
         [b] => *b,
@@ -99,7 +126,13 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
             links[lost], links[base]
         )));
     }
-    let mut body_of = vec![0usize; links.len()];
+    Ok(order)
+}
+
+/// The bodies in tree order and the moving joints, numbered in file order as MuJoCo and ROS
+/// list them.
+fn bodies_and_joints(order: &[usize], parent_of: &[Option<(usize, Parsed)>]) -> (Vec<Body>, Vec<Joint>) {
+    let mut body_of = vec![0usize; parent_of.len()];
     for (b, &l) in order.iter().enumerate() {
         body_of[l] = b;
     }
@@ -122,7 +155,6 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
             }
         });
     }
-    // joint indices in file order, as MuJoCo and ROS list them
     moving.sort();
     let mut joints = Vec::with_capacity(moving.len());
     for (dof, &(_, b)) in moving.iter().enumerate() {
@@ -130,11 +162,7 @@ pub fn parse(text: &str) -> Result<Robot, RobotError> {
         let (_, j) = parent_of[order[b]].as_ref().expect("a moving body has a joint");
         joints.push(Joint { name: j.name.clone(), body: b, lower: j.lower, upper: j.upper, velocity: j.velocity });
     }
-    mofusion_core::robot::kinematics::check_tree(&bodies, joints.len()).map_err(|e| match e {
-        mofusion_core::Error::Request { reason, .. } => RobotError::new(reason.to_string()),
-        e => RobotError::new(e.to_string()),
-    })?;
-    Ok(Robot { name, body_names: order.iter().map(|&l| links[l].to_string()).collect(), bodies, joints })
+    (bodies, joints)
 }
 
 struct Parsed {

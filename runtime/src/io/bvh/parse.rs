@@ -58,6 +58,16 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
         frames: 0,
         motion: vec![],
     };
+    hierarchy(&mut t, &mut b)?;
+    let (frame_time, frames, motion) = motion_values(t, b.width())?;
+    b.frame_time = frame_time;
+    b.frames = frames;
+    b.motion = motion;
+    Ok(b)
+}
+
+/// The joints of HIERARCHY into `b`: names, parents, offsets, channels and end sites.
+fn hierarchy<'t>(t: &mut impl Iterator<Item = &'t str>, b: &mut Bvh) -> Result<(), BvhError> {
     // the stack holds the open joints; None for an End Site
     let mut stack: Vec<Option<usize>> = vec![];
     loop {
@@ -125,6 +135,11 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
             other => return Err(syntax(format!("unexpected {other:?} in HIERARCHY"))),
         }
     }
+    Ok(())
+}
+
+/// MOTION: the frame time, the frame count and every value (`width` a frame), each bounded.
+fn motion_values<'t>(mut t: impl Iterator<Item = &'t str>, width: usize) -> Result<(f64, usize, Vec<f64>), BvhError> {
     if t.next() != Some("MOTION") || t.next() != Some("Frames:") {
         return Err(syntax("no MOTION / Frames: after the hierarchy"));
     }
@@ -139,7 +154,7 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
     if frames < 0.0 || frames.fract() != 0.0 || frames > MAX_VALUES as f64 {
         return Err(BvhError::Limit(format!("Frames: {frames} is not a count up to {MAX_VALUES}")));
     }
-    let (frames, width) = (frames as usize, b.width());
+    let frames = frames as usize;
     let mut motion = Vec::new();
     for tok in t {
         if motion.len() == MAX_VALUES {
@@ -150,8 +165,5 @@ pub fn parse(text: &str) -> Result<Bvh, BvhError> {
     if motion.len() != frames * width {
         return Err(BvhError::Values { got: motion.len(), frames, width });
     }
-    b.frame_time = frame_time;
-    b.frames = frames;
-    b.motion = motion;
-    Ok(b)
+    Ok((frame_time, frames, motion))
 }
