@@ -134,25 +134,9 @@ impl<'w> TextEncoder<'w> {
         ws: &mut [f32],
         out: &mut [f32],
     ) -> Result<(), Error> {
+        self.check_input(ids, valid, ws, out)?;
         let c = &self.config;
         let (n, d) = (ids.len(), c.width);
-        if n == 0 || valid == 0 {
-            return Err(Error::Context { reason: "the text has no tokens" });
-        }
-        if n > c.max_positions {
-            return Err(Error::ExceedsPlan { what: "text tokens", requested: n, planned: c.max_positions });
-        }
-        if ws.len() < c.workspace(n) {
-            return Err(Error::BufferLength {
-                what: "text encoder workspace",
-                expected: c.workspace(n),
-                found: ws.len(),
-            });
-        }
-        check_len("text features", n * d, out.len())?;
-        if ids.iter().any(|&t| t as usize >= c.vocab) {
-            return Err(Error::Request { field: "text token ids", reason: "an id lies beyond the vocabulary" });
-        }
         let nd = n * d;
         let (x, rest) = ws.split_at_mut(nd);
         let (h, rest) = rest.split_at_mut(nd);
@@ -162,16 +146,7 @@ impl<'w> TextEncoder<'w> {
         let (att, rest) = rest.split_at_mut(attention_scratch(n, n, d, c.heads));
         let (gathered, rest) = rest.split_at_mut(nd);
         let hidden = &mut rest[..n * c.ffn];
-        for (i, (&t, row)) in ids.iter().zip(x.chunks_exact_mut(d)).enumerate() {
-            let tok = &self.token_embedding[t as usize * d..(t as usize + 1) * d];
-            let pos = &self.position_embedding[i * d..(i + 1) * d];
-            for j in 0..d {
-                row[j] = tok[j] + pos[j];
-            }
-            if let Some(types) = self.type_embedding {
-                row.iter_mut().zip(&types[..d]).for_each(|(r, t)| *r += t);
-            }
-        }
+        self.embed(ids, x);
         if let Some(norm) = &self.embed_norm {
             norm.forward(cx, x, n, h);
             x.copy_from_slice(h);
@@ -219,5 +194,44 @@ impl<'w> TextEncoder<'w> {
             None => out.copy_from_slice(x),
         }
         Ok(())
+    }
+
+    /// The ids within the vocabulary and the model's positions, the buffers long enough.
+    fn check_input(&self, ids: &[u32], valid: usize, ws: &[f32], out: &[f32]) -> Result<(), Error> {
+        let c = &self.config;
+        let (n, d) = (ids.len(), c.width);
+        if n == 0 || valid == 0 {
+            return Err(Error::Context { reason: "the text has no tokens" });
+        }
+        if n > c.max_positions {
+            return Err(Error::ExceedsPlan { what: "text tokens", requested: n, planned: c.max_positions });
+        }
+        if ws.len() < c.workspace(n) {
+            return Err(Error::BufferLength {
+                what: "text encoder workspace",
+                expected: c.workspace(n),
+                found: ws.len(),
+            });
+        }
+        check_len("text features", n * d, out.len())?;
+        if ids.iter().any(|&t| t as usize >= c.vocab) {
+            return Err(Error::Request { field: "text token ids", reason: "an id lies beyond the vocabulary" });
+        }
+        Ok(())
+    }
+
+    /// `x` `[tokens, width]` ← token embedding + position embedding (+ BERT's type 0).
+    fn embed(&self, ids: &[u32], x: &mut [f32]) {
+        let d = self.config.width;
+        for (i, (&t, row)) in ids.iter().zip(x.chunks_exact_mut(d)).enumerate() {
+            let tok = &self.token_embedding[t as usize * d..(t as usize + 1) * d];
+            let pos = &self.position_embedding[i * d..(i + 1) * d];
+            for j in 0..d {
+                row[j] = tok[j] + pos[j];
+            }
+            if let Some(types) = self.type_embedding {
+                row.iter_mut().zip(&types[..d]).for_each(|(r, t)| *r += t);
+            }
+        }
     }
 }

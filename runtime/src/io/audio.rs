@@ -184,6 +184,13 @@ fn decode_checked(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, Audi
             samples.push(frame.iter().sum::<f32>() / channels as f32);
         }
     }
+    finish(&mut samples, declared, sample_rate)?;
+    Ok(Audio { sample_rate, channels, samples })
+}
+
+/// The decoded mono samples cut to (and checked against) the length the file declares, then
+/// checked: some samples, all finite, a sample rate.
+fn finish(samples: &mut Vec<f32>, declared: Option<u64>, sample_rate: u32) -> Result<(), AudioError> {
     if let Some(n) = declared.filter(|&n| n > 0) {
         // a stream that decodes past its declared length (Vorbis's last page past its final
         // granule position) ends where it says
@@ -206,7 +213,7 @@ fn decode_checked(bytes: Vec<u8>, extension: Option<&str>) -> Result<Audio, Audi
     if sample_rate == 0 {
         return Err(AudioError::Corrupt("no sample rate".into()));
     }
-    Ok(Audio { sample_rate, channels, samples })
+    Ok(())
 }
 
 /// Log-mel frames `[frames, n_mels]` of `audio`, resampled to `cfg.sample_rate` first.

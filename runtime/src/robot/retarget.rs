@@ -180,6 +180,52 @@ impl Retargeter {
         planted: &[bool],
         dt: f64,
     ) -> Result<(Transform, &[f64], Report), RobotError> {
+        self.set_targets(human, planted);
+        let n = self.q.len();
+        self.lo.copy_from_slice(&self.lower);
+        self.hi.copy_from_slice(&self.upper);
+        self.previous.copy_from_slice(&self.q);
+        let facing = if self.started { 0.0 } else { self.facing(human) };
+        let (lo, hi, previous) = (&mut self.lo, &mut self.hi, &self.previous);
+        let iterations = if self.started {
+            // what each joint may move in `dt`, a hair inside so that rounding never crosses it
+            for (j, joint) in self.robot.joints.iter().enumerate() {
+                let reach = joint.velocity * dt * (1.0 - 1e-9);
+                lo[j] = lo[j].max(previous[j] - reach);
+                hi[j] = hi[j].min(previous[j] + reach);
+            }
+            ITERATIONS
+        } else {
+            let pelvis = self.targets[0].position;
+            self.root = Transform { r: yaw(facing), t: [pelvis[0], pelvis[1], pelvis[2] - self.targets[0].point[2]] };
+            for j in 0..n {
+                self.q[j] = 0.0f64.clamp(lo[j], hi[j]);
+            }
+            FIRST_ITERATIONS
+        };
+        let options = IkOptions { iterations, ..IkOptions::default() };
+        let mut work =
+            Work { poses: &mut self.poses, normal: &mut self.normal, rhs: &mut self.rhs, locked: &mut self.locked };
+        let report = solve(
+            &self.robot.bodies,
+            &self.targets,
+            lo,
+            hi,
+            previous,
+            &mut self.root,
+            &mut self.q,
+            &options,
+            &mut work,
+        )
+        .map_err(|e| RobotError::new(format!("retargeting: {e}")))?;
+        self.started = true;
+        Ok((self.root, &self.q, report))
+    }
+
+    /// The IK's targets of one frame: the scaled human's nodes at the robot's bone lengths,
+    /// then each foot's sole corners, flat on the floor where planted (and kept where they were
+    /// put down until the contact lifts), lifted with the ankle otherwise.
+    fn set_targets(&mut self, human: &[f32], planted: &[bool]) {
         let at = |j: usize| [human[3 * j], human[3 * j + 1], human[3 * j + 2]];
         // the root node where the scaled human is; every other node its robot's rest distance
         // from its parent, in the direction of the human's bone
@@ -230,45 +276,6 @@ impl Retargeter {
                 self.targets.push(Target { body: foot.body, point: p, position, weight });
             }
         }
-        let n = self.q.len();
-        self.lo.copy_from_slice(&self.lower);
-        self.hi.copy_from_slice(&self.upper);
-        self.previous.copy_from_slice(&self.q);
-        let facing = if self.started { 0.0 } else { self.facing(human) };
-        let (lo, hi, previous) = (&mut self.lo, &mut self.hi, &self.previous);
-        let iterations = if self.started {
-            // what each joint may move in `dt`, a hair inside so that rounding never crosses it
-            for (j, joint) in self.robot.joints.iter().enumerate() {
-                let reach = joint.velocity * dt * (1.0 - 1e-9);
-                lo[j] = lo[j].max(previous[j] - reach);
-                hi[j] = hi[j].min(previous[j] + reach);
-            }
-            ITERATIONS
-        } else {
-            let pelvis = self.targets[0].position;
-            self.root = Transform { r: yaw(facing), t: [pelvis[0], pelvis[1], pelvis[2] - self.targets[0].point[2]] };
-            for j in 0..n {
-                self.q[j] = 0.0f64.clamp(lo[j], hi[j]);
-            }
-            FIRST_ITERATIONS
-        };
-        let options = IkOptions { iterations, ..IkOptions::default() };
-        let mut work =
-            Work { poses: &mut self.poses, normal: &mut self.normal, rhs: &mut self.rhs, locked: &mut self.locked };
-        let report = solve(
-            &self.robot.bodies,
-            &self.targets,
-            lo,
-            hi,
-            previous,
-            &mut self.root,
-            &mut self.q,
-            &options,
-            &mut work,
-        )
-        .map_err(|e| RobotError::new(format!("retargeting: {e}")))?;
-        self.started = true;
-        Ok((self.root, &self.q, report))
     }
 
     /// The human's facing (about +z, robot frame) from its hips: left hip − right hip, turned

@@ -52,6 +52,31 @@ fn depth_first(parents: &[i64]) -> Vec<usize> {
     order
 }
 
+/// Joint `j`'s rotation in its parent's frame (seen through `seen`) that turns its rest bones
+/// (`offsets` of its children `ch`) onto the frame's (`at`: a joint's position): none for a
+/// leaf, the swing onto its one bone, or the frame of two of its bones; None when degenerate.
+fn rotation_of(
+    ch: &[usize],
+    offsets: &[Vec3],
+    at: &impl Fn(usize) -> Vec3,
+    j: usize,
+    seen: &impl Fn(Vec3) -> Vec3,
+) -> Option<Mat3> {
+    match ch.len() {
+        0 => Some(IDENTITY),
+        1 => unit(offsets[ch[0]]).zip(unit(seen(sub(at(ch[0]), at(j))))).and_then(|(u, v)| swing(u, v)),
+        n => {
+            let (a, b, c) = (ch[0], ch[1], ch[n - 1]);
+            let (rb, vb) = if n >= 3 {
+                (sub(offsets[c], offsets[b]), seen(sub(at(c), at(b))))
+            } else {
+                (offsets[b], seen(sub(at(b), at(j))))
+            };
+            align(offsets[a], rb, seen(sub(at(a), at(j))), vb)
+        }
+    }
+}
+
 /// A BVH of positions `p` `[frames, joints, 3]` (metres) on the skeleton (`names`,
 /// `parents`, rest `offsets` in metres, the root's its rest position) at `fps`.
 pub fn solve(p: &[f64], names: &[String], parents: &[i64], offsets: &[Vec3], fps: f64, translations: bool) -> Solved {
@@ -81,19 +106,7 @@ pub fn solve(p: &[f64], names: &[String], parents: &[i64], offsets: &[Vec3], fps
             let gp = if parents[j] < 0 { IDENTITY } else { global[parents[j] as usize] };
             let seen = |v: Vec3| apply(&transpose(&gp), v);
             let ch = &children[j];
-            let solved = match ch.len() {
-                0 => Some(IDENTITY),
-                1 => unit(offsets[ch[0]]).zip(unit(seen(sub(at(f, ch[0]), at(f, j))))).and_then(|(u, v)| swing(u, v)),
-                n => {
-                    let (a, b, c) = (ch[0], ch[1], ch[n - 1]);
-                    let (rb, vb) = if n >= 3 {
-                        (sub(offsets[c], offsets[b]), seen(sub(at(f, c), at(f, b))))
-                    } else {
-                        (offsets[b], seen(sub(at(f, b), at(f, j))))
-                    };
-                    align(offsets[a], rb, seen(sub(at(f, a), at(f, j))), vb)
-                }
-            };
+            let solved = rotation_of(ch, offsets, &|q| at(f, q), j, &seen);
             // degenerate (a bone of zero length, a reversed bone): keep the last frame's
             if let Some(l) = solved {
                 local[j] = l;
