@@ -8,7 +8,7 @@
 //! work changes.
 
 use super::isa::KernelFor;
-use super::kernels::{Strip, Tile};
+use super::kernels::{Kernel, Strip, Tile};
 use super::panels::{pack_strip, Panels, Strided};
 use super::{Isa, KC, MR_MAX, NR_MAX};
 use core::mem::MaybeUninit;
@@ -67,81 +67,100 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scores: &mut [f32], out: &mut
     };
     let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * KC];
     let out_ptr = out.as_mut_ptr();
+    let shape = Shape { mr, nr, nv, keys, dh };
     for r0 in (0..queries).step_by(block) {
         let rows = block.min(queries - r0);
         let s_ptr = s_buf.as_mut_ptr() as *mut f32;
-        // the block's scores: strips of q (in place when whole) times kᵀ's panels
-        for s0 in (0..rows).step_by(mr) {
-            let sr = mr.min(rows - s0);
-            let i0 = r0 + s0;
-            // in place when whole, or a short strip from mr rows before its end (its first
-            // sums skipped) when q has them
-            let (strip, skip) = if i0 + sr >= mr {
-                let from = i0 + sr - mr;
-                (Strip { a: h.q.data[h.q.offset + from * h.q.rs..].as_ptr(), rs: h.q.rs, ps: 1 }, mr - sr)
-            } else {
-                let packed = pack_strip(&h.q, &mut abuf, i0..i0 + sr, 0, dh, mr);
-                (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
-            };
-            for p in 0..kt_panels {
-                let cols = nr.min(keys - p * nr);
-                let c = s_ptr.wrapping_add(s0 * keys + p * nr);
-                let tile = Tile {
-                    c,
-                    rs: keys,
-                    cs: 1,
-                    rows: sr,
-                    cols,
-                    add: false,
-                    scale: core::ptr::null(),
-                    skip,
-                    phase: 0,
-                    every: 1,
-                    bias: core::ptr::null(),
-                };
-                // SAFETY: the strip holds mr × dh floats (rows of q, or packed), the panel
-                // dh × nr, and the tile lies inside the block's scores
-                unsafe { kernel(&strip, kt_buf[p * dh * nr..].as_ptr(), dh, &tile) };
-            }
-        }
+        scores_of_block(&shape, kernel, &h.q, kt_buf, r0, rows, s_ptr, &mut abuf);
         // SAFETY: the block's rows × keys scores were all written above
         let s = unsafe { core::slice::from_raw_parts_mut(s_ptr, rows * keys) };
         super::activation(isa, h.softmax, s);
-        // the block's rows of out: its scores (in place when whole) times v's panels
-        let sm = MatRef { data: s, offset: 0, rs: keys, cs: 1 };
-        for (kb, k0) in (0..keys).step_by(KC).enumerate() {
-            let kc = KC.min(keys - k0);
-            for s0 in (0..rows).step_by(mr) {
-                let sr = mr.min(rows - s0);
-                let (strip, skip) = if s0 + sr >= mr {
-                    let from = s0 + sr - mr;
-                    (Strip { a: s[from * keys + k0..].as_ptr(), rs: keys, ps: 1 }, mr - sr)
-                } else {
-                    let packed = pack_strip(&sm, &mut abuf, s0..s0 + sr, k0, kc, mr);
-                    (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
-                };
-                for p in 0..v_panels {
-                    let cols = nv.min(dh - p * nv);
-                    let c = out_ptr.wrapping_add((r0 + s0) * dh + p * nv);
-                    let tile = Tile {
-                        c,
-                        rs: dh,
-                        cs: 1,
-                        rows: sr,
-                        cols,
-                        add: kb > 0,
-                        scale: core::ptr::null(),
-                        skip,
-                        phase: 0,
-                        every: 1,
-                        bias: core::ptr::null(),
-                    };
-                    // SAFETY: the strip holds mr × kc floats, the panel's rows k0.. hold
-                    // kc × nv, and the tile lies inside out (queries × dh, checked above)
-                    unsafe { pv_kernel(&strip, v_buf[p * keys * nv + k0 * nv..].as_ptr(), kc, &tile) };
-                }
+        values_of_block(&shape, pv_kernel, s, v_buf, rows, out_ptr.wrapping_add(r0 * dh), &mut abuf);
+    }
+    true
+}
+
+/// The tiles of one head's products.
+struct Shape {
+    /// Strip rows, kᵀ's panel width, v's panel width.
+    mr: usize,
+    nr: usize,
+    nv: usize,
+    keys: usize,
+    dh: usize,
+}
+
+/// A `rows × cols` tile of a row-major C at `c` with row stride `rs`, added into when `add`,
+/// its first `skip` rows' sums skipped (a short strip read from rows before it).
+fn tile(c: *mut f32, rs: usize, rows: usize, cols: usize, add: bool, skip: usize) -> Tile {
+    Tile { c, rs, cs: 1, rows, cols, add, scale: core::ptr::null(), skip, phase: 0, every: 1, bias: core::ptr::null() }
+}
+
+/// The scores of queries `r0..r0 + rows` (`q·kᵀ`, `rows × keys` at `s_ptr`): strips of q (in
+/// place when whole, or a short strip from `mr` rows before its end when q has them) times
+/// kᵀ's panels.
+// the block's pieces, handed in one by one as the loop has them
+#[allow(clippy::too_many_arguments)]
+fn scores_of_block(
+    sh: &Shape,
+    kernel: Kernel<f32>,
+    q: &MatRef,
+    kt_buf: &[f32],
+    r0: usize,
+    rows: usize,
+    s_ptr: *mut f32,
+    abuf: &mut [MaybeUninit<f32>],
+) {
+    let (mr, nr, keys, dh) = (sh.mr, sh.nr, sh.keys, sh.dh);
+    for s0 in (0..rows).step_by(mr) {
+        let sr = mr.min(rows - s0);
+        let i0 = r0 + s0;
+        let (strip, skip) = if i0 + sr >= mr {
+            let from = i0 + sr - mr;
+            (Strip { a: q.data[q.offset + from * q.rs..].as_ptr(), rs: q.rs, ps: 1 }, mr - sr)
+        } else {
+            let packed = pack_strip(q, abuf, i0..i0 + sr, 0, dh, mr);
+            (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
+        };
+        for p in 0..keys.div_ceil(nr) {
+            let t = tile(s_ptr.wrapping_add(s0 * keys + p * nr), keys, sr, nr.min(keys - p * nr), false, skip);
+            // SAFETY: the strip holds mr × dh floats (rows of q, or packed), the panel
+            // dh × nr, and the tile lies inside the block's scores
+            unsafe { kernel(&strip, kt_buf[p * dh * nr..].as_ptr(), dh, &t) };
+        }
+    }
+}
+
+/// The block's `rows` rows of out (at `out`, row stride `dh`): its softmaxed scores `s` (in
+/// place when whole) times v's panels, k block by k block.
+fn values_of_block(
+    sh: &Shape,
+    kernel: Kernel<f32>,
+    s: &[f32],
+    v_buf: &[f32],
+    rows: usize,
+    out: *mut f32,
+    abuf: &mut [MaybeUninit<f32>],
+) {
+    let (mr, nv, keys, dh) = (sh.mr, sh.nv, sh.keys, sh.dh);
+    let sm = MatRef { data: s, offset: 0, rs: keys, cs: 1 };
+    for (kb, k0) in (0..keys).step_by(KC).enumerate() {
+        let kc = KC.min(keys - k0);
+        for s0 in (0..rows).step_by(mr) {
+            let sr = mr.min(rows - s0);
+            let (strip, skip) = if s0 + sr >= mr {
+                let from = s0 + sr - mr;
+                (Strip { a: s[from * keys + k0..].as_ptr(), rs: keys, ps: 1 }, mr - sr)
+            } else {
+                let packed = pack_strip(&sm, abuf, s0..s0 + sr, k0, kc, mr);
+                (Strip { a: packed.as_ptr(), rs: 1, ps: mr }, 0)
+            };
+            for p in 0..dh.div_ceil(nv) {
+                let t = tile(out.wrapping_add(s0 * dh + p * nv), dh, sr, nv.min(dh - p * nv), kb > 0, skip);
+                // SAFETY: the strip holds mr × kc floats, the panel's rows k0.. hold
+                // kc × nv, and the tile lies inside out (queries × dh, checked by the caller)
+                unsafe { kernel(&strip, v_buf[p * keys * nv + k0 * nv..].as_ptr(), kc, &t) };
             }
         }
     }
-    true
 }

@@ -9,7 +9,7 @@ use super::{block, block_int8, int8, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK}
 use crate::engine::pool::Pool;
 use core::ops::Range;
 use half::f16;
-use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Taps, WeightMat, MAX_TERMS};
+use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Taps, Term, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
@@ -110,8 +110,6 @@ pub fn gemm_taps<'a>(pool: &Pool, isa: Isa, t: Taps<'a>, packed: &dyn Fn(&Weight
             set_bias(out, b, accumulate, rows, cols);
         }
     };
-    let band_rows = |band: Range<usize>| if band.end == rows { band.start..all_rows } else { band };
-    let nr = isa.nr();
     if rows == 0 {
         return first(0..all_rows, 0..n);
     }
@@ -128,44 +126,114 @@ pub fn gemm_taps<'a>(pool: &Pool, isa: Isa, t: Taps<'a>, packed: &dyn Fn(&Weight
     // same order for every element; int8 inputs quantised by each thread: the same values)
     let by_columns =
         threads > 1 && uneven(threads, per.min(rows), rows) && !uneven(threads, panels.div_ceil(threads), panels);
+    let sp = TapSplit { isa, mr, k, n, rows, all_rows, per, panels, threads, by_columns };
     if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_int8) {
         let bs: [&dyn int8::PairPanels; MAX_TERMS] = core::array::from_fn(|i| int8[i].unwrap_or(&NONE));
-        let (bs, taps) = (&bs[..terms.len()], &taps[..terms.len()]);
-        if by_columns {
-            let per = panels.div_ceil(threads);
-            pool.run(panels.div_ceil(per), &|task| {
-                let cols = task * per..((task + 1) * per).min(panels);
-                first(0..all_rows, cols.start * nr..(cols.end * nr).min(n));
-                add_band(isa, mr, terms, taps, bs, out, 0..rows, cols, k, n);
-            });
-        } else {
-            pool.run(rows.div_ceil(per), &|task| {
-                let band = task * per..((task + 1) * per).min(rows);
-                first(band_rows(band.clone()), 0..n);
-                add_band(isa, mr, terms, taps, bs, out, band, 0..panels, k, n);
-            });
-        }
-        return;
+        return taps_int8(pool, &sp, terms, &taps[..terms.len()], &bs[..terms.len()], out, &first);
     }
-    if by_columns {
-        let per = panels.div_ceil(threads);
-        pool.run(panels.div_ceil(per), &|task| {
-            let cols = task * per..((task + 1) * per).min(panels);
-            first(0..all_rows, cols.start * nr..(cols.end * nr).min(n));
+    taps_each(pool, &sp, terms, &bs[..terms.len()], out, &first);
+}
+
+/// How [`gemm_taps`] cuts its rows: `per` rows a band (whole strips of `mr`), or `panels`
+/// column panels over every row `by_columns` when the bands would be uneven; C's rows past the
+/// terms' (`rows..all_rows`) go with the last band.
+struct TapSplit {
+    isa: Isa,
+    mr: usize,
+    k: usize,
+    n: usize,
+    rows: usize,
+    all_rows: usize,
+    per: usize,
+    panels: usize,
+    threads: usize,
+    by_columns: bool,
+}
+
+impl TapSplit {
+    /// The task's columns (panels) when by columns.
+    fn columns(&self, task: usize) -> Range<usize> {
+        let per = self.panels.div_ceil(self.threads);
+        task * per..((task + 1) * per).min(self.panels)
+    }
+
+    fn tasks(&self) -> usize {
+        if self.by_columns {
+            self.panels.div_ceil(self.panels.div_ceil(self.threads))
+        } else {
+            self.rows.div_ceil(self.per)
+        }
+    }
+
+    fn band(&self, task: usize) -> Range<usize> {
+        task * self.per..((task + 1) * self.per).min(self.rows)
+    }
+
+    /// The rows a band's task sets first (the last band takes C's rows past the terms').
+    fn band_rows(&self, band: &Range<usize>) -> Range<usize> {
+        if band.end == self.rows {
+            band.start..self.all_rows
+        } else {
+            band.clone()
+        }
+    }
+
+    fn elements(&self, cols: &Range<usize>) -> Range<usize> {
+        let nr = self.isa.nr();
+        cols.start * nr..(cols.end * nr).min(self.n)
+    }
+}
+
+/// int8 taps of one convolution: the input quantised once for all taps.
+fn taps_int8(
+    pool: &Pool,
+    sp: &TapSplit,
+    terms: &[Term],
+    taps: &[usize],
+    bs: &[&dyn int8::PairPanels],
+    out: Out,
+    first: &(dyn Fn(Range<usize>, Range<usize>) + Sync),
+) {
+    let (isa, mr, k, n) = (sp.isa, sp.mr, sp.k, sp.n);
+    pool.run(sp.tasks(), &|task| {
+        if sp.by_columns {
+            let cols = sp.columns(task);
+            first(0..sp.all_rows, sp.elements(&cols));
+            add_band(isa, mr, terms, taps, bs, out, 0..sp.rows, cols, k, n);
+        } else {
+            let band = sp.band(task);
+            first(sp.band_rows(&band), 0..n);
+            add_band(isa, mr, terms, taps, bs, out, band, 0..sp.panels, k, n);
+        }
+    });
+}
+
+/// Taps of any weight type, each term's product in turn.
+fn taps_each(
+    pool: &Pool,
+    sp: &TapSplit,
+    terms: &[Term],
+    bs: &[Option<TermB>],
+    out: Out,
+    first: &(dyn Fn(Range<usize>, Range<usize>) + Sync),
+) {
+    let (isa, mr, k, n) = (sp.isa, sp.mr, sp.k, sp.n);
+    pool.run(sp.tasks(), &|task| {
+        if sp.by_columns {
+            let cols = sp.columns(task);
+            first(0..sp.all_rows, sp.elements(&cols));
             for (t, b) in terms.iter().zip(bs.iter().flatten()) {
                 b.add(isa, mr, &t.a, out.shifted(t.c_row0 * n), 0..t.m, cols.clone(), k, n);
             }
-        });
-        return;
-    }
-    pool.run(rows.div_ceil(per), &|task| {
-        let band = task * per..((task + 1) * per).min(rows);
-        first(band_rows(band.clone()), 0..n);
-        for (t, b) in terms.iter().zip(bs.iter().flatten()) {
-            let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
-            if lo < hi {
-                let at = out.shifted(t.c_row0 * n);
-                b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, 0..panels, k, n);
+        } else {
+            let band = sp.band(task);
+            first(sp.band_rows(&band), 0..n);
+            for (t, b) in terms.iter().zip(bs.iter().flatten()) {
+                let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
+                if lo < hi {
+                    let at = out.shifted(t.c_row0 * n);
+                    b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, 0..sp.panels, k, n);
+                }
             }
         }
     });
