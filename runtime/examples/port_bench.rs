@@ -9,51 +9,60 @@
 //! `cargo run --release -p mofusion-runtime --example port_bench`
 
 #[cfg(target_arch = "x86_64")]
-fn main() {
-    use std::time::Instant;
-    if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
-        println!("this CPU has no AVX2 + FMA");
-        return;
-    }
-    const ROUNDS: u64 = 100_000_000;
-    // a round: the given instructions on ymm0–ymm13, ROUNDS times
-    macro_rules! asm_round {
-        ($($line:expr),+ $(,)?) => {
-            // SAFETY: AVX2 + FMA checked above; the instructions touch only the named registers
-            || unsafe {
-                for _ in 0..ROUNDS {
-                    core::arch::asm!(
-                        $($line),+,
-                        out("ymm0") _, out("ymm1") _, out("ymm2") _, out("ymm3") _,
-                        out("ymm4") _, out("ymm5") _, out("ymm6") _, out("ymm7") _,
-                        out("ymm8") _, out("ymm9") _, out("ymm10") _, out("ymm11") _,
-                        out("ymm12") _, out("ymm13") _,
-                        options(nomem, nostack, preserves_flags)
-                    );
-                }
+const ROUNDS: u64 = 100_000_000;
+
+// a round: the given instructions on ymm0–ymm13, ROUNDS times
+#[cfg(target_arch = "x86_64")]
+macro_rules! asm_round {
+    ($($line:expr),+ $(,)?) => {
+        // SAFETY: AVX2 + FMA checked above; the instructions touch only the named registers
+        || unsafe {
+            for _ in 0..ROUNDS {
+                core::arch::asm!(
+                    $($line),+,
+                    out("ymm0") _, out("ymm1") _, out("ymm2") _, out("ymm3") _,
+                    out("ymm4") _, out("ymm5") _, out("ymm6") _, out("ymm7") _,
+                    out("ymm8") _, out("ymm9") _, out("ymm10") _, out("ymm11") _,
+                    out("ymm12") _, out("ymm13") _,
+                    options(nomem, nostack, preserves_flags)
+                );
             }
-        };
-    }
-    // 12 of one instruction, each into its own register
-    macro_rules! round {
-        ($op:literal) => {
-            asm_round!(
-                concat!($op, " ymm0, ymm12, ymm13"),
-                concat!($op, " ymm1, ymm12, ymm13"),
-                concat!($op, " ymm2, ymm12, ymm13"),
-                concat!($op, " ymm3, ymm12, ymm13"),
-                concat!($op, " ymm4, ymm12, ymm13"),
-                concat!($op, " ymm5, ymm12, ymm13"),
-                concat!($op, " ymm6, ymm12, ymm13"),
-                concat!($op, " ymm7, ymm12, ymm13"),
-                concat!($op, " ymm8, ymm12, ymm13"),
-                concat!($op, " ymm9, ymm12, ymm13"),
-                concat!($op, " ymm10, ymm12, ymm13"),
-                concat!($op, " ymm11, ymm12, ymm13"),
-            )
-        };
-    }
-    let mixed = asm_round!(
+        }
+    };
+}
+// 12 of one instruction, each into its own register
+#[cfg(target_arch = "x86_64")]
+macro_rules! round {
+    ($op:literal) => {
+        asm_round!(
+            concat!($op, " ymm0, ymm12, ymm13"),
+            concat!($op, " ymm1, ymm12, ymm13"),
+            concat!($op, " ymm2, ymm12, ymm13"),
+            concat!($op, " ymm3, ymm12, ymm13"),
+            concat!($op, " ymm4, ymm12, ymm13"),
+            concat!($op, " ymm5, ymm12, ymm13"),
+            concat!($op, " ymm6, ymm12, ymm13"),
+            concat!($op, " ymm7, ymm12, ymm13"),
+            concat!($op, " ymm8, ymm12, ymm13"),
+            concat!($op, " ymm9, ymm12, ymm13"),
+            concat!($op, " ymm10, ymm12, ymm13"),
+            concat!($op, " ymm11, ymm12, ymm13"),
+        )
+    };
+}
+
+/// Nanoseconds a round of `f` (ROUNDS rounds) takes.
+#[cfg(target_arch = "x86_64")]
+fn time(f: &dyn Fn()) -> f64 {
+    let t0 = std::time::Instant::now();
+    f();
+    t0.elapsed().as_secs_f64() / ROUNDS as f64 * 1e9
+}
+
+/// 6 FMAs and 6 integer multiply-adds in one round: do they share pipes?
+#[cfg(target_arch = "x86_64")]
+fn mixed() -> f64 {
+    time(&asm_round!(
         "vfmadd231ps ymm0, ymm12, ymm13",
         "vpmaddwd ymm1, ymm12, ymm13",
         "vfmadd231ps ymm2, ymm12, ymm13",
@@ -66,9 +75,13 @@ fn main() {
         "vpmaddwd ymm9, ymm12, ymm13",
         "vfmadd231ps ymm10, ymm12, ymm13",
         "vpmaddwd ymm11, ymm12, ymm13",
-    );
-    // the int8 kernels' pattern: each product added into an accumulator (ymm6–ymm11)
-    let with_adds = asm_round!(
+    ))
+}
+
+/// The int8 kernels' pattern: each product added into an accumulator (ymm6–ymm11).
+#[cfg(target_arch = "x86_64")]
+fn with_adds() -> f64 {
+    time(&asm_round!(
         "vpmaddwd ymm0, ymm12, ymm13",
         "vpaddd ymm6, ymm6, ymm0",
         "vpmaddwd ymm1, ymm12, ymm13",
@@ -81,12 +94,15 @@ fn main() {
         "vpaddd ymm10, ymm10, ymm4",
         "vpmaddwd ymm5, ymm12, ymm13",
         "vpaddd ymm11, ymm11, ymm5",
-    );
-    let time = |f: &dyn Fn()| {
-        let t0 = Instant::now();
-        f();
-        t0.elapsed().as_secs_f64() / ROUNDS as f64 * 1e9
-    };
+    ))
+}
+
+#[cfg(target_arch = "x86_64")]
+fn main() {
+    if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+        println!("this CPU has no AVX2 + FMA");
+        return;
+    }
     // vfmadd231ps accumulates into its destination: 12 chains of 4-cycle latency, issued at
     // two a cycle, take 6 cycles a round
     let fma = time(&round!("vfmadd231ps"));
@@ -104,13 +120,13 @@ fn main() {
     }
     println!("vfmadd231ps: 2.00 a cycle (16 multiply-adds a cycle)");
     // whether the integer multiply-add has a pipe of its own or takes one of the FMAs'
-    let ns = time(&mixed);
+    let ns = mixed();
     let cycles = ns * ghz;
     println!(
         "6 × vfmadd231ps + 6 × vpmaddwd: {ns:.2} ns a round → {cycles:.2} cycles ({:.0} multiply-adds a cycle)",
         (6.0 * 8.0 + 6.0 * 16.0) / cycles
     );
-    let ns = time(&with_adds);
+    let ns = with_adds();
     println!("6 × vpmaddwd, each added by vpaddd: {ns:.2} ns a round → {:.2} cycles", ns * ghz);
 }
 
