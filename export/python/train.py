@@ -37,12 +37,12 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from mofusion_ref import MoFusionUNet  # noqa: E402
-from mofusion_ref.bandai_text import MIRRORED_CONTENT, sentences  # noqa: E402
 from mofusion_ref.config import BANDAI_21, named_config  # noqa: E402
 from mofusion_ref import representation  # noqa: E402
-from mofusion_ref.data import canonical, load_bvh_folder, mirror, to_channels  # noqa: E402
+from mofusion_ref.data import load_bvh_folder  # noqa: E402
 from mofusion_ref.rest_pose import rest_offsets  # noqa: E402
 from mofusion_ref.prediction import target, x0_and_eps  # noqa: E402
+from train_data import MusicFeatures, Windows, batch_context, load_features  # noqa: E402,F401
 
 # Held out from training for evaluation. Dataset-1: one clip of each 15-style content (a style
 # it is seen with elsewhere), plus a second walk. Dataset-2 (`held_out`): the last take of
@@ -145,128 +145,6 @@ def make_config(a, stats_channels):
     return cfg
 
 
-class Windows:
-    """Random training windows [window, C] in normalised channels, with their condition."""
-
-    def __init__(self, clips, window, skeleton, rng, texts=None, contacts=None, balance=0.0):
-        """`texts`: text features by sentence, or [`MusicFeatures`] (then the condition of a
-        window is its clip's music over the window's time). `contacts`: the contact joints'
-        indices for `root-velocity` channels (each clip then has its labels, "contacts"), or
-        None for `root-positions`. `balance` α: a window's chance is divided by its content's
-        window count to the power α — 0 draws every window start alike, so a content is seen as
-        often as it was recorded (dataset-2's ten contents outnumber dataset-1's dash 100 to 1);
-        1 draws every content alike."""
-        self.clips, self.window, self.rng, self.texts = clips, window, rng, texts
-        names = skeleton["names"]
-        self.lh, self.rh = names.index("UpperLeg_L"), names.index("UpperLeg_R")
-        self.mirror_map = skeleton["mirror"]
-        self.contacts = contacts
-        if contacts is not None:
-            # a mirrored window's contact columns follow its joints
-            self.contact_mirror = [contacts.index(self.mirror_map[j]) for j in contacts]
-        lengths = np.array([max(len(c["positions"]) - window + 1, 1) for c in clips], float)
-        totals = {}
-        for c, n in zip(clips, lengths):
-            totals[c["content"]] = totals.get(c["content"], 0.0) + n
-        weights = lengths / np.array([totals[c["content"]] for c in clips]) ** balance
-        self.weights = weights / weights.sum()
-
-    def content_shares(self):
-        """{content: the chance that a drawn window is of it}."""
-        out = {}
-        for c, w in zip(self.clips, self.weights):
-            out[c["content"]] = out.get(c["content"], 0.0) + float(w)
-        return out
-
-    def window_of(self, clip, start, mirrored):
-        pos = clip["positions"][start:start + self.window]
-        if len(pos) < self.window:  # a short clip holds its last pose
-            pos = np.concatenate([pos, np.repeat(pos[-1:], self.window - len(pos), 0)])
-        if self.contacts is not None:
-            con = clip["contacts"][start:start + self.window]
-            if len(con) < self.window:
-                con = np.concatenate([con, np.repeat(con[-1:], self.window - len(con), 0)])
-            end = start + self.window
-            nxt = clip["positions"][end] if end < len(clip["positions"]) else None
-            if mirrored:
-                pos, con = mirror(pos, self.mirror_map), con[:, self.contact_mirror]
-                nxt = None if nxt is None else mirror(nxt[None], self.mirror_map)[0]
-            return representation.encode(pos, con, self.lh, self.rh, nxt)
-        w = canonical(pos, self.lh, self.rh)
-        if mirrored:
-            w = mirror(w, self.mirror_map)
-        return to_channels(w)
-
-    def draw(self):
-        i = self.rng.choice(len(self.clips), p=self.weights)
-        clip = self.clips[i]
-        start = self.rng.integers(0, max(len(clip["positions"]) - self.window, 0) + 1)
-        mirrored = bool(self.rng.integers(0, 2))
-        content = clip["content"]
-        if mirrored:
-            content = MIRRORED_CONTENT.get(content, content)
-        sentence = None
-        if isinstance(self.texts, MusicFeatures):
-            arrangement = self.texts.arrangements[self.rng.integers(0, len(self.texts.arrangements))]
-            sentence = self.texts.key(clip["name"], arrangement, start, self.window)
-        elif self.texts is not None:
-            options = sentences(content, clip["style"])
-            sentence = options[self.rng.integers(0, len(options))]
-        return self.window_of(clip, start, mirrored), sentence
-
-
-class MusicFeatures:
-    """Log-mel frames of each clip's music (beat_music.py), looked up by (CLIP#ARRANGEMENT,
-    first token, end token): the tokens of a window from frame `start`, as the runtime's
-    generator picks them (Config::token_at, tokens_covering; 31.25 tokens/s at 30 fps)."""
-
-    RATE = 31.25
-
-    def __init__(self, path):
-        from safetensors.torch import load_file
-
-        tensors = load_file(path)
-        with open(path[: -len(".safetensors")] + ".json") as f:
-            names = json.load(f)
-        self.mel = {n: tensors[f"prompt_bank.{i}"].float() for i, n in enumerate(names)}
-        self.arrangements = sorted({n.split("#")[1] for n in names})
-
-    def key(self, clip, arrangement, start, window):
-        name = f"{clip}#{arrangement}"
-        n = self.mel[name].shape[0]
-        t0 = min(math.floor(start * self.RATE / 30.0), n - 1)
-        t1 = min(max(math.ceil((start + window) * self.RATE / 30.0), t0 + 1), n)
-        return (name, t0, t1)
-
-    def __getitem__(self, key):
-        name, t0, t1 = key
-        return self.mel[name][t0:t1]
-
-
-def load_features(path):
-    from safetensors.torch import load_file
-
-    tensors = load_file(path)
-    with open(path[: -len(".safetensors")] + ".json") as f:
-        names = json.load(f)
-    return {name: tensors[f"prompt_bank.{i}"].float() for i, name in enumerate(names)}
-
-
-def batch_context(sentences_, features, dropout, gen):
-    """Pad the token features of a batch: context [B, k, input_dim], key_mask [B, k]; rows
-    dropped with probability `dropout` become zeros (the null condition)."""
-    feats = [features[s] for s in sentences_]
-    k = max(f.shape[0] for f in feats)
-    ctx = torch.zeros(len(feats), k, feats[0].shape[1])
-    mask = torch.zeros(len(feats), k, dtype=torch.bool)
-    drop = torch.rand(len(feats), generator=gen) < dropout
-    for b, f in enumerate(feats):
-        mask[b, : f.shape[0]] = True
-        if not drop[b]:
-            ctx[b, : f.shape[0]] = f
-    return ctx, mask
-
-
 class Kinematics:
     """Positions in metres from normalised channels, and the paper's kinematic terms."""
 
@@ -358,10 +236,9 @@ def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
     return total, parts, l_da
 
 
-def main(argv=None):
-    a = parse_args(argv)
-    torch.set_num_threads(a.threads)
-    os.makedirs(a.out, exist_ok=True)
+def load_clips(a):
+    """Every clip of --data, split into training and held-out clips; with root velocity, each
+    clip's contact labels (the planted heights from the training clips)."""
     names = BANDAI_21["names"]
     clips = [c for folder in a.data.split(",") for c in load_bvh_folder(folder, names, 30.0)]
     held_names = held_out(clips)
@@ -375,10 +252,11 @@ def main(argv=None):
         planted = representation.planted_heights(train, contacts)
         for c in clips:
             c["contacts"] = representation.contact_labels(c["positions"], contacts, planted, 30.0)
-    texts = {"text": lambda: load_features(a.features), "audio": lambda: MusicFeatures(a.features),
-             "none": lambda: None}[a.conditioning]()
+    return clips, train, held, contacts
 
-    # statistics of the training windows (both mirror images), seeded
+
+def statistics(a, train, contacts):
+    """The channels' mean and std over the training windows (both mirror images), seeded."""
     stat_rng = np.random.default_rng(12345)
     sampler = Windows(train, a.window, BANDAI_21, stat_rng, contacts=contacts)
     sample = np.stack([sampler.window_of(c, s, m) for c in train
@@ -389,28 +267,12 @@ def main(argv=None):
     # heading changes are small numbers by nature and get a lower one
     floor = 1e-2 if contacts is None else 1e-3
     std = torch.tensor(np.maximum(flat.std(0), floor), dtype=torch.float32)
-    cfg = make_config(a, flat.shape[-1])
-    cfg["skeleton"]["offsets"] = rest_offsets(clips, cfg["skeleton"])  # the BVH writer's rest pose
-    with open(os.path.join(a.out, "config.json"), "w") as f:
-        json.dump({**cfg, "stats": {"mean": mean.tolist(), "std": std.tolist()}}, f)
+    return mean, std
 
-    torch.manual_seed(a.seed)
-    model = MoFusionUNet(cfg).float()
-    ema = copy.deepcopy(model).eval()
-    for p in ema.parameters():
-        p.requires_grad_(False)
-    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
-    kin = Kinematics(cfg, mean, std, a.fc_mask, a.lambda_anchor > 0)
-    d = cfg["diffusion"]
-    betas = torch.linspace(d["beta_start"], d["beta_end"], d["steps"], dtype=torch.float64)
-    abar = torch.cumprod(1 - betas, 0)
-    T = d["steps"]
 
-    data_rng = np.random.default_rng(a.seed)
-    gen = torch.Generator().manual_seed(a.seed)
-    windows = Windows(train, a.window, BANDAI_21, data_rng, texts, contacts, a.balance)
-    shares = sorted(windows.content_shares().items(), key=lambda kv: kv[1])
-    print("contents drawn (rarest first): " + ", ".join(f"{k} {v:.1%}" for k, v in shares))
+def start_from(a, model, ema, opt, data_rng, gen, windows, mean, std):
+    """Resume OUT/last.pt (--resume), or start from --init's EMA weights, or from scratch;
+    returns the step, the best held-out loss and the minutes already trained (in seconds)."""
     step, best, elapsed_before = 0, float("inf"), 0.0
     last = os.path.join(a.out, "last.pt")
     if a.resume and os.path.exists(last):
@@ -436,10 +298,12 @@ def main(argv=None):
         model.load_state_dict(init)
         ema.load_state_dict(init)
         print(f"initialised from {a.init} (its step {ck['step']}, held-out loss {ck['val']:.4f})")
-    n_params = sum(p.numel() for p in model.parameters())
-    print(f"{cfg['name']}: {n_params:,} parameters; {len(train)} training clips, {len(held)} held out")
+    return step, best, elapsed_before
 
-    # fixed held-out windows and noise, for the validation loss by t
+
+def validation(a, held, texts, contacts, mean, std, T, kin, abar):
+    """The held-out loss of the EMA weights on fixed windows, noise and timesteps (64, t spread
+    over 0..T): the mean, its parts and the mean per quarter of t."""
     val_rng = np.random.default_rng(999)
     val_windows = Windows(held, a.window, BANDAI_21, val_rng, texts, contacts)
     val = [val_windows.draw() for _ in range(64)]
@@ -447,7 +311,7 @@ def main(argv=None):
     val_sent = [v[1] for v in val]
     val_t = torch.arange(64) * T // 64
 
-    def validate():
+    def validate(ema):
         g = torch.Generator().manual_seed(4242)
         ctx, mask = (batch_context(val_sent, texts, 0.0, g) if texts is not None else (None, None))
         with torch.no_grad():
@@ -455,19 +319,93 @@ def main(argv=None):
         bins = {f"val_t{lo}": l_da[(val_t >= lo) & (val_t < lo + 250)].mean().item() for lo in (0, 250, 500, 750)}
         return l_da.mean().item(), parts, bins
 
+    return validate
+
+
+LOG_COLUMNS = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0",
+               "val_t250", "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor",
+               "l_b", "val_l_b"]
+
+
+def log_row(step, minutes, lr, running, n, v, vparts, bins):
+    """A row of OUT/log.csv (LOG_COLUMNS): the running means of the training terms, the held-out loss and parts."""
+    return ([step, f"{minutes:.2f}", f"{lr:.3g}"]
+            + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc")]
+            + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
+            + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")]
+            + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"]
+            + [f"{running['l_b'] / n:.4g}", f"{vparts['l_b'].item():.4g}"])
+
+
+def train_step(a, model, ema, opt, kin, windows, texts, mean, std, abar, T, step, gen):
+    """One optimiser step on a batch of random windows, then the EMA weights (copied during
+    the warm-up); returns the loss and its parts."""
+    batch = [windows.draw() for _ in range(a.batch)]
+    x0 = (torch.tensor(np.stack([b[0] for b in batch]), dtype=torch.float32) - mean) / std
+    t = torch.randint(0, T, (a.batch,), generator=gen)
+    ctx, mask = (batch_context([b[1] for b in batch], texts, a.cond_dropout, gen)
+                 if texts is not None else (None, None))
+    for group in opt.param_groups:
+        group["lr"] = lr_at(step, a)
+    loss, parts, _ = compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    decay = 0.0 if step < a.warmup else a.ema
+    with torch.no_grad():
+        for pe, pm in zip(ema.parameters(), model.parameters()):
+            pe.mul_(decay).add_(pm.detach(), alpha=1 - decay)
+    return loss, parts
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    torch.set_num_threads(a.threads)
+    os.makedirs(a.out, exist_ok=True)
+    clips, train, held, contacts = load_clips(a)
+    texts = {"text": lambda: load_features(a.features), "audio": lambda: MusicFeatures(a.features),
+             "none": lambda: None}[a.conditioning]()
+    mean, std = statistics(a, train, contacts)
+    cfg = make_config(a, mean.shape[-1])
+    cfg["skeleton"]["offsets"] = rest_offsets(clips, cfg["skeleton"])  # the BVH writer's rest pose
+    with open(os.path.join(a.out, "config.json"), "w") as f:
+        json.dump({**cfg, "stats": {"mean": mean.tolist(), "std": std.tolist()}}, f)
+
+    torch.manual_seed(a.seed)
+    model = MoFusionUNet(cfg).float()
+    ema = copy.deepcopy(model).eval()
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
+    kin = Kinematics(cfg, mean, std, a.fc_mask, a.lambda_anchor > 0)
+    d = cfg["diffusion"]
+    betas = torch.linspace(d["beta_start"], d["beta_end"], d["steps"], dtype=torch.float64)
+    abar = torch.cumprod(1 - betas, 0)
+    T = d["steps"]
+
+    data_rng = np.random.default_rng(a.seed)
+    gen = torch.Generator().manual_seed(a.seed)
+    windows = Windows(train, a.window, BANDAI_21, data_rng, texts, contacts, a.balance)
+    shares = sorted(windows.content_shares().items(), key=lambda kv: kv[1])
+    print("contents drawn (rarest first): " + ", ".join(f"{k} {v:.1%}" for k, v in shares))
+    step, best, elapsed_before = start_from(a, model, ema, opt, data_rng, gen, windows, mean, std)
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"{cfg['name']}: {n_params:,} parameters; {len(train)} training clips, {len(held)} held out")
+    validate = validation(a, held, texts, contacts, mean, std, T, kin, abar)
+
     log_path = os.path.join(a.out, "log.csv")
     new_log = not (a.resume and os.path.exists(log_path))
     log = open(log_path, "w" if new_log else "a", newline="")
     writer = csv.writer(log)
-    cols = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0", "val_t250",
-            "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor", "l_b", "val_l_b"]
     if new_log:
-        writer.writerow(cols)
+        writer.writerow(LOG_COLUMNS)
     start = time.time()
     last_ck = start
     running = {}
+    last = os.path.join(a.out, "last.pt")
 
-    def save(kind):
+    def save():
         state = {"model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
                  "step": step, "best": best, "elapsed": elapsed_before + time.time() - start,
                  "data_rng": data_rng.bit_generator.state, "gen": gen.get_state(), "config": cfg}
@@ -478,35 +416,15 @@ def main(argv=None):
     while step < a.steps:
         if a.minutes and elapsed_before + time.time() - start > a.minutes * 60:
             break
-        batch = [windows.draw() for _ in range(a.batch)]
-        x0 = (torch.tensor(np.stack([b[0] for b in batch]), dtype=torch.float32) - mean) / std
-        t = torch.randint(0, T, (a.batch,), generator=gen)
-        ctx, mask = (batch_context([b[1] for b in batch], texts, a.cond_dropout, gen)
-                     if texts is not None else (None, None))
-        for group in opt.param_groups:
-            group["lr"] = lr_at(step, a)
-        loss, parts, _ = compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
-        decay = 0.0 if step < a.warmup else a.ema
-        with torch.no_grad():
-            for pe, pm in zip(ema.parameters(), model.parameters()):
-                pe.mul_(decay).add_(pm.detach(), alpha=1 - decay)
+        loss, parts = train_step(a, model, ema, opt, kin, windows, texts, mean, std, abar, T, step, gen)
         step += 1
         for k, v in {"loss": loss.item(), **{k: v.item() for k, v in parts.items()}}.items():
             running[k] = running.get(k, 0.0) + v
         if step % a.eval_every == 0 or step == a.steps:
             n = a.eval_every if step % a.eval_every == 0 else (step % a.eval_every)
-            v, vparts, bins = validate()
+            v, vparts, bins = validate(ema)
             minutes = (elapsed_before + time.time() - start) / 60
-            writer.writerow([step, f"{minutes:.2f}", f"{lr_at(step, a):.3g}"]
-                            + [f"{running[k] / n:.5g}" for k in ("loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc")]
-                            + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
-                            + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")]
-                            + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"]
-                            + [f"{running['l_b'] / n:.4g}", f"{vparts['l_b'].item():.4g}"])
+            writer.writerow(log_row(step, minutes, lr_at(step, a), running, n, v, vparts, bins))
             log.flush()
             print(f"step {step} {minutes:.1f} min loss {running['loss'] / n:.4f} val {v:.4f} "
                   + " ".join(f"{k}={bins[k]:.3f}" for k in bins), flush=True)
@@ -517,11 +435,10 @@ def main(argv=None):
                 best_state["stats.mean"], best_state["stats.std"] = mean.clone(), std.clone()
                 torch.save({"ema": best_state, "step": step, "val": v}, os.path.join(a.out, "best.pt"))
         if time.time() - last_ck > a.checkpoint_minutes * 60:
-            save("last")
+            save()
             last_ck = time.time()
-    save("last")
+    save()
     print(f"stopped at step {step}; best held-out loss {best:.4f}")
-
 
 if __name__ == "__main__":
     main()
