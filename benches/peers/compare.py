@@ -60,27 +60,27 @@ def timed(f, runs):
     return statistics.median(times) * 1e3
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("model")
-    ap.add_argument("--frames", type=int, default=120)
-    ap.add_argument("--runs", type=int, default=30)
-    ap.add_argument("--int8", help="our int8 conversion of the same checkpoint")
-    a = ap.parse_args()
-    model, cfg, bank = load(a.model)
+def inputs(cfg, bank, frames):
+    """The step's inputs, seeded: x_t, t = 500, and the condition (the bank's first prompt, or
+    seeded mel-like features)."""
     kind = cfg["conditioning"]["kind"]
     g = torch.Generator().manual_seed(0)
-    x = torch.randn(1, a.frames, cfg["channels"], generator=g)
+    x = torch.randn(1, frames, cfg["channels"], generator=g)
     t = torch.tensor([500.0])
     args = (x, t)
     if kind == "text":
         ctx = (bank[0] if bank else torch.zeros(1, cfg["conditioning"]["input_dim"]))[None]
         args = (x, t, ctx, torch.ones(1, ctx.shape[1], dtype=torch.bool))
     elif kind == "audio":
-        tokens = int(np.ceil(a.frames * cfg["conditioning"]["tokens_per_second"] / cfg["fps"]))
+        tokens = int(np.ceil(frames * cfg["conditioning"]["tokens_per_second"] / cfg["fps"]))
         args = (x, t, torch.randn(1, tokens, cfg["conditioning"]["input_dim"], generator=g) - 5.0)
-    with torch.no_grad():
-        want = model(*args).numpy()
+    return args
+
+
+def peers(model, args):
+    """The model exported to ONNX and loaded by each peer that takes it: the ONNX file, ONNX
+    Runtime (or None), its dynamic int8 file (or None) and a tract run (or None); a peer that
+    fails is named and skipped."""
     onnx_path = os.path.join(tempfile.mkdtemp(), "model.onnx")
     ort = None
     try:
@@ -108,6 +108,46 @@ def main():
         tract_run = lambda: tract_model.run([v.numpy() for v in args])  # noqa: E731
     except Exception as e:
         print(f"tract failed ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''}); tract skipped")
+    return onnx_path, ort, q8_path, tract_run
+
+
+def print_tables(a, rows, checks):
+    """The timing tables (f32, and int8 when --int8) and each peer's output against PyTorch's."""
+    def ms(r, k):
+        return f"{r[k]:.2f} ms" if k in r else "–"
+
+    def ratio(r, k, of="ours_ms"):
+        return f"{r[of] / r[k]:.2f}" if k in r and of in r else "–"
+
+    print(f"\n{a.model}, one denoiser step, {a.frames} frames, t = 500 (medians)\n")
+    print("| threads | ours f32 | PyTorch | ONNX Runtime | tract | ours / PyTorch | ours / ORT | ours / tract |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['threads']} | {ms(r, 'ours_ms')} | {ms(r, 'pytorch_ms')} | {ms(r, 'ort_ms')} | {ms(r, 'tract_ms')} | "
+              f"{ratio(r, 'pytorch_ms')} | {ratio(r, 'ort_ms')} | {ratio(r, 'tract_ms')} |")
+    if a.int8:
+        print("\n| threads | ours int8 | ORT dynamic int8 | ours int8 / ORT int8 | ours int8 / ORT f32 | ours int8 / ours f32 |")
+        print("|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['threads']} | {ms(r, 'ours8_ms')} | {ms(r, 'ort8_ms')} | {ratio(r, 'ort8_ms', 'ours8_ms')} | "
+                  f"{ratio(r, 'ort_ms', 'ours8_ms')} | {ratio(r, 'ours_ms', 'ours8_ms')} |")
+    names = {"ort": "ONNX Runtime", "ort8": "ORT dynamic int8", "tract": "tract"}
+    for k, (mx, e) in checks.items():
+        print(f"{names[k]}'s output vs PyTorch's: max-abs {mx:.2e}, NMSE {e:.2e}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("model")
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--runs", type=int, default=30)
+    ap.add_argument("--int8", help="our int8 conversion of the same checkpoint")
+    a = ap.parse_args()
+    model, cfg, bank = load(a.model)
+    args = inputs(cfg, bank, a.frames)
+    with torch.no_grad():
+        want = model(*args).numpy()
+    onnx_path, ort, q8_path, tract_run = peers(model, args)
     exe = os.path.join(ROOT, "target", "release", "mofusion")
 
     def ours(path, n):
@@ -146,27 +186,7 @@ def main():
             checks["tract"] = (float(np.abs(got - want).max()), nmse(got))
         rows.append(row)
 
-    def ms(r, k):
-        return f"{r[k]:.2f} ms" if k in r else "–"
-
-    def ratio(r, k, of="ours_ms"):
-        return f"{r[of] / r[k]:.2f}" if k in r and of in r else "–"
-
-    print(f"\n{a.model}, one denoiser step, {a.frames} frames, t = 500 (medians)\n")
-    print("| threads | ours f32 | PyTorch | ONNX Runtime | tract | ours / PyTorch | ours / ORT | ours / tract |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['threads']} | {ms(r, 'ours_ms')} | {ms(r, 'pytorch_ms')} | {ms(r, 'ort_ms')} | {ms(r, 'tract_ms')} | "
-              f"{ratio(r, 'pytorch_ms')} | {ratio(r, 'ort_ms')} | {ratio(r, 'tract_ms')} |")
-    if a.int8:
-        print("\n| threads | ours int8 | ORT dynamic int8 | ours int8 / ORT int8 | ours int8 / ORT f32 | ours int8 / ours f32 |")
-        print("|---|---|---|---|---|---|")
-        for r in rows:
-            print(f"| {r['threads']} | {ms(r, 'ours8_ms')} | {ms(r, 'ort8_ms')} | {ratio(r, 'ort8_ms', 'ours8_ms')} | "
-                  f"{ratio(r, 'ort_ms', 'ours8_ms')} | {ratio(r, 'ours_ms', 'ours8_ms')} |")
-    names = {"ort": "ONNX Runtime", "ort8": "ORT dynamic int8", "tract": "tract"}
-    for k, (mx, e) in checks.items():
-        print(f"{names[k]}'s output vs PyTorch's: max-abs {mx:.2e}, NMSE {e:.2e}")
+    print_tables(a, rows, checks)
 
 
 if __name__ == "__main__":

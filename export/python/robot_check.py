@@ -69,31 +69,14 @@ def runs(flags):
     return out
 
 
-def check(traj, mjcf, urdf):
+def replay(model, v, col, joints, hinge, free, foot_ids, sole_geoms, floor):
+    """Each row of the trajectory posed in MuJoCo (kinematics and collisions only): the joint
+    angles, each foot's position and its sole's lowest point, the lowest point of any collision
+    shape, the frames with a self-collision and the body pairs that collide."""
     import mujoco
 
-    header, v = read_trajectory(traj)
-    model = load_model(mjcf)
     data = mujoco.MjData(model)
-    col = {name: i for i, name in enumerate(header)}
-    t = v[:, col["time_s"]]
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    joints = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
-    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
-    hinge = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
-    missing = [joints[j] for j in hinge if joints[j] not in col]
-    if missing:
-        sys.exit(f"{traj}: no column for MJCF joints {missing}")
-    vel = velocity_limits(urdf)
-    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-    feet = [h[len("contact_"):] for h in header if h.startswith("contact_")]
-    foot_ids = {f: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet}
-    # the sole points: a foot body's collision spheres (G1's, or those urdf_to_mjcf.py puts at
-    # H1's sole corners beside its foot shapes), else its collision geoms
-    def sole(b):
-        shapes = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_contype[g]]
-        return [g for g in shapes if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE] or shapes
-    sole_geoms = {f: sole(b) for f, b in foot_ids.items()}
+    feet = list(foot_ids)
     n = len(v)
     q = np.zeros((n, len(hinge)))
     foot_pos = {f: np.zeros((n, 3)) for f in feet}
@@ -128,6 +111,35 @@ def check(traj, mjcf, urdf):
             key = tuple(sorted((b1, b2)))
             pairs[key] = pairs.get(key, 0) + 1
         self_frames += hit
+    return q, foot_pos, sole_low, lowest, self_frames, pairs
+
+
+def check(traj, mjcf, urdf):
+    import mujoco
+
+    header, v = read_trajectory(traj)
+    model = load_model(mjcf)
+    col = {name: i for i, name in enumerate(header)}
+    t = v[:, col["time_s"]]
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    joints = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    hinge = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
+    missing = [joints[j] for j in hinge if joints[j] not in col]
+    if missing:
+        sys.exit(f"{traj}: no column for MJCF joints {missing}")
+    vel = velocity_limits(urdf)
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    feet = [h[len("contact_"):] for h in header if h.startswith("contact_")]
+    foot_ids = {f: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet}
+    # the sole points: a foot body's collision spheres (G1's, or those urdf_to_mjcf.py puts at
+    # H1's sole corners beside its foot shapes), else its collision geoms
+    def sole(b):
+        shapes = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_contype[g]]
+        return [g for g in shapes if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE] or shapes
+    sole_geoms = {f: sole(b) for f, b in foot_ids.items()}
+    q, foot_pos, sole_low, lowest, self_frames, pairs = replay(model, v, col, joints, hinge, free, foot_ids, sole_geoms, floor)
+    n = len(v)
     lo = np.array([model.jnt_range[j][0] for j in hinge])
     hi = np.array([model.jnt_range[j][1] for j in hinge])
     limited = np.array([bool(model.jnt_limited[j]) for j in hinge])

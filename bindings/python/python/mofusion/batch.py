@@ -206,6 +206,40 @@ class _Progress:
             print(file=sys.stderr)
 
 
+def _check_requests(todo: list[dict[str, Any]], local: Any, spec: Spec) -> None:
+    """Every prompt in the model's bank, a text encoder for texts: refused before any worker starts."""
+    bank = set(local.prompts)
+    unknown = sorted({r["prompt"] for r in todo if "prompt" in r and r["prompt"] not in bank})
+    if unknown:
+        raise SpecError(f"prompts not in the model's bank: {unknown} (Model.prompts lists the {len(bank)} it holds)")
+    if any("text" in r for r in todo) and spec.text_encoder is None:
+        raise SpecError("`texts` need a `text_encoder` file in the spec")
+
+
+def _write_result(local: Any, spec: Spec, out: str, request: dict[str, Any], result: dict[str, Any]) -> dict[str, Any]:
+    """A worker's motion written in every format the spec asks for; its manifest row."""
+    stem = file_stem(request)
+    motion = local.motion(result["positions"], result["contacts"] if result["contacts"].shape[1] else None)
+    files = {}
+    for ext in spec.formats:
+        name = f"{stem}.{ext}"
+        motion.write(os.path.join(out, name))
+        files[ext] = name
+    if "npy" in spec.formats and motion.contact_joints:
+        files["contacts"] = f"{stem}.contacts.npy"
+    row = {
+        "id": request_id(request),
+        "request": request,
+        "files": files,
+        "frames": motion.frames,
+        "seconds_of_motion": motion.seconds,
+        "wall_seconds": result["wall_seconds"],
+        "worker": result["worker"],
+        "metrics": result["metrics"],
+    }
+    return row
+
+
 def run(
     spec: Spec,
     out: str,
@@ -231,12 +265,7 @@ def run(
     with open(spec.model, "rb") as f:
         model_bytes = f.read()
     local = mofusion.Model.from_bytes(model_bytes, threads=1)  # the driver's, for writing
-    bank = set(local.prompts)
-    unknown = sorted({r["prompt"] for r in todo if "prompt" in r and r["prompt"] not in bank})
-    if unknown:
-        raise SpecError(f"prompts not in the model's bank: {unknown} (Model.prompts lists the {len(bank)} it holds)")
-    if any("text" in r for r in todo) and spec.text_encoder is None:
-        raise SpecError("`texts` need a `text_encoder` file in the spec")
+    _check_requests(todo, local, spec)
     encoder = None
     if spec.text_encoder is not None:
         with open(spec.text_encoder, "rb") as f:
@@ -264,25 +293,7 @@ def run(
                 summary["failed"] += 1
                 print(f"\n{file_stem(request)}: {result['error']}", file=sys.stderr)
                 continue
-            stem = file_stem(request)
-            motion = local.motion(result["positions"], result["contacts"] if result["contacts"].shape[1] else None)
-            files = {}
-            for ext in spec.formats:
-                name = f"{stem}.{ext}"
-                motion.write(os.path.join(out, name))
-                files[ext] = name
-            if "npy" in spec.formats and motion.contact_joints:
-                files["contacts"] = f"{stem}.contacts.npy"
-            row = {
-                "id": request_id(request),
-                "request": request,
-                "files": files,
-                "frames": motion.frames,
-                "seconds_of_motion": motion.seconds,
-                "wall_seconds": result["wall_seconds"],
-                "worker": result["worker"],
-                "metrics": result["metrics"],
-            }
+            row = _write_result(local, spec, out, request, result)
             _write_atomic_line(manifest, row)
             summary["generated"] += 1
         bar.close()
