@@ -14,6 +14,7 @@
 pub mod arena;
 mod attention;
 mod attention_lanes;
+mod block;
 mod elementwise;
 pub mod int8;
 pub mod isa;
@@ -29,13 +30,12 @@ pub use panels::Packed;
 pub use sum::gemm_taps;
 
 use crate::engine::pool::Pool;
-use core::mem::MaybeUninit;
-use isa::{KernelFor, Strips};
-use kernels::{Strip, Tile};
+use isa::KernelFor;
+use kernels::Tile;
 use mofusion_core::compute::{check_gemm, check_gemm_weight, Product, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
-use panels::{pack_strip, InPlace, PackedData, Panels, Strided};
+use panels::{InPlace, PackedData, Panels, Strided};
 
 /// The k block: every element's sum restarts at each multiple of `KC`.
 pub const KC: usize = 256;
@@ -208,52 +208,6 @@ fn bands(isa: Isa, mr: usize, m: usize, threads: usize) -> Option<(usize, usize)
     })
 }
 
-/// [`block`] for rows read in place in strips of two heights ([`Isa::mixed_strips`]), which
-/// cover the rows exactly where one height would compute rows only to drop them (38 rows as
-/// 3 × 6 + 4 × 5 rather than 7 × 6). Each element's chain is the same in either kernel: the
-/// same bits as [`block`].
-fn block_mixed<T: KernelFor>(
-    isa: Isa,
-    plan: Strips,
-    a: &MatRef,
-    b: &dyn Panels<T>,
-    out: Out,
-    rows: core::ops::Range<usize>,
-    panels: core::ops::Range<usize>,
-    k: usize,
-    n: usize,
-    accumulate: bool,
-    bbuf: &mut [MaybeUninit<T>],
-) {
-    let nr = isa.nr();
-    let (big, small) = (T::kernel(isa, plan.big), T::kernel(isa, plan.small));
-    // every row read lies in A (one check for the block, not one a strip)
-    let last = a.offset + (rows.end - 1) * a.rs + k - 1;
-    assert!(last < a.data.len(), "gemm: A out of bounds");
-    for (kb, k0) in (0..k).step_by(KC).enumerate() {
-        let kc = KC.min(k - k0);
-        let add = accumulate || kb > 0;
-        let out = out.for_block(k0, k);
-        for panel in panels.clone() {
-            let j0 = panel * nr;
-            let bp = b.panel(panel, k0, kc, bbuf);
-            for s in 0..plan.count() {
-                let (i0, sr) = (rows.start + plan.above(s), plan.height(s));
-                let strip = Strip { a: a.data[a.offset + i0 * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 };
-                let tile = Tile {
-                    phase: s,
-                    every: plan.count(),
-                    ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null())
-                };
-                let kernel = if s < plan.bigs { big } else { small };
-                // SAFETY: the strip's sr rows × kc columns lie in A (checked above), the panel
-                // holds kc × nr elements, and the tile lies inside C and belongs to this task
-                unsafe { kernel(&strip, bp, kc, &tile) };
-            }
-        }
-    }
-}
-
 /// C's elements of `rows × panels` set to zero (a product with k = 0), unless `accumulate`,
 /// then the bias added.
 fn zero(
@@ -361,6 +315,8 @@ fn uneven(threads: usize, largest: usize, total: usize) -> bool {
 }
 
 /// [`block`] for int8 B: each strip of A quantised per k block, then the int8 kernel.
+// a row block's product, as the split hands it out
+#[allow(clippy::too_many_arguments)]
 fn block_int8(
     isa: Isa,
     mr: usize,
@@ -373,53 +329,19 @@ fn block_int8(
     n: usize,
     accumulate: bool,
 ) {
-    let nr = isa.nr();
+    let dims = (k, n, isa.nr());
     if k == 0 {
-        return zero(out, rows, panels, nr, n, accumulate);
+        return zero(out, rows, panels, isa.nr(), n, accumulate);
     }
-    let mut bbuf = [MaybeUninit::<i8>::uninit(); KC * NR_MAX];
-    // not zeroed: quantise_strip writes every element the kernel reads
-    let mut abuf = [MaybeUninit::<i16>::uninit(); MR_MAX * MC_STRIPS * KC];
-    let mut ascale = [0.0f32; MR_MAX * MC_STRIPS];
-    let mut row = [0.0f32; KC];
-    // strips of mr rows (the last one short, padded), or of two heights covering the rows
-    // exactly ([`Isa::mixed_strips`]: the same integers either way); strip s starts
-    // `plan.above(s)` rows into the block and has `plan.height(s)` rows of the buffer
-    let plan = isa.strips(mr, rows.len());
-    let (big, small) = (isa.kernel_int8(plan.big), isa.kernel_int8(plan.small));
-    let regroup = isa.regroup_int8();
-    let mut regrouped = [MaybeUninit::<i8>::uninit(); int8::REGROUP_MAX];
-    let (height, above) = (|s| plan.height(s), |s| plan.above(s));
-    for (kb, k0) in (0..k).step_by(KC).enumerate() {
-        let kc = KC.min(k - k0);
-        let per_row = 2 * kc.div_ceil(2);
-        let add = accumulate || kb > 0;
-        let out = out.for_block(k0, k);
-        for s in 0..plan.count() {
-            let (r0, h) = (rows.start + above(s), height(s));
-            let r = r0..(r0 + h).min(rows.end);
-            let q = &mut abuf[above(s) * per_row..(above(s) + h) * per_row];
-            int8::quantise_strip(a, q, &mut ascale[above(s)..above(s) + h], r, k0, kc, h, &mut row);
-        }
-        for panel in panels.clone() {
-            let j0 = panel * nr;
-            let bp = int8::kernel_panel(b, regroup, (panel, k0, kc), &mut bbuf, &mut regrouped);
-            for s in 0..plan.count() {
-                let i0 = rows.start + above(s);
-                let tile = out.tile(i0, j0, height(s).min(rows.end - i0), nr.min(n - j0), add, b.scale(j0));
-                // SAFETY: the strip (quantised above) holds height(s) × 2·⌈kc/2⌉ i16, the panel
-                // as many int8 per column, the scales cover the strip's rows and the panel's
-                // columns, and the tile lies inside C and belongs to this task alone
-                let (strip, pairs) = (abuf[above(s) * per_row..].as_ptr() as *const i16, kc.div_ceil(2));
-                let kernel = if s < plan.bigs { big } else { small };
-                unsafe { kernel(strip, pairs, bp, pairs, &tile, ascale[above(s)..].as_ptr()) };
-            }
-        }
-    }
+    let mut rb = block::QuantisedRows::new(isa, mr, a, b, rows);
+    block::run(&mut rb, out, panels, dims, accumulate);
 }
 
 /// One row block of C over some column panels, k block by k block, in strips of `mr` rows
-/// ([`Isa::mr_for`]).
+/// ([`Isa::mr_for`]): rows read in place in strips of two heights where those cover them
+/// exactly ([`Isa::mixed_strips`]), else in strips of `mr` ([`block::run`]).
+// a row block's product, as the split hands it out
+#[allow(clippy::too_many_arguments)]
 fn block<T: KernelFor>(
     isa: Isa,
     mr: usize,
@@ -432,64 +354,18 @@ fn block<T: KernelFor>(
     n: usize,
     accumulate: bool,
 ) {
-    let nr = isa.nr();
+    let dims = (k, n, isa.nr());
     if k == 0 {
-        return zero(out, rows, panels, nr, n, accumulate);
+        return zero(out, rows, panels, isa.nr(), n, accumulate);
     }
-    let kernel = T::kernel(isa, mr);
-    // not zeroed: every element read is written first (panels and strips are padded)
-    let mut bbuf = [MaybeUninit::<T>::uninit(); KC * NR_MAX];
-    let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * MC_STRIPS * KC];
-    // rows read in place when contiguous (a last strip short of MR from MR rows before the
-    // block's end, its first sums skipped, when A has them); strided rows packed
-    let in_place = a.cs == 1;
-    if in_place {
+    if a.cs == 1 {
         if let Some(plan) = isa.mixed_strips(mr, rows.len()) {
-            return block_mixed::<T>(isa, plan, a, b, out, rows, panels, k, n, accumulate, &mut bbuf);
+            let mut rb = block::MixedRows::new(isa, plan, a, b, rows, k);
+            return block::run(&mut rb, out, panels, dims, accumulate);
         }
     }
-    let strips = rows.len().div_ceil(mr);
-    let short_in_place = in_place && rows.end >= mr;
-    for (kb, k0) in (0..k).step_by(KC).enumerate() {
-        let kc = KC.min(k - k0);
-        let add = accumulate || kb > 0;
-        let out = out.for_block(k0, k);
-        let packed_from = if short_in_place {
-            strips
-        } else if in_place {
-            rows.len() / mr
-        } else {
-            0
-        };
-        for s in packed_from..strips {
-            let r0 = rows.start + s * mr;
-            pack_strip(a, &mut abuf[s * mr * kc..(s + 1) * mr * kc], r0..(r0 + mr).min(rows.end), k0, kc, mr);
-        }
-        for panel in panels.clone() {
-            let j0 = panel * nr;
-            let bp = b.panel(panel, k0, kc, &mut bbuf);
-            for s in 0..strips {
-                let i0 = rows.start + s * mr;
-                let sr = mr.min(rows.end - i0);
-                let (strip, skip) = if s < packed_from {
-                    let from = i0 + sr - mr;
-                    (Strip { a: a.data[a.offset + from * a.rs + k0..].as_ptr(), rs: a.rs, ps: 1 }, mr - sr)
-                } else {
-                    (Strip { a: abuf[s * mr * kc..].as_ptr() as *const f32, rs: 1, ps: mr }, 0)
-                };
-                let tile = Tile {
-                    skip,
-                    phase: s,
-                    every: strips,
-                    ..out.tile(i0, j0, sr, nr.min(n - j0), add, core::ptr::null())
-                };
-                // SAFETY: the strip holds mr × kc floats (in place: rows i0..i0+mr of A, all
-                // inside it by the bounds check; packed: written above), the panel kc × nr
-                // elements, and the tile lies inside C and belongs to this task alone
-                unsafe { kernel(&strip, bp, kc, &tile) };
-            }
-        }
-    }
+    let mut rb = block::Rows::new(isa, mr, a, b, rows);
+    block::run(&mut rb, out, panels, dims, accumulate);
 }
 
 /// The bytes a [`Packed`] copy of every listed weight takes (for reporting).
