@@ -20,6 +20,7 @@ pub mod int8;
 pub mod isa;
 mod kernels;
 pub mod panels;
+mod split;
 mod sum;
 mod taps;
 
@@ -36,6 +37,7 @@ use mofusion_core::compute::{check_gemm, check_gemm_weight, Product, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 use panels::{InPlace, PackedData, Panels, Strided};
+use split::Split;
 
 /// The k block: every element's sum restarts at each multiple of `KC`.
 pub const KC: usize = 256;
@@ -152,62 +154,6 @@ pub fn gemm_packed(pool: &Pool, p: Product<&Packed>) {
     }
 }
 
-/// Cuts C into tasks and runs `block(rows, panels, mr)` for each on the pool (rows at most a
-/// row block of `mr`-row strips); one task when the product is small or the pool has one
-/// thread. Each thread takes a band of C's rows when the rows split evenly into whole strips
-/// (of `mr` rows, or of the shorter tile), the band cut into [`TASKS_PER_THREAD`] column groups
-/// in band order: the pool's first thread takes tasks from the front and the second from the
-/// back, so a thread writes the rows it wrote in the product before, which the next product
-/// reads (across two core complexes a row written by the other core costs ~5 µs more a
-/// 120 × 64 × 64 product, `--example split_locality`). Otherwise (15 rows as 10 + 5) every
-/// row block is cut into column groups, more of them than threads.
-fn split(
-    pool: &Pool,
-    isa: Isa,
-    mr: usize,
-    m: usize,
-    k: usize,
-    n: usize,
-    block: &(dyn Fn(core::ops::Range<usize>, core::ops::Range<usize>, usize) + Sync),
-) {
-    let col_panels = n.div_ceil(isa.nr());
-    let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
-    if let Some((mr, per)) = bands(isa, mr, m, threads) {
-        let groups = TASKS_PER_THREAD.min(col_panels);
-        let per_group = col_panels.div_ceil(groups);
-        let mc = mr * MC_STRIPS;
-        return pool.run(threads * groups, &|t: usize| {
-            let (b, g) = (t / groups, t % groups);
-            let (band, panels) =
-                (b * per..((b + 1) * per).min(m), g * per_group..((g + 1) * per_group).min(col_panels));
-            for r0 in band.clone().step_by(mc) {
-                block(r0..(r0 + mc).min(band.end), panels.clone(), mr);
-            }
-        });
-    }
-    let mc = mr * MC_STRIPS;
-    let row_blocks = m.div_ceil(mc);
-    let groups = (threads * TASKS_PER_THREAD).div_ceil(row_blocks).max(threads).clamp(1, col_panels);
-    let per_group = col_panels.div_ceil(groups);
-    pool.run(row_blocks * groups, &|t: usize| {
-        let (rb, g) = (t / groups, t % groups);
-        block(rb * mc..(rb * mc + mc).min(m), g * per_group..((g + 1) * per_group).min(col_panels), mr);
-    });
-}
-
-/// The strip height and rows a band of [`split`] takes, when `m` rows split into `threads`
-/// bands of whole strips (of `mr` rows, else of the shorter tile) within a tenth of an even
-/// share ([`uneven`]); None for one thread.
-fn bands(isa: Isa, mr: usize, m: usize, threads: usize) -> Option<(usize, usize)> {
-    if threads < 2 {
-        return None;
-    }
-    [Some(mr), isa.mr_short()].into_iter().flatten().find_map(|mr| {
-        let per = m.div_ceil(mr).div_ceil(threads) * mr;
-        (m.div_ceil(per) == threads && !uneven(threads, per, m)).then_some((mr, per))
-    })
-}
-
 /// C's elements of `rows × panels` set to zero (a product with k = 0), unless `accumulate`,
 /// then the bias added.
 fn zero(
@@ -246,8 +192,9 @@ fn run<T: KernelFor>(
         return;
     }
     let out = Out::new(c, bias, n);
-    let mr = isa.mr_for(m);
-    split(pool, isa, mr, m, k, n, &|rows, panels, mr| block(isa, mr, &a, b, out, rows, panels, k, n, accumulate));
+    let (mr, panels) = (isa.mr_for(m), n.div_ceil(isa.nr()));
+    let split = Split::new(pool, isa, mr, m, panels, m * n * k.max(1), false);
+    split.run(pool, mr, m, panels, &|rows, cols, mr| block(isa, mr, &a, b, out, rows, cols, k, n, accumulate));
 }
 
 /// [`run`] for int8 B: A quantised to 16 bits per row and k block ([`int8`]).
@@ -267,43 +214,10 @@ fn run_int8(
         return;
     }
     let out = Out::new(c, bias, n);
-    // tasks take rows (whole strips, in as many tasks as the threads take evenly, each at most
-    // a row block), every column panel, so each row is quantised by one task only; when the
-    // rows split unevenly, a band a thread in strips of the shorter tile where those split
-    // them evenly ([`bands`]: 30 rows as 15 + 15), else (15 rows in 5-row strips: 10 + 5) each
-    // thread takes column panels over every row, quantising every row itself (the same
-    // values: the same bits)
-    let mr = isa.mr_for(m);
-    let threads = if m * n * k.max(1) < PARALLEL_WORK { 1 } else { pool.threads() };
-    let strips = m.div_ceil(mr);
-    let tasks = (threads * strips.div_ceil(threads * MC_STRIPS)).min(strips);
-    let mc = strips.div_ceil(tasks) * mr;
-    let panels = n.div_ceil(isa.nr());
-    let row_tasks = m.div_ceil(mc);
-    let uneven_rows = threads > 1 && uneven(threads, row_tasks.div_ceil(threads) * mc, m);
-    if let Some((mr, per)) = bands(isa, mr, m, threads).filter(|_| uneven_rows) {
-        let block = mr * MC_STRIPS;
-        return pool.run(threads, &|t: usize| {
-            let band = t * per..((t + 1) * per).min(m);
-            for r0 in band.clone().step_by(block) {
-                block_int8(isa, mr, &a, b, out, r0..(r0 + block).min(band.end), 0..panels, k, n, accumulate);
-            }
-        });
-    }
-    if uneven_rows && !uneven(threads, panels.div_ceil(threads), panels) {
-        let per = panels.div_ceil(threads);
-        let block = mr * MC_STRIPS;
-        pool.run(panels.div_ceil(per), &|t: usize| {
-            let cols = t * per..((t + 1) * per).min(panels);
-            for r0 in (0..m).step_by(block) {
-                block_int8(isa, mr, &a, b, out, r0..(r0 + block).min(m), cols.clone(), k, n, accumulate);
-            }
-        });
-        return;
-    }
-    pool.run(row_tasks, &|t: usize| {
-        block_int8(isa, mr, &a, b, out, t * mc..(t * mc + mc).min(m), 0..panels, k, n, accumulate);
-    });
+    // each task quantises the rows it takes: whole rows where the rows split evenly
+    let (mr, panels) = (isa.mr_for(m), n.div_ceil(isa.nr()));
+    let split = Split::new(pool, isa, mr, m, panels, m * n * k.max(1), true);
+    split.run(pool, mr, m, panels, &|rows, cols, mr| block_int8(isa, mr, &a, b, out, rows, cols, k, n, accumulate));
 }
 
 /// Whether a split whose largest share is `largest` of `total` (rows or column panels) keeps
@@ -371,25 +285,4 @@ fn block<T: KernelFor>(
 /// The bytes a [`Packed`] copy of every listed weight takes (for reporting).
 pub fn packed_bytes<'a>(packs: impl IntoIterator<Item = &'a Packed>) -> usize {
     packs.into_iter().map(Packed::bytes).sum()
-}
-
-// AVX2's tiles: an x86 test
-#[cfg(all(test, target_arch = "x86_64"))]
-mod tests {
-    use super::*;
-
-    /// The row bands of the small model's products on two threads, AVX2's tiles (6 rows, 5 in
-    /// the shorter): even splits by rows, the deep levels' 15 and 13 rows by columns.
-    #[test]
-    fn products_take_row_bands_where_the_rows_split_evenly() {
-        let isa = Isa::Avx2;
-        let two = |m| bands(isa, isa.mr_for(m), m, 2);
-        assert_eq!(two(120), Some((6, 60)));
-        assert_eq!(two(60), Some((6, 30)));
-        assert_eq!(two(30), Some((5, 15)), "18 + 12 in strips of 6, so 15 + 15 in strips of 5");
-        assert_eq!(two(304), Some((6, 156)), "156 + 148: within a tenth");
-        assert_eq!(two(15), None, "10 + 5");
-        assert_eq!(two(13), None);
-        assert_eq!(bands(isa, 6, 120, 1), None);
-    }
 }

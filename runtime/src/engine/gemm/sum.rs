@@ -4,12 +4,13 @@
 //! another, with one hand-off instead of one per tap).
 
 use super::panels::{InPlace, Packed, PackedData, Strided};
+use super::split::Split;
 use super::taps::{add_band, tap_rows};
-use super::{block, block_int8, int8, uneven, Isa, Out, MC_STRIPS, PARALLEL_WORK};
+use super::{block, block_int8, int8, Isa, Out, MC_STRIPS};
 use crate::engine::pool::Pool;
 use core::ops::Range;
 use half::f16;
-use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Taps, Term, WeightMat, MAX_TERMS};
+use mofusion_core::compute::{check_gemm_weight, set_bias_rows, Taps, WeightMat, MAX_TERMS};
 use mofusion_core::tensor::Weight;
 use mofusion_core::{MatMut, MatRef};
 
@@ -100,18 +101,18 @@ pub fn gemm_taps<'a>(pool: &Pool, isa: Isa, t: Taps<'a>, packed: &dyn Fn(&Weight
     let work: usize = terms.iter().map(|t| t.m * k.max(1) * n).sum();
     let bs: [Option<TermB>; MAX_TERMS] =
         core::array::from_fn(|i| terms.get(i).map(|t| TermB::new(isa, &t.b, k, n, packed(&t.b))));
-    let mr = isa.mr_for(rows);
-    let threads = if work < PARALLEL_WORK { 1 } else { pool.threads() };
-    // bands of whole strips, one per thread
-    let per = rows.div_ceil(mr).div_ceil(threads).max(1) * mr;
+    let (mr, panels, nr) = (isa.mr_for(rows), n.div_ceil(isa.nr()), isa.nr());
     let out = Out { ptr: c.as_mut_ptr(), rs: n, cs: 1, bias: core::ptr::null() };
-    let first = |rows: Range<usize>, cols: Range<usize>| {
+    // each task sets its part of C first: the bias (C's rows past the terms' with the last
+    // row block), or nothing
+    let first = |r: &Range<usize>, cols: &Range<usize>| {
         if let Some((b, accumulate)) = bias {
-            set_bias(out, b, accumulate, rows, cols);
+            let r = if r.end == rows { r.start..all_rows } else { r.clone() };
+            set_bias(out, b, accumulate, r, (cols.start * nr).min(n)..(cols.end * nr).min(n));
         }
     };
     if rows == 0 {
-        return first(0..all_rows, 0..n);
+        return first(&(0..0), &(0..panels));
     }
     // int8 taps of one convolution: the input quantised once for all taps
     let int8: [Option<&dyn int8::PairPanels>; MAX_TERMS] = core::array::from_fn(|i| match &bs[i] {
@@ -120,120 +121,24 @@ pub fn gemm_taps<'a>(pool: &Pool, isa: Isa, t: Taps<'a>, packed: &dyn Fn(&Weight
         _ => None,
     });
     let all_int8 = int8[..terms.len()].iter().all(Option::is_some);
-    let panels = n.div_ceil(isa.nr());
-    // bands of whole strips can be uneven when rows are few (38 rows in 12-row strips: 24 +
-    // 14); then each thread takes column panels over every row instead (the same terms in the
-    // same order for every element; int8 inputs quantised by each thread: the same values)
-    let by_columns =
-        threads > 1 && uneven(threads, per.min(rows), rows) && !uneven(threads, panels.div_ceil(threads), panels);
-    let sp = TapSplit { isa, mr, k, n, rows, all_rows, per, panels, threads, by_columns };
     if let Some(taps) = tap_rows(terms, k, mr).filter(|_| all_int8) {
         let bs: [&dyn int8::PairPanels; MAX_TERMS] = core::array::from_fn(|i| int8[i].unwrap_or(&NONE));
-        return taps_int8(pool, &sp, terms, &taps[..terms.len()], &bs[..terms.len()], out, &first);
+        let (bs, taps) = (&bs[..terms.len()], &taps[..terms.len()]);
+        // the input rows a task takes are quantised by it: whole rows where they split evenly
+        let split = Split::new(pool, isa, mr, rows, panels, work, true);
+        return split.run(pool, mr, rows, panels, &|r, cols, mr| {
+            first(&r, &cols);
+            add_band(isa, mr, terms, taps, bs, out, r, cols, k, n);
+        });
     }
-    taps_each(pool, &sp, terms, &bs[..terms.len()], out, &first);
-}
-
-/// How [`gemm_taps`] cuts its rows: `per` rows a band (whole strips of `mr`), or `panels`
-/// column panels over every row `by_columns` when the bands would be uneven; C's rows past the
-/// terms' (`rows..all_rows`) go with the last band.
-struct TapSplit {
-    isa: Isa,
-    mr: usize,
-    k: usize,
-    n: usize,
-    rows: usize,
-    all_rows: usize,
-    per: usize,
-    panels: usize,
-    threads: usize,
-    by_columns: bool,
-}
-
-impl TapSplit {
-    /// The task's columns (panels) when by columns.
-    fn columns(&self, task: usize) -> Range<usize> {
-        let per = self.panels.div_ceil(self.threads);
-        task * per..((task + 1) * per).min(self.panels)
-    }
-
-    fn tasks(&self) -> usize {
-        if self.by_columns {
-            self.panels.div_ceil(self.panels.div_ceil(self.threads))
-        } else {
-            self.rows.div_ceil(self.per)
-        }
-    }
-
-    fn band(&self, task: usize) -> Range<usize> {
-        task * self.per..((task + 1) * self.per).min(self.rows)
-    }
-
-    /// The rows a band's task sets first (the last band takes C's rows past the terms').
-    fn band_rows(&self, band: &Range<usize>) -> Range<usize> {
-        if band.end == self.rows {
-            band.start..self.all_rows
-        } else {
-            band.clone()
-        }
-    }
-
-    fn elements(&self, cols: &Range<usize>) -> Range<usize> {
-        let nr = self.isa.nr();
-        cols.start * nr..(cols.end * nr).min(self.n)
-    }
-}
-
-/// int8 taps of one convolution: the input quantised once for all taps.
-fn taps_int8(
-    pool: &Pool,
-    sp: &TapSplit,
-    terms: &[Term],
-    taps: &[usize],
-    bs: &[&dyn int8::PairPanels],
-    out: Out,
-    first: &(dyn Fn(Range<usize>, Range<usize>) + Sync),
-) {
-    let (isa, mr, k, n) = (sp.isa, sp.mr, sp.k, sp.n);
-    pool.run(sp.tasks(), &|task| {
-        if sp.by_columns {
-            let cols = sp.columns(task);
-            first(0..sp.all_rows, sp.elements(&cols));
-            add_band(isa, mr, terms, taps, bs, out, 0..sp.rows, cols, k, n);
-        } else {
-            let band = sp.band(task);
-            first(sp.band_rows(&band), 0..n);
-            add_band(isa, mr, terms, taps, bs, out, band, 0..sp.panels, k, n);
-        }
-    });
-}
-
-/// Taps of any weight type, each term's product in turn.
-fn taps_each(
-    pool: &Pool,
-    sp: &TapSplit,
-    terms: &[Term],
-    bs: &[Option<TermB>],
-    out: Out,
-    first: &(dyn Fn(Range<usize>, Range<usize>) + Sync),
-) {
-    let (isa, mr, k, n) = (sp.isa, sp.mr, sp.k, sp.n);
-    pool.run(sp.tasks(), &|task| {
-        if sp.by_columns {
-            let cols = sp.columns(task);
-            first(0..sp.all_rows, sp.elements(&cols));
-            for (t, b) in terms.iter().zip(bs.iter().flatten()) {
-                b.add(isa, mr, &t.a, out.shifted(t.c_row0 * n), 0..t.m, cols.clone(), k, n);
-            }
-        } else {
-            let band = sp.band(task);
-            first(sp.band_rows(&band), 0..n);
-            for (t, b) in terms.iter().zip(bs.iter().flatten()) {
-                let (lo, hi) = (band.start.max(t.c_row0), band.end.min(t.c_row0 + t.m));
-                if lo < hi {
-                    let at = out.shifted(t.c_row0 * n);
-                    b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, 0..sp.panels, k, n);
-                }
+    let split = Split::new(pool, isa, mr, rows, panels, work, false);
+    split.run(pool, mr, rows, panels, &|r, cols, mr| {
+        first(&r, &cols);
+        for (t, b) in terms.iter().zip(bs.iter().flatten()) {
+            let (lo, hi) = (r.start.max(t.c_row0), r.end.min(t.c_row0 + t.m));
+            if lo < hi {
+                let at = out.shifted(t.c_row0 * n);
+                b.add(isa, mr, &t.a, at, lo - t.c_row0..hi - t.c_row0, cols.clone(), k, n);
             }
         }
     });
