@@ -76,14 +76,24 @@ pub(super) struct Rows<'a, T> {
     pub kernel: Kernel<T>,
     pub mr: usize,
     pub rows: Range<usize>,
-    /// Strips from this one on are packed.
+    /// The block's strips (kept: a division per kernel call costs a few percent of a small
+    /// product), and the first one packed.
+    pub strips: usize,
     pub packed_from: usize,
-    pub abuf: [MaybeUninit<f32>; MR_MAX * MC_STRIPS * KC],
-    pub bbuf: [MaybeUninit<T>; KC * NR_MAX],
+    /// A's packed strips and B's panel (the caller's stack: a row block's buffers are never
+    /// moved).
+    pub abuf: &'a mut [MaybeUninit<f32>],
+    pub bbuf: &'a mut [MaybeUninit<T>],
 }
 
 impl<'a, T: KernelFor> Rows<'a, T> {
-    pub fn new(isa: Isa, mr: usize, a: &'a MatRef<'a>, b: &'a dyn Panels<T>, rows: Range<usize>) -> Self {
+    pub fn new(
+        isa: Isa,
+        mr: usize,
+        (a, b): (&'a MatRef<'a>, &'a dyn Panels<T>),
+        rows: Range<usize>,
+        (abuf, bbuf): (&'a mut [MaybeUninit<f32>], &'a mut [MaybeUninit<T>]),
+    ) -> Self {
         let strips = rows.len().div_ceil(mr);
         let in_place = a.cs == 1;
         let packed_from = if in_place && rows.end >= mr {
@@ -93,17 +103,7 @@ impl<'a, T: KernelFor> Rows<'a, T> {
         } else {
             0
         };
-        Rows {
-            a,
-            b,
-            kernel: T::kernel(isa, mr),
-            mr,
-            rows,
-            packed_from,
-            // not zeroed: every element read is written first (panels and strips are padded)
-            abuf: [MaybeUninit::uninit(); MR_MAX * MC_STRIPS * KC],
-            bbuf: [MaybeUninit::uninit(); KC * NR_MAX],
-        }
+        Rows { a, b, kernel: T::kernel(isa, mr), mr, rows, strips, packed_from, abuf, bbuf }
     }
 }
 
@@ -111,12 +111,12 @@ impl<T: KernelFor> RowBlock for Rows<'_, T> {
     type E = T;
 
     fn strips(&self) -> usize {
-        self.rows.len().div_ceil(self.mr)
+        self.strips
     }
 
     fn prepare(&mut self, k0: usize, kc: usize) {
         let mr = self.mr;
-        for s in self.packed_from..self.strips() {
+        for s in self.packed_from..self.strips {
             let r0 = self.rows.start + s * mr;
             let r = r0..(r0 + mr).min(self.rows.end);
             pack_strip(self.a, &mut self.abuf[s * mr * kc..(s + 1) * mr * kc], r, k0, kc, mr);
@@ -124,7 +124,7 @@ impl<T: KernelFor> RowBlock for Rows<'_, T> {
     }
 
     fn panel(&mut self, panel: usize, k0: usize, kc: usize) -> *const T {
-        self.b.panel(panel, k0, kc, &mut self.bbuf)
+        self.b.panel(panel, k0, kc, self.bbuf)
     }
 
     unsafe fn multiply(
@@ -148,7 +148,7 @@ impl<T: KernelFor> RowBlock for Rows<'_, T> {
         let tile = super::kernels::Tile {
             skip,
             phase: s,
-            every: self.strips(),
+            every: self.strips,
             ..out.tile(i0, j0, sr, cols, add, core::ptr::null())
         };
         // SAFETY: the strip holds mr × kc floats (in place: rows of A, all inside it by the
@@ -168,16 +168,22 @@ pub(super) struct MixedRows<'a, T> {
     pub plan: Strips,
     pub kernels: (Kernel<T>, Kernel<T>),
     pub rows: Range<usize>,
-    pub bbuf: [MaybeUninit<T>; KC * NR_MAX],
+    pub bbuf: &'a mut [MaybeUninit<T>],
 }
 
 impl<'a, T: KernelFor> MixedRows<'a, T> {
-    pub fn new(isa: Isa, plan: Strips, a: &'a MatRef<'a>, b: &'a dyn Panels<T>, rows: Range<usize>, k: usize) -> Self {
+    pub fn new(
+        isa: Isa,
+        plan: Strips,
+        (a, b): (&'a MatRef<'a>, &'a dyn Panels<T>),
+        (rows, k): (Range<usize>, usize),
+        bbuf: &'a mut [MaybeUninit<T>],
+    ) -> Self {
         // every row read lies in A (one check for the block, not one a strip)
         let last = a.offset + (rows.end - 1) * a.rs + k - 1;
         assert!(last < a.data.len(), "gemm: A out of bounds");
         let kernels = (T::kernel(isa, plan.big), T::kernel(isa, plan.small));
-        MixedRows { a, b, plan, kernels, rows, bbuf: [MaybeUninit::uninit(); KC * NR_MAX] }
+        MixedRows { a, b, plan, kernels, rows, bbuf }
     }
 }
 
@@ -191,7 +197,7 @@ impl<T: KernelFor> RowBlock for MixedRows<'_, T> {
     fn prepare(&mut self, _k0: usize, _kc: usize) {}
 
     fn panel(&mut self, panel: usize, k0: usize, kc: usize) -> *const T {
-        self.b.panel(panel, k0, kc, &mut self.bbuf)
+        self.b.panel(panel, k0, kc, self.bbuf)
     }
 
     unsafe fn multiply(
@@ -229,8 +235,15 @@ pub(super) struct QuantisedRows<'a> {
     pub kernels: (int8::KernelQ, int8::KernelQ),
     pub regroup: Option<Regroup>,
     pub rows: Range<usize>,
-    /// Each row's k block as pairs (`2⌈kc/2⌉` a row) and its scale.
+    /// Each row's k block as pairs (`2⌈kc/2⌉` a row).
     pub per_row: usize,
+    pub bufs: &'a mut Int8Buffers,
+}
+
+/// A row block's quantised strips and their scales, a row's scratch, B's panel and its
+/// regrouped copy: on the caller's stack, made where it is used (moving ~130 KB of buffers
+/// by value would copy them).
+pub(super) struct Int8Buffers {
     pub abuf: [MaybeUninit<i16>; MR_MAX * MC_STRIPS * KC],
     pub ascale: [f32; MR_MAX * MC_STRIPS],
     pub row: [f32; KC],
@@ -239,7 +252,13 @@ pub(super) struct QuantisedRows<'a> {
 }
 
 impl<'a> QuantisedRows<'a> {
-    pub fn new(isa: Isa, mr: usize, a: &'a MatRef<'a>, b: &'a dyn PairPanels, rows: Range<usize>) -> Self {
+    pub fn new(
+        isa: Isa,
+        mr: usize,
+        (a, b): (&'a MatRef<'a>, &'a dyn PairPanels),
+        rows: Range<usize>,
+        bufs: &'a mut Int8Buffers,
+    ) -> Self {
         let plan = isa.strips(mr, rows.len());
         QuantisedRows {
             a,
@@ -249,12 +268,7 @@ impl<'a> QuantisedRows<'a> {
             regroup: isa.regroup_int8(),
             rows,
             per_row: 0,
-            // not zeroed: quantise_strip writes every element the kernel reads
-            abuf: [MaybeUninit::uninit(); MR_MAX * MC_STRIPS * KC],
-            ascale: [0.0; MR_MAX * MC_STRIPS],
-            row: [0.0; KC],
-            bbuf: [MaybeUninit::uninit(); KC * NR_MAX],
-            regrouped: [MaybeUninit::uninit(); REGROUP_MAX],
+            bufs,
         }
     }
 }
@@ -273,13 +287,15 @@ impl RowBlock for QuantisedRows<'_> {
             let (above, h) = (plan.above(s), plan.height(s));
             let r0 = self.rows.start + above;
             let r = r0..(r0 + h).min(self.rows.end);
-            let q = &mut self.abuf[above * per_row..(above + h) * per_row];
-            int8::quantise_strip(self.a, q, &mut self.ascale[above..above + h], r, k0, kc, h, &mut self.row);
+            let b = &mut *self.bufs;
+            let q = &mut b.abuf[above * per_row..(above + h) * per_row];
+            int8::quantise_strip(self.a, q, &mut b.ascale[above..above + h], r, k0, kc, h, &mut b.row);
         }
     }
 
     fn panel(&mut self, panel: usize, k0: usize, kc: usize) -> *const i8 {
-        int8::kernel_panel(self.b, self.regroup, (panel, k0, kc), &mut self.bbuf, &mut self.regrouped)
+        let b = &mut *self.bufs;
+        int8::kernel_panel(self.b, self.regroup, (panel, k0, kc), &mut b.bbuf, &mut b.regrouped)
     }
 
     unsafe fn multiply(
@@ -294,11 +310,11 @@ impl RowBlock for QuantisedRows<'_> {
         let plan = &self.plan;
         let i0 = self.rows.start + plan.above(s);
         let tile = out.tile(i0, j0, plan.height(s).min(self.rows.end - i0), cols, add, self.b.scale(j0));
-        let (strip, pairs) = (self.abuf[plan.above(s) * self.per_row..].as_ptr() as *const i16, kc.div_ceil(2));
+        let (strip, pairs) = (self.bufs.abuf[plan.above(s) * self.per_row..].as_ptr() as *const i16, kc.div_ceil(2));
         let kernel = if s < plan.bigs { self.kernels.0 } else { self.kernels.1 };
         // SAFETY: the strip (quantised by `prepare`) holds height(s) × 2·⌈kc/2⌉ i16, the panel
         // as many int8 per column, the scales cover the strip's rows and the panel's columns,
         // and the tile lies inside C and belongs to this task alone
-        unsafe { kernel(strip, pairs, bp, pairs, &tile, self.ascale[plan.above(s)..].as_ptr()) };
+        unsafe { kernel(strip, pairs, bp, pairs, &tile, self.bufs.ascale[plan.above(s)..].as_ptr()) };
     }
 }

@@ -31,6 +31,7 @@ pub use panels::Packed;
 pub use sum::gemm_taps;
 
 use crate::engine::pool::Pool;
+use core::mem::MaybeUninit;
 use isa::KernelFor;
 use kernels::Tile;
 use mofusion_core::compute::{check_gemm, check_gemm_weight, Product, MAX_TERMS};
@@ -247,7 +248,15 @@ fn block_int8(
     if k == 0 {
         return zero(out, rows, panels, isa.nr(), n, accumulate);
     }
-    let mut rb = block::QuantisedRows::new(isa, mr, a, b, rows);
+    // not zeroed: quantise_strip writes every element the kernel reads
+    let mut bufs = block::Int8Buffers {
+        abuf: [MaybeUninit::uninit(); MR_MAX * MC_STRIPS * KC],
+        ascale: [0.0; MR_MAX * MC_STRIPS],
+        row: [0.0; KC],
+        bbuf: [MaybeUninit::uninit(); KC * NR_MAX],
+        regrouped: [MaybeUninit::uninit(); int8::REGROUP_MAX],
+    };
+    let mut rb = block::QuantisedRows::new(isa, mr, (a, b), rows, &mut bufs);
     block::run(&mut rb, out, panels, dims, accumulate);
 }
 
@@ -272,13 +281,16 @@ fn block<T: KernelFor>(
     if k == 0 {
         return zero(out, rows, panels, isa.nr(), n, accumulate);
     }
+    // not zeroed: every element read is written first (panels and strips are padded)
+    let mut bbuf = [MaybeUninit::<T>::uninit(); KC * NR_MAX];
     if a.cs == 1 {
         if let Some(plan) = isa.mixed_strips(mr, rows.len()) {
-            let mut rb = block::MixedRows::new(isa, plan, a, b, rows, k);
+            let mut rb = block::MixedRows::new(isa, plan, (a, b), (rows, k), &mut bbuf);
             return block::run(&mut rb, out, panels, dims, accumulate);
         }
     }
-    let mut rb = block::Rows::new(isa, mr, a, b, rows);
+    let mut abuf = [MaybeUninit::<f32>::uninit(); MR_MAX * MC_STRIPS * KC];
+    let mut rb = block::Rows::new(isa, mr, (a, b), rows, (&mut abuf, &mut bbuf));
     block::run(&mut rb, out, panels, dims, accumulate);
 }
 

@@ -7,7 +7,8 @@
 //! product reads: across two core complexes a row written by the other core costs ~5 µs more
 //! a 120 × 64 × 64 product, `--example split_locality`); else the column panels, over every
 //! row, when those split evenly (15 rows in 10 + 5 would keep one thread waiting); else row
-//! blocks × column groups, more tasks than threads. A product whose rows must stay whole
+//! blocks × column groups, more tasks than threads; one thread takes the row blocks over every
+//! column. A product whose rows must stay whole
 //! (int8: each task quantises the rows it takes) cuts a band into no column groups.
 
 use super::{uneven, Isa, MC_STRIPS, PARALLEL_WORK, TASKS_PER_THREAD};
@@ -32,11 +33,15 @@ impl Split {
     /// where the rows allow it.
     pub fn new(pool: &Pool, isa: Isa, mr: usize, m: usize, panels: usize, work: usize, whole_rows: bool) -> Split {
         let threads = if work < PARALLEL_WORK { 1 } else { pool.threads() };
+        if threads == 1 {
+            // one thread: the row blocks over every column (more calls would only cost)
+            return Split::Blocks { groups: 1 };
+        }
         if let Some((mr, per)) = bands(isa, mr, m, threads) {
             let groups = if whole_rows { 1 } else { TASKS_PER_THREAD.min(panels) };
             return Split::Bands { mr, per, groups };
         }
-        if threads > 1 && !uneven(threads, panels.div_ceil(threads), panels) {
+        if !uneven(threads, panels.div_ceil(threads), panels) {
             return Split::Columns { per: panels.div_ceil(threads) };
         }
         let blocks = m.div_ceil(mr * MC_STRIPS);
