@@ -44,23 +44,18 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
     }
     #[cfg(target_arch = "x86_64")]
     {
-        macro_rules! run {
-            ($isa:ident) => {
-                match h.dh {
-                    8 => x86::$isa::head::<8>(h, scale, key_bias, scratch, out),
-                    16 => x86::$isa::head::<16>(h, scale, key_bias, scratch, out),
-                    32 => x86::$isa::head::<32>(h, scale, key_bias, scratch, out),
-                    _ => x86::$isa::head::<64>(h, scale, key_bias, scratch, out),
-                }
-            };
-        }
         // SAFETY: an `Isa` is only detected (or forced) on CPUs that have it; the views, the
         // scratch, the bias and out were bounds-checked above
         unsafe {
-            if isa == Isa::Avx512 {
-                run!(avx512)
-            } else {
-                run!(avx2)
+            match (isa == Isa::Avx512, h.dh) {
+                (true, 8) => x86::head_avx512::<8>(h, scale, key_bias, scratch, out),
+                (true, 16) => x86::head_avx512::<16>(h, scale, key_bias, scratch, out),
+                (true, 32) => x86::head_avx512::<32>(h, scale, key_bias, scratch, out),
+                (true, _) => x86::head_avx512::<64>(h, scale, key_bias, scratch, out),
+                (false, 8) => x86::head_avx2::<8>(h, scale, key_bias, scratch, out),
+                (false, 16) => x86::head_avx2::<16>(h, scale, key_bias, scratch, out),
+                (false, 32) => x86::head_avx2::<32>(h, scale, key_bias, scratch, out),
+                (false, _) => x86::head_avx2::<64>(h, scale, key_bias, scratch, out),
             }
         }
         true
@@ -74,7 +69,11 @@ pub fn attention_head(isa: Isa, h: &AttentionHead, scratch: &mut [f32], out: &mu
 
 #[cfg(target_arch = "x86_64")]
 pub mod x86 {
+    use super::super::vector::F32s;
+    use crate::engine::gemm::KC;
     use core::arch::x86_64::*;
+    use mofusion_core::compute::AttentionHead;
+    use mofusion_core::nn::attention::LANES;
     use mofusion_core::nn::fastmath::{EXP_HI, EXP_LO, EXP_PAIRS, LN2_HI, LN2_LO, ROUND};
 
     /// [`mofusion_core::nn::fastmath::exp`], 16 lanes, operation for operation (no fused
@@ -136,210 +135,212 @@ pub mod x86 {
         _mm256_and_ps(_mm256_mul_ps(p, two_n), _mm256_cmp_ps::<_CMP_NLT_UQ>(x, lo))
     }
 
-    /// One body per instruction set: `head::<DH>` over groups of `$l` queries (one vector),
-    /// q kept in registers for heads of at most `$qregs` dimensions, `$keys` keys scored at a
-    /// time otherwise, v's product `$dims` dimensions per pass over the keys.
-    macro_rules! lanes {
-        ($feat:literal, $vec:ty, $l:expr, $qregs:expr, $keys:expr, $dims:expr, $zero:ident, $set1:ident, $load:ident,
-         $store:ident, $fma:ident, $mul:ident, $add:ident, $sub:ident, $max:ident, $div:ident, $exp:path) => {
-            use crate::engine::gemm::KC;
-            use core::arch::x86_64::*;
-            use mofusion_core::compute::AttentionHead;
-            use mofusion_core::nn::attention::LANES;
+    /// The softmax's exponential for a vector type: [`exp`] in AVX-512's lanes,
+    /// [`exp256_nonpositive`] in AVX2's.
+    trait Exp: F32s {
+        unsafe fn exp(self) -> Self;
+    }
+    impl Exp for __m512 {
+        #[inline(always)]
+        unsafe fn exp(self) -> Self {
+            exp(self)
+        }
+    }
+    impl Exp for __m256 {
+        #[inline(always)]
+        unsafe fn exp(self) -> Self {
+            exp256_nonpositive(self)
+        }
+    }
 
-            /// Queries per group: one vector.
-            pub const L: usize = $l;
-            /// Keys scored at a time when q is read from memory (heads wider than the registers
-            /// hold): that many multiply-add chains in flight, each q vector loaded once for all.
-            const KEYS_AT_ONCE: usize = $keys;
-            /// Dimensions of v multiplied per pass over the keys (their sums held in registers).
-            const DIMS_AT_ONCE: usize = $dims;
-
-            /// The group's scores into `st` (key j's L at `st[L j..]`), scaled and biased;
-            /// returns their largest per query. Each score is the chain over d from zero: one
-            /// key at a time with q in registers for narrow heads, [`KEYS_AT_ONCE`] at a time
-            /// from `t` for wider.
-            #[target_feature(enable = $feat)]
-            #[inline]
-            unsafe fn scores<const DH: usize>(
-                h: &AttentionHead,
-                t: &[[f32; L]; DH],
-                scale: f32,
-                bias: Option<&[f32]>,
-                st: *mut f32,
-            ) -> $vec {
-                let (keys, kp) = (h.keys, h.k.data.as_ptr().add(h.k.offset));
-                let mut top = $set1(f32::NEG_INFINITY);
-                let sc = $set1(scale);
-                let mut finish = |j: usize, acc: $vec| {
-                    let mut acc = $mul(acc, sc);
-                    if let Some(b) = bias {
-                        acc = $add(acc, $set1(*b.get_unchecked(j)));
-                    }
-                    // f32::max: a NaN score is passed over (max_ps returns its second operand)
-                    top = $max(acc, top);
-                    $store(st.add(j * L), acc);
-                };
-                if DH <= $qregs {
-                    let mut qt = [$zero(); DH];
-                    for d in 0..DH {
-                        qt[d] = $load(t[d].as_ptr());
-                    }
-                    for j in 0..keys {
-                        let kj = kp.add(j * h.k.rs);
-                        let mut acc = $zero();
-                        for (d, &q) in qt.iter().enumerate() {
-                            acc = $fma(q, $set1(*kj.add(d)), acc);
-                        }
-                        finish(j, acc);
-                    }
-                } else {
-                    for j0 in (0..keys).step_by(KEYS_AT_ONCE) {
-                        // a short last group repeats the last key (its chain computed, not kept)
-                        let kj: [*const f32; KEYS_AT_ONCE] =
-                            core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
-                        let mut acc = [$zero(); KEYS_AT_ONCE];
-                        for (d, td) in t.iter().enumerate() {
-                            let q = $load(td.as_ptr());
-                            for (a, k) in acc.iter_mut().zip(&kj) {
-                                *a = $fma(q, $set1(*k.add(d)), *a);
-                            }
-                        }
-                        for (u, &a) in acc.iter().enumerate().take(keys - j0) {
-                            finish(j0 + u, a);
-                        }
-                    }
-                }
-                top
+    /// The group's scores into `st` (key j's L at `st[L j..]`), scaled and biased; returns
+    /// their largest per query. Each score is the chain over d from zero: one key at a time
+    /// with q in registers for heads of at most `QREGS` dimensions, `KEYS` keys at a time from
+    /// `t` for wider (that many multiply-add chains in flight, each q vector loaded once).
+    #[inline(always)]
+    unsafe fn scores<V: F32s, const L: usize, const DH: usize, const QREGS: usize, const KEYS: usize>(
+        h: &AttentionHead,
+        t: &[[f32; L]; DH],
+        scale: f32,
+        bias: Option<&[f32]>,
+        st: *mut f32,
+    ) -> V {
+        let (keys, kp) = (h.keys, h.k.data.as_ptr().add(h.k.offset));
+        let mut top = V::splat(f32::NEG_INFINITY);
+        let sc = V::splat(scale);
+        let mut finish = |j: usize, acc: V| {
+            let mut acc = acc.mul(sc);
+            if let Some(b) = bias {
+                acc = acc.add(V::splat(*b.get_unchecked(j)));
             }
-
-            /// Every group of L queries of the head.
-            ///
-            /// # Safety
-            /// The CPU has the features; q, k and v hold every row of `dh = DH` read,
-            /// `scratch` at least L floats per key, `bias` (when given) a value per key, `out`
-            /// `queries × DH`.
-            #[target_feature(enable = $feat)]
-            pub unsafe fn head<const DH: usize>(
-                h: &AttentionHead,
-                scale: f32,
-                bias: Option<&[f32]>,
-                scratch: &mut [f32],
-                out: &mut [f32],
-            ) {
-                let keys = h.keys;
-                let st = scratch.as_mut_ptr();
-                let vp = h.v.data.as_ptr().add(h.v.offset);
-                for q0 in (0..h.queries).step_by(L) {
-                    let n = L.min(h.queries - q0);
-                    // the group's queries, transposed (lanes past the last query zero:
-                    // computed, not kept)
-                    let mut t = [[0.0f32; L]; DH];
-                    for l in 0..n {
-                        let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
-                        for (td, &x) in t.iter_mut().zip(row) {
-                            td[l] = x;
-                        }
-                    }
-                    let top = scores::<DH>(h, &t, scale, bias, st);
-                    // exponentials, key j summed into partial sum j mod LANES (each sum's
-                    // keys in order, one sum at a time), combined pairwise
-                    let mut sums = [$zero(); LANES];
-                    for (jj, sum) in sums.iter_mut().enumerate().take(keys) {
-                        let mut acc = $zero();
-                        for j in (jj..keys).step_by(LANES) {
-                            let at = st.add(j * L);
-                            let e = $exp($sub($load(at), top));
-                            $store(at, e);
-                            acc = $add(acc, e);
-                        }
-                        *sum = acc;
-                    }
-                    let mut width = LANES / 2;
-                    while width > 0 {
-                        for p in 0..width {
-                            sums[p] = $add(sums[p], sums[p + width]);
-                        }
-                        width /= 2;
-                    }
-                    let inv = $div($set1(1.0), sums[0]);
-                    // the weights (e · inv) times v, k block by k block, DIMS_AT_ONCE
-                    // dimensions per pass (the group's transposed queries' room takes the output)
-                    for d0 in (0..DH).step_by(DIMS_AT_ONCE) {
-                        let w = DIMS_AT_ONCE.min(DH - d0);
-                        let mut o = [$zero(); DIMS_AT_ONCE];
-                        for (kb, j0) in (0..keys).step_by(KC).enumerate() {
-                            let mut acc = [$zero(); DIMS_AT_ONCE];
-                            for j in j0..keys.min(j0 + KC) {
-                                let p = $mul($load(st.add(j * L)), inv);
-                                let vj = vp.add(j * h.v.rs + d0);
-                                for (d, a) in acc.iter_mut().enumerate().take(w) {
-                                    *a = $fma(p, $set1(*vj.add(d)), *a);
-                                }
-                            }
-                            for d in 0..w {
-                                o[d] = if kb == 0 { acc[d] } else { $add(o[d], acc[d]) };
-                            }
-                        }
-                        for d in 0..w {
-                            $store(t[d0 + d].as_mut_ptr(), o[d]);
-                        }
-                    }
-                    for l in 0..n {
-                        let row = &mut out[(q0 + l) * DH..][..DH];
-                        for (x, td) in row.iter_mut().zip(&t) {
-                            *x = td[l];
-                        }
-                    }
-                }
-            }
+            // f32::max: a NaN score is passed over (max_ps returns its second operand)
+            top = acc.max(top);
+            acc.store(st.add(j * L));
         };
+        if DH <= QREGS {
+            let mut qt = [V::zero(); DH];
+            for d in 0..DH {
+                qt[d] = V::load(t[d].as_ptr());
+            }
+            for j in 0..keys {
+                let kj = kp.add(j * h.k.rs);
+                let mut acc = V::zero();
+                for (d, &q) in qt.iter().enumerate() {
+                    acc = q.fma(V::splat(*kj.add(d)), acc);
+                }
+                finish(j, acc);
+            }
+        } else {
+            for j0 in (0..keys).step_by(KEYS) {
+                // a short last group repeats the last key (its chain computed, not kept)
+                let kj: [*const f32; KEYS] = core::array::from_fn(|u| kp.add((j0 + u).min(keys - 1) * h.k.rs));
+                let mut acc = [V::zero(); KEYS];
+                for (d, td) in t.iter().enumerate() {
+                    let q = V::load(td.as_ptr());
+                    for (a, k) in acc.iter_mut().zip(&kj) {
+                        *a = q.fma(V::splat(*k.add(d)), *a);
+                    }
+                }
+                for (u, &a) in acc.iter().enumerate().take(keys - j0) {
+                    finish(j0 + u, a);
+                }
+            }
+        }
+        top
     }
 
-    /// 16 queries a group (32 zmm: q in registers up to 16 dimensions).
-    pub mod avx512 {
-        lanes!(
-            "avx512f",
-            __m512,
-            16,
-            16,
-            4,
-            16,
-            _mm512_setzero_ps,
-            _mm512_set1_ps,
-            _mm512_loadu_ps,
-            _mm512_storeu_ps,
-            _mm512_fmadd_ps,
-            _mm512_mul_ps,
-            _mm512_add_ps,
-            _mm512_sub_ps,
-            _mm512_max_ps,
-            _mm512_div_ps,
-            super::exp
-        );
+    /// The exponentials of the group's scores in place, key j summed into partial sum j mod
+    /// LANES (each sum's keys in order, one sum at a time), combined pairwise; returns 1 / sum.
+    #[inline(always)]
+    unsafe fn exponentials<V: Exp, const L: usize>(keys: usize, top: V, st: *mut f32) -> V {
+        let mut sums = [V::zero(); LANES];
+        for (jj, sum) in sums.iter_mut().enumerate().take(keys) {
+            let mut acc = V::zero();
+            for j in (jj..keys).step_by(LANES) {
+                let at = st.add(j * L);
+                let e = V::load(at).sub(top).exp();
+                e.store(at);
+                acc = acc.add(e);
+            }
+            *sum = acc;
+        }
+        let mut width = LANES / 2;
+        while width > 0 {
+            for p in 0..width {
+                sums[p] = sums[p].add(sums[p + width]);
+            }
+            width /= 2;
+        }
+        V::splat(1.0).div(sums[0])
     }
 
-    /// 8 queries a group (16 ymm: q in registers up to 8 dimensions, v's product 8 at a time).
-    pub mod avx2 {
-        lanes!(
-            "avx2,fma",
-            __m256,
-            8,
-            8,
-            8,
-            8,
-            _mm256_setzero_ps,
-            _mm256_set1_ps,
-            _mm256_loadu_ps,
-            _mm256_storeu_ps,
-            _mm256_fmadd_ps,
-            _mm256_mul_ps,
-            _mm256_add_ps,
-            _mm256_sub_ps,
-            _mm256_max_ps,
-            _mm256_div_ps,
-            super::exp256_nonpositive
-        );
+    /// The weights (e · inv) times v into `t` (the group's transposed queries' room), k block
+    /// by k block, `DIMS` dimensions per pass over the keys (their sums held in registers).
+    #[inline(always)]
+    unsafe fn weighted_values<V: F32s, const L: usize, const DH: usize, const DIMS: usize>(
+        h: &AttentionHead,
+        inv: V,
+        st: *const f32,
+        t: &mut [[f32; L]; DH],
+    ) {
+        let (keys, vp) = (h.keys, h.v.data.as_ptr().add(h.v.offset));
+        for d0 in (0..DH).step_by(DIMS) {
+            let w = DIMS.min(DH - d0);
+            let mut o = [V::zero(); DIMS];
+            for (kb, j0) in (0..keys).step_by(KC).enumerate() {
+                let mut acc = [V::zero(); DIMS];
+                for j in j0..keys.min(j0 + KC) {
+                    let p = V::load(st.add(j * L)).mul(inv);
+                    let vj = vp.add(j * h.v.rs + d0);
+                    for (d, a) in acc.iter_mut().enumerate().take(w) {
+                        *a = p.fma(V::splat(*vj.add(d)), *a);
+                    }
+                }
+                for d in 0..w {
+                    o[d] = if kb == 0 { acc[d] } else { o[d].add(acc[d]) };
+                }
+            }
+            for d in 0..w {
+                o[d].store(t[d0 + d].as_mut_ptr());
+            }
+        }
+    }
+
+    /// Every group of L queries (one vector `V`) of a head of `DH` dimensions.
+    ///
+    /// # Safety
+    /// Called only from an entry that enables `V`'s instruction set; q, k and v hold every row
+    /// of `dh = DH` read, `scratch` at least L floats per key, `bias` (when given) a value per
+    /// key, `out` `queries × DH`.
+    #[inline(always)]
+    unsafe fn head<
+        V: Exp,
+        const L: usize,
+        const DH: usize,
+        const QREGS: usize,
+        const KEYS: usize,
+        const DIMS: usize,
+    >(
+        h: &AttentionHead,
+        scale: f32,
+        bias: Option<&[f32]>,
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
+        debug_assert_eq!(V::LANES, L);
+        let st = scratch.as_mut_ptr();
+        for q0 in (0..h.queries).step_by(L) {
+            let n = L.min(h.queries - q0);
+            // the group's queries, transposed (lanes past the last query zero: computed, not kept)
+            let mut t = [[0.0f32; L]; DH];
+            for l in 0..n {
+                let row = &h.q.data[h.q.offset + (q0 + l) * h.q.rs..][..DH];
+                for (td, &x) in t.iter_mut().zip(row) {
+                    td[l] = x;
+                }
+            }
+            let top = scores::<V, L, DH, QREGS, KEYS>(h, &t, scale, bias, st);
+            let inv = exponentials::<V, L>(h.keys, top, st);
+            weighted_values::<V, L, DH, DIMS>(h, inv, st, &mut t);
+            for l in 0..n {
+                let row = &mut out[(q0 + l) * DH..][..DH];
+                for (x, td) in row.iter_mut().zip(&t) {
+                    *x = td[l];
+                }
+            }
+        }
+    }
+
+    /// 16 queries a group (32 zmm: q in registers up to 16 dimensions, 4 keys at a time, v's
+    /// product 16 dimensions a pass).
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F; the rest as [`head`].
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn head_avx512<const DH: usize>(
+        h: &AttentionHead,
+        scale: f32,
+        bias: Option<&[f32]>,
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
+        head::<__m512, 16, DH, 16, 4, 16>(h, scale, bias, scratch, out)
+    }
+
+    /// 8 queries a group (16 ymm: q in registers up to 8 dimensions, 8 keys at a time, v's
+    /// product 8 dimensions a pass).
+    ///
+    /// # Safety
+    /// The CPU has AVX2 and FMA; the rest as [`head`].
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn head_avx2<const DH: usize>(
+        h: &AttentionHead,
+        scale: f32,
+        bias: Option<&[f32]>,
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
+        head::<__m256, 8, DH, 8, 8, 8>(h, scale, bias, scratch, out)
     }
 }
 

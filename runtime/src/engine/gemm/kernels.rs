@@ -126,6 +126,7 @@ pub mod x86 {
     //! AVX-512 (12 × 32 tile, 24 zmm accumulators, or 8 × 32 for short products) and AVX2 +
     //! FMA (6 × 16, 12 ymm, or 5 × 16 for short products).
 
+    use super::super::vector::{F32s, Load};
     use super::{write_out, Strip, Tile};
     use core::arch::x86_64::*;
     use half::f16;
@@ -146,152 +147,100 @@ pub mod x86 {
     pub const AVX2_MR_SHORT: usize = 5;
     pub const AVX2_NR: usize = 16;
 
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn load512_f32(p: *const f32) -> __m512 {
-        _mm512_loadu_ps(p)
-    }
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn load512_f16(p: *const f16) -> __m512 {
-        _mm512_cvtph_ps(_mm256_loadu_si256(p as *const __m256i))
-    }
-    #[target_feature(enable = "avx2,fma,f16c")]
-    #[inline]
-    unsafe fn load256_f32(p: *const f32) -> __m256 {
-        _mm256_loadu_ps(p)
-    }
-    #[target_feature(enable = "avx2,fma,f16c")]
-    #[inline]
-    unsafe fn load256_f16(p: *const f16) -> __m256 {
-        _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i))
+    /// The kernel body for vectors `V` and panel elements `T`: the register tile of `MR` rows
+    /// of `H` vectors (`H · V::LANES = NR`), the k loop, and the write-out (vector when the
+    /// tile is whole and C's rows are contiguous).
+    ///
+    /// # Safety
+    /// See [`super::Kernel`]; called only from an entry that enables `V`'s instruction set.
+    #[inline(always)]
+    unsafe fn tile<V: F32s, T: Load<V>, const MR: usize, const NR: usize, const H: usize>(
+        s: &Strip,
+        b: *const T,
+        kc: usize,
+        t: &Tile,
+    ) {
+        debug_assert_eq!(H * V::LANES, NR);
+        let lanes = V::LANES;
+        let mut acc: [[V; H]; MR] = [[V::zero(); H]; MR];
+        let mut a = s.a;
+        // the panel after this one, fetched while this one is multiplied (see `Tile`): a
+        // matrix read once per product otherwise waits on memory at every panel's first strip
+        let next = b.wrapping_add(kc * NR) as *const i8;
+        let mut due = t.phase;
+        for p in 0..kc {
+            let bp = b.add(p * NR);
+            if due == 0 {
+                let mut line = 0;
+                while line < NR * core::mem::size_of::<T>() {
+                    _mm_prefetch::<_MM_HINT_T0>(next.wrapping_add(p * NR * core::mem::size_of::<T>() + line));
+                    line += 64;
+                }
+                due = t.every;
+            }
+            due -= 1;
+            let mut bv: [V; H] = [V::zero(); H];
+            for (h, v) in bv.iter_mut().enumerate() {
+                *v = T::load(bp.add(h * lanes));
+            }
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let x = V::splat(*a.add(r * s.rs));
+                for h in 0..H {
+                    acc_r[h] = x.fma(bv[h], acc_r[h]);
+                }
+            }
+            a = a.add(s.ps);
+        }
+        if t.cols == NR && t.cs == 1 && t.bias.is_null() {
+            for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
+                for (h, &sum) in acc_r.iter().enumerate() {
+                    let d = t.c.add(r * t.rs + h * lanes);
+                    (if t.add { V::load(d).add(sum) } else { sum }).store(d);
+                }
+            }
+        } else if t.cols == NR && t.cs == 1 {
+            let bias: [V; H] = core::array::from_fn(|h| V::load(t.bias.add(h * lanes)));
+            for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
+                for (h, &sum) in acc_r.iter().enumerate() {
+                    let d = t.c.add(r * t.rs + h * lanes);
+                    let v = if t.add { V::load(d).add(sum) } else { sum };
+                    v.add(bias[h]).store(d);
+                }
+            }
+        } else {
+            let mut spill = [[0.0f32; NR]; MR];
+            for (row, acc_r) in spill.iter_mut().zip(&acc) {
+                for (h, &sum) in acc_r.iter().enumerate() {
+                    sum.store(row.as_mut_ptr().add(h * lanes));
+                }
+            }
+            write_out(&spill[t.skip..], t);
+        }
     }
 
-    /// One kernel body per (instruction set, element type): the register tile, the k loop,
-    /// and the write-out (vector when the tile is whole and C's rows are contiguous).
-    macro_rules! kernel {
-        ($name:ident, $feat:literal, $t:ty, $load:ident, $vec:ty, $lanes:expr, $mr:expr, $nr:expr,
-         $zero:ident, $set1:ident, $fma:ident, $add:ident, $loadu:ident, $storeu:ident) => {
+    /// The entries: one per (instruction set, element type, tile), each the body above with
+    /// its vectors under its `#[target_feature]`.
+    macro_rules! entry {
+        ($name:ident, $feat:literal, $v:ty, $t:ty, $mr:expr, $nr:expr, $lanes:expr) => {
             /// # Safety
             /// See [`super::Kernel`]; the CPU has the named features.
             #[target_feature(enable = $feat)]
             pub unsafe fn $name(s: &Strip, b: *const $t, kc: usize, t: &Tile) {
-                const MR: usize = $mr;
-                const NR: usize = $nr;
-                const H: usize = NR / $lanes;
-                let mut acc: [[$vec; H]; MR] = [[$zero(); H]; MR];
-                let mut a = s.a;
-                // the panel after this one, fetched while this one is multiplied (see
-                // `Tile`): a matrix read once per product otherwise waits on memory at every
-                // panel's first strip
-                let next = b.wrapping_add(kc * NR) as *const i8;
-                let mut due = t.phase;
-                for p in 0..kc {
-                    let bp = b.add(p * NR);
-                    if due == 0 {
-                        let mut line = 0;
-                        while line < NR * core::mem::size_of::<$t>() {
-                            _mm_prefetch::<_MM_HINT_T0>(next.wrapping_add(p * NR * core::mem::size_of::<$t>() + line));
-                            line += 64;
-                        }
-                        due = t.every;
-                    }
-                    due -= 1;
-                    let mut bv: [$vec; H] = [$zero(); H];
-                    for (h, v) in bv.iter_mut().enumerate() {
-                        *v = $load(bp.add(h * $lanes));
-                    }
-                    for (r, acc_r) in acc.iter_mut().enumerate() {
-                        let x = $set1(*a.add(r * s.rs));
-                        for h in 0..H {
-                            acc_r[h] = $fma(x, bv[h], acc_r[h]);
-                        }
-                    }
-                    a = a.add(s.ps);
-                }
-                if t.cols == NR && t.cs == 1 && t.bias.is_null() {
-                    for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
-                        for (h, &sum) in acc_r.iter().enumerate() {
-                            let d = t.c.add(r * t.rs + h * $lanes);
-                            $storeu(d, if t.add { $add($loadu(d), sum) } else { sum });
-                        }
-                    }
-                } else if t.cols == NR && t.cs == 1 {
-                    let bias: [$vec; H] = core::array::from_fn(|h| $loadu(t.bias.add(h * $lanes)));
-                    for (r, acc_r) in acc.iter().skip(t.skip).take(t.rows).enumerate() {
-                        for (h, &sum) in acc_r.iter().enumerate() {
-                            let d = t.c.add(r * t.rs + h * $lanes);
-                            let v = if t.add { $add($loadu(d), sum) } else { sum };
-                            $storeu(d, $add(v, bias[h]));
-                        }
-                    }
-                } else {
-                    let mut spill = [[0.0f32; NR]; MR];
-                    for (row, acc_r) in spill.iter_mut().zip(&acc) {
-                        for (h, &sum) in acc_r.iter().enumerate() {
-                            $storeu(row.as_mut_ptr().add(h * $lanes), sum);
-                        }
-                    }
-                    write_out(&spill[t.skip..], t);
-                }
+                tile::<$v, $t, { $mr }, { $nr }, { $nr / $lanes }>(s, b, kc, t)
             }
         };
     }
 
-    macro_rules! avx512 {
-        ($name:ident, $t:ty, $load:ident, $mr:expr) => {
-            avx512!($name, $t, $load, $mr, AVX512_NR);
-        };
-        ($name:ident, $t:ty, $load:ident, $mr:expr, $nr:expr) => {
-            kernel!(
-                $name,
-                "avx512f",
-                $t,
-                $load,
-                __m512,
-                16,
-                $mr,
-                $nr,
-                _mm512_setzero_ps,
-                _mm512_set1_ps,
-                _mm512_fmadd_ps,
-                _mm512_add_ps,
-                _mm512_loadu_ps,
-                _mm512_storeu_ps
-            );
-        };
-    }
-    macro_rules! avx2 {
-        ($name:ident, $t:ty, $load:ident, $mr:expr) => {
-            kernel!(
-                $name,
-                "avx2,fma,f16c",
-                $t,
-                $load,
-                __m256,
-                8,
-                $mr,
-                AVX2_NR,
-                _mm256_setzero_ps,
-                _mm256_set1_ps,
-                _mm256_fmadd_ps,
-                _mm256_add_ps,
-                _mm256_loadu_ps,
-                _mm256_storeu_ps
-            );
-        };
-    }
-
-    avx512!(avx512_f32, f32, load512_f32, AVX512_MR);
-    avx512!(avx512_f16, f16, load512_f16, AVX512_MR);
-    avx512!(avx512_f32_short, f32, load512_f32, AVX512_MR_SHORT);
-    avx512!(avx512_f16_short, f16, load512_f16, AVX512_MR_SHORT);
-    avx512!(avx512_f32_narrow, f32, load512_f32, AVX512_MR, AVX512_NR_NARROW);
-    avx512!(avx512_f32_short_narrow, f32, load512_f32, AVX512_MR_SHORT, AVX512_NR_NARROW);
-    avx2!(avx2_f32, f32, load256_f32, AVX2_MR);
-    avx2!(avx2_f16, f16, load256_f16, AVX2_MR);
-    avx2!(avx2_f32_short, f32, load256_f32, AVX2_MR_SHORT);
-    avx2!(avx2_f16_short, f16, load256_f16, AVX2_MR_SHORT);
+    entry!(avx512_f32, "avx512f", __m512, f32, AVX512_MR, AVX512_NR, 16);
+    entry!(avx512_f16, "avx512f", __m512, f16, AVX512_MR, AVX512_NR, 16);
+    entry!(avx512_f32_short, "avx512f", __m512, f32, AVX512_MR_SHORT, AVX512_NR, 16);
+    entry!(avx512_f16_short, "avx512f", __m512, f16, AVX512_MR_SHORT, AVX512_NR, 16);
+    entry!(avx512_f32_narrow, "avx512f", __m512, f32, AVX512_MR, AVX512_NR_NARROW, 16);
+    entry!(avx512_f32_short_narrow, "avx512f", __m512, f32, AVX512_MR_SHORT, AVX512_NR_NARROW, 16);
+    entry!(avx2_f32, "avx2,fma,f16c", __m256, f32, AVX2_MR, AVX2_NR, 8);
+    entry!(avx2_f16, "avx2,fma,f16c", __m256, f16, AVX2_MR, AVX2_NR, 8);
+    entry!(avx2_f32_short, "avx2,fma,f16c", __m256, f32, AVX2_MR_SHORT, AVX2_NR, 8);
+    entry!(avx2_f16_short, "avx2,fma,f16c", __m256, f16, AVX2_MR_SHORT, AVX2_NR, 8);
 }
 
 #[cfg(target_arch = "aarch64")]

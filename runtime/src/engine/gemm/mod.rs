@@ -23,6 +23,8 @@ pub mod panels;
 mod split;
 mod sum;
 mod taps;
+#[cfg(target_arch = "x86_64")]
+mod vector;
 
 pub use attention::attention_head;
 pub(crate) use elementwise::{activation, group_stats};

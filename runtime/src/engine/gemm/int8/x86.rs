@@ -2,66 +2,70 @@
 //! and AVX2 (6 × 16 or the short 5 × 16, `vpmaddwd` + `vpaddd`): the f32 kernels' tiles.
 
 use super::super::kernels::x86::{AVX2_MR, AVX2_MR_SHORT, AVX2_NR, AVX512_MR, AVX512_MR_SHORT, AVX512_NR};
+use super::super::vector::{Dot, F32s, I32s, Madd, Vnni};
 use super::{write_out, Tile};
 use core::arch::x86_64::*;
 use core::mem::MaybeUninit;
 
-macro_rules! kernel {
-    ($name:ident, $feat:literal, $ivec:ty, $lanes:expr, $mr:expr, $nr:expr, $zero:ident, $load:ident,
-     $set1:ident, $dot:expr, $cvt:ident, $mul:ident, $add:ident, $loadps:ident, $storeps:ident, $storei:ident,
-     $set1ps:ident) => {
-        /// # Safety
-        /// See [`super::KernelQ`]; the CPU has the named features.
-        #[target_feature(enable = $feat)]
-        pub unsafe fn $name(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
-            const MR: usize = $mr;
-            const NR: usize = $nr;
-            const H: usize = NR / $lanes;
-            let mut acc: [[$ivec; H]; MR] = [[$zero(); H]; MR];
-            for p in 0..kc2 {
-                let bp = b.add(2 * p * NR);
-                let mut bv: [$ivec; H] = [$zero(); H];
-                for (h, v) in bv.iter_mut().enumerate() {
-                    *v = $load(bp.add(2 * h * $lanes));
-                }
-                let ap = (a as *const i32).add(p);
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let x = $set1(ap.add(r * ars).read_unaligned());
-                    for h in 0..H {
-                        acc_r[h] = $dot(acc_r[h], x, bv[h]);
-                    }
-                }
-            }
-            if t.cols == NR && t.cs == 1 && t.bias.is_null() {
-                for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
-                    let s = $set1ps(*sa.add(r));
-                    for (h, &sum) in acc_r.iter().enumerate() {
-                        let v = $mul($mul($cvt(sum), $loadps(t.scale.add(h * $lanes))), s);
-                        let d = t.c.add(r * t.rs + h * $lanes);
-                        $storeps(d, if t.add { $add($loadps(d), v) } else { v });
-                    }
-                }
-            } else if t.cols == NR && t.cs == 1 {
-                for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
-                    let s = $set1ps(*sa.add(r));
-                    for (h, &sum) in acc_r.iter().enumerate() {
-                        let v = $mul($mul($cvt(sum), $loadps(t.scale.add(h * $lanes))), s);
-                        let d = t.c.add(r * t.rs + h * $lanes);
-                        let v = if t.add { $add($loadps(d), v) } else { v };
-                        $storeps(d, $add(v, $loadps(t.bias.add(h * $lanes))));
-                    }
-                }
-            } else {
-                let mut spill = [[0i32; NR]; MR];
-                for (row, acc_r) in spill.iter_mut().zip(&acc) {
-                    for (h, &sum) in acc_r.iter().enumerate() {
-                        $storei(row.as_mut_ptr().add(h * $lanes) as *mut _, sum);
-                    }
-                }
-                write_out(&spill, t, sa);
+/// The kernel body for vectors `V` of i32 sums, adding products by `D`, an `MR × NR` tile of `H`
+/// vectors a row (`H · V::LANES = NR`).
+///
+/// # Safety
+/// See [`super::KernelQ`]; called only from an entry that enables `V`'s and `D`'s instruction set.
+#[inline(always)]
+unsafe fn tile<V: I32s, D: Dot<V>, const MR: usize, const NR: usize, const H: usize>(
+    a: *const i16,
+    ars: usize,
+    b: *const i8,
+    kc2: usize,
+    t: &Tile,
+    sa: *const f32,
+) {
+    debug_assert_eq!(H * V::LANES, NR);
+    let lanes = V::LANES;
+    let mut acc: [[V; H]; MR] = [[V::zero(); H]; MR];
+    for p in 0..kc2 {
+        let bp = b.add(2 * p * NR);
+        let mut bv: [V; H] = [V::zero(); H];
+        for (h, v) in bv.iter_mut().enumerate() {
+            *v = V::load_pairs(bp.add(2 * h * lanes));
+        }
+        let ap = (a as *const i32).add(p);
+        for (r, acc_r) in acc.iter_mut().enumerate() {
+            let x = V::splat(ap.add(r * ars).read_unaligned());
+            for h in 0..H {
+                acc_r[h] = D::dot(acc_r[h], x, bv[h]);
             }
         }
-    };
+    }
+    if t.cols == NR && t.cs == 1 && t.bias.is_null() {
+        for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
+            let s = V::F::splat(*sa.add(r));
+            for (h, &sum) in acc_r.iter().enumerate() {
+                let v = sum.to_f32().mul(V::F::load(t.scale.add(h * lanes))).mul(s);
+                let d = t.c.add(r * t.rs + h * lanes);
+                (if t.add { V::F::load(d).add(v) } else { v }).store(d);
+            }
+        }
+    } else if t.cols == NR && t.cs == 1 {
+        for (r, acc_r) in acc.iter().enumerate().take(t.rows) {
+            let s = V::F::splat(*sa.add(r));
+            for (h, &sum) in acc_r.iter().enumerate() {
+                let v = sum.to_f32().mul(V::F::load(t.scale.add(h * lanes))).mul(s);
+                let d = t.c.add(r * t.rs + h * lanes);
+                let v = if t.add { V::F::load(d).add(v) } else { v };
+                v.add(V::F::load(t.bias.add(h * lanes))).store(d);
+            }
+        }
+    } else {
+        let mut spill = [[0i32; NR]; MR];
+        for (row, acc_r) in spill.iter_mut().zip(&acc) {
+            for (h, &sum) in acc_r.iter().enumerate() {
+                sum.store(row.as_mut_ptr().add(h * lanes));
+            }
+        }
+        write_out(&spill, t, sa);
+    }
 }
 
 /// [`super::quantise_row`] with AVX-512: the same max, product and ties-to-even rounding
@@ -162,96 +166,44 @@ pub unsafe fn quantise_row_avx2(x: &[f32], q: &mut [MaybeUninit<i16>]) -> f32 {
     s
 }
 
-/// `vpdpwssd` written out: LLVM otherwise lowers `_mm512_dpwssd_epi32` to `vpmaddwd` +
-/// `vpaddd` (two instructions for one: the kernel ran at 1.2× the f32 one instead of ~2×).
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX-512 F, BW and VNNI.
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
-#[inline]
-unsafe fn dot512_vnni(mut acc: __m512i, a: __m512i, b: __m512i) -> __m512i {
-    core::arch::asm!(
-        "vpdpwssd {acc}, {a}, {b}",
-        acc = inout(zmm_reg) acc,
-        a = in(zmm_reg) a,
-        b = in(zmm_reg) b,
-        options(pure, nomem, nostack, preserves_flags)
-    );
-    acc
+pub unsafe fn avx512_vnni(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m512i, Vnni, AVX512_MR, AVX512_NR, { AVX512_NR / 16 }>(a, ars, b, kc2, t, sa)
 }
-/// 16 columns' pairs of int8 B (32 bytes) widened to i16 pairs.
+
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX-512 F, BW and VNNI.
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+pub unsafe fn avx512_vnni_short(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m512i, Vnni, AVX512_MR_SHORT, AVX512_NR, { AVX512_NR / 16 }>(a, ars, b, kc2, t, sa)
+}
+
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX-512 F and BW.
 #[target_feature(enable = "avx512f,avx512bw")]
-#[inline]
-unsafe fn load512(p: *const i8) -> __m512i {
-    _mm512_cvtepi8_epi16(_mm256_loadu_si256(p as *const __m256i))
+pub unsafe fn avx512(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m512i, Madd, AVX512_MR, AVX512_NR, { AVX512_NR / 16 }>(a, ars, b, kc2, t, sa)
 }
-/// 8 columns' pairs of int8 B (16 bytes) widened to i16 pairs.
-#[target_feature(enable = "avx2,fma,f16c")]
-#[inline]
-unsafe fn load256(p: *const i8) -> __m256i {
-    _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i))
-}
+
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX-512 F and BW.
 #[target_feature(enable = "avx512f,avx512bw")]
-#[inline]
-unsafe fn dot512(acc: __m512i, a: __m512i, b: __m512i) -> __m512i {
-    _mm512_add_epi32(acc, _mm512_madd_epi16(a, b))
+pub unsafe fn avx512_short(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m512i, Madd, AVX512_MR_SHORT, AVX512_NR, { AVX512_NR / 16 }>(a, ars, b, kc2, t, sa)
 }
+
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX2, FMA and F16C.
 #[target_feature(enable = "avx2,fma,f16c")]
-#[inline]
-unsafe fn dot256(acc: __m256i, a: __m256i, b: __m256i) -> __m256i {
-    _mm256_add_epi32(acc, _mm256_madd_epi16(a, b))
+pub unsafe fn avx2(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m256i, Madd, AVX2_MR, AVX2_NR, { AVX2_NR / 8 }>(a, ars, b, kc2, t, sa)
 }
 
-/// The AVX-512 kernels: one body per (dot product, tile rows).
-macro_rules! avx512 {
-    ($name:ident, $feat:literal, $dot:ident, $mr:expr) => {
-        kernel!(
-            $name,
-            $feat,
-            __m512i,
-            16,
-            $mr,
-            AVX512_NR,
-            _mm512_setzero_si512,
-            load512,
-            _mm512_set1_epi32,
-            $dot,
-            _mm512_cvtepi32_ps,
-            _mm512_mul_ps,
-            _mm512_add_ps,
-            _mm512_loadu_ps,
-            _mm512_storeu_ps,
-            _mm512_storeu_si512,
-            _mm512_set1_ps
-        );
-    };
+/// # Safety
+/// See [`super::KernelQ`]; the CPU has AVX2, FMA and F16C.
+#[target_feature(enable = "avx2,fma,f16c")]
+pub unsafe fn avx2_short(a: *const i16, ars: usize, b: *const i8, kc2: usize, t: &Tile, sa: *const f32) {
+    tile::<__m256i, Madd, AVX2_MR_SHORT, AVX2_NR, { AVX2_NR / 8 }>(a, ars, b, kc2, t, sa)
 }
-
-avx512!(avx512_vnni, "avx512f,avx512bw,avx512vnni", dot512_vnni, AVX512_MR);
-avx512!(avx512_vnni_short, "avx512f,avx512bw,avx512vnni", dot512_vnni, AVX512_MR_SHORT);
-avx512!(avx512, "avx512f,avx512bw", dot512, AVX512_MR);
-avx512!(avx512_short, "avx512f,avx512bw", dot512, AVX512_MR_SHORT);
-/// The AVX2 kernels: one body per tile rows.
-macro_rules! avx2 {
-    ($name:ident, $mr:expr) => {
-        kernel!(
-            $name,
-            "avx2,fma,f16c",
-            __m256i,
-            8,
-            $mr,
-            AVX2_NR,
-            _mm256_setzero_si256,
-            load256,
-            _mm256_set1_epi32,
-            dot256,
-            _mm256_cvtepi32_ps,
-            _mm256_mul_ps,
-            _mm256_add_ps,
-            _mm256_loadu_ps,
-            _mm256_storeu_ps,
-            _mm256_storeu_si256,
-            _mm256_set1_ps
-        );
-    };
-}
-
-avx2!(avx2, AVX2_MR);
-avx2!(avx2_short, AVX2_MR_SHORT);
