@@ -111,6 +111,10 @@ def parse_args(argv=None):
     # planted-foot anchoring: where the clip's labels plant a contact joint, its distance from where
     # that contact began (m^2): a slow creep that a per-frame velocity term hardly sees adds up here
     p.add_argument("--lambda-anchor", type=float, default=0.0)
+    # planted feet's velocity against the clip's own (m^2 per frame^2), where the clip's labels plant
+    # them: a standing foot's sub-millimetre wobble, which the velocity term of every joint (L_v)
+    # hardly weighs, without fighting a real walk's planted foot that still rolls
+    p.add_argument("--lambda-fv", type=float, default=0.0)
     p.add_argument("--no-kinematic", action="store_true", help="L_da alone (ablation)")
     p.add_argument("--balance", type=float, default=0.0,
                    help="draw contents more evenly: a window's chance over its content's window count^BALANCE "
@@ -183,6 +187,11 @@ class Kinematics:
         l_v = (dv ** 2).sum(-1).mean(dim=(1, 2))
         l_fc = torch.zeros_like(l_v)
         l_anchor = torch.zeros_like(l_v)
+        l_fv = torch.zeros_like(l_v)
+        if self.contacts is not None:
+            planted_data = representation.decode(x0 * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5
+            dfv = (dv[:, :, self.contacts] ** 2).sum(-1)
+            l_fv = (dfv * planted_data[:, :-1]).mean(dim=(1, 2))
         if self.contacts is not None and self.anchor:
             planted = representation.decode(x0 * self.std + self.mean, self.J, len(self.contacts))[1] > 0.5
             l_anchor = anchor_loss(p[:, :, self.contacts], planted)
@@ -194,7 +203,7 @@ class Kinematics:
             foot = p[:, :, self.contacts]
             fv = ((foot[:, 1:] - foot[:, :-1]) ** 2).sum(-1)
             l_fc = (fv * planted[:, :-1].detach()).mean(dim=(1, 2))
-        return l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b
+        return l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b, l_fv
 
 
 def anchor_loss(foot, planted):
@@ -226,13 +235,13 @@ def compute_loss(model, kin, x0, t, abar, ctx, mask, a, gen):
     pred = a.prediction
     l_da = ((out - target(pred, x0, eps, ab)) ** 2).mean(dim=(1, 2))
     x0_hat, _ = x0_and_eps(pred, out, x_t, ab)
-    l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b = kin.losses(x0_hat, x0)
+    l_s, l_a, l_m, l_v, l_fc, l_anchor, l_b, l_fv = kin.losses(x0_hat, x0)
     kinematic = (l_s * a.lambda_s + a.lambda_a * l_a + a.lambda_m * l_m + a.lambda_v * l_v + a.lambda_fc * l_fc
-                 + a.lambda_anchor * l_anchor + a.lambda_b * l_b)
+                 + a.lambda_anchor * l_anchor + a.lambda_b * l_b + a.lambda_fv * l_fv)
     w = 0.0 if a.no_kinematic else ab[:, 0, 0]
     total = (l_da + w * kinematic).mean()
     parts = {"l_da": l_da.mean(), "l_s": l_s.mean(), "l_a": l_a.mean(), "l_m": l_m.mean(), "l_v": l_v.mean(),
-             "l_fc": l_fc.mean(), "l_anchor": l_anchor.mean(), "l_b": l_b.mean()}
+             "l_fc": l_fc.mean(), "l_anchor": l_anchor.mean(), "l_b": l_b.mean(), "l_fv": l_fv.mean()}
     return total, parts, l_da
 
 
@@ -324,7 +333,7 @@ def validation(a, held, texts, contacts, mean, std, T, kin, abar):
 
 LOG_COLUMNS = ["step", "minutes", "lr", "loss", "l_da", "l_s", "l_a", "l_m", "l_v", "l_fc", "val", "val_t0",
                "val_t250", "val_t500", "val_t750", "val_l_s", "val_l_m", "val_l_fc", "l_anchor", "val_l_anchor",
-               "l_b", "val_l_b"]
+               "l_b", "val_l_b", "l_fv", "val_l_fv"]
 
 
 def log_row(step, minutes, lr, running, n, v, vparts, bins):
@@ -334,7 +343,8 @@ def log_row(step, minutes, lr, running, n, v, vparts, bins):
             + [f"{v:.5g}"] + [f"{bins[k]:.5g}" for k in ("val_t0", "val_t250", "val_t500", "val_t750")]
             + [f"{vparts[k].item():.4g}" for k in ("l_s", "l_m", "l_fc")]
             + [f"{running['l_anchor'] / n:.4g}", f"{vparts['l_anchor'].item():.4g}"]
-            + [f"{running['l_b'] / n:.4g}", f"{vparts['l_b'].item():.4g}"])
+            + [f"{running['l_b'] / n:.4g}", f"{vparts['l_b'].item():.4g}"]
+            + [f"{running['l_fv'] / n:.4g}", f"{vparts['l_fv'].item():.4g}"])
 
 
 def train_step(a, model, ema, opt, kin, windows, texts, mean, std, abar, T, step, gen):
