@@ -154,7 +154,8 @@ pub fn read_samples(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) ->
 }
 
 /// The motion files (`.npy`, `.bvh`) of `paths`, a folder standing for the files in it
-/// (sorted by name).
+/// (sorted by name; the contacts `generate` writes beside a motion, `NAME.contacts.npy`, are
+/// not motions and are left out).
 pub fn expand(paths: &[std::path::PathBuf]) -> Result<Vec<std::path::PathBuf>, String> {
     let mut out = vec![];
     for p in paths {
@@ -163,6 +164,7 @@ pub fn expand(paths: &[std::path::PathBuf]) -> Result<Vec<std::path::PathBuf>, S
                 .map_err(|e| format!("{}: {e}", p.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| matches!(extension(f).as_str(), "npy" | "bvh"))
+                .filter(|f| !f.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".contacts.npy")))
                 .collect();
             if files.is_empty() {
                 return Err(format!("{}: no .npy or .bvh motions in the folder", p.display()));
