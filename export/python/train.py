@@ -362,7 +362,10 @@ def train_step(a, model, ema, opt, kin, windows, texts, mean, std, abar, T, step
     loss.backward()
     torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
     opt.step()
-    decay = 0.0 if step < a.warmup else a.ema
+    # from scratch the EMA copies the weights through the warm-up; from --init it holds the
+    # initial weights and averages from the first step (copying would trade the committed EMA
+    # for the fresh optimiser's noisier weights: the held-out loss rose 0.165 -> 0.176)
+    decay = 0.0 if step < a.warmup and not a.init else a.ema
     with torch.no_grad():
         for pe, pm in zip(ema.parameters(), model.parameters()):
             pe.mul_(decay).add_(pm.detach(), alpha=1 - decay)
