@@ -1,7 +1,7 @@
 //! Retargeting the shipped model's motion to Unitree G1 and H1: the trajectory stays inside
 //! every joint's position and velocity limits, every sole corner whose contact joint is planted
-//! is on the floor, the feet slide no more than the human's, and the body points follow their
-//! targets.
+//! is on the floor, the feet slide no more than the human's, the joints seldom at their speed
+//! limit, and the body points follow their targets.
 
 use mofusion_core::diffusion::{Method, Spacing};
 use mofusion_core::robot::kinematics::{forward, point_world};
@@ -35,13 +35,17 @@ fn retargeted_motion_keeps_the_limits_and_plants_the_feet() {
             let t = retarget(&robot, &map, sk, &motion.positions, 30.0, &flags, &RetargetOptions::default()).unwrap();
             assert_eq!(t.frames, 199, "4 s at 50 Hz");
             let dt = 1.0 / t.rate;
-            let (mut outside, mut too_fast) = (0, 0);
+            let (mut outside, mut too_fast, mut at_limit, mut twisting) = (0, 0, 0, 0);
             for f in 0..t.frames {
                 for (j, joint) in robot.joints.iter().enumerate() {
                     let q = t.joints(f)[j];
                     outside += usize::from(q < joint.lower || q > joint.upper);
                     if f > 0 {
-                        too_fast += usize::from((q - t.joints(f - 1)[j]).abs() > joint.velocity * dt);
+                        let step = (q - t.joints(f - 1)[j]).abs();
+                        too_fast += usize::from(step > joint.velocity * dt);
+                        let held = step >= 0.99 * joint.velocity * dt;
+                        at_limit += usize::from(held);
+                        twisting += usize::from(held && joint.name.contains("hip_yaw"));
                     }
                 }
             }
@@ -77,14 +81,20 @@ fn retargeted_motion_keeps_the_limits_and_plants_the_feet() {
             let slide = slides.iter().sum::<f64>() / slides.len().max(1) as f64;
             let rms = t.rms.iter().sum::<f64>() / t.frames as f64;
             println!(
-                "{prompt} → {name}: {outside} outside limits, {too_fast} too fast; planted soles within {:.2} cm of \
-                 the floor; slide {slide:.2} cm a step over {} steps (human {:.2}); targets {:.1} mm rms",
+                "{prompt} → {name}: {outside} outside limits, {too_fast} too fast, {at_limit} at the speed limit; \
+                 planted soles within {:.2} cm of the floor; slide {slide:.2} cm a step over {} steps (human {:.2}); \
+                 targets {:.1} mm rms",
                 100.0 * worst_height,
                 slides.len(),
                 human.foot_slide_cm,
                 1e3 * rms
             );
             assert_eq!((outside, too_fast), (0, 0), "{prompt} → {name}");
+            // a leg's twist at its speed limit is the solver fighting its targets (the leg turned
+            // about its hip yaw to hold a swinging sole flat), not the motion: a person walking,
+            // running or bowing hardly turns a leg about its length (a slow ankle may lag a fast
+            // one's, and H1's, at 9 rad/s, does)
+            assert_eq!(twisting, 0, "{prompt} → {name}: a hip yaw at its speed limit in {twisting} frames");
             assert!(worst_height <= 0.01, "{prompt} → {name}: a planted sole {worst_height} m off the floor");
             assert!(
                 slide <= human.foot_slide_cm.max(0.5),

@@ -18,15 +18,24 @@ use super::trajectory::Trajectory;
 use crate::model::config::Skeleton;
 use mofusion_core::robot::ik::{solve, Options as IkOptions, Report, Target, Work};
 use mofusion_core::robot::kinematics::{forward, point_world};
-use mofusion_core::robot::transform::{add, heading, mat_vec, norm, scale, sub, yaw, Transform, Vec3};
+use mofusion_core::robot::transform::{
+    add, heading, mat_mul, mat_vec, norm, rot_axis, scale, sub, yaw, Transform, Vec3,
+};
 
 /// Weight of a planted foot's sole corners, and of a swinging foot's.
 const PLANTED_WEIGHT: f64 = 150.0;
-const SWING_WEIGHT: f64 = 2.0;
+const SWING_WEIGHT: f64 = 0.5;
 /// Gauss–Newton steps for the first frame (from the rest pose) and for every later one (from
 /// the last frame).
 const FIRST_ITERATIONS: usize = 100;
 const ITERATIONS: usize = 8;
+/// How flat a foot lies (its ankle → toe's horizontal length over its length) from which its
+/// direction gives the sole's heading in full, and below which not at all.
+const FOOT_FLAT: f64 = 0.6;
+const FOOT_DOWN: f64 = 0.3;
+/// Height of the ankle above its planted height (m) from which a lifted sole takes the human
+/// foot's whole pitch.
+const PITCHED_ABOVE: f64 = 0.05;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
@@ -69,6 +78,11 @@ pub struct Retargeter {
     placed: Vec<Vec3>,
     /// Per foot and sole corner, while it stays planted: where it was put down.
     down: Vec<Vec<Option<Vec3>>>,
+    /// Per foot, the heading its sole was last turned to (none before the first frame).
+    foot_heading: Vec<Option<f64>>,
+    /// Per foot, the elevation of the human's ankle → toe in the rest pose (rad, toe below
+    /// positive): a flat foot's.
+    rest_pitch: Vec<f64>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -122,6 +136,19 @@ impl Retargeter {
         let upper = robot.joints.iter().map(|j| j.upper).collect();
         let (nodes, order) = placement_tree(&map, skeleton, &rest);
         let down = map.feet.iter().map(|f| vec![None; f.sole.len()]).collect();
+        let foot_heading = vec![None; map.feet.len()];
+        // the rest pose's foot (a standing pose, the feet flat); level without rest offsets
+        let rest_pitch = match rest_positions(skeleton) {
+            Ok(h) => map
+                .feet
+                .iter()
+                .map(|f| {
+                    let d = sub(&h[f.toe], &h[f.ankle]);
+                    elevation(&[d[2], d[0], d[1]])
+                })
+                .collect(),
+            Err(_) => vec![0.0; map.feet.len()],
+        };
         let target_count = map.targets.len() + map.feet.iter().map(|f| f.sole.len()).sum::<usize>();
         Ok(Retargeter {
             robot: robot.clone(),
@@ -146,6 +173,8 @@ impl Retargeter {
             nodes,
             order,
             down,
+            foot_heading,
+            rest_pitch,
         })
     }
 
@@ -250,16 +279,29 @@ impl Retargeter {
             self.targets.push(Target { body, point, position: self.placed[k], weight });
         }
         let first_foot = self.map.targets.len();
+        let facing = self.facing(human);
         for (k, foot) in self.map.feet.iter().enumerate() {
             let ankle = self.placed[first_foot + k];
             let d = sub(&self.place(at(foot.toe)), &self.place(at(foot.ankle)));
-            let turn = yaw(if norm(&[d[0], d[1], 0.0]) > 1e-4 { heading(d[0], d[1]) } else { 0.0 });
-            let lifted = ankle[2].max(self.robot_ankle[k]);
+            let turn = yaw(turn_foot(&mut self.foot_heading[k], d, facing));
+            let lifted = [ankle[0], ankle[1], ankle[2].max(self.robot_ankle[k])];
+            // a lifted sole pitched as the human's foot is (the swing's pointed toes): held flat
+            // under a deeply bent knee, it is out of the ankle's reach, and the solver turns the
+            // whole leg about its hip yaw to get it there. Pitched in proportion to the ankle's
+            // height above its planted one, so that the sole levels as it comes down and the
+            // ankle does not snap flat when the contact begins
+            let above = ((ankle[2] - self.robot_ankle[k]) / PITCHED_ABOVE).clamp(0.0, 1.0);
+            let pitch = above * (elevation(&d) - self.rest_pitch[k]);
+            let swing = mat_mul(&turn, &rot_axis([0.0, 1.0, 0.0], pitch));
             for (c, &(p, contact)) in foot.sole.iter().enumerate() {
                 let on = planted.get(contact).copied().unwrap_or(false);
-                let turned = mat_vec(&turn, &[p[0], p[1], 0.0]);
-                let flat =
-                    [ankle[0] + turned[0], ankle[1] + turned[1], if on { 0.0 } else { (lifted + p[2]).max(0.0) }];
+                let flat = if on {
+                    let turned = mat_vec(&turn, &[p[0], p[1], 0.0]);
+                    [ankle[0] + turned[0], ankle[1] + turned[1], 0.0]
+                } else {
+                    let r = add(&lifted, &mat_vec(&swing, &p));
+                    [r[0], r[1], r[2].max(0.0)]
+                };
                 // a planted corner stays where it was put down until its contact lifts
                 let position = match (on, self.down[k][c]) {
                     (true, Some(down)) => down,
@@ -316,6 +358,41 @@ impl Retargeter {
 /// The placement tree of a mapping: its targets, then its feet's ankles (at their body's
 /// origin), each hung from the nearest target up the model's skeleton, at the distance the two
 /// points have on the robot at rest. Returns the nodes and an order that puts parents first.
+/// The heading a foot's sole is turned to this frame, from the human's ankle → toe `d`: that
+/// direction's heading as far as the foot lies flat enough to show one, else the foot's
+/// `last` heading (the body's `facing` before the first). A foot pointing down (toe-off, a
+/// kick's pointed toes) has a horizontal direction of a centimetre or two whose heading swings
+/// through half a turn in a few frames, and a robot following it twists its leg at its hip
+/// yaw's speed limit.
+fn turn_foot(last: &mut Option<f64>, d: Vec3, facing: f64) -> f64 {
+    let flat = norm(&[d[0], d[1], 0.0]) / norm(&d).max(1e-9);
+    let seen = heading(d[0], d[1]);
+    let w = ((flat - FOOT_DOWN) / (FOOT_FLAT - FOOT_DOWN)).clamp(0.0, 1.0);
+    let h = match *last {
+        Some(l) => l + w * wrap(seen - l),
+        None if w > 0.0 => seen,
+        None => facing,
+    };
+    *last = Some(h);
+    h
+}
+
+/// How far `d` (robot frame, z up) points below the horizontal (rad).
+fn elevation(d: &Vec3) -> f64 {
+    (-d[2]).atan2(norm(&[d[0], d[1], 0.0]))
+}
+
+/// An angle difference in (−π, π].
+fn wrap(a: f64) -> f64 {
+    let t = core::f64::consts::TAU;
+    let r = a - t * (a / t).round();
+    if r <= -core::f64::consts::PI {
+        r + t
+    } else {
+        r
+    }
+}
+
 fn placement_tree(map: &Bound, skeleton: &Skeleton, rest: &[Transform]) -> (Vec<Node>, Vec<usize>) {
     let mut points: Vec<(usize, Vec3, usize)> = map.targets.iter().map(|&(b, p, j, _)| (b, p, j)).collect();
     points.extend(map.feet.iter().map(|f| (f.body, [0.0; 3], f.ankle)));
