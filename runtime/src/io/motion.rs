@@ -216,3 +216,21 @@ pub fn read(path: &Path, skeleton: &Skeleton, fps: f64, units: Units) -> Result<
     }
     Ok(p)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_folder_stands_for_its_motions_not_their_contacts() {
+        let dir = std::env::temp_dir().join(format!("mofusion-expand-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in ["b.npy", "b.contacts.npy", "a.bvh", "notes.txt"] {
+            std::fs::write(dir.join(f), b"").unwrap();
+        }
+        let files = super::expand(std::slice::from_ref(&dir)).unwrap();
+        let names: Vec<_> = files.iter().map(|f| f.file_name().unwrap().to_string_lossy().into_owned()).collect();
+        assert_eq!(names, ["a.bvh", "b.npy"]);
+        // named, a contacts file is read as what it is (and refused by the reader)
+        assert_eq!(super::expand(&[dir.join("b.contacts.npy")]).unwrap().len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
