@@ -91,7 +91,8 @@ typedef struct mofusion_context_params {
   bool guidance;
   // Frames of one denoising window (0: the model's). A stream hands out
   // `window_frames − overlap_frames` frames per chunk (the first: half the overlap more);
-  // 48 and 18 give 1 s chunks at 30 fps that join without a seam.
+  // the model's window (0) and an overlap of 90 give 1 s chunks at 30 fps that join without
+  // a seam (shorter windows make the motion faster, and their seams show).
   uint32_t window_frames;
   // Frames consecutive windows share (0: a quarter of the window).
   uint32_t overlap_frames;

@@ -132,17 +132,16 @@ int main(int argc, char **argv) {
     printf("WAV buffer (%u Hz, %zu samples): %zu frames of %u joints in %.1f ms\n", rate, n, mframes,
            minfo.joints, now_ms() - t0);
 
-    /* a stream of 5 chunks: 48-frame windows overlapping by 18, 1 s per chunk at 30 fps
-       (the overlap long enough for the seams to vanish: tests/tests/generate.rs) */
+    /* a stream of 5 chunks: the model's 120-frame windows overlapping by 90, 1 s per chunk at
+       30 fps (shorter windows make the motion faster, and seams show: tests/tests/generate.rs) */
     mofusion_context_params sp = mofusion_context_default_params();
-    sp.window_frames = 48;
-    sp.overlap_frames = 18;
+    sp.overlap_frames = 90;
     mofusion_context *sctx = NULL;
     CHECK(mofusion_context_new(text, &sp, &sctx));
     size_t chunk_cap = mofusion_context_max_chunk_frames(sctx) * info.joints * 3;
     float *chunk = malloc(chunk_cap * sizeof(float));
     mofusion_request sreq = req;
-    sreq.frames = 159; /* 39 + 4 × 30: five chunks */
+    sreq.frames = 240; /* five windows: chunks of 75, 30, 30, 30 and the last window's 75 frames */
     t0 = now_ms();
     CHECK(mofusion_stream_begin(sctx, &sreq));
     for (int i = 0;; i++) {

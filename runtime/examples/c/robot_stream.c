@@ -65,11 +65,10 @@ int main(int argc, char **argv) {
     mofusion_model_info info;
     OK(mofusion_model_get_info(model, &info));
 
-    /* 1 s chunks: 48-frame windows overlapping by 18 */
+    /* 1 s chunks: the model's 120-frame windows overlapping by 90 */
     mofusion_context_params cp = mofusion_context_default_params();
-    cp.window_frames = 48;
-    cp.overlap_frames = 18;
-    cp.max_seconds = 13;
+    cp.overlap_frames = 90;
+    cp.max_seconds = 15;
     mofusion_context *ctx = NULL;
     OK(mofusion_context_new(model, &cp, &ctx));
     size_t max_chunk = mofusion_context_max_chunk_frames(ctx);
@@ -89,12 +88,12 @@ int main(int argc, char **argv) {
     req.steps = steps;
     req.condition = MOFUSION_CONDITION_PROMPT;
     req.prompt = "a person walks happily";
-    req.frames = 39 + 11 * 30; /* 12 chunks, 12.3 s */
+    req.frames = 120 + 11 * 30; /* 12 windows, 12 chunks (75 frames, 30 each, the last 75), 15 s */
     req.seed = 1;
     const char *prompts[2] = {"a person bows normally", "a person runs normally"};
     const int switch_at[2] = {4, 8}; /* after these chunks */
 
-    size_t cap = (size_t)(req.frames / info.fps * 50 + 64) * per, frames = 0;
+    size_t cap = (size_t)(req.frames / info.fps * 50 + 1) * per + room, frames = 0;
     double *traj = malloc(cap * sizeof(double));
     size_t switch_frame[2] = {0, 0};
     OK(mofusion_stream_begin(ctx, &req));
@@ -138,13 +137,23 @@ int main(int argc, char **argv) {
             }
         }
     }
-    double *sorted = malloc(frames * sizeof(double));
-    memcpy(sorted, step, frames * sizeof(double));
-    qsort(sorted + 1, frames - 1, sizeof(double), by_value);
-    double p95 = sorted[1 + (size_t)(0.95 * (frames - 2))];
+    /* a change is judged by the largest step in the SPAN control frames after it, against the
+       same figure for every span of the motion: the 95th percentile of the largest step in
+       SPAN consecutive frames (a single frame's 95th percentile would be beaten, with no jump
+       at all, by the largest of 10 frames four times in ten) */
+    enum { SPAN = 10 };
+    size_t spans = frames - SPAN;
+    double *sorted = malloc(spans * sizeof(double));
+    for (size_t f = 1; f <= spans; f++) {
+        sorted[f - 1] = 0;
+        for (size_t g = f; g < f + SPAN; g++)
+            if (step[g] > sorted[f - 1]) sorted[f - 1] = step[g];
+    }
+    qsort(sorted, spans, sizeof(double), by_value);
+    double p95 = sorted[(size_t)(0.95 * (spans - 1))];
     double at_switch[2] = {0, 0};
     for (int s = 0; s < 2; s++)
-        for (size_t f = switch_frame[s]; f < switch_frame[s] + 10 && f < frames; f++)
+        for (size_t f = switch_frame[s]; f < switch_frame[s] + SPAN && f < frames; f++)
             if (step[f] > at_switch[s]) at_switch[s] = step[f];
     printf("G1 at 50 Hz: %zu control frames of %zu joints from %u motion frames; 0 allocations per chunk\n", frames,
            n, req.frames);
@@ -152,8 +161,8 @@ int main(int argc, char **argv) {
     printf("retargeting a chunk: median %.2f ms, slowest %.2f ms\n", chunk_ms[chunks / 2],
            chunk_ms[chunks - 1]);
     printf("joint-frames outside position limits %zu, over velocity limits %zu\n", outside, too_fast);
-    printf("largest joint-angle step: p95 of the motion %.4f rad; at the changes %.4f and %.4f rad\n", p95,
-           at_switch[0], at_switch[1]);
+    printf("largest joint-angle step in %d control frames: p95 of the motion %.4f rad; after the changes %.4f "
+           "and %.4f rad\n", SPAN, p95, at_switch[0], at_switch[1]);
     EXPECT(outside == 0 && too_fast == 0, "limits");
     EXPECT(at_switch[0] <= p95 && at_switch[1] <= p95, "a jump at a change of prompt");
 

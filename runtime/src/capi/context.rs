@@ -24,7 +24,8 @@ pub struct mofusion_context_params {
     pub guidance: bool,
     /// Frames of one denoising window (0: the model's). A stream hands out
     /// `window_frames − overlap_frames` frames per chunk (the first: half the overlap more);
-    /// 48 and 18 give 1 s chunks at 30 fps that join without a seam.
+    /// the model's window (0) and an overlap of 90 give 1 s chunks at 30 fps that join without
+    /// a seam (shorter windows make the motion faster, and their seams show).
     pub window_frames: u32,
     /// Frames consecutive windows share (0: a quarter of the window).
     pub overlap_frames: u32,
