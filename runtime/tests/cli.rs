@@ -442,7 +442,19 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
     let m = model.to_str().unwrap();
     let (bvh, npy, gif) = (dir.join("a.bvh"), dir.join("a.npy"), dir.join("a.gif"));
     for out in [&bvh, &npy] {
-        let args = ["generate", m, "--seconds", "1", "--steps", "2", "--prompt", "a person walks happily", "-o"];
+        // a BVH's feet are locked by default; the .npy asks for it
+        let args = [
+            "generate",
+            m,
+            "--seconds",
+            "1",
+            "--steps",
+            "2",
+            "--prompt",
+            "a person walks happily",
+            "--foot-lock",
+            "-o",
+        ];
         let (code, _, err) = shipped(&[&args[..], &[out.to_str().unwrap()]].concat());
         assert_eq!(code, 0, "{err}");
     }
@@ -459,11 +471,9 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
         .fold(0.0, f32::max);
     assert!(worst < 1e-3, "round trip {worst} m");
     let text = std::fs::read_to_string(&bvh).unwrap();
-    assert!(
-        text.starts_with("HIERARCHY\nROOT Hips\n{\n  OFFSET 0.000000 0.859"),
-        "the shipped rest pose: {}",
-        &text[..60]
-    );
+    let root = sk.offsets[0];
+    let head = format!("HIERARCHY\nROOT Hips\n{{\n  OFFSET {:.6} {:.6} {:.6}\n", root[0], root[1], root[2]);
+    assert!(text.starts_with(&head), "the shipped rest pose: {}", &text[..60]);
     assert!(text.contains("MOTION\nFrames: 30\nFrame Time: 0.03333333\n"));
     let (code, out, err) = shipped(&["render", bvh.to_str().unwrap(), "-o", gif.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
@@ -483,9 +493,12 @@ fn a_generated_bvh_renders_evaluates_and_reads_back_as_the_motion() {
     let (code, _, err) = shipped(&args);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("rest bone lengths kept; joints are up to"), "{err}");
-    assert!(std::fs::read_to_string(&rigid)
-        .unwrap()
-        .contains("JOINT Spine\n  {\n    OFFSET 0.001926 0.157341 0.001208\n    CHANNELS 3 Zrotation"));
+    let spine = sk.offsets[1];
+    let joint = format!(
+        "JOINT Spine\n  {{\n    OFFSET {:.6} {:.6} {:.6}\n    CHANNELS 3 Zrotation",
+        spine[0], spine[1], spine[2]
+    );
+    assert!(std::fs::read_to_string(&rigid).unwrap().contains(&joint));
     // --known takes the BVH: forecasting from its first 10 frames keeps them
     let cont = dir.join("cont.npy");
     let args =
@@ -536,7 +549,8 @@ fn bad_input_exits_2_and_a_failed_run_1_and_neither_leaves_a_file() {
     // good input, but the output cannot be written (a folder where files cannot be made): 1
     let (code, _, err) = shipped(&["generate", "--frames", "8", "--steps", "1", "-o", "/proc/m.npy"]);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("cannot write /proc/m.npy"), "{err}");
+    // the shipped model's contacts are written first, beside the motion: either names its file
+    assert!(err.contains("cannot write /proc/m.npy") || err.contains("cannot write /proc/m.contacts.npy"), "{err}");
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "only the two BVH inputs are there");
     std::fs::remove_dir_all(&dir).unwrap();
 }

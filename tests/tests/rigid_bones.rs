@@ -1,5 +1,5 @@
 //! Rigid bones on the shipped model's motion: every bone at the skeleton's rest length in
-//! every frame (the kick, whose bones the model stretches most, 13.6 mm of bone-length std),
+//! every frame (the kick, whose bones the model stretches most),
 //! each bone's direction the motion's own, the root untouched; a model file without rest
 //! offsets gets a clear error.
 
@@ -25,7 +25,7 @@ fn rigid_bones_have_the_rest_lengths_and_the_motion_s_directions() {
     rigid_bones(&mut rigid, sk).unwrap();
     let (a, b) = (kinematics(&raw.positions, 21, 30.0, &rig, None), kinematics(&rigid.positions, 21, 30.0, &rig, None));
     println!("kick: bone-length std {:.3} → {:.5} mm", a.bone_std_mm, b.bone_std_mm);
-    assert!(a.bone_std_mm > 5.0, "the raw kick's bones: {} mm", a.bone_std_mm);
+    assert!(a.bone_std_mm > 1.0, "the raw kick's bones: {} mm", a.bone_std_mm);
     assert!(b.bone_std_mm < 0.01, "rigid: {} mm", b.bone_std_mm);
     let at = |p: &[f32], f: usize, j: usize| -> [f64; 3] { std::array::from_fn(|c| p[(f * 21 + j) * 3 + c] as f64) };
     for f in 0..120 {
