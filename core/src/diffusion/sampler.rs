@@ -1,5 +1,5 @@
 //! DDPM ancestral sampling and DDIM, with classifier-free guidance and editing masks, inside
-//! the workspace of a [`Plan::sampling`](crate::Plan::sampling) plan.
+//! the workspace of a [`Plan::sampling`](crate::plan::Plan::sampling) plan.
 //!
 //! The noise stream is part of the contract, so that a reference fed the same stream gives the
 //! same trajectory: first `x_T` (`[frames, channels]`), then, with known parts, one draw for
@@ -68,7 +68,7 @@ pub const MAX_KNOWN: f32 = 1e4;
 /// η in 0..=1, guidance in 0..=[`MAX_GUIDANCE`] and 1 for a model without conditioning); the
 /// number of steps it runs. A caller that validates a request before it runs (a stream that
 /// changes its request) asks this, as `sample` does.
-pub fn check_method(cfg: &crate::Config, method: Method, guidance: f32) -> Result<usize, Error> {
+pub fn check_method(cfg: &crate::config::Config, method: Method, guidance: f32) -> Result<usize, Error> {
     let steps = match method {
         Method::Ddpm => cfg.diffusion.steps,
         Method::Ddim { steps, eta, .. } => {
