@@ -1,8 +1,8 @@
 //! The compute trait: the two things a faster backend replaces (matrix products and parallel
 //! loops over disjoint chunks), and [`Scalar`], the single-threaded reference.
 
-use crate::nn::activation::Activation;
-use crate::nn::norm::{GroupNorm, GroupStats};
+use crate::ops::activation::Activation;
+use crate::ops::norm::{GroupNorm, GroupStats};
 use crate::tensor::Weight;
 
 /// A read-only strided matrix inside a slice: element `(i, j)` is

@@ -20,6 +20,7 @@ pub mod error;
 pub mod file;
 pub mod motion;
 pub mod nn;
+pub mod ops;
 pub mod plan;
 pub mod probe;
 pub mod robot;

@@ -1,8 +1,8 @@
 //! Multi-head scaled dot-product attention with an additive key bias (0 or −∞ for padding).
 
-use super::activation::Activation;
-pub use super::softmax::{softmax_rows, LANES};
 use crate::compute::{AttentionHead, Compute, MatRef};
+use crate::ops::activation::Activation;
+pub use crate::ops::softmax::{softmax_rows, LANES};
 
 /// Scratch floats [`attend`] needs: per head, its scores scratch ([`head_scratch`]) and the
 /// `[queries, width / heads]` output.

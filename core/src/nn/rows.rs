@@ -1,9 +1,9 @@
 //! Row-parallel passes: how an element-wise pass over `[rows, width]` is cut into tasks for
 //! a [`Compute`] backend, and the layers that run that way (LayerNorm).
 
-use super::activation::Activation;
-use super::norm::LayerNorm;
 use crate::compute::Compute;
+use crate::ops::activation::Activation;
+use crate::ops::norm::LayerNorm;
 
 /// Elements per task of a row-parallel pass (norms, activations): enough work to outweigh
 /// handing it to another thread, small enough that a level-0 activation of 120 frames × 32

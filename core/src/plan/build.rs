@@ -109,7 +109,7 @@ impl Plan {
 
 impl Plan {
     /// This plan with a region for the cross-modal blocks' frame-time tables (one per stage,
-    /// `[max_frames >> level, width]`), which [`crate::Workspace::new`] then writes once instead
+    /// `[max_frames >> level, width]`), which [`crate::plan::Workspace::new`] then writes once instead
     /// of every block computing its table on every call (libm sines and cosines: 2.4 % of a
     /// `small` step's instructions, on one thread). The same bits either way; more memory
     /// (+9.6 % for the no_std profile's generation), so a choice: the runtime's generator takes

@@ -74,9 +74,9 @@ pub mod x86 {
     use core::arch::x86_64::*;
     use mofusion_core::compute::AttentionHead;
     use mofusion_core::nn::attention::LANES;
-    use mofusion_core::nn::fastmath::{EXP_HI, EXP_LO, EXP_PAIRS, LN2_HI, LN2_LO, ROUND};
+    use mofusion_core::ops::fastmath::{EXP_HI, EXP_LO, EXP_PAIRS, LN2_HI, LN2_LO, ROUND};
 
-    /// [`mofusion_core::nn::fastmath::exp`], 16 lanes, operation for operation (no fused
+    /// [`mofusion_core::ops::fastmath::exp`], 16 lanes, operation for operation (no fused
     /// multiply-adds: its separate roundings).
     #[target_feature(enable = "avx512f")]
     #[inline]
@@ -347,7 +347,7 @@ pub mod x86 {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use core::arch::x86_64::*;
-    use mofusion_core::nn::fastmath;
+    use mofusion_core::ops::fastmath;
 
     /// Inputs over exp's whole range, its clamps and the special values, `lanes`-padded.
     fn inputs(lanes: usize) -> Vec<f32> {
