@@ -355,9 +355,6 @@ impl Retargeter {
     }
 }
 
-/// The placement tree of a mapping: its targets, then its feet's ankles (at their body's
-/// origin), each hung from the nearest target up the model's skeleton, at the distance the two
-/// points have on the robot at rest. Returns the nodes and an order that puts parents first.
 /// The heading a foot's sole is turned to this frame, from the human's ankle → toe `d`: that
 /// direction's heading as far as the foot lies flat enough to show one, else the foot's
 /// `last` heading (the body's `facing` before the first). A foot pointing down (toe-off, a
@@ -393,6 +390,9 @@ fn wrap(a: f64) -> f64 {
     }
 }
 
+/// The placement tree of a mapping: its targets, then its feet's ankles (at their body's
+/// origin), each hung from the nearest target up the model's skeleton, at the distance the two
+/// points have on the robot at rest. Returns the nodes and an order that puts parents first.
 fn placement_tree(map: &Bound, skeleton: &Skeleton, rest: &[Transform]) -> (Vec<Node>, Vec<usize>) {
     let mut points: Vec<(usize, Vec3, usize)> = map.targets.iter().map(|&(b, p, j, _)| (b, p, j)).collect();
     points.extend(map.feet.iter().map(|f| (f.body, [0.0; 3], f.ankle)));
