@@ -43,7 +43,10 @@ def batch(spec, out, *args, **popen):
 
 
 def manifest(out):
-    return [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+    """The manifest's whole lines (a kill may leave the line being written cut short: the next
+    run drops it, and read_manifest skips it)."""
+    text = (out / "manifest.jsonl").read_text()
+    return [json.loads(line) for line in text[: text.rfind("\n") + 1].splitlines()]
 
 
 def motions(out):
@@ -115,3 +118,14 @@ def test_a_bad_spec_is_refused_before_anything_runs(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mofusion.batch", str(spec), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "unknown keys ['sede']" in r.stderr
+
+
+def test_a_line_cut_by_a_kill_is_dropped_before_the_next_run_appends(tmp_path):
+    from mofusion.batch import MANIFEST, _drop_cut_line, _write_atomic_line, read_manifest
+
+    path = tmp_path / MANIFEST
+    path.write_text(json.dumps({"id": "a", "files": {}}) + "\n" + '{"id": "b", "fi')
+    _drop_cut_line(str(path))
+    _write_atomic_line(str(path), {"id": "c", "files": {}})
+    assert sorted(read_manifest(str(tmp_path))) == ["a", "c"]
+    assert path.read_text().count("\n") == 2

@@ -175,10 +175,27 @@ class _Generate:
 
 
 def _write_atomic_line(path: str, row: dict[str, Any]) -> None:
-    with open(path, "a") as f:
-        f.write(json.dumps(row, sort_keys=True) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    """Append a manifest line with one write() of its bytes (a kill lands before it or after it,
+    not inside, as it could between a buffered file's writes), then fsync."""
+    data = memoryview((json.dumps(row, sort_keys=True) + "\n").encode())
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        while data:
+            data = data[os.write(fd, data):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _drop_cut_line(path: str) -> None:
+    """Cut a manifest back to its last whole line: a line a kill cut short would otherwise have
+    the next run's first line appended to it, and both be lost."""
+    if not os.path.exists(path):
+        return
+    with open(path, "rb+") as f:
+        text = f.read()
+        if text and not text.endswith(b"\n"):
+            f.truncate(text.rfind(b"\n") + 1)
 
 
 class _Progress:
@@ -257,6 +274,7 @@ def run(
     import mofusion
 
     os.makedirs(out, exist_ok=True)
+    _drop_cut_line(os.path.join(out, MANIFEST))
     done = read_manifest(out)
     todo = [r for r in spec.requests if request_id(r) not in done]
     # a request listed twice is run once
