@@ -298,7 +298,7 @@ fn a_stream_hands_out_the_generated_motion_chunk_by_chunk_bit_for_bit() {
 
 /// Streaming on the trained model in 1 s chunks: the model's own 120-frame windows
 /// overlapping by 90 (30 new frames each), DDIM-10, seeds 1–3; every chunk boundary and every
-/// fade end within 1.1× the motion's own 95th percentile of frame-to-frame velocity change.
+/// fade end within the motion's own 95th percentile of frame-to-frame velocity change.
 /// (Windows of 48 frames overlapping by 18 give the same chunks at a quarter of the work, but
 /// the model makes a window's whole motion in 1.6 s: seams at 1.1–1.4× that percentile.)
 #[test]
@@ -336,7 +336,7 @@ fn stream_chunks_of_the_trained_model_join_without_a_seam() {
             for f in [s, s + 1, end, end + 1] {
                 let jump = velocity_change(&out, f);
                 println!("seed {seed}, seam frame {f}: velocity change {jump:.4} (motion's own p95 {p95:.4})");
-                assert!(jump <= 1.1 * p95, "seed {seed}, frame {f}: velocity change {jump}, the motion's p95 {p95}");
+                assert!(jump <= p95, "seed {seed}, frame {f}: velocity change {jump}, the motion's p95 {p95}");
             }
         }
     }
